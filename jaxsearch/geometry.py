@@ -1,0 +1,149 @@
+"""Voxel coordinates, camera poses, the pinhole frustum and occlusion by ray marching.
+
+Conventions (SI units throughout):
+
+* World frame: x, y horizontal, z up; the floor is z = 0.
+* Voxel (i, j, k) of a grid with corner ``origin`` (f32[3], m) and edge ``voxel_size`` (m) has its
+  centre at ``origin + (index + 0.5) * voxel_size``.
+* The camera's optical centre sits on the pan-tilt axes at ``camera_height`` above the robot's
+  base point; azimuth = robot yaw + pan, elevation = tilt (positive up).
+* Camera frame: ``z_c`` along the optical axis (depth), ``x_c`` to the right, ``y_c`` up.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def voxel_centers(origin: jax.Array, shape: tuple[int, int, int], voxel_size: float) -> jax.Array:
+    """Centres of all voxels, f32[X, Y, Z, 3] in metres."""
+    axes = [jnp.arange(n, dtype=jnp.float32) for n in shape]
+    grid = jnp.stack(jnp.meshgrid(*axes, indexing="ij"), axis=-1)
+    return jnp.asarray(origin, jnp.float32) + (grid + 0.5) * voxel_size
+
+
+def point_to_voxel(points: jax.Array, origin: jax.Array, voxel_size: float) -> jax.Array:
+    """Integer voxel index of each point, i32[..., 3] (may lie outside the grid)."""
+    return jnp.floor((points - origin) / voxel_size).astype(jnp.int32)
+
+
+def camera_position(base_xy: jax.Array, camera_height: float) -> jax.Array:
+    """Optical centre f32[..., 3] of a camera at ``camera_height`` above base points f32[..., 2]."""
+    h = jnp.full(base_xy.shape[:-1] + (1,), camera_height, dtype=jnp.float32)
+    return jnp.concatenate([base_xy.astype(jnp.float32), h], axis=-1)
+
+
+def camera_axes(yaw: jax.Array, pan: jax.Array, tilt: jax.Array) -> jax.Array:
+    """Rows (right, up, forward) of the camera frame in world coordinates, f32[..., 3, 3].
+
+    Args:
+        yaw: robot heading (rad), pan: pan angle relative to the heading (rad),
+        tilt: elevation of the optical axis (rad, positive up). Broadcastable shapes.
+    """
+    az = yaw + pan
+    ca, sa = jnp.cos(az), jnp.sin(az)
+    ct, st = jnp.cos(tilt), jnp.sin(tilt)
+    zero = jnp.zeros_like(ca * ct)
+    right = jnp.stack([sa + zero, -ca + zero, zero], axis=-1)
+    up = jnp.stack([-st * ca, -st * sa, ct + zero], axis=-1)
+    forward = jnp.stack([ct * ca, ct * sa, st + zero], axis=-1)
+    return jnp.stack([right, up, forward], axis=-2)
+
+
+def camera_coordinates(points: jax.Array, cam_pos: jax.Array, axes: jax.Array) -> jax.Array:
+    """Points f32[N, 3] expressed in the camera frame (x_c right, y_c up, z_c depth), f32[N, 3]."""
+    return (points - cam_pos) @ axes.T
+
+
+def frustum_margins(cam_coords: jax.Array, fov_h: float, fov_v: float) -> tuple[jax.Array, ...]:
+    """Signed margins of the pinhole frustum test, normalized by distance.
+
+    A point is inside the frustum exactly when both margins are >= 0:
+    ``m_h = (tan(fov_h / 2) z_c - |x_c|) / d`` and ``m_v = (tan(fov_v / 2) z_c - |y_c|) / d``
+    (these are negative for points behind the camera).  Returns (m_h, m_v, d), each f32[N].
+    """
+    x, y, z = cam_coords[..., 0], cam_coords[..., 1], cam_coords[..., 2]
+    d = jnp.sqrt(x * x + y * y + z * z)
+    safe_d = jnp.maximum(d, 1e-9)
+    m_h = (jnp.tan(0.5 * fov_h) * z - jnp.abs(x)) / safe_d
+    m_v = (jnp.tan(0.5 * fov_v) * z - jnp.abs(y)) / safe_d
+    return m_h, m_v, d
+
+
+def in_frustum(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Array:
+    """Exact pinhole frustum test, bool[N]: in front of the camera and inside both half-angles."""
+    m_h, m_v, _ = frustum_margins(cam_coords, fov_h, fov_v)
+    return (m_h >= 0.0) & (m_v >= 0.0) & (cam_coords[..., 2] > 0.0)
+
+
+def off_axis_angle(cam_coords: jax.Array) -> jax.Array:
+    """Angle (rad) between the optical axis and the ray to each point, f32[N]."""
+    x, y, z = cam_coords[..., 0], cam_coords[..., 1], cam_coords[..., 2]
+    return jnp.arctan2(jnp.sqrt(x * x + y * y), z)
+
+
+def _ray_samples(cam_pos: jax.Array, targets: jax.Array, num_samples: int) -> jax.Array:
+    """Sample points f32[N, K, 3] at fractions k / (K + 1), k = 1..K, of each camera->target ray."""
+    frac = jnp.arange(1, num_samples + 1, dtype=jnp.float32) / (num_samples + 1)
+    return cam_pos + frac[None, :, None] * (targets - cam_pos)[:, None, :]
+
+
+def line_of_sight(
+    occupancy: jax.Array,
+    origin: jax.Array,
+    voxel_size: float,
+    cam_pos: jax.Array,
+    targets: jax.Array,
+    num_samples: int,
+) -> jax.Array:
+    """Hard occlusion test by ray marching, bool[N].
+
+    The segment from ``cam_pos`` (f32[3]) to each target point (f32[N, 3]) is sampled at
+    ``num_samples`` evenly spaced interior points; the target is visible when no sample falls in
+    an occupied voxel of ``occupancy`` (bool[X, Y, Z]).  Samples outside the grid count as free.
+    Choose ``num_samples`` so that the spacing stays below half a voxel (StaticConfig.ray_samples).
+    """
+    pts = _ray_samples(cam_pos, targets, num_samples)
+    idx = point_to_voxel(pts, origin, voxel_size)
+    shape = jnp.asarray(occupancy.shape)
+    inside = jnp.all((idx >= 0) & (idx < shape), axis=-1)
+    idx = jnp.clip(idx, 0, shape - 1)
+    blocked = occupancy[idx[..., 0], idx[..., 1], idx[..., 2]] & inside
+    return ~jnp.any(blocked, axis=-1)
+
+
+def transmittance(
+    occupancy: jax.Array,
+    origin: jax.Array,
+    voxel_size: float,
+    cam_pos: jax.Array,
+    targets: jax.Array,
+    num_samples: int,
+    sharpness: float | jax.Array,
+) -> jax.Array:
+    """Soft, differentiable line of sight in [0, 1], f32[N].
+
+    Each ray sample reads a soft occupancy o = sum over the 8 nearest voxel centres n of
+    ``occ_n * prod_axes sigmoid(sharpness * (1/2 - |p_a - c_na| / voxel_size))`` (a sigmoid-edged
+    box around each voxel), and T = prod_k (1 - min(o_k, 1)).  As ``sharpness`` grows the box
+    weights tend to the indicator of the voxel containing the sample, so T tends to the hard
+    :func:`line_of_sight`.  Gradients flow to ``cam_pos`` and ``targets``.
+    """
+    occ = occupancy.astype(jnp.float32)
+    pts = _ray_samples(cam_pos, targets, num_samples)
+    rel = (pts - origin) / voxel_size - 0.5  # voxel-centre coordinates
+    base = jnp.floor(rel).astype(jnp.int32)
+    shape = jnp.asarray(occupancy.shape)
+    total = jnp.zeros(pts.shape[:-1], jnp.float32)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                n = base + jnp.asarray([dx, dy, dz], jnp.int32)
+                valid = jnp.all((n >= 0) & (n < shape), axis=-1)
+                nc = jnp.clip(n, 0, shape - 1)
+                o = occ[nc[..., 0], nc[..., 1], nc[..., 2]] * valid
+                dist = jnp.abs(rel - n.astype(jnp.float32))
+                w = jnp.prod(jax.nn.sigmoid(sharpness * (0.5 - dist)), axis=-1)
+                total = total + o * w
+    return jnp.prod(1.0 - jnp.clip(total, 0.0, 1.0), axis=-1)

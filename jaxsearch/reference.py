@@ -1,0 +1,224 @@
+"""Plain NumPy reference: the same search algorithm, one episode at a time, in float64.
+
+Written for clarity and as an honest speed peer: vectorized over voxels the way a competent
+researcher would (per-position tables computed once per scene, one matrix-vector product per
+decision), with Python loops only over steps.  It shares no code with the JAX implementation except
+the input :class:`~jaxsearch.world.World` grids and the episode :class:`~jaxsearch.episode.Draws`,
+so that agreement between the two is evidence that both are right.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from jaxsearch.config import DetectionProfile, Params, StaticConfig
+
+
+def camera_axes(yaw: float, pan: float, tilt: float) -> np.ndarray:
+    """Rows right, up, forward of the camera frame, f64[3, 3]."""
+    az = yaw + pan
+    forward = np.array(
+        [math.cos(tilt) * math.cos(az), math.cos(tilt) * math.sin(az), math.sin(tilt)]
+    )
+    right = np.array([math.sin(az), -math.cos(az), 0.0])
+    up = np.cross(right, forward)
+    return np.stack([right, up, forward])
+
+
+def line_of_sight(
+    occupancy: np.ndarray,
+    origin: np.ndarray,
+    voxel_size: float,
+    cam: np.ndarray,
+    targets: np.ndarray,
+    samples: int,
+) -> np.ndarray:
+    """bool[N]: no sample at fractions k/(samples+1) of the segment lies in an occupied voxel."""
+    frac = np.arange(1, samples + 1) / (samples + 1)
+    visible = np.ones(len(targets), dtype=bool)
+    shape = np.array(occupancy.shape)
+    for start in range(0, len(targets), 4096):  # bounded memory
+        seg = targets[start : start + 4096] - cam
+        pts = cam + frac[None, :, None] * seg[:, None, :]
+        idx = np.floor((pts - origin) / voxel_size).astype(np.int64)
+        inside = np.all((idx >= 0) & (idx < shape), axis=-1)
+        idx = np.clip(idx, 0, shape - 1)
+        hit = occupancy[idx[..., 0], idx[..., 1], idx[..., 2]] & inside
+        visible[start : start + 4096] = ~hit.any(axis=1)
+    return visible
+
+
+def _g(x: np.ndarray, x0: float, sigma: float) -> np.ndarray:
+    return np.exp(-0.5 * (np.maximum(x - x0, 0.0) / sigma) ** 2)
+
+
+def detection(
+    cam_coords: np.ndarray, visible: np.ndarray, prof: DetectionProfile, fov_h: float, fov_v: float
+) -> np.ndarray:
+    """Hard b for camera-frame points f64[N, 3] (see jaxsearch.sensor for the profile)."""
+    x, y, z = cam_coords[:, 0], cam_coords[:, 1], cam_coords[:, 2]
+    d = np.sqrt(x * x + y * y + z * z)
+    alpha = np.arctan2(np.sqrt(x * x + y * y), z)
+    frustum = (
+        (z > 0) & (np.abs(x) <= math.tan(fov_h / 2) * z) & (np.abs(y) <= math.tan(fov_v / 2) * z)
+    )
+    inside = frustum & (d >= float(prof.d_min_m)) & (d <= float(prof.d_max_m)) & visible
+    b = float(prof.b_max) * _g(d, float(prof.d_plateau_m), float(prof.sigma_d_m))
+    b = b * _g(alpha, float(prof.alpha_plateau_rad), float(prof.sigma_alpha_rad))
+    return np.where(inside, np.maximum(b, 1e-30), 0.0)
+
+
+def faces(target: np.ndarray, yaw: float, cam: np.ndarray, limit: float) -> bool:
+    bearing = math.atan2(cam[1] - target[1], cam[0] - target[0])
+    diff = (bearing - yaw + math.pi) % (2 * math.pi) - math.pi
+    return abs(diff) <= limit + 1e-12
+
+
+def dijkstra(free: np.ndarray, source: tuple[int, int], cell: float) -> np.ndarray:
+    """8-connected shortest paths on the floor map without corner cutting, f64[X, Y] (m)."""
+    nx, ny = free.shape
+    dist = np.full(free.shape, np.inf)
+    if not free[source]:
+        return dist
+    dist[source] = 0.0
+    heap = [(0.0, source)]
+    moves = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy]
+    while heap:
+        d, (x, y) = heapq.heappop(heap)
+        if d > dist[x, y]:
+            continue
+        for dx, dy in moves:
+            u, v = x + dx, y + dy
+            if not (0 <= u < nx and 0 <= v < ny and free[u, v]):
+                continue
+            if dx and dy and not (free[x + dx, y] and free[x, y + dy]):
+                continue
+            nd = d + math.hypot(dx, dy) * cell
+            if nd < dist[u, v]:
+                dist[u, v] = nd
+                heapq.heappush(heap, (nd, (u, v)))
+    return dist
+
+
+@dataclass
+class EpisodeOutcome:
+    found: bool
+    actions: int
+    time_s: float
+    distance_m: float
+    moves: int
+    views: list[int]
+    positions: list[int]
+    final_p_out: float
+
+
+class ReferenceSearch:
+    """The search algorithm for one scene, in NumPy; tables are built once at construction."""
+
+    def __init__(self, world, config: StaticConfig, params: Params):
+        self.config = config
+        self.params = params
+        self.occupancy = np.asarray(world.occupancy)
+        self.origin = np.asarray(world.origin, np.float64)
+        self.voxel_size = float(world.voxel_size)
+        self.centers = np.asarray(world.admissible_centers, np.float64)
+        self.positions = np.asarray(world.positions, np.float64)
+        self.yaw = np.asarray(world.position_yaw, np.float64)
+        self.cams = np.column_stack(
+            [self.positions, np.full(len(self.positions), config.camera_height_m)]
+        )
+        self.angles = [(pan, tilt) for pan in config.pan_rad for tilt in config.tilt_rad]
+        free = np.asarray(world.floor_free)
+        cells = np.floor((self.positions - self.origin[:2]) / self.voxel_size).astype(int)
+        self.travel = np.stack(
+            [dijkstra(free, tuple(c), self.voxel_size)[cells[:, 0], cells[:, 1]] for c in cells]
+        )
+        self.visible = []
+        self.b = []  # per position: f64[V, A]
+        for j, cam in enumerate(self.cams):
+            vis = line_of_sight(
+                self.occupancy, self.origin, self.voxel_size, cam, self.centers, config.ray_samples
+            )
+            vis &= np.linalg.norm(self.centers - cam, axis=1) <= config.max_range_m
+            self.visible.append(vis)
+            rows = []
+            for pan, tilt in self.angles:
+                coords = (self.centers - cam) @ camera_axes(self.yaw[j], pan, tilt).T
+                rows.append(
+                    detection(coords, vis, params.model, config.fov_h_rad, config.fov_v_rad)
+                )
+            self.b.append(np.stack(rows))
+        self.inside = [(bj > 0).astype(np.float64) for bj in self.b]
+        self.union = np.stack([ins.max(axis=0) for ins in self.inside])
+
+    def true_b(self, position: int, view: int, target_index: int, target_yaw: float) -> float:
+        """Ground-truth detection probability of one look."""
+        cam = self.cams[position]
+        pan, tilt = self.angles[view]
+        target = self.centers[target_index]
+        coords = ((target - cam) @ camera_axes(self.yaw[position], pan, tilt).T)[None, :]
+        vis = np.array([self.visible[position][target_index]])
+        cfg, prm = self.config, self.params
+        b = detection(coords, vis, prm.truth, cfg.fov_h_rad, cfg.fov_v_rad)[0]
+        return b if faces(target, target_yaw, cam, float(prm.facing_limit_rad)) else 0.0
+
+    def findable(self, target_index: int, target_yaw: float) -> bool:
+        """Whether some position and view can detect this target placement."""
+        return any(
+            self.true_b(j, v, target_index, target_yaw) > 0
+            for j in range(len(self.cams))
+            for v in range(len(self.angles))
+        )
+
+    def run_episode(
+        self, start_position: int, target_index: int, target_yaw: float, detect_u
+    ) -> EpisodeOutcome:
+        """Search until found or the action budget is spent, using the given random draws."""
+        prm = self.params
+        n = len(self.centers)
+        p_out = float(prm.p_out)
+        p = np.full(n, (1.0 - p_out) / n)
+        pos, pan, tilt = int(start_position), 0.0, 0.0
+        pans = np.array([a[0] for a in self.angles])
+        tilts = np.array([a[1] for a in self.angles])
+        time_s = distance = 0.0
+        moves = 0
+        views: list[int] = []
+        positions: list[int] = []
+        found = False
+        while len(views) < self.config.max_actions:
+            cover = self.inside[pos] @ p
+            if cover.max() < float(prm.theta_move):
+                score = self.union @ p
+                if bool(prm.move_by_cost):
+                    score = score / (
+                        self.travel[pos] / float(prm.speed_m_per_s) + float(prm.look_time_s)
+                    )
+                score[~np.isfinite(self.travel[pos])] = -np.inf
+                score[pos] = -np.inf
+                new = int(np.argmax(score))
+                distance += self.travel[pos, new]
+                time_s += self.travel[pos, new] / float(prm.speed_m_per_s)
+                pos = new
+                moves += 1
+            slew = np.maximum(
+                np.abs(pans - pan) * float(prm.pan_time_s_per_rad),
+                np.abs(tilts - tilt) * float(prm.tilt_time_s_per_rad),
+            )
+            cost = slew + float(prm.look_time_s)
+            view = int(np.argmax((self.b[pos] @ p) / cost))
+            pan, tilt = self.angles[view]
+            time_s += cost[view]
+            views.append(view)
+            positions.append(pos)
+            if detect_u[len(views) - 1] < self.true_b(pos, view, target_index, target_yaw):
+                found = True
+                break
+            miss = p * (1.0 - self.b[pos][view])
+            norm = p_out + miss.sum()
+            p, p_out = miss / norm, p_out / norm
+        return EpisodeOutcome(found, len(views), time_s, distance, moves, views, positions, p_out)

@@ -1,0 +1,160 @@
+"""A seeded procedural office generator: rooms, walls with doorways, furniture boxes.
+
+Scenes are lists of axis-aligned boxes inside a region [0, W] x [0, D] x [0, H] (metres).  Every box
+is a static obstacle; supporting surfaces are the floor and the tops of boxes.  ``build_world``
+(jaxsearch.world) turns a :class:`SceneSpec` into the voxel grids the simulator uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+WALL_THICKNESS_M = 0.1
+DOOR_WIDTH_M = 1.0
+
+# name: (size x, size y, height) in metres, colour (RGBA)
+FURNITURE: dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]] = {
+    "desk": ((1.4, 0.7, 0.75), (0.55, 0.40, 0.25, 1.0)),
+    "table": ((0.9, 0.9, 0.72), (0.70, 0.55, 0.35, 1.0)),
+    "shelf": ((1.0, 0.35, 1.8), (0.45, 0.30, 0.20, 1.0)),
+    "cabinet": ((0.5, 0.5, 1.0), (0.60, 0.60, 0.65, 1.0)),
+    "chair": ((0.45, 0.45, 0.45), (0.20, 0.20, 0.60, 1.0)),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """An axis-aligned box obstacle: centre and half-size in metres, a kind and an RGBA colour."""
+
+    center: tuple[float, float, float]
+    half_size: tuple[float, float, float]
+    kind: str
+    rgba: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
+
+    @property
+    def lo(self) -> np.ndarray:
+        return np.asarray(self.center) - np.asarray(self.half_size)
+
+    @property
+    def hi(self) -> np.ndarray:
+        return np.asarray(self.center) + np.asarray(self.half_size)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneSpec:
+    """A scene as boxes inside the search region [0, size[0]] x [0, size[1]] x [0, size[2]]."""
+
+    name: str
+    size: tuple[float, float, float]
+    boxes: tuple[Box, ...]
+
+
+def _box(lo, hi, kind: str, rgba=(0.85, 0.85, 0.8, 1.0)) -> Box:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return Box(tuple((lo + hi) / 2), tuple((hi - lo) / 2), kind, tuple(rgba))
+
+
+def _overlaps(a_lo, a_hi, b: Box, margin: float) -> bool:
+    return bool(np.all(a_lo < b.hi + margin) and np.all(a_hi > b.lo - margin))
+
+
+def random_office(
+    seed: int,
+    size_m: tuple[float, float] = (6.0, 5.0),
+    height_m: float = 2.0,
+    name: str | None = None,
+) -> SceneSpec:
+    """A random office: outer walls, maybe an interior wall with a doorway, and furniture.
+
+    Deterministic in ``seed``.  Furniture is placed against walls or free-standing with at least
+    0.1 m between pieces and a clear 0.9 m corridor through every doorway.
+    """
+    rng = np.random.default_rng(seed)
+    w, d = float(size_m[0]), float(size_m[1])
+    if w < 2.0 or d < 2.0 or height_m < 1.0:
+        raise ValueError(
+            f"random_office size_m = {size_m!r}, height_m = {height_m}: need >= 2 m x 2 m x 1 m"
+        )
+    t = WALL_THICKNESS_M
+    h = height_m
+    walls = [
+        _box((0, 0, 0), (t, d, h), "wall"),
+        _box((w - t, 0, 0), (w, d, h), "wall"),
+        _box((t, 0, 0), (w - t, t, h), "wall"),
+        _box((t, d - t, 0), (w - t, d, h), "wall"),
+    ]
+    keepout: list[Box] = []
+    if w >= 5.0 and rng.random() < 0.7:
+        # interior wall along y at x = xw with a doorway
+        xw = float(rng.uniform(0.4, 0.6) * w)
+        door_c = float(rng.uniform(t + 0.2 + DOOR_WIDTH_M / 2, d - t - 0.2 - DOOR_WIDTH_M / 2))
+        y0, y1 = door_c - DOOR_WIDTH_M / 2, door_c + DOOR_WIDTH_M / 2
+        walls.append(_box((xw - t / 2, t, 0), (xw + t / 2, y0, h), "wall"))
+        walls.append(_box((xw - t / 2, y1, 0), (xw + t / 2, d - t, h), "wall"))
+        keepout.append(_box((xw - 1.0, y0, 0), (xw + 1.0, y1, h), "keepout"))
+    boxes: list[Box] = list(walls)
+    area = w * d
+    n_items = int(rng.integers(3, 5) + area // 8)
+    kinds = list(FURNITURE)
+    placed = 0
+    for _ in range(400):
+        if placed >= n_items:
+            break
+        kind = kinds[int(rng.integers(len(kinds)))]
+        (sx, sy, sz), rgba = FURNITURE[kind]
+        if rng.random() < 0.5:
+            sx, sy = sy, sx
+        if rng.random() < 0.6:  # against a wall
+            side = int(rng.integers(4))
+            if side == 0:
+                x0, y0 = t, rng.uniform(t, d - t - sy)
+            elif side == 1:
+                x0, y0 = w - t - sx, rng.uniform(t, d - t - sy)
+            elif side == 2:
+                x0, y0 = rng.uniform(t, w - t - sx), t
+            else:
+                x0, y0 = rng.uniform(t, w - t - sx), d - t - sy
+        else:
+            x0, y0 = rng.uniform(t + 0.5, w - t - sx - 0.5), rng.uniform(t + 0.5, d - t - sy - 0.5)
+        lo = np.array([x0, y0, 0.0])
+        hi = lo + np.array([sx, sy, sz])
+        walls_only = [b for b in boxes if b.kind != "wall"]
+        if any(_overlaps(lo, hi, b, 0.1) for b in walls_only + keepout):
+            continue
+        if any(_overlaps(lo, hi, b, -1e-6) for b in boxes if b.kind == "wall"):
+            continue
+        boxes.append(_box(lo, hi, kind, rgba))
+        placed += 1
+    return SceneSpec(name or f"random:{seed}", (w, d, h), tuple(boxes))
+
+
+BUILTIN: dict[str, dict] = {
+    "room": {"seed": 11, "size_m": (4.0, 3.0)},
+    "office": {"seed": 7, "size_m": (6.0, 5.0)},
+    "floor": {"seed": 3, "size_m": (10.0, 8.0), "height_m": 2.5},
+}
+
+
+def builtin_scene(name: str) -> SceneSpec:
+    """A built-in procedural scene by name.
+
+    Names: ``room`` (4 x 3 x 2 m), ``office`` (6 x 5 x 2 m), ``floor`` (10 x 8 x 2.5 m), or
+    ``random:SEED`` / ``random:SEED:WxD`` for a generated office of that seed (and size in m).
+    """
+    if name in BUILTIN:
+        return random_office(name=name, **BUILTIN[name])
+    if name.startswith("random:"):
+        parts = name.split(":")
+        try:
+            seed = int(parts[1])
+            size = (6.0, 5.0)
+            if len(parts) > 2:
+                wx, dy = parts[2].lower().split("x")
+                size = (float(wx), float(dy))
+        except (ValueError, IndexError) as exc:
+            raise ValueError(f"scene {name!r}: expected random:SEED or random:SEED:WxD") from exc
+        return random_office(seed, size, name=name)
+    known = ", ".join(sorted(BUILTIN))
+    raise ValueError(f"unknown scene {name!r}; built-in scenes: {known}, random:SEED[:WxD]")

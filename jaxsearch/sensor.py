@@ -1,0 +1,135 @@
+"""The detection function b(c, f), the recognizer's facing rule and the cost model t(f).
+
+Detection profile (documented choice; the paper leaves b open).  Inside the influence range
+Psi_f (frustum, recognizer range [d_min, d_max], line of sight):
+
+    b = b_max * g(d; d_plateau, sigma_d) * g(alpha; alpha_plateau, sigma_alpha)
+
+with d the camera-to-voxel distance, alpha the angle off the optical axis and the C1 "plateau
+Gaussian" g(x; x0, s) = 1 for x <= x0, exp(-(x - x0)^2 / (2 s^2)) for x > x0.  Outside Psi_f,
+b = 0.  Inside Psi_f, b is clamped to at least ``B_FLOOR`` so that Psi_f = {b > 0} exactly.
+
+The soft variant replaces every hard edge by a sigmoid of the signed margin times ``sharpness``
+and the occlusion test by the transmittance of :func:`jaxsearch.geometry.transmittance`; it tends
+to the hard variant as ``sharpness`` grows (tested).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxsearch import geometry
+from jaxsearch.config import DetectionProfile, Params
+
+B_FLOOR = 1e-30
+
+
+def plateau_gaussian(x: jax.Array, x0: jax.Array, sigma: jax.Array) -> jax.Array:
+    """g(x; x0, sigma): 1 for x <= x0, exp(-(x - x0)^2 / (2 sigma^2)) beyond. Any shape."""
+    excess = jnp.maximum(x - x0, 0.0)
+    return jnp.exp(-0.5 * (excess / sigma) ** 2)
+
+
+def falloff(cam_coords: jax.Array, profile: DetectionProfile) -> tuple[jax.Array, jax.Array]:
+    """Unclipped profile b_max * g_d * g_alpha and distance d for camera-frame points f32[N, 3]."""
+    d = jnp.linalg.norm(cam_coords, axis=-1)
+    alpha = geometry.off_axis_angle(cam_coords)
+    g = plateau_gaussian(d, profile.d_plateau_m, profile.sigma_d_m) * plateau_gaussian(
+        alpha, profile.alpha_plateau_rad, profile.sigma_alpha_rad
+    )
+    return profile.b_max * g, d
+
+
+def detection_probability(
+    cam_coords: jax.Array,
+    visible: jax.Array,
+    profile: DetectionProfile,
+    fov_h: float,
+    fov_v: float,
+) -> jax.Array:
+    """Hard detection function b(c, f), f32[N].
+
+    Args:
+        cam_coords: f32[N, 3] voxel centres in the camera frame of action f (m).
+        visible: bool[N] line of sight from the optical centre to each voxel.
+        profile: detection profile (model or truth).
+        fov_h, fov_v: full fields of view (rad).
+    """
+    b, d = falloff(cam_coords, profile)
+    inside = (
+        geometry.in_frustum(cam_coords, fov_h, fov_v)
+        & (d >= profile.d_min_m)
+        & (d <= profile.d_max_m)
+        & visible
+    )
+    return jnp.where(inside, jnp.maximum(b, B_FLOOR), 0.0)
+
+
+def detection_probability_soft(
+    cam_coords: jax.Array,
+    transmittance: jax.Array,
+    profile: DetectionProfile,
+    fov_h: float,
+    fov_v: float,
+    sharpness: float | jax.Array,
+) -> jax.Array:
+    """Smooth detection function, f32[N]: sigmoid frustum and range edges times transmittance.
+
+    ``sharpness`` (1/m, applied to distance-normalized frustum margins and to range margins in m)
+    sets how steep the edges are; large values recover :func:`detection_probability`.
+    """
+    b, d = falloff(cam_coords, profile)
+    m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
+    s = jax.nn.sigmoid
+    edges = (
+        s(sharpness * m_h)
+        * s(sharpness * m_v)
+        * s(sharpness * (d - profile.d_min_m))
+        * s(sharpness * (profile.d_max_m - d))
+    )
+    return b * edges * transmittance
+
+
+def faces_camera(
+    target_pos: jax.Array, target_yaw: jax.Array, cam_pos: jax.Array, limit: jax.Array
+) -> jax.Array:
+    """The recognizer's view dependence: True when the target's front faces the camera.
+
+    The front normal is (cos yaw, sin yaw, 0); the test compares it with the horizontal direction
+    from the target to the camera and passes when the angle between them is <= ``limit`` (rad).
+    """
+    dx = cam_pos[..., 0] - target_pos[..., 0]
+    dy = cam_pos[..., 1] - target_pos[..., 1]
+    bearing = jnp.arctan2(dy, dx)
+    delta = bearing - target_yaw
+    diff = jnp.arctan2(jnp.sin(delta), jnp.cos(delta))
+    return jnp.abs(diff) <= limit
+
+
+def slew_time(
+    pan_from: jax.Array, tilt_from: jax.Array, pan_to: jax.Array, tilt_to: jax.Array, params: Params
+) -> jax.Array:
+    """Pan-tilt slew time (s): both axes move together, so the slower axis sets the time."""
+    return jnp.maximum(
+        jnp.abs(pan_to - pan_from) * params.pan_time_s_per_rad,
+        jnp.abs(tilt_to - tilt_from) * params.tilt_time_s_per_rad,
+    )
+
+
+def look_cost(
+    pan_from: jax.Array,
+    tilt_from: jax.Array,
+    pan_to: jax.Array,
+    tilt_to: jax.Array,
+    params: Params,
+    attention: bool | jax.Array = False,
+) -> jax.Array:
+    """t(f) of a look (s): slew + capture/recognition (+ saliency processing with attention)."""
+    extra = jnp.where(attention, params.saliency_time_s, 0.0)
+    return slew_time(pan_from, tilt_from, pan_to, tilt_to, params) + params.look_time_s + extra
+
+
+def travel_time(distance_m: jax.Array, params: Params) -> jax.Array:
+    """Time (s) to drive ``distance_m`` along the floor at the robot's speed."""
+    return distance_m / params.speed_m_per_s

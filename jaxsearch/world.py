@@ -1,0 +1,207 @@
+"""World: the static voxel grids of a scene (built once per scene, then shared by all episodes).
+
+A :class:`World` is a pytree of arrays (traced, so a new scene of the same shape does not
+recompile) with the voxel size and name as static metadata.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.config import StaticConfig
+from jaxsearch.planner import geodesic_distance_field
+from jaxsearch.scenes.procedural import Box, SceneSpec
+
+
+class SceneError(ValueError):
+    """A scene cannot be searched (no admissible voxels, no free floor, ...)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class World:
+    """Static grids of one scene.
+
+    Attributes:
+        occupancy: bool[X, Y, Z] obstacle voxels.
+        origin: f32[3] world coordinates (m) of the outer corner of voxel (0, 0, 0).
+        admissible_index: i32[A] flat (C-order) indices of the target-admissible voxels.
+        admissible_centers: f32[A, 3] their centres (m).
+        floor_free: bool[X, Y] cells where the robot's centre may stand (inflated by its radius).
+        positions: f32[P, 2] candidate robot positions (m), all mutually reachable.
+        position_yaw: f32[P] heading (rad) the robot parks with at each position.
+        travel_distance_m: f32[P, P] free-space path length between positions (m).
+        voxel_size: edge of a voxel (m); static.
+        name: scene name; static.
+    """
+
+    occupancy: jax.Array
+    origin: jax.Array
+    admissible_index: jax.Array
+    admissible_centers: jax.Array
+    floor_free: jax.Array
+    positions: jax.Array
+    position_yaw: jax.Array
+    travel_distance_m: jax.Array
+    voxel_size: float
+    name: str
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(int(n) for n in self.occupancy.shape)
+
+    @property
+    def num_admissible(self) -> int:
+        return int(self.admissible_index.shape[0])
+
+    @property
+    def num_positions(self) -> int:
+        return int(self.positions.shape[0])
+
+
+jax.tree_util.register_dataclass(
+    World,
+    data_fields=[
+        "occupancy",
+        "origin",
+        "admissible_index",
+        "admissible_centers",
+        "floor_free",
+        "positions",
+        "position_yaw",
+        "travel_distance_m",
+    ],
+    meta_fields=["voxel_size", "name"],
+)
+
+
+def voxelize_boxes(
+    boxes: tuple[Box, ...], origin: np.ndarray, shape: tuple[int, int, int], voxel_size: float
+) -> np.ndarray:
+    """Occupancy bool[X, Y, Z] of axis-aligned boxes.
+
+    A voxel is occupied when its centre lies in the box (lo <= c < hi on each axis).  So that thin
+    boxes never vanish, an axis on which a box is thinner than one voxel is first widened about its
+    centre to one voxel: a 2 cm wall still occupies a full row of 5 cm voxels.
+    """
+    occ = np.zeros(shape, dtype=bool)
+    centers = [origin[a] + (np.arange(shape[a]) + 0.5) * voxel_size for a in range(3)]
+    for box in boxes:
+        lo, hi = box.lo.copy(), box.hi.copy()
+        thin = (hi - lo) < voxel_size
+        mid = (lo + hi) / 2
+        lo[thin] = mid[thin] - voxel_size / 2
+        hi[thin] = mid[thin] + voxel_size / 2
+        masks = [(centers[a] >= lo[a]) & (centers[a] < hi[a]) for a in range(3)]
+        occ |= masks[0][:, None, None] & masks[1][None, :, None] & masks[2][None, None, :]
+    return occ
+
+
+def admissible_mask(occupancy: np.ndarray, voxel_size: float, config: StaticConfig) -> np.ndarray:
+    """Target-admissible voxels bool[X, Y, Z]: free, centre within the height band, and resting
+    on a supporting surface (occupied voxel or the floor) at most ``support_band_m`` below."""
+    _, _, nz = occupancy.shape
+    z_idx = np.arange(nz)
+    # highest occupied index strictly below each voxel (-1 = the floor)
+    occ_idx = np.where(occupancy, z_idx[None, None, :], -1)
+    below = np.maximum.accumulate(occ_idx, axis=2)
+    below = np.concatenate([np.full(below.shape[:2] + (1,), -1), below[:, :, :-1]], axis=2)
+    support_top = (below + 1) * voxel_size  # height of the surface under each voxel
+    center_z = (z_idx + 0.5) * voxel_size
+    gap = center_z[None, None, :] - support_top
+    lo, hi = config.target_height_band_m
+    band = (center_z >= lo) & (center_z <= hi)
+    return ~occupancy & (gap <= config.support_band_m + 1e-9) & band[None, None, :]
+
+
+def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Cells within ``radius_cells`` (centre to centre) of a blocked cell, bool[X, Y]."""
+    out = blocked.copy()
+    r = int(math.floor(radius_cells))
+    nx, ny = blocked.shape
+    for dx in range(-r, r + 1):
+        for dy in range(-r, r + 1):
+            if dx * dx + dy * dy > radius_cells**2 or (dx == 0 and dy == 0):
+                continue
+            src = blocked[max(0, -dx) : nx - max(0, dx), max(0, -dy) : ny - max(0, dy)]
+            out[max(0, dx) : nx - max(0, -dx), max(0, dy) : ny - max(0, -dy)] |= src
+    return out
+
+
+def build_world(spec: SceneSpec, config: StaticConfig) -> World:
+    """Voxelize a scene and derive its admissible voxels, floor map, positions and travel table."""
+    vs = config.voxel_size_m
+    shape = tuple(int(round(s / vs)) for s in spec.size)
+    origin = np.zeros(3)
+    occ = voxelize_boxes(spec.boxes, origin, shape, vs)
+    return build_world_from_grid(occ, origin, vs, config, spec.name)
+
+
+def build_world_from_grid(
+    occupancy: np.ndarray, origin: np.ndarray, voxel_size: float, config: StaticConfig, name: str
+) -> World:
+    """World from an occupancy grid bool[X, Y, Z] whose voxel (0,0,0) has its corner at origin."""
+    occupancy = np.asarray(occupancy, dtype=bool)
+    if abs(voxel_size - config.voxel_size_m) > 1e-9:
+        raise SceneError(
+            f"scene voxel size {voxel_size} m differs from StaticConfig.voxel_size_m = "
+            f"{config.voxel_size_m} m"
+        )
+    adm = admissible_mask(occupancy, voxel_size, config)
+    adm_index = np.flatnonzero(adm.ravel()).astype(np.int32)
+    if adm_index.size == 0:
+        raise SceneError(f"scene {name!r} has no target-admissible voxels")
+    ijk = np.stack(np.unravel_index(adm_index, occupancy.shape), axis=-1)
+    adm_centers = (origin + (ijk + 0.5) * voxel_size).astype(np.float32)
+
+    low = int(math.ceil(config.robot_height_m / voxel_size))
+    blocked = occupancy[:, :, :low].any(axis=2)
+    free = ~inflate(blocked, config.robot_radius_m / voxel_size)
+
+    cells = _lattice_cells(free, voxel_size, config.position_spacing_m)
+    if len(cells) == 0:
+        raise SceneError(
+            f"scene {name!r} has no free floor for the robot (radius {config.robot_radius_m} m)"
+        )
+    dist = np.asarray(
+        geodesic_distance_field(jnp.asarray(free), jnp.asarray(cells, jnp.int32), voxel_size)
+    )
+    travel = dist[:, cells[:, 0], cells[:, 1]]
+    reach = np.isfinite(travel)
+    keep = reach[int(np.argmax(reach.sum(axis=1)))]
+    cells, travel = cells[keep], travel[np.ix_(keep, keep)]
+    positions = origin[:2] + (cells + 0.5) * voxel_size
+    return World(
+        occupancy=jnp.asarray(occupancy),
+        origin=jnp.asarray(origin, jnp.float32),
+        admissible_index=jnp.asarray(adm_index),
+        admissible_centers=jnp.asarray(adm_centers),
+        floor_free=jnp.asarray(free),
+        positions=jnp.asarray(positions, jnp.float32),
+        position_yaw=jnp.zeros(len(cells), jnp.float32),
+        travel_distance_m=jnp.asarray(travel, jnp.float32),
+        voxel_size=float(voxel_size),
+        name=name,
+    )
+
+
+def _lattice_cells(free: np.ndarray, voxel_size: float, spacing: float) -> np.ndarray:
+    """Free floor cells on a lattice of the given spacing (m), i32[P, 2]."""
+    nx, ny = free.shape
+    step = max(1, int(round(spacing / voxel_size)))
+    xs = np.arange(step // 2, nx, step)
+    ys = np.arange(step // 2, ny, step)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    cells = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+    return cells[free[cells[:, 0], cells[:, 1]]].astype(np.int32)
+
+
+def load_world(name: str, config: StaticConfig) -> World:
+    """World of a built-in procedural scene (see :func:`jaxsearch.scenes.builtin_scene`)."""
+    from jaxsearch.scenes.procedural import builtin_scene
+
+    return build_world(builtin_scene(name), config)
