@@ -1,0 +1,163 @@
+"""The ``jaxsearch`` command.
+
+    jaxsearch run --scene office --episodes 512 --seed 0 --out results/office.parquet
+
+User-facing units: degrees for angles, millimetres for the voxel size; everything else SI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from jaxsearch.config import ConfigError, DetectionProfile, Params, StaticConfig
+
+
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("model")
+    g.add_argument("--voxel-mm", type=float, default=50.0, help="voxel edge in mm (default 50)")
+    g.add_argument("--max-actions", type=int, default=60, help="action budget per episode")
+    g.add_argument("--theta-move", type=float, default=0.05, help="move threshold (default 0.05)")
+    g.add_argument("--p-out", type=float, default=0.05, help="prior mass outside the region")
+    g.add_argument("--d-min", type=float, default=0.5, help="recognizer range start (m)")
+    g.add_argument("--d-max", type=float, default=3.0, help="recognizer range end (m)")
+    g.add_argument("--facing-deg", type=float, default=45.0, help="recognizer facing limit (deg)")
+    g.add_argument("--look-time", type=float, default=64.0, help="capture+recognition per look (s)")
+    g.add_argument("--speed", type=float, default=0.35, help="robot speed (m/s)")
+    g.add_argument(
+        "--move-by-cost",
+        action="store_true",
+        help="where-to-move divides probability by travel time (default: probability only)",
+    )
+    g.add_argument(
+        "--placement",
+        choices=("findable", "uniform"),
+        default="findable",
+        help="target placement: detectable from some view (default) or any admissible voxel",
+    )
+    g.add_argument(
+        "--position-spacing", type=float, default=1.0, help="candidate position lattice (m)"
+    )
+
+
+def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
+    config = StaticConfig(
+        voxel_size_m=a.voxel_mm / 1000.0,
+        max_actions=a.max_actions,
+        placement=a.placement,
+        position_spacing_m=a.position_spacing,
+        episode_chunk=a.chunk,
+    )
+    profile = DetectionProfile(d_min_m=a.d_min, d_max_m=a.d_max)
+    params = Params(
+        theta_move=a.theta_move,
+        p_out=a.p_out,
+        model=profile,
+        truth=profile,
+        facing_limit_rad=math.radians(a.facing_deg),
+        look_time_s=a.look_time,
+        speed_m_per_s=a.speed,
+        move_by_cost=a.move_by_cost,
+    )
+    return config, params
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    from jaxsearch import results
+    from jaxsearch.config import config_to_dict, params_to_dict
+    from jaxsearch.montecarlo import run_monte_carlo
+    from jaxsearch.world import load_world
+
+    if a.episodes < 1:
+        raise ConfigError(f"--episodes = {a.episodes} must be >= 1")
+    config, params = _config_and_params(a)
+    out = Path(a.out)
+    if out.suffix not in (".parquet", ".csv"):
+        raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
+    world = load_world(a.scene, config)
+    print(
+        f"scene {world.name}: grid {world.shape} at {config.voxel_size_m * 1000:.0f} mm, "
+        f"{world.num_admissible} admissible voxels, {world.num_positions} positions, "
+        f"{config.num_views} views",
+        file=sys.stderr,
+    )
+    t0 = time.perf_counter()
+    chunks = out.with_name(out.name + ".chunks")
+    cols = run_monte_carlo(
+        world,
+        config,
+        params,
+        a.episodes,
+        a.seed,
+        chunk=a.chunk,
+        checkpoint_dir=chunks,
+        resume=a.resume,
+        progress=not a.quiet,
+    )
+    wall = time.perf_counter() - t0
+    (results.write_csv if out.suffix == ".csv" else results.write_parquet)(cols, out)
+    summary = results.summarize(cols)
+    meta = results.run_metadata(
+        command="jaxsearch run",
+        scene=a.scene,
+        episodes=a.episodes,
+        seed=a.seed,
+        config=config_to_dict(config),
+        params=params_to_dict(params),
+        wall_s=wall,
+        summary=summary,
+    )
+    results.write_json(meta, out.with_suffix(".json"))
+    shutil.rmtree(chunks, ignore_errors=True)  # everything is in the final file now
+    print(
+        results.format_summary(summary, title=f"{world.name}: {a.episodes} episodes, seed {a.seed}")
+    )
+    print(f"\nwrote {out} and {out.with_suffix('.json')} ({wall:.1f} s)", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jaxsearch",
+        description="Batch simulator for active visual search (Rasouli & Tsotsos; Ye & Tsotsos).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser(
+        "run",
+        help="run a Monte Carlo batch of search episodes",
+        description="Run randomized search episodes and write one row per episode.",
+    )
+    run.add_argument(
+        "--scene",
+        default="office",
+        help="room | office | floor | random:SEED[:WxD] (default office)",
+    )
+    run.add_argument("--episodes", type=int, default=256, help="number of episodes (default 256)")
+    run.add_argument(
+        "--seed", type=int, default=0, help="base seed (episode i uses fold_in(seed, i))"
+    )
+    run.add_argument("--out", default="results/run.parquet", help="output .parquet or .csv")
+    run.add_argument("--chunk", type=int, default=256, help="episodes per device call / checkpoint")
+    run.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_model_args(run)
+    run.set_defaults(func=cmd_run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, ValueError, FileExistsError) as exc:
+        print(f"jaxsearch: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""Monte Carlo runs in chunks: progress bar, per-chunk checkpoints, resume.
+
+A run of N episodes is cut into chunks of ``chunk`` episodes (the last one padded to full size so
+that it reuses the compilation, then trimmed).  With a checkpoint folder, each finished chunk is
+written atomically as ``chunk-XXXXXX.parquet``; a resumed run reads the finished chunks and computes
+only the missing ones.  Episode i always uses ``fold_in(PRNGKey(seed), i)``, so a resumed or
+re-chunked run gives exactly the rows of an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from jaxsearch import results
+from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
+from jaxsearch.episode import run_episodes
+from jaxsearch.world import World
+
+
+def run_fingerprint(
+    world: World, config: StaticConfig, params: Params, seed: int, chunk: int
+) -> dict[str, Any]:
+    """What must match for a checkpoint to be reused."""
+    return {
+        "scene": world.name,
+        "grid": list(world.shape),
+        "seed": int(seed),
+        "chunk": int(chunk),
+        "config": config_to_dict(config),
+        "params": params_to_dict(params),
+    }
+
+
+def run_monte_carlo(
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    num_episodes: int,
+    seed: int,
+    chunk: int = 256,
+    checkpoint_dir: Path | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, np.ndarray]:
+    """Run ``num_episodes`` episodes and return their result columns (episode order)."""
+    if num_episodes < 1:
+        raise ValueError(f"num_episodes = {num_episodes} must be >= 1")
+    chunk = max(1, min(int(chunk), int(num_episodes)))
+    key = jax.random.PRNGKey(seed)
+    fingerprint = run_fingerprint(world, config, params, seed, chunk)
+    if checkpoint_dir is not None:
+        checkpoint_dir = Path(checkpoint_dir)
+        checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        fp_path = checkpoint_dir / "run.json"
+        if fp_path.exists():
+            old = json.loads(fp_path.read_text())
+            if not resume:
+                raise FileExistsError(
+                    f"{checkpoint_dir} holds chunks of an earlier run; pass --resume to continue "
+                    "or choose another output"
+                )
+            if old != json.loads(json.dumps(fingerprint)):
+                raise ValueError(
+                    f"cannot resume: {fp_path} was written by a run with other scene/seed/config/"
+                    "params/chunk; use a fresh output"
+                )
+        else:
+            results.write_json(fingerprint, fp_path)
+    parts = []
+    starts = list(range(0, num_episodes, chunk))
+    bar = tqdm(total=num_episodes, unit="ep", disable=not progress, desc=world.name)
+    for start in starts:
+        n = min(chunk, num_episodes - start)
+        path = None if checkpoint_dir is None else checkpoint_dir / f"chunk-{start:09d}.parquet"
+        if path is not None and path.exists():
+            cols = results.read_table(path)
+        else:
+            res = run_episodes(key, world, config, params, chunk, first_episode=start)
+            cols = results.episode_rows(res, world, seed)
+            cols = {k: v[:n] for k, v in cols.items()}
+            if path is not None:
+                results.write_parquet(cols, path)
+        parts.append(cols)
+        bar.update(n)
+    bar.close()
+    return results.concat_columns(parts)

@@ -1,0 +1,213 @@
+"""Episode results as tables: rows, atomic Parquet/JSON writes, summaries with 95% intervals."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from jaxsearch.episode import EpisodeResult
+from jaxsearch.world import World
+
+
+def episode_rows(result: EpisodeResult, world: World, seed: int) -> dict[str, np.ndarray]:
+    """Columns (one entry per episode) of a batch result."""
+    r = {k: np.asarray(v) for k, v in vars(result).items()}
+    n = len(r["episode"])
+    ijk = np.stack(
+        np.unravel_index(np.asarray(world.admissible_index)[r["target_index"]], world.shape), -1
+    )
+    centers = np.asarray(world.admissible_centers)[r["target_index"]]
+    cols = {
+        "episode": r["episode"].astype(np.int64),
+        "seed": np.full(n, seed, np.int64),
+        "scene": np.array([world.name] * n),
+        "found": r["found"].astype(bool),
+        "actions": r["actions"].astype(np.int64),
+        "time_s": r["time_s"].astype(np.float64),
+        "distance_m": r["distance_m"].astype(np.float64),
+        "moves": r["moves"].astype(np.int64),
+        "moved": r["moved"].astype(bool),
+        "findable": r["findable"].astype(bool),
+        "start_position": r["start_position"].astype(np.int64),
+        "target_x_m": centers[:, 0].astype(np.float64),
+        "target_y_m": centers[:, 1].astype(np.float64),
+        "target_z_m": centers[:, 2].astype(np.float64),
+        "target_voxel_i": ijk[:, 0].astype(np.int64),
+        "target_voxel_j": ijk[:, 1].astype(np.int64),
+        "target_voxel_k": ijk[:, 2].astype(np.int64),
+        "target_yaw_rad": r["target_yaw"].astype(np.float64),
+        "final_p_out": r["final_p_out"].astype(np.float64),
+    }
+    for name in ("time_s", "distance_m", "final_p_out"):
+        if not np.all(np.isfinite(cols[name])):
+            raise FloatingPointError(f"non-finite values in result column {name!r}")
+    return cols
+
+
+def concat_columns(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _atomic_write(path: Path, write) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_parquet(columns: dict[str, np.ndarray], path: Path) -> None:
+    """Write columns to Parquet atomically (temporary file, then rename)."""
+    table = pa.table(columns)
+    _atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def write_csv(columns: dict[str, np.ndarray], path: Path) -> None:
+    """Write columns to CSV atomically."""
+    import pyarrow.csv as pacsv
+
+    table = pa.table(columns)
+    _atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp))
+
+
+def write_json(obj: Any, path: Path) -> None:
+    """Write JSON atomically."""
+
+    def w(tmp):
+        with open(tmp, "w") as f:
+            json.dump(obj, f, indent=2, sort_keys=True, default=str)
+            f.write("\n")
+
+    _atomic_write(path, w)
+
+
+def read_table(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a results Parquet or CSV file."""
+    path = Path(path)
+    if path.suffix == ".csv":
+        import pyarrow.csv as pacsv
+
+        table = pacsv.read_csv(path)
+    else:
+        table = pq.read_table(path)
+    return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def run_metadata(**extra: Any) -> dict[str, Any]:
+    """Versions, device and time of a run, plus what the caller adds (config, params, seed...)."""
+    import jax
+
+    meta = {
+        "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+        "devices": [str(d) for d in jax.devices()],
+    }
+    try:
+        from importlib.metadata import version
+
+        meta["jaxsearch"] = version("jaxsearch")
+    except Exception:  # pragma: no cover - not installed as a package
+        meta["jaxsearch"] = "unknown"
+    meta.update(extra)
+    return meta
+
+
+def mean_ci95(x: np.ndarray) -> tuple[float, float, float]:
+    """(mean, low, high): 95% interval of the mean by the normal approximation (nan if n < 2)."""
+    x = np.asarray(x, np.float64)
+    n = len(x)
+    if n == 0:
+        return (math.nan, math.nan, math.nan)
+    m = float(x.mean())
+    if n < 2:
+        return (m, math.nan, math.nan)
+    half = 1.96 * float(x.std(ddof=1)) / math.sqrt(n)
+    return (m, m - half, m + half)
+
+
+def wilson_ci95(successes: int, n: int) -> tuple[float, float, float]:
+    """(rate, low, high) Wilson score interval for a proportion."""
+    if n == 0:
+        return (math.nan, math.nan, math.nan)
+    z = 1.96
+    p = successes / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (p, mid - half, mid + half)
+
+
+def summarize(columns: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Success rate and, over found episodes, actions / time / distance / moves by NM, M, overall.
+
+    NM (No Move): found before the first move; M: moved at least once (the paper's Table I split).
+    """
+    found = columns["found"].astype(bool)
+    moved = columns["moved"].astype(bool)
+    out: dict[str, Any] = {
+        "episodes": int(len(found)),
+        "success": wilson_ci95(int(found.sum()), len(found)),
+        "groups": {},
+    }
+    for group, mask in (("NM", found & ~moved), ("M", found & moved), ("overall", found)):
+        g = {"n": int(mask.sum())}
+        for metric in ("actions", "time_s", "distance_m", "moves"):
+            g[metric] = mean_ci95(columns[metric][mask])
+        out["groups"][group] = g
+    return out
+
+
+def _fmt(ci: tuple[float, float, float], scale: float = 1.0) -> str:
+    m, lo, hi = (v * scale for v in ci)
+    if math.isnan(m):
+        return "-"
+    if math.isnan(lo):
+        return f"{m:.2f}"
+    return f"{m:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def format_summary(summary: dict[str, Any], title: str = "") -> str:
+    """A readable Markdown table of :func:`summarize` (means with 95% intervals)."""
+    rate = summary["success"]
+    lines = []
+    if title:
+        lines.append(f"### {title}")
+    lines.append(
+        f"episodes: {summary['episodes']}, found within budget: {_fmt(rate, 100.0)} % "
+        "(95% Wilson interval); metrics over found episodes, mean [95% CI]"
+    )
+    lines.append("")
+    groups = summary["groups"]
+    lines.append("| metric | NM | M | overall |")
+    lines.append("| --- | --- | --- | --- |")
+    lines.append(
+        "| episodes | " + " | ".join(str(groups[g]["n"]) for g in ("NM", "M", "overall")) + " |"
+    )
+    for metric, label, scale in (
+        ("actions", "actions", 1.0),
+        ("time_s", "time (min)", 1.0 / 60.0),
+        ("distance_m", "distance (m)", 1.0),
+        ("moves", "moves", 1.0),
+    ):
+        cells = [_fmt(groups[g][metric], scale) for g in ("NM", "M", "overall")]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
