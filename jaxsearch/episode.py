@@ -162,10 +162,18 @@ def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:
 
 
 def reset_from_draws(
-    draws: Draws, world: World, config: StaticConfig, params: Params
+    draws: Draws,
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    prior: tuple[jax.Array, jax.Array] | None = None,
 ) -> EpisodeState:
-    """Initial state: uniform prior, robot at its start position looking straight ahead."""
-    p, p_out = belief.uniform_prior(world.num_admissible, params.p_out)
+    """Initial state: the prior (default uniform over admissible voxels with ``params.p_out``
+    outside; or ``prior = (p: f32[A], p_out: f32[])``), robot at its start looking ahead."""
+    if prior is None:
+        p, p_out = belief.uniform_prior(world.num_admissible, params.p_out)
+    else:
+        p, p_out = (jnp.asarray(x, jnp.float32) for x in prior)
     empty = jnp.full((config.max_actions,), -1, jnp.int32)
     zero_f, zero_i = jnp.float32(0.0), jnp.int32(0)
     return EpisodeState(
@@ -275,9 +283,10 @@ def run_episode(
     tables: planner.ViewTables,
     config: StaticConfig,
     params: Params,
+    prior: tuple[jax.Array, jax.Array] | None = None,
 ) -> EpisodeState:
     """Run one episode to the end on device (``lax.while_loop``; masked when vmapped)."""
-    state = reset_from_draws(draws, world, config, params)
+    state = reset_from_draws(draws, world, config, params, prior)
     return jax.lax.while_loop(
         lambda s: ~s.done,
         lambda s: step(s, draws, world, tables, config, params),
@@ -328,6 +337,18 @@ def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:
     check_compatible(config, params)
 
 
+def canonical_params(params: Params) -> Params:
+    """Params with every leaf a concrete f32 (bool for switches) array, so that new values of any
+    Python or NumPy type reuse the same compilation."""
+
+    def conv(x):
+        if isinstance(x, (bool, np.bool_)) or getattr(x, "dtype", None) == bool:
+            return jnp.asarray(x, bool)
+        return jnp.asarray(x, jnp.float32)
+
+    return jax.tree.map(conv, params)
+
+
 def run_episodes(
     key: jax.Array,
     world: World,
@@ -350,4 +371,4 @@ def run_episodes(
     if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
         raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
-    return _run(key, world, params, episodes, config)
+    return _run(key, world, canonical_params(params), episodes, config)

@@ -1,0 +1,41 @@
+"""Shared fixtures: small worlds built once per session (CI runs on 2 CPU cores)."""
+
+import os
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
+
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+from jaxsearch.config import Params, StaticConfig  # noqa: E402
+from jaxsearch.world import load_world  # noqa: E402
+
+settings.register_profile("ci", deadline=None, max_examples=40, derandomize=False)
+settings.load_profile("ci")
+
+
+@pytest.fixture(scope="session")
+def coarse_config() -> StaticConfig:
+    """100 mm voxels: the same algorithm on 8x fewer voxels, for fast tests."""
+    return StaticConfig(voxel_size_m=0.1, max_actions=30)
+
+
+@pytest.fixture(scope="session")
+def coarse_room(coarse_config):
+    return load_world("room", coarse_config)
+
+
+@pytest.fixture(scope="session")
+def default_config() -> StaticConfig:
+    return StaticConfig(max_actions=40)
+
+
+@pytest.fixture(scope="session")
+def room(default_config):
+    """The built-in 4 x 3 x 2 m room at the paper's 50 mm voxels."""
+    return load_world("room", default_config)
+
+
+@pytest.fixture(scope="session")
+def params() -> Params:
+    return Params()

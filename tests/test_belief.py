@@ -1,0 +1,91 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from jaxsearch.belief import bayes_update, check_belief, to_grid, total_mass, uniform_prior
+
+
+def eq2_float64(p, p_out, b):
+    """Independent float64 transcription of eq. (2)."""
+    p, b = np.asarray(p, np.float64), np.asarray(b, np.float64)
+    denom = p_out + np.sum(p * (1 - b))
+    return p * (1 - b) / denom, p_out / denom
+
+
+def random_belief(rng, shape, p_out):
+    p = rng.random(shape) ** 3
+    p = p / p.sum() * (1 - p_out)
+    return p.astype(np.float32)
+
+
+def test_eq2_matches_float64_formula_on_random_grids():
+    rng = np.random.default_rng()
+    for shape in [(7,), (5, 4, 3), (20, 15, 8), (1000,)]:
+        p_out = float(rng.uniform(0, 0.5))
+        p = random_belief(rng, shape, p_out)
+        b = (rng.random(shape) * (rng.random(shape) < 0.3)).astype(np.float32)
+        got_p, got_out = bayes_update(jnp.asarray(p), jnp.float32(p_out), jnp.asarray(b))
+        want_p, want_out = eq2_float64(p, p_out, b)
+        assert got_p.shape == shape
+        np.testing.assert_allclose(np.asarray(got_p), want_p, rtol=2e-5, atol=1e-9)
+        np.testing.assert_allclose(float(got_out), want_out, rtol=2e-5)
+
+
+def test_eq2_is_jittable_and_vmappable():
+    rng = np.random.default_rng()
+    p = np.stack([random_belief(rng, (50,), 0.1) for _ in range(4)])
+    b = rng.random((4, 50)).astype(np.float32)
+    po = np.full(4, 0.1, np.float32)
+    got_p, got_out = jax.jit(jax.vmap(bayes_update))(p, po, b)
+    for i in range(4):
+        want_p, want_out = eq2_float64(p[i], 0.1, b[i])
+        np.testing.assert_allclose(np.asarray(got_p[i]), want_p, rtol=2e-5, atol=1e-9)
+        np.testing.assert_allclose(float(got_out[i]), want_out, rtol=2e-5)
+
+
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(1, 400),
+    steps=st.integers(100, 400),
+    p_out=st.floats(0.0, 0.9),
+    b_max=st.floats(0.0, 1.0),
+)
+def test_mass_conserved_nonnegative_and_looked_region_never_gains(seed, n, steps, p_out, b_max):
+    rng = np.random.default_rng(seed)
+    p, po = uniform_prior(n, p_out)
+    bs = (rng.random((steps, n)) * b_max * (rng.random((steps, n)) < 0.4)).astype(np.float32)
+
+    def body(carry, b):
+        p, po = carry
+        p2, po2 = bayes_update(p, po, b)
+        looked = b > 0
+        before = jnp.sum(jnp.where(looked, p, 0.0))
+        after = jnp.sum(jnp.where(looked, p2, 0.0))
+        return (p2, po2), (after - before, total_mass(p2, po2), jnp.min(p2), po2)
+
+    (p, po), (gain, mass, pmin, pos) = jax.lax.scan(body, (p, po), jnp.asarray(bs))
+    assert np.all(np.asarray(gain) <= 1e-6)
+    np.testing.assert_allclose(np.asarray(mass), 1.0, atol=1e-4)
+    assert np.all(np.asarray(pmin) >= 0) and np.all(np.asarray(pos) >= 0)
+    check_belief(p, po)
+
+
+def test_uniform_prior_and_grid_scatter():
+    p, po = uniform_prior(4, 0.2)
+    np.testing.assert_allclose(np.asarray(p), 0.2)
+    grid = to_grid(p, jnp.array([0, 5, 7, 23]), (2, 3, 4))
+    assert grid.shape == (2, 3, 4) and np.isclose(float(grid.sum()), 0.8)
+    assert float(grid[0, 1, 1]) == np.float32(0.2) and float(grid[0, 0, 1]) == 0.0
+
+
+def test_check_belief_rejects_broken_beliefs():
+    import pytest
+
+    with pytest.raises(ValueError, match="NaN"):
+        check_belief(jnp.array([np.nan, 0.5]), 0.5)
+    with pytest.raises(ValueError, match="negative"):
+        check_belief(jnp.array([-0.1, 1.0]), 0.1)
+    with pytest.raises(ValueError, match="sum"):
+        check_belief(jnp.array([0.5, 0.2]), 0.1)

@@ -1,0 +1,176 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsearch import episode, planner
+from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.reference import ReferenceSearch
+from jaxsearch.world import load_world
+
+
+def as_np(res):
+    return {k: np.asarray(v) for k, v in vars(res).items()}
+
+
+def test_jax_and_reference_take_identical_actions(room, default_config, params):
+    """>= 200 seeded episodes at 50 mm voxels: same views, positions and outcomes."""
+    n = 200
+    key = jax.random.PRNGKey(np.random.default_rng().integers(2**31))
+    res = as_np(episode.run_episodes(key, room, default_config, params, n))
+    ref = ReferenceSearch(room, default_config, params)
+    tables = planner.build_view_tables(room, default_config, params.model)
+    draws_of = jax.jit(
+        jax.vmap(lambda i: episode.draw_episode(episode.episode_key(key, i), room, default_config, params, tables.visible))
+    )
+    draws = {k: np.asarray(v) for k, v in vars(draws_of(jnp.arange(n))).items()}
+    moved = 0
+    for i in range(n):
+        out = ref.run_episode(
+            draws["start_position"][i], draws["target_index"][i], float(draws["target_yaw"][i]), draws["detect_u"][i]
+        )
+        k = res["actions"][i]
+        assert out.views == res["view_log"][i][:k].tolist(), f"episode {i}"
+        assert out.positions == res["position_log"][i][:k].tolist(), f"episode {i}"
+        assert out.found == res["found"][i] and out.moves == res["moves"][i]
+        assert math.isclose(out.time_s, res["time_s"][i], rel_tol=1e-4)
+        assert math.isclose(out.distance_m, res["distance_m"][i], rel_tol=1e-4, abs_tol=1e-4)
+        assert math.isclose(out.final_p_out, res["final_p_out"][i], rel_tol=1e-3)
+        assert ref.findable(draws["target_index"][i], float(draws["target_yaw"][i])) == bool(res["findable"][i])
+        moved += out.moves > 0
+    assert 0 < moved < n  # both NM and M episodes were compared
+    assert (res["view_log"][:, 0] >= 0).all()
+
+
+def test_same_seed_same_results_bit_for_bit(coarse_room, coarse_config, params):
+    a = as_np(episode.run_episodes(jax.random.PRNGKey(7), coarse_room, coarse_config, params, 64))
+    b = as_np(episode.run_episodes(jax.random.PRNGKey(7), coarse_room, coarse_config, params, 64))
+    c = as_np(episode.run_episodes(jax.random.PRNGKey(8), coarse_room, coarse_config, params, 64))
+    for k in a:
+        assert a[k].tobytes() == b[k].tobytes(), k
+    assert a["target_index"].tobytes() != c["target_index"].tobytes()
+
+
+def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
+    key = jax.random.PRNGKey(3)
+    whole = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 32))
+    first = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=0))
+    second = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=16))
+    for k in whole:
+        assert whole[k].tobytes() == np.concatenate([first[k], second[k]]).tobytes(), k
+    # the chunk size used inside the call does not change results either
+    small = as_np(episode.run_episodes(key, coarse_room, coarse_config.replace(episode_chunk=5), params, 32))
+    for k in whole:
+        assert whole[k].tobytes() == small[k].tobytes(), k
+
+
+def test_run_episodes_compiles_once(coarse_room, coarse_config):
+    cfg = coarse_config.replace(max_actions=17)  # a config no other test uses
+    episode._run.clear_cache()
+    episode.run_episodes(jax.random.PRNGKey(0), coarse_room, cfg, Params(), 8)
+    episode.run_episodes(
+        jax.random.PRNGKey(1), coarse_room, cfg, Params(theta_move=0.02, look_time_s=30.0, move_by_cost=True), 8, 8
+    )
+    episode.run_episodes(jax.random.PRNGKey(2), coarse_room, cfg, Params(p_out=np.float64(0.1)), 8)
+    assert episode._run._cache_size() == 1
+
+
+def test_outputs_are_finite_and_consistent(coarse_room, coarse_config, params):
+    r = as_np(episode.run_episodes(jax.random.PRNGKey(11), coarse_room, coarse_config, params, 128))
+    for k in ("time_s", "distance_m", "final_p_out"):
+        assert np.all(np.isfinite(r[k])), k
+    assert np.all((r["actions"] >= 1) & (r["actions"] <= coarse_config.max_actions))
+    assert np.all(r["found"] | (r["actions"] == coarse_config.max_actions))
+    assert np.array_equal(r["moved"], r["moves"] > 0)
+    assert np.all(r["distance_m"][~r["moved"]] == 0)
+    # every look costs at least the look time
+    assert np.all(r["time_s"] >= r["actions"] * params.look_time_s - 1e-3)
+    assert 0.5 < r["found"].mean() <= 1.0 and r["findable"].all()
+    # logs: one entry per action, -1 afterwards
+    for i in range(128):
+        k = r["actions"][i]
+        assert (r["view_log"][i, :k] >= 0).all() and (r["view_log"][i, k:] == -1).all()
+
+
+def test_success_rate_within_budget_is_reported_and_uniform_placement_is_harder(coarse_room, coarse_config):
+    key = jax.random.PRNGKey(5)
+    f = as_np(episode.run_episodes(key, coarse_room, coarse_config, Params(), 128))
+    u = as_np(episode.run_episodes(key, coarse_room, coarse_config.replace(placement="uniform"), Params(), 128))
+    assert f["findable"].all() and not u["findable"].all()
+    assert f["found"].mean() > u["found"].mean()
+    assert not (u["found"] & ~u["findable"]).any()  # an undetectable target is never found
+
+
+def test_parameter_sweep_by_vmap(coarse_room, coarse_config):
+    """Params are a pytree: a sweep over theta_move is one vmapped call of the episode core."""
+    thetas = jnp.array([0.0, 0.05, 0.5])
+    base = episode.canonical_params(Params())
+    sweep = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), base).replace(theta_move=thetas)
+    key = jax.random.PRNGKey(2)
+    eps = jnp.arange(16, dtype=jnp.int32)
+    out = jax.vmap(lambda p: episode._run(key, coarse_room, p, eps, coarse_config))(sweep)
+    moves = np.asarray(out.moves)
+    assert moves.shape == (3, 16)
+    assert moves[0].sum() == 0  # theta 0 never moves
+    assert moves[2].mean() > moves[1].mean()
+    single = as_np(episode.run_episodes(key, coarse_room, coarse_config, Params(theta_move=0.5), 16))
+    assert np.array_equal(single["moves"], moves[2])
+
+
+def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, params):
+    """Prior concentrated around the target (a 0.3 m box), target in range, unoccluded and facing
+    the camera: the first look must find it in >= 90% of such episodes."""
+    cfg = default_config
+    tables = planner.build_view_tables(room, cfg, params.model)
+    centers = np.asarray(room.admissible_centers)
+    cams = np.asarray(planner.camera_positions(room, cfg))
+    rng = np.random.default_rng()
+    draws, priors = [], []
+    while len(draws) < 300:
+        j = int(rng.integers(room.num_positions))
+        a = int(rng.integers(room.num_admissible))
+        b = np.asarray(tables.b_position(j))[:, a]
+        if b.max() < 0.9:  # in range, in view, unoccluded, near the axis of some view
+            continue
+        to_cam = cams[j, :2] - centers[a, :2]
+        yaw = math.atan2(to_cam[1], to_cam[0]) + rng.uniform(-0.3, 0.3)  # facing the camera
+        box = np.all(np.abs(centers - centers[a]) <= 0.15, axis=1)
+        p = np.where(box, 1.0, 0.0)
+        p = p / p.sum() * (1 - params.p_out)
+        priors.append(p.astype(np.float32))
+        draws.append((j, a, yaw, rng.random(cfg.max_actions)))
+    d = episode.Draws(
+        start_position=jnp.array([x[0] for x in draws], jnp.int32),
+        target_index=jnp.array([x[1] for x in draws], jnp.int32),
+        target_yaw=jnp.array([x[2] for x in draws], jnp.float32),
+        findable=jnp.ones(len(draws), bool),
+        detect_u=jnp.array(np.stack([x[3] for x in draws]), jnp.float32),
+    )
+    prior_p = jnp.asarray(np.stack(priors))
+    prior_out = jnp.full(len(draws), params.p_out, jnp.float32)
+    run = jax.jit(
+        jax.vmap(lambda dr, pp, po: episode.run_episode(dr, room, tables, cfg, params, (pp, po)))
+    )
+    final = run(d, prior_p, prior_out)
+    first_look = np.asarray(final.found) & (np.asarray(final.actions) == 1)
+    print(f"found by the first look: {first_look.mean():.3f}")
+    assert first_look.mean() >= 0.9, first_look.mean()
+
+
+def test_bad_inputs_get_clear_errors(coarse_room, coarse_config, params):
+    with pytest.raises(ConfigError, match="voxel_size"):
+        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, StaticConfig(), params, 4)
+    with pytest.raises(ConfigError, match="num_episodes"):
+        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 0)
+    with pytest.raises(ConfigError, match="first_episode"):
+        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 4, first_episode=-1)
+    with pytest.raises(ConfigError, match="params must be a Params"):
+        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, {"theta_move": 0.1}, 4)
+
+
+def test_default_office_runs_a_batch(default_config, params):
+    w = load_world("office", default_config)
+    r = as_np(episode.run_episodes(jax.random.PRNGKey(0), w, default_config, params, 16))
+    assert r["found"].shape == (16,) and np.all(np.isfinite(r["time_s"]))

@@ -1,0 +1,77 @@
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import planner, reference
+from jaxsearch.config import Params
+
+
+def test_geodesic_distance_matches_dijkstra_on_random_maps():
+    rng = np.random.default_rng()
+    for _ in range(3):
+        free = rng.random((30, 25)) > 0.25
+        src = np.argwhere(free)[rng.choice(free.sum(), 3, replace=False)]
+        got = np.asarray(planner.geodesic_distance_field(jnp.asarray(free), jnp.asarray(src), 0.05))
+        for s, g in zip(src, got, strict=True):
+            want = reference.dijkstra(free, tuple(s), 0.05)
+            assert np.array_equal(np.isfinite(g), np.isfinite(want))
+            fin = np.isfinite(want)
+            np.testing.assert_allclose(g[fin], want[fin], rtol=1e-5, atol=1e-5)
+
+
+def test_geodesic_goes_around_a_wall_not_through_it():
+    free = np.ones((40, 40), bool)
+    free[20, :35] = False  # a wall with a gap at y >= 35
+    d = np.asarray(planner.geodesic_distance_field(jnp.asarray(free), jnp.array([[10, 5]]), 0.1))[0]
+    straight = 0.1 * 20  # (10,5) -> (30,5)
+    assert d[30, 5] > straight + 4.0  # must detour through the gap
+    assert math.isfinite(d[30, 5])
+    free[20, :] = False  # closed wall: unreachable
+    d = np.asarray(planner.geodesic_distance_field(jnp.asarray(free), jnp.array([[10, 5]]), 0.1))[0]
+    assert np.isinf(d[30, 5]) and np.isinf(d[20, 5])
+
+
+def test_score_all_matches_brute_force(coarse_room, coarse_config, params):
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    rng = np.random.default_rng()
+    a = coarse_room.num_admissible
+    p = rng.random(a).astype(np.float32)
+    p /= p.sum()
+    s = planner.score_all(tables, jnp.asarray(p))
+    num_p, num_v = tables.num_positions, tables.num_views
+    assert s.detect.shape == (num_p, num_v) and s.union.shape == (num_p,)
+    for j in range(num_p):
+        bj = np.asarray(tables.b_position(j), np.float64)
+        np.testing.assert_allclose(np.asarray(s.detect[j]), bj @ p, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(s.cover[j]), (bj > 0) @ p, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(float(s.union[j]), p[(bj > 0).any(0)].sum(), rtol=1e-5)
+        np.testing.assert_array_equal(np.asarray(tables.b(j, 3)), np.asarray(tables.b_position(j))[3])
+
+
+def test_view_tables_match_reference(coarse_room, coarse_config, params):
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    ref = reference.ReferenceSearch(coarse_room, coarse_config, params)
+    vis = np.asarray(tables.visible)
+    assert (vis != np.stack(ref.visible)).mean() < 1e-3
+    for j in range(tables.num_positions):
+        got = np.asarray(tables.b_position(j))
+        want = ref.b[j]
+        assert ((got > 0) != (want > 0)).mean() < 1e-3
+        both = (got > 0) & (want > 0)
+        np.testing.assert_allclose(got[both], want[both], rtol=1e-4)
+
+
+def test_move_rule_and_scores():
+    p = Params()
+    cover = jnp.array([0.01, 0.049, 0.02])
+    assert bool(planner.must_move(cover, p))
+    assert not bool(planner.must_move(cover.at[1].set(0.05), p))
+    union = jnp.array([0.5, 0.3, 0.2, 0.4])
+    travel = jnp.array([0.0, 1.0, jnp.inf, 30.0])
+    s = np.asarray(planner.move_scores(union, travel, jnp.int32(0), p))
+    assert s[0] == -np.inf and s[2] == -np.inf and np.argmax(s) == 3
+    s = np.asarray(planner.move_scores(union, travel, jnp.int32(0), p.replace(move_by_cost=True)))
+    # by cost: 0.3 / (1/0.35 + 64) beats 0.4 / (30/0.35 + 64)
+    assert np.argmax(s) == 1
+    np.testing.assert_allclose(s[1], 0.3 / (1 / 0.35 + 64.0), rtol=1e-6)
