@@ -342,7 +342,7 @@ def canonical_params(params: Params) -> Params:
     Python or NumPy type reuse the same compilation."""
 
     def conv(x):
-        if isinstance(x, (bool, np.bool_)) or getattr(x, "dtype", None) == bool:
+        if isinstance(x, (bool, np.bool_)) or np.dtype(getattr(x, "dtype", float)) == np.bool_:
             return jnp.asarray(x, bool)
         return jnp.asarray(x, jnp.float32)
 

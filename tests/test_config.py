@@ -22,7 +22,9 @@ def test_defaults_follow_design():
     assert np.allclose(np.degrees(c.pan_rad), np.arange(-158, 158.1, 35))
     assert np.allclose(np.degrees(c.tilt_rad), [-20, 0, 20])
     assert c.num_views == 30
-    assert math.isclose(math.degrees(c.fov_h_rad), 66) and math.isclose(math.degrees(c.fov_v_rad), 50)
+    assert math.isclose(math.degrees(c.fov_h_rad), 66) and math.isclose(
+        math.degrees(c.fov_v_rad), 50
+    )
     assert c.camera_height_m == 0.72 and c.robot_radius_m == 0.35 and c.max_range_m == 5.0
     p = Params()
     assert p.theta_move == 0.05
@@ -32,7 +34,11 @@ def test_defaults_follow_design():
     assert (p.model.d_min_m, p.model.d_max_m) == (0.5, 3.0)
     # view v = i_pan * n_tilt + i_tilt
     va = c.view_angles()
-    assert va.shape == (30, 2) and np.isclose(va[4, 0], c.pan_rad[1]) and np.isclose(va[4, 1], c.tilt_rad[1])
+    assert (
+        va.shape == (30, 2)
+        and np.isclose(va[4, 0], c.pan_rad[1])
+        and np.isclose(va[4, 1], c.tilt_rad[1])
+    )
 
 
 @pytest.mark.parametrize(
@@ -58,7 +64,9 @@ def test_bad_values_name_field_and_range(make, field):
 
 def test_d_max_beyond_ray_range_rejected():
     prof = DetectionProfile(d_max_m=6.0)
-    with pytest.raises(ConfigError, match=r"Params\.model\.d_max_m = 6\.0 exceeds StaticConfig\.max_range_m"):
+    with pytest.raises(
+        ConfigError, match=r"Params\.model\.d_max_m = 6\.0 exceeds StaticConfig\.max_range_m"
+    ):
         check_compatible(StaticConfig(), Params(model=prof))
 
 

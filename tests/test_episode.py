@@ -23,13 +23,20 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params):
     ref = ReferenceSearch(room, default_config, params)
     tables = planner.build_view_tables(room, default_config, params.model)
     draws_of = jax.jit(
-        jax.vmap(lambda i: episode.draw_episode(episode.episode_key(key, i), room, default_config, params, tables.visible))
+        jax.vmap(
+            lambda i: episode.draw_episode(
+                episode.episode_key(key, i), room, default_config, params, tables.visible
+            )
+        )
     )
     draws = {k: np.asarray(v) for k, v in vars(draws_of(jnp.arange(n))).items()}
     moved = 0
     for i in range(n):
         out = ref.run_episode(
-            draws["start_position"][i], draws["target_index"][i], float(draws["target_yaw"][i]), draws["detect_u"][i]
+            draws["start_position"][i],
+            draws["target_index"][i],
+            float(draws["target_yaw"][i]),
+            draws["detect_u"][i],
         )
         k = res["actions"][i]
         assert out.views == res["view_log"][i][:k].tolist(), f"episode {i}"
@@ -38,7 +45,9 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params):
         assert math.isclose(out.time_s, res["time_s"][i], rel_tol=1e-4)
         assert math.isclose(out.distance_m, res["distance_m"][i], rel_tol=1e-4, abs_tol=1e-4)
         assert math.isclose(out.final_p_out, res["final_p_out"][i], rel_tol=1e-3)
-        assert ref.findable(draws["target_index"][i], float(draws["target_yaw"][i])) == bool(res["findable"][i])
+        assert ref.findable(draws["target_index"][i], float(draws["target_yaw"][i])) == bool(
+            res["findable"][i]
+        )
         moved += out.moves > 0
     assert 0 < moved < n  # both NM and M episodes were compared
     assert (res["view_log"][:, 0] >= 0).all()
@@ -56,12 +65,18 @@ def test_same_seed_same_results_bit_for_bit(coarse_room, coarse_config, params):
 def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
     key = jax.random.PRNGKey(3)
     whole = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 32))
-    first = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=0))
-    second = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=16))
+    first = as_np(
+        episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=0)
+    )
+    second = as_np(
+        episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=16)
+    )
     for k in whole:
         assert whole[k].tobytes() == np.concatenate([first[k], second[k]]).tobytes(), k
     # the chunk size used inside the call does not change results either
-    small = as_np(episode.run_episodes(key, coarse_room, coarse_config.replace(episode_chunk=5), params, 32))
+    small = as_np(
+        episode.run_episodes(key, coarse_room, coarse_config.replace(episode_chunk=5), params, 32)
+    )
     for k in whole:
         assert whole[k].tobytes() == small[k].tobytes(), k
 
@@ -71,7 +86,12 @@ def test_run_episodes_compiles_once(coarse_room, coarse_config):
     episode._run.clear_cache()
     episode.run_episodes(jax.random.PRNGKey(0), coarse_room, cfg, Params(), 8)
     episode.run_episodes(
-        jax.random.PRNGKey(1), coarse_room, cfg, Params(theta_move=0.02, look_time_s=30.0, move_by_cost=True), 8, 8
+        jax.random.PRNGKey(1),
+        coarse_room,
+        cfg,
+        Params(theta_move=0.02, look_time_s=30.0, move_by_cost=True),
+        8,
+        8,
     )
     episode.run_episodes(jax.random.PRNGKey(2), coarse_room, cfg, Params(p_out=np.float64(0.1)), 8)
     assert episode._run._cache_size() == 1
@@ -94,10 +114,16 @@ def test_outputs_are_finite_and_consistent(coarse_room, coarse_config, params):
         assert (r["view_log"][i, :k] >= 0).all() and (r["view_log"][i, k:] == -1).all()
 
 
-def test_success_rate_within_budget_is_reported_and_uniform_placement_is_harder(coarse_room, coarse_config):
+def test_success_rate_within_budget_is_reported_and_uniform_placement_is_harder(
+    coarse_room, coarse_config
+):
     key = jax.random.PRNGKey(5)
     f = as_np(episode.run_episodes(key, coarse_room, coarse_config, Params(), 128))
-    u = as_np(episode.run_episodes(key, coarse_room, coarse_config.replace(placement="uniform"), Params(), 128))
+    u = as_np(
+        episode.run_episodes(
+            key, coarse_room, coarse_config.replace(placement="uniform"), Params(), 128
+        )
+    )
     assert f["findable"].all() and not u["findable"].all()
     assert f["found"].mean() > u["found"].mean()
     assert not (u["found"] & ~u["findable"]).any()  # an undetectable target is never found
@@ -107,7 +133,9 @@ def test_parameter_sweep_by_vmap(coarse_room, coarse_config):
     """Params are a pytree: a sweep over theta_move is one vmapped call of the episode core."""
     thetas = jnp.array([0.0, 0.05, 0.5])
     base = episode.canonical_params(Params())
-    sweep = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), base).replace(theta_move=thetas)
+    sweep = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), base).replace(
+        theta_move=thetas
+    )
     key = jax.random.PRNGKey(2)
     eps = jnp.arange(16, dtype=jnp.int32)
     out = jax.vmap(lambda p: episode._run(key, coarse_room, p, eps, coarse_config))(sweep)
@@ -115,7 +143,9 @@ def test_parameter_sweep_by_vmap(coarse_room, coarse_config):
     assert moves.shape == (3, 16)
     assert moves[0].sum() == 0  # theta 0 never moves
     assert moves[2].mean() > moves[1].mean()
-    single = as_np(episode.run_episodes(key, coarse_room, coarse_config, Params(theta_move=0.5), 16))
+    single = as_np(
+        episode.run_episodes(key, coarse_room, coarse_config, Params(theta_move=0.5), 16)
+    )
     assert np.array_equal(single["moves"], moves[2])
 
 
@@ -128,7 +158,7 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
     cams = np.asarray(planner.camera_positions(room, cfg))
     rng = np.random.default_rng()
     draws, priors = [], []
-    while len(draws) < 300:
+    while len(draws) < 1000:
         j = int(rng.integers(room.num_positions))
         a = int(rng.integers(room.num_admissible))
         b = np.asarray(tables.b_position(j))[:, a]
@@ -165,9 +195,13 @@ def test_bad_inputs_get_clear_errors(coarse_room, coarse_config, params):
     with pytest.raises(ConfigError, match="num_episodes"):
         episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 0)
     with pytest.raises(ConfigError, match="first_episode"):
-        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 4, first_episode=-1)
+        episode.run_episodes(
+            jax.random.PRNGKey(0), coarse_room, coarse_config, params, 4, first_episode=-1
+        )
     with pytest.raises(ConfigError, match="params must be a Params"):
-        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, {"theta_move": 0.1}, 4)
+        episode.run_episodes(
+            jax.random.PRNGKey(0), coarse_room, coarse_config, {"theta_move": 0.1}, 4
+        )
 
 
 def test_default_office_runs_a_batch(default_config, params):

@@ -67,8 +67,14 @@ def test_line_of_sight_matches_reference_on_random_scenes():
         cam = origin + (cam_idx + rng.uniform(0.2, 0.8, 3)) * vs
         tgt = origin + (free[rng.choice(len(free), 500)] + 0.5) * vs
         got = np.asarray(
-            geometry.line_of_sight(jnp.asarray(occ), jnp.asarray(origin, jnp.float32), vs,
-                                   jnp.asarray(cam, jnp.float32), jnp.asarray(tgt, jnp.float32), 80)
+            geometry.line_of_sight(
+                jnp.asarray(occ),
+                jnp.asarray(origin, jnp.float32),
+                vs,
+                jnp.asarray(cam, jnp.float32),
+                jnp.asarray(tgt, jnp.float32),
+                80,
+            )
         )
         want = reference.line_of_sight(occ, origin, vs, cam, tgt, 80)
         assert (got != want).mean() < 0.01  # float32 vs float64 at voxel faces only

@@ -46,7 +46,9 @@ def test_score_all_matches_brute_force(coarse_room, coarse_config, params):
         np.testing.assert_allclose(np.asarray(s.detect[j]), bj @ p, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(np.asarray(s.cover[j]), (bj > 0) @ p, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(float(s.union[j]), p[(bj > 0).any(0)].sum(), rtol=1e-5)
-        np.testing.assert_array_equal(np.asarray(tables.b(j, 3)), np.asarray(tables.b_position(j))[3])
+        np.testing.assert_array_equal(
+            np.asarray(tables.b(j, 3)), np.asarray(tables.b_position(j))[3]
+        )
 
 
 def test_view_tables_match_reference(coarse_room, coarse_config, params):

@@ -22,22 +22,42 @@ def test_detection_profile_hand_value():
     d, a = 2.5, math.radians(20)
     pt = jnp.array([[d * math.sin(a), 0.0, d * math.cos(a)]], jnp.float32)
     b = float(sensor.detection_probability(pt, jnp.array([True]), prof, FOV_H, FOV_V)[0])
-    want = 0.95 * math.exp(-0.5 * (1.0 / 1.5) ** 2) * math.exp(-0.5 * (math.radians(10) / math.radians(25)) ** 2)
+    want = (
+        0.95
+        * math.exp(-0.5 * (1.0 / 1.5) ** 2)
+        * math.exp(-0.5 * (math.radians(10) / math.radians(25)) ** 2)
+    )
     assert math.isclose(b, want, rel_tol=1e-5)
     # out of range / out of frustum / occluded -> 0
-    for p, vis in [([0, 0, 3.2], True), ([0, 0, 0.4], True), ([2.0, 0, 1.0], True), ([0, 0, 1.0], False)]:
-        assert float(sensor.detection_probability(jnp.array([p], jnp.float32), jnp.array([vis]), prof, FOV_H, FOV_V)[0]) == 0.0
+    for p, vis in [
+        ([0, 0, 3.2], True),
+        ([0, 0, 0.4], True),
+        ([2.0, 0, 1.0], True),
+        ([0, 0, 1.0], False),
+    ]:
+        assert (
+            float(
+                sensor.detection_probability(
+                    jnp.array([p], jnp.float32), jnp.array([vis]), prof, FOV_H, FOV_V
+                )[0]
+            )
+            == 0.0
+        )
 
 
 def test_detection_matches_reference_on_random_points():
     rng = np.random.default_rng()
     prof = DetectionProfile(
-        b_max=float(rng.uniform(0.5, 1)), d_plateau_m=float(rng.uniform(0.5, 2)), sigma_d_m=float(rng.uniform(0.3, 2))
+        b_max=float(rng.uniform(0.5, 1)),
+        d_plateau_m=float(rng.uniform(0.5, 2)),
+        sigma_d_m=float(rng.uniform(0.3, 2)),
     )
     pts = rng.uniform(-3.5, 3.5, (20000, 3)).astype(np.float32)
     pts[:, 2] = np.abs(pts[:, 2])  # mostly in front of the camera
     vis = rng.random(20000) < 0.8
-    got = np.asarray(sensor.detection_probability(jnp.asarray(pts), jnp.asarray(vis), prof, FOV_H, FOV_V))
+    got = np.asarray(
+        sensor.detection_probability(jnp.asarray(pts), jnp.asarray(vis), prof, FOV_H, FOV_V)
+    )
     want = reference.detection(pts.astype(np.float64), vis, prof, FOV_H, FOV_V)
     assert np.mean((got > 0) != (want > 0)) < 1e-3
     both = (got > 0) & (want > 0)
@@ -53,10 +73,14 @@ def test_soft_detection_tends_to_hard_away_from_edges():
     m_h, m_v, d = (np.asarray(x) for x in geometry.frustum_margins(coords, FOV_H, FOV_V))
     margin = np.minimum.reduce([np.abs(m_h), np.abs(m_v), np.abs(d - 0.5), np.abs(d - 3.0)])
     far = margin > 0.05
-    hard = np.asarray(sensor.detection_probability(coords, jnp.ones(4000, bool), prof, FOV_H, FOV_V))
+    hard = np.asarray(
+        sensor.detection_probability(coords, jnp.ones(4000, bool), prof, FOV_H, FOV_V)
+    )
     errs = []
     for s in (10.0, 100.0, 1000.0):
-        soft = np.asarray(sensor.detection_probability_soft(coords, jnp.ones(4000), prof, FOV_H, FOV_V, s))
+        soft = np.asarray(
+            sensor.detection_probability_soft(coords, jnp.ones(4000), prof, FOV_H, FOV_V, s)
+        )
         errs.append(np.abs(soft - hard)[far].max())
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-6
 
@@ -69,7 +93,9 @@ def test_soft_detection_gradients_reach_view_and_model_parameters():
         axes = geometry.camera_axes(0.0, pan, 0.0)
         coords = geometry.camera_coordinates(pts, jnp.zeros(3), axes)
         p = DetectionProfile(b_max=b_max)
-        return jnp.sum(sensor.detection_probability_soft(coords, jnp.ones(3), p, FOV_H, FOV_V, 20.0))
+        return jnp.sum(
+            sensor.detection_probability_soft(coords, jnp.ones(3), p, FOV_H, FOV_V, 20.0)
+        )
 
     g_pan, g_b = jax.grad(prob, argnums=(0, 1))(jnp.float32(0.2), jnp.float32(prof.b_max))
     assert np.isfinite(g_pan) and g_pan != 0 and g_b > 0
@@ -83,7 +109,9 @@ def test_facing_rule(yaw_deg, expected):
     # camera at the origin, target 2 m along +x: the front must point back along -x
     target = jnp.array([2.0, 0.0, 0.7])
     cam = jnp.array([0.0, 0.0, 0.72])
-    got = bool(sensor.faces_camera(target, jnp.float32(math.radians(yaw_deg)), cam, math.radians(45)))
+    got = bool(
+        sensor.faces_camera(target, jnp.float32(math.radians(yaw_deg)), cam, math.radians(45))
+    )
     assert got == expected
 
 

@@ -50,7 +50,9 @@ def test_random_offices_give_valid_worlds(seed):
     t = np.asarray(w.travel_distance_m)
     assert np.isfinite(t).all() and np.allclose(np.diag(t), 0)
     # travel is at least the straight-line distance
-    straight = np.linalg.norm(np.asarray(w.positions)[:, None] - np.asarray(w.positions)[None], axis=-1)
+    straight = np.linalg.norm(
+        np.asarray(w.positions)[:, None] - np.asarray(w.positions)[None], axis=-1
+    )
     assert np.all(t >= straight - 1e-4)
     # admissible voxels are free
     adm = np.unravel_index(np.asarray(w.admissible_index), w.shape)

@@ -1,0 +1,152 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxsearch import results
+from jaxsearch.cli import main
+from jaxsearch.montecarlo import run_monte_carlo
+
+
+def test_help_lists_commands():
+    out = subprocess.run(
+        [sys.executable, "-m", "jaxsearch.cli", "--help"], capture_output=True, text=True
+    )
+    assert out.returncode == 0 and "run" in out.stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "jaxsearch.cli", "run", "--help"], capture_output=True, text=True
+    )
+    assert out.returncode == 0 and "--episodes" in out.stdout and "--theta-move" in out.stdout
+
+
+def test_run_writes_rows_config_and_table(tmp_path, capsys):
+    out = tmp_path / "room.parquet"
+    rc = main(
+        [
+            "run",
+            "--scene",
+            "room",
+            "--voxel-mm",
+            "100",
+            "--episodes",
+            "40",
+            "--chunk",
+            "16",
+            "--seed",
+            "4",
+            "--max-actions",
+            "30",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "| actions |" in printed and "found within budget" in printed
+    cols = results.read_table(out)
+    for name in (
+        "episode",
+        "seed",
+        "scene",
+        "found",
+        "actions",
+        "time_s",
+        "distance_m",
+        "moves",
+        "moved",
+    ):
+        assert name in cols
+    assert cols["episode"].tolist() == list(range(40)) and set(cols["seed"]) == {4}
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["seed"] == 4 and meta["config"]["voxel_size_m"] == 0.1 and "jax" in meta
+    assert meta["params"]["theta_move"] == 0.05
+    assert not (tmp_path / "room.parquet.chunks").exists()
+    # CSV too, same rows
+    rc = main(
+        [
+            "run",
+            "--scene",
+            "room",
+            "--voxel-mm",
+            "100",
+            "--episodes",
+            "40",
+            "--chunk",
+            "16",
+            "--seed",
+            "4",
+            "--max-actions",
+            "30",
+            "--out",
+            str(tmp_path / "room.csv"),
+            "--quiet",
+        ]
+    )
+    csv = results.read_table(tmp_path / "room.csv")
+    assert np.allclose(csv["time_s"], cols["time_s"]) and (csv["actions"] == cols["actions"]).all()
+
+
+def test_bad_arguments_give_clear_errors(tmp_path, capsys):
+    assert main(["run", "--theta-move", "3", "--out", str(tmp_path / "x.parquet")]) == 2
+    assert "Params.theta_move = 3.0 is out of range" in capsys.readouterr().err
+    assert main(["run", "--scene", "nowhere", "--out", str(tmp_path / "x.parquet")]) == 2
+    assert "unknown scene 'nowhere'" in capsys.readouterr().err
+    assert main(["run", "--out", str(tmp_path / "x.txt")]) == 2
+
+
+def test_resume_after_interruption_gives_the_same_rows(
+    tmp_path, coarse_room, coarse_config, params
+):
+    ck = tmp_path / "ck"
+    full = run_monte_carlo(coarse_room, coarse_config, params, 50, seed=9, chunk=16, progress=False)
+    # an interrupted run: only some chunks finished
+    run_monte_carlo(
+        coarse_room, coarse_config, params, 50, seed=9, chunk=16, checkpoint_dir=ck, progress=False
+    )
+    (ck / "chunk-000000016.parquet").unlink()
+    with pytest.raises(FileExistsError, match="--resume"):
+        run_monte_carlo(
+            coarse_room,
+            coarse_config,
+            params,
+            50,
+            seed=9,
+            chunk=16,
+            checkpoint_dir=ck,
+            progress=False,
+        )
+    resumed = run_monte_carlo(
+        coarse_room,
+        coarse_config,
+        params,
+        50,
+        seed=9,
+        chunk=16,
+        checkpoint_dir=ck,
+        resume=True,
+        progress=False,
+    )
+    for k in full:
+        assert np.array_equal(full[k], resumed[k]), k
+    with pytest.raises(ValueError, match="cannot resume"):
+        run_monte_carlo(
+            coarse_room,
+            coarse_config,
+            params,
+            50,
+            seed=10,
+            chunk=16,
+            checkpoint_dir=ck,
+            resume=True,
+            progress=False,
+        )
+
+
+def test_summary_intervals():
+    m, lo, hi = results.mean_ci95(np.array([1.0, 2.0, 3.0, 4.0]))
+    assert m == 2.5 and np.isclose(hi - m, 1.96 * np.std([1, 2, 3, 4], ddof=1) / 2)
+    r, lo, hi = results.wilson_ci95(90, 100)
+    assert r == 0.9 and 0.82 < lo < 0.84 and 0.94 < hi < 0.95
