@@ -198,7 +198,7 @@ def reset(
 ) -> tuple[EpisodeState, Draws]:
     """Randomize robot start, target position and yaw; return the initial state and the draws.
 
-    ``visible`` is the line-of-sight table (``ViewTables.visible``) used to check placements.
+    ``visible`` is the line-of-sight table (``World.visible``) used to check placements.
     """
     draws = draw_episode(key, world, config, params, visible)
     return reset_from_draws(draws, world, config, params), draws
@@ -252,7 +252,7 @@ def step(
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides
-    b_true = true_detection(world, config, params, tables.visible, position, pan, tilt, draws)
+    b_true = true_detection(world, config, params, world.visible, position, pan, tilt, draws)
     found = draws.detect_u[state.actions] < b_true
     p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(position, view))
     p_new = jnp.where(found, state.p, p_new)
@@ -318,7 +318,7 @@ def _run(key, world, params, episodes, config):
     tables = planner.build_view_tables(world, config, params.model)
 
     def one(episode):
-        draws = draw_episode(episode_key(key, episode), world, config, params, tables.visible)
+        draws = draw_episode(episode_key(key, episode), world, config, params, world.visible)
         return _result(episode, draws, run_episode(draws, world, tables, config, params))
 
     return jax.lax.map(one, episodes, batch_size=min(config.episode_chunk, episodes.shape[0]))
@@ -329,11 +329,13 @@ def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:
         raise ConfigError(f"config must be a StaticConfig, got {type(config).__name__}")
     if not isinstance(params, Params):
         raise ConfigError(f"params must be a Params, got {type(params).__name__}")
-    if abs(world.voxel_size - config.voxel_size_m) > 1e-9:
-        raise ConfigError(
-            f"World.voxel_size = {world.voxel_size} m differs from StaticConfig.voxel_size_m = "
-            f"{config.voxel_size_m} m; build the world with the same config"
-        )
+    for name, built in world.built_with:
+        now = getattr(config, name)
+        if built != now:
+            raise ConfigError(
+                f"the world was built with StaticConfig.{name} = {built!r} but the run uses "
+                f"{now!r}; build the world with the same config"
+            )
     check_compatible(config, params)
 
 

@@ -9,6 +9,7 @@ where-to-move is one (P x A) matrix-vector product.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -32,19 +33,12 @@ class ViewTables:
             [2 P V + j] the indicator of the union of all influence ranges at position j.  One
             product ``scoring @ p`` gives every quantity the planner needs (vmapped over episodes
             it becomes a single matrix-matrix product).
-        visible: bool[P, A] line of sight from the camera at position j to voxel a.
+        num_positions, num_views: P and V (static).
     """
 
     scoring: jax.Array
-    visible: jax.Array
-
-    @property
-    def num_positions(self) -> int:
-        return int(self.visible.shape[0])
-
-    @property
-    def num_views(self) -> int:
-        return (int(self.scoring.shape[0]) // self.num_positions - 1) // 2
+    num_positions: int
+    num_views: int
 
     def b(self, position: jax.Array, view: jax.Array) -> jax.Array:
         """Model detection function f32[A] of one view at one position."""
@@ -60,7 +54,9 @@ class ViewTables:
         return self.scoring[2 * self.num_positions * self.num_views :]
 
 
-jax.tree_util.register_dataclass(ViewTables, data_fields=["scoring", "visible"], meta_fields=[])
+jax.tree_util.register_dataclass(
+    ViewTables, data_fields=["scoring"], meta_fields=["num_positions", "num_views"]
+)
 
 
 def camera_positions(world: World, config: StaticConfig) -> jax.Array:
@@ -68,24 +64,24 @@ def camera_positions(world: World, config: StaticConfig) -> jax.Array:
     return geometry.camera_position(world.positions, config.camera_height_m)
 
 
-def visibility_table(world: World, config: StaticConfig) -> jax.Array:
-    """bool[P, A] line of sight from each position's camera to each admissible voxel.
+@functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
+def visibility_table(
+    occupancy: jax.Array,
+    origin: jax.Array,
+    voxel_size: float,
+    cams: jax.Array,
+    targets: jax.Array,
+    max_range: float,
+    samples: int,
+) -> jax.Array:
+    """bool[P, A] line of sight from each camera f32[P, 3] to each target point f32[A, 3].
 
-    Voxels farther than ``config.max_range_m`` are reported not visible (no ray is marched).
+    Targets farther than ``max_range`` (m) are reported not visible (no ray is marched).
     """
-    cams = camera_positions(world, config)
 
     def one(cam):
-        vis = geometry.line_of_sight(
-            world.occupancy,
-            world.origin,
-            world.voxel_size,
-            cam,
-            world.admissible_centers,
-            config.ray_samples,
-        )
-        near = jnp.linalg.norm(world.admissible_centers - cam, axis=-1) <= config.max_range_m
-        return vis & near
+        vis = geometry.line_of_sight(occupancy, origin, voxel_size, cam, targets, samples)
+        return vis & (jnp.linalg.norm(targets - cam, axis=-1) <= max_range)
 
     return jax.lax.map(one, cams)
 
@@ -112,12 +108,15 @@ def view_detection(
 
 
 def build_view_tables(world: World, config: StaticConfig, profile: DetectionProfile) -> ViewTables:
-    """Tabulate b, the influence ranges and their unions for all positions and views."""
-    visible = visibility_table(world, config)
+    """Tabulate b, the influence ranges and their unions for all positions and views.
+
+    Line of sight comes precomputed with the world (``World.visible``); this part depends on the
+    (traced) detection profile and is cheap: elementwise over P x V x A.
+    """
     cams = camera_positions(world, config)
     b = jax.lax.map(
         lambda args: view_detection(world, config, profile, *args),
-        (cams, world.position_yaw, visible),
+        (cams, world.position_yaw, world.visible),
     )  # P, V, A
     inside = (b > 0.0).astype(jnp.float32)
     union = jnp.max(inside, axis=1)
@@ -125,7 +124,7 @@ def build_view_tables(world: World, config: StaticConfig, profile: DetectionProf
     scoring = jnp.concatenate(
         [b.reshape(num_p * num_v, num_a), inside.reshape(num_p * num_v, num_a), union], axis=0
     )
-    return ViewTables(scoring=scoring, visible=visible)
+    return ViewTables(scoring=scoring, num_positions=num_p, num_views=num_v)
 
 
 class Scores(NamedTuple):

@@ -14,8 +14,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.config import StaticConfig
-from jaxsearch.planner import geodesic_distance_field
+from jaxsearch.planner import geodesic_distance_field, visibility_table
 from jaxsearch.scenes.procedural import Box, SceneSpec
+
+# StaticConfig fields that a World's grids depend on (checked again when episodes run)
+WORLD_CONFIG_FIELDS = (
+    "voxel_size_m",
+    "camera_height_m",
+    "max_range_m",
+    "robot_radius_m",
+    "robot_height_m",
+    "position_spacing_m",
+    "support_band_m",
+    "target_height_band_m",
+)
 
 
 class SceneError(ValueError):
@@ -35,8 +47,11 @@ class World:
         positions: f32[P, 2] candidate robot positions (m), all mutually reachable.
         position_yaw: f32[P] heading (rad) the robot parks with at each position.
         travel_distance_m: f32[P, P] free-space path length between positions (m).
+        visible: bool[P, A] line of sight from the camera at each position to each admissible
+            voxel (ray marched once per scene; False beyond ``max_range_m``).
         voxel_size: edge of a voxel (m); static.
         name: scene name; static.
+        built_with: the StaticConfig fields the grids depend on, as (name, value) pairs; static.
     """
 
     occupancy: jax.Array
@@ -47,8 +62,10 @@ class World:
     positions: jax.Array
     position_yaw: jax.Array
     travel_distance_m: jax.Array
+    visible: jax.Array
     voxel_size: float
     name: str
+    built_with: tuple
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -74,8 +91,9 @@ jax.tree_util.register_dataclass(
         "positions",
         "position_yaw",
         "travel_distance_m",
+        "visible",
     ],
-    meta_fields=["voxel_size", "name"],
+    meta_fields=["voxel_size", "name", "built_with"],
 )
 
 
@@ -175,6 +193,16 @@ def build_world_from_grid(
     keep = reach[int(np.argmax(reach.sum(axis=1)))]
     cells, travel = cells[keep], travel[np.ix_(keep, keep)]
     positions = origin[:2] + (cells + 0.5) * voxel_size
+    cams = np.column_stack([positions, np.full(len(positions), config.camera_height_m)])
+    visible = visibility_table(
+        jnp.asarray(occupancy),
+        jnp.asarray(origin, jnp.float32),
+        float(voxel_size),
+        jnp.asarray(cams, jnp.float32),
+        jnp.asarray(adm_centers),
+        float(config.max_range_m),
+        config.ray_samples,
+    )
     return World(
         occupancy=jnp.asarray(occupancy),
         origin=jnp.asarray(origin, jnp.float32),
@@ -184,8 +212,10 @@ def build_world_from_grid(
         positions=jnp.asarray(positions, jnp.float32),
         position_yaw=jnp.zeros(len(cells), jnp.float32),
         travel_distance_m=jnp.asarray(travel, jnp.float32),
+        visible=visible,
         voxel_size=float(voxel_size),
         name=name,
+        built_with=tuple((f, getattr(config, f)) for f in WORLD_CONFIG_FIELDS),
     )
 
 

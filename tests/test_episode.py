@@ -21,11 +21,10 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params):
     key = jax.random.PRNGKey(np.random.default_rng().integers(2**31))
     res = as_np(episode.run_episodes(key, room, default_config, params, n))
     ref = ReferenceSearch(room, default_config, params)
-    tables = planner.build_view_tables(room, default_config, params.model)
     draws_of = jax.jit(
         jax.vmap(
             lambda i: episode.draw_episode(
-                episode.episode_key(key, i), room, default_config, params, tables.visible
+                episode.episode_key(key, i), room, default_config, params, room.visible
             )
         )
     )
@@ -190,7 +189,7 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
 
 
 def test_bad_inputs_get_clear_errors(coarse_room, coarse_config, params):
-    with pytest.raises(ConfigError, match="voxel_size"):
+    with pytest.raises(ConfigError, match=r"built with StaticConfig\.voxel_size_m = 0\.1"):
         episode.run_episodes(jax.random.PRNGKey(0), coarse_room, StaticConfig(), params, 4)
     with pytest.raises(ConfigError, match="num_episodes"):
         episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 0)

@@ -54,7 +54,7 @@ def test_score_all_matches_brute_force(coarse_room, coarse_config, params):
 def test_view_tables_match_reference(coarse_room, coarse_config, params):
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
     ref = reference.ReferenceSearch(coarse_room, coarse_config, params)
-    vis = np.asarray(tables.visible)
+    vis = np.asarray(coarse_room.visible)
     assert (vis != np.stack(ref.visible)).mean() < 1e-3
     for j in range(tables.num_positions):
         got = np.asarray(tables.b_position(j))
