@@ -195,6 +195,7 @@ class StaticConfig:
             some position and view (as a person placing the target for a study would);
             "uniform": any admissible voxel and yaw.
         placement_tries: draws tried per episode for "findable" placement.
+        score_tile: episodes per tile of the grouped scoring product (planner.score_episodes).
     """
 
     voxel_size_m: float = 0.05
@@ -215,6 +216,7 @@ class StaticConfig:
     episode_chunk: int = 256
     placement: str = "findable"
     placement_tries: int = 32
+    score_tile: int = 16
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -245,12 +247,14 @@ class StaticConfig:
                 f"{o}.placement = {self.placement!r}; allowed 'findable' or 'uniform'"
             )
         _check_range(o, "placement_tries", self.placement_tries, 1, 4096)
+        _check_range(o, "score_tile", self.score_tile, 1, 4096)
         for name in (
             "max_actions",
             "image_width",
             "image_height",
             "episode_chunk",
             "placement_tries",
+            "score_tile",
         ):
             if not isinstance(getattr(self, name), int):
                 raise ConfigError(f"{o}.{name} must be an int, got {getattr(self, name)!r}")

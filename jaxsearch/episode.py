@@ -62,6 +62,7 @@ class EpisodeState:
         p: f32[A] belief over admissible voxels; p_out: f32[] outside mass.
         position: i32[] current position index; pan, tilt: f32[] current view angles (rad).
         found, done: bool[]; actions, moves: i32[]; time_s, distance_m: f32[].
+        just_moved: bool[] the last decision was a move (the next one is a look).
         view_log, position_log: i32[max_actions] view / position of each look (-1 unused).
     """
 
@@ -72,6 +73,7 @@ class EpisodeState:
     tilt: jax.Array
     found: jax.Array
     done: jax.Array
+    just_moved: jax.Array
     actions: jax.Array
     moves: jax.Array
     time_s: jax.Array
@@ -184,6 +186,7 @@ def reset_from_draws(
         tilt=zero_f,
         found=jnp.bool_(False),
         done=jnp.bool_(False),
+        just_moved=jnp.bool_(False),
         actions=zero_i,
         moves=zero_i,
         time_s=zero_f,
@@ -230,51 +233,95 @@ def true_detection(
 def step(
     state: EpisodeState,
     draws: Draws,
+    scores: planner.Scores,
     world: World,
     tables: planner.ViewTables,
     config: StaticConfig,
     params: Params,
 ) -> EpisodeState:
-    """One look (preceded by a move when the coverage here is below theta_move)."""
+    """Advance one episode by one decision, given its scores at the current position.
+
+    The decision is a move when the best view here covers less than ``theta_move`` (and the robot
+    did not just arrive); otherwise it is a look.  A move is always followed by a look from the
+    new position, so the sequence of looks equals "move if needed, then look" per action.
+    Finished episodes are returned unchanged.
+    """
     angles = jnp.asarray(config.view_angles())
-    scores = planner.score_all(tables, state.p)
+    here = state.position
 
     # where to move next
-    move = planner.must_move(scores.cover[state.position], params)
-    travel = world.travel_distance_m[state.position]
-    best = jnp.argmax(planner.move_scores(scores.union, travel, state.position, params))
-    position = jnp.where(move, best.astype(jnp.int32), state.position)
-    dist = jnp.where(move, travel[position], 0.0)
+    move = ~state.just_moved & planner.must_move(scores.cover, params)
+    travel = world.travel_distance_m[here]
+    best = jnp.argmax(planner.move_scores(scores.union, travel, here, params)).astype(jnp.int32)
+    dist = travel[best]
+    moved = EpisodeState(
+        **{
+            **vars(state),
+            "position": best,
+            "just_moved": jnp.bool_(True),
+            "moves": state.moves + 1,
+            "time_s": state.time_s + sensor.travel_time(dist, params),
+            "distance_m": state.distance_m + dist,
+        }
+    )
 
     # where to look next
     cost = sensor.look_cost(state.pan, state.tilt, angles[:, 0], angles[:, 1], params)
-    view = jnp.argmax(planner.view_utilities(scores.detect[position], cost)).astype(jnp.int32)
+    view = jnp.argmax(planner.view_utilities(scores.detect, cost)).astype(jnp.int32)
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides
-    b_true = true_detection(world, config, params, world.visible, position, pan, tilt, draws)
+    b_true = true_detection(world, config, params, world.visible, here, pan, tilt, draws)
     found = draws.detect_u[state.actions] < b_true
-    p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(position, view))
-    p_new = jnp.where(found, state.p, p_new)
-    p_out_new = jnp.where(found, state.p_out, p_out_new)
-
+    p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
     actions = state.actions + 1
-    time_s = state.time_s + sensor.travel_time(dist, params) + cost[view]
-    return EpisodeState(
-        p=p_new,
-        p_out=p_out_new,
-        position=position,
-        pan=pan,
-        tilt=tilt,
-        found=found,
-        done=found | (actions >= config.max_actions),
-        actions=actions,
-        moves=state.moves + move.astype(jnp.int32),
-        time_s=time_s,
-        distance_m=state.distance_m + dist,
-        view_log=state.view_log.at[state.actions].set(view),
-        position_log=state.position_log.at[state.actions].set(position),
+    looked = EpisodeState(
+        **{
+            **vars(state),
+            "p": jnp.where(found, state.p, p_new),
+            "p_out": jnp.where(found, state.p_out, p_out_new),
+            "pan": pan,
+            "tilt": tilt,
+            "found": found,
+            "done": found | (actions >= config.max_actions),
+            "just_moved": jnp.bool_(False),
+            "actions": actions,
+            "time_s": state.time_s + cost[view],
+            "view_log": state.view_log.at[state.actions].set(view),
+            "position_log": state.position_log.at[state.actions].set(here),
+        }
     )
+    nxt = jax.tree.map(lambda m, lk: jnp.where(move, m, lk), moved, looked)
+    return jax.tree.map(lambda old, new: jnp.where(state.done, old, new), state, nxt)
+
+
+def run_batch(
+    draws: Draws,
+    world: World,
+    tables: planner.ViewTables,
+    config: StaticConfig,
+    params: Params,
+    prior: tuple[jax.Array, jax.Array] | None = None,
+    live: jax.Array | None = None,
+) -> EpisodeState:
+    """Run a batch of episodes (leading axis E on every ``draws`` field) to the end, on device.
+
+    One ``lax.while_loop`` iteration scores every unfinished episode against its own position
+    (:func:`planner.score_episodes`) and advances each by one decision; finished episodes are
+    masked.  ``prior`` optionally gives per-episode priors (p: f32[E, A], p_out: f32[E]); ``live``
+    (bool[E]) marks padding episodes as already finished.
+    """
+    reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr))
+    state = reset(draws, prior)
+    if live is not None:
+        state = EpisodeState(**{**vars(state), "done": state.done | ~live})
+    advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params))
+
+    def body(s):
+        sc = planner.score_episodes(tables, s.position, s.p, ~s.done, config.score_tile)
+        return advance(s, draws, sc)
+
+    return jax.lax.while_loop(lambda s: jnp.any(~s.done), body, state)
 
 
 def run_episode(
@@ -285,13 +332,11 @@ def run_episode(
     params: Params,
     prior: tuple[jax.Array, jax.Array] | None = None,
 ) -> EpisodeState:
-    """Run one episode to the end on device (``lax.while_loop``; masked when vmapped)."""
-    state = reset_from_draws(draws, world, config, params, prior)
-    return jax.lax.while_loop(
-        lambda s: ~s.done,
-        lambda s: step(s, draws, world, tables, config, params),
-        state,
-    )
+    """Run one episode (unbatched ``draws``) to the end; a batch of one of :func:`run_batch`."""
+    batched = jax.tree.map(lambda x: x[None], draws)
+    prior_b = None if prior is None else tuple(jnp.asarray(x)[None] for x in prior)
+    final = run_batch(batched, world, tables, config, params, prior_b)
+    return jax.tree.map(lambda x: x[0], final)
 
 
 def _result(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeResult:
@@ -316,12 +361,22 @@ def _result(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeRes
 @functools.partial(jax.jit, static_argnames=("config",))
 def _run(key, world, params, episodes, config):
     tables = planner.build_view_tables(world, config, params.model)
+    num = episodes.shape[0]
+    chunk = min(config.episode_chunk, num)
+    num_chunks = -(-num // chunk)
+    padded = jnp.concatenate([episodes, jnp.full((num_chunks * chunk - num,), -1, jnp.int32)])
 
-    def one(episode):
-        draws = draw_episode(episode_key(key, episode), world, config, params, world.visible)
-        return _result(episode, draws, run_episode(draws, world, tables, config, params))
+    def one_chunk(ids):
+        live = ids >= 0
+        draw = jax.vmap(
+            lambda e: draw_episode(episode_key(key, e), world, config, params, world.visible)
+        )
+        draws = draw(jnp.maximum(ids, 0))
+        final = run_batch(draws, world, tables, config, params, live=live)
+        return jax.vmap(_result)(ids, draws, final)
 
-    return jax.lax.map(one, episodes, batch_size=min(config.episode_chunk, episodes.shape[0]))
+    out = jax.lax.map(one_chunk, padded.reshape(num_chunks, chunk))
+    return jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], out)
 
 
 def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:

@@ -25,37 +25,36 @@ if TYPE_CHECKING:
 
 @dataclasses.dataclass(frozen=True)
 class ViewTables:
-    """Per-position view geometry over the admissible voxels, stacked for one product per step.
+    """Per-position view geometry over the admissible voxels, one block of rows per position.
 
     Attributes:
-        scoring: f32[2 P V + P, A].  Rows [j V + v] hold b of view v at position j (zero outside
-            the influence range Psi); rows [P V + j V + v] the indicator of Psi for that view; rows
-            [2 P V + j] the indicator of the union of all influence ranges at position j.  One
-            product ``scoring @ p`` gives every quantity the planner needs (vmapped over episodes
-            it becomes a single matrix-matrix product).
+        blocks: f32[P, 2 V + P, A].  In block j, rows [v] hold b of view v at position j (zero
+            outside the influence range Psi), rows [V + v] the indicator of Psi for that view, and
+            rows [2 V + k] the indicator of the union of all influence ranges at position k (the
+            same in every block).  A belief at position j needs exactly block j: one product gives
+            its view scores, coverages and where-to-move scores.
         num_positions, num_views: P and V (static).
     """
 
-    scoring: jax.Array
+    blocks: jax.Array
     num_positions: int
     num_views: int
 
     def b(self, position: jax.Array, view: jax.Array) -> jax.Array:
         """Model detection function f32[A] of one view at one position."""
-        return self.scoring[position * self.num_views + view]
+        return self.blocks[position, view]
 
     def b_position(self, position: jax.Array) -> jax.Array:
         """f32[V, A] detection function of every view at one position."""
-        v = self.num_views
-        return jax.lax.dynamic_slice_in_dim(self.scoring, position * v, v, axis=0)
+        return self.blocks[position, : self.num_views]
 
     def union(self) -> jax.Array:
         """f32[P, A] indicator of the union of influence ranges at each position."""
-        return self.scoring[2 * self.num_positions * self.num_views :]
+        return self.blocks[0, 2 * self.num_views :]
 
 
 jax.tree_util.register_dataclass(
-    ViewTables, data_fields=["scoring"], meta_fields=["num_positions", "num_views"]
+    ViewTables, data_fields=["blocks"], meta_fields=["num_positions", "num_views"]
 )
 
 
@@ -119,19 +118,18 @@ def build_view_tables(world: World, config: StaticConfig, profile: DetectionProf
         (cams, world.position_yaw, world.visible),
     )  # P, V, A
     inside = (b > 0.0).astype(jnp.float32)
-    union = jnp.max(inside, axis=1)
+    union = jnp.max(inside, axis=1)  # P, A
     num_p, num_v, num_a = b.shape
-    scoring = jnp.concatenate(
-        [b.reshape(num_p * num_v, num_a), inside.reshape(num_p * num_v, num_a), union], axis=0
-    )
-    return ViewTables(scoring=scoring, num_positions=num_p, num_views=num_v)
+    blocks = jnp.concatenate([b, inside, jnp.broadcast_to(union, (num_p, num_p, num_a))], axis=1)
+    return ViewTables(blocks=blocks, num_positions=num_p, num_views=num_v)
 
 
 class Scores(NamedTuple):
-    """Everything the planner reads off one product with the belief.
+    """Everything the planner reads off one product of a belief with its position's block.
 
-    detect: f32[P, V] P_Psi(f) = sum_i p_i b_i (eq. 1); cover: f32[P, V] sum over Psi_f of p;
-    union: f32[P] sum of p over the union of influence ranges at each position.
+    detect: f32[..., V] P_Psi(f) = sum_i p_i b_i (eq. 1) of each view at the current position;
+    cover: f32[..., V] sum over Psi_f of p; union: f32[..., P] sum of p over the union of
+    influence ranges at each position.
     """
 
     detect: jax.Array
@@ -139,16 +137,78 @@ class Scores(NamedTuple):
     union: jax.Array
 
 
-def score_all(tables: ViewTables, p: jax.Array) -> Scores:
-    """Score every view at every position against the belief p: f32[A] (full f32 precision)."""
-    num_p, num_v = tables.num_positions, tables.num_views
-    s = jnp.matmul(tables.scoring, p, precision=jax.lax.Precision.HIGHEST)
-    pv = num_p * num_v
-    return Scores(
-        detect=s[:pv].reshape(num_p, num_v),
-        cover=s[pv : 2 * pv].reshape(num_p, num_v),
-        union=s[2 * pv :],
+def _split(tables: ViewTables, rows: jax.Array) -> Scores:
+    v = tables.num_views
+    return Scores(detect=rows[..., :v], cover=rows[..., v : 2 * v], union=rows[..., 2 * v :])
+
+
+def score_position(tables: ViewTables, position: jax.Array, p: jax.Array) -> Scores:
+    """Scores of one belief p: f32[A] at one position (full f32 precision)."""
+    rows = jnp.matmul(tables.blocks[position], p, precision=jax.lax.Precision.HIGHEST)
+    return _split(tables, rows)
+
+
+def score_episodes(
+    tables: ViewTables, position: jax.Array, p: jax.Array, active: jax.Array, tile: int
+) -> Scores:
+    """Scores of a batch of beliefs, each against its own position's block (grouped product).
+
+    Episodes are sorted by position and packed into tiles of ``tile`` episodes that share one
+    position; each tile costs one (tile x A) @ (A x (2V + P)) product with its position's block,
+    and empty tiles are skipped.  The work is that of the episodes' own blocks (plus padding of
+    at most ``tile - 1`` episodes per position), not P times more as a product with every block
+    would be.  Inactive (finished) episodes are not scored (their rows are zero).
+
+    Args:
+        position: i32[E]; p: f32[E, A]; active: bool[E]; tile: static tile size.
+    Returns:
+        Scores with leading axis E.
+    """
+    num_e, num_a = p.shape
+    num_p = tables.num_positions
+    rows_per = tables.blocks.shape[1]
+    num_tiles = -(-num_e // tile) + num_p
+    group = jnp.where(active, position, num_p).astype(jnp.int32)
+    order = jnp.argsort(group, stable=True)
+    sorted_group = group[order]
+    counts = jnp.zeros(num_p + 1, jnp.int32).at[group].add(1)[:num_p]
+    tiles_per = (counts + tile - 1) // tile
+    first_tile = jnp.cumsum(tiles_per) - tiles_per
+    first_rank = jnp.cumsum(counts) - counts
+    live = sorted_group < num_p
+    g = jnp.minimum(sorted_group, num_p - 1)
+    rank = jnp.arange(num_e) - first_rank[g]
+    tile_idx = jnp.where(live, first_tile[g] + rank // tile, num_tiles)
+    lane = rank % tile
+    tile_episode = (
+        jnp.full((num_tiles, tile), num_e, jnp.int32).at[tile_idx, lane].set(order, mode="drop")
     )
+    tile_position = jnp.full((num_tiles,), -1, jnp.int32).at[tile_idx].set(g, mode="drop")
+    p_ext = jnp.concatenate([p, jnp.zeros((1, num_a), p.dtype)], axis=0)
+
+    def one(t):
+        pos, eps = tile_position[t], tile_episode[t]
+
+        def work():
+            block = jax.lax.dynamic_index_in_dim(tables.blocks, pos, keepdims=False)
+            return jnp.matmul(p_ext[eps], block.T, precision=jax.lax.Precision.HIGHEST)
+
+        return jax.lax.cond(pos >= 0, work, lambda: jnp.zeros((tile, rows_per), p.dtype))
+
+    out = jax.lax.map(one, jnp.arange(num_tiles))
+    rows = (
+        jnp.zeros((num_e + 1, rows_per), p.dtype)
+        .at[tile_episode.ravel()]
+        .set(out.reshape(-1, rows_per))[:num_e]
+    )
+    return _split(tables, rows)
+
+
+def score_all(tables: ViewTables, p: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(detect f32[P, V], cover f32[P, V], union f32[P]) of a belief p: f32[A] at every position."""
+    rows = jnp.einsum("pra,a->pr", tables.blocks, p, precision=jax.lax.Precision.HIGHEST)
+    s = _split(tables, rows)
+    return s.detect, s.cover, s.union[0]
 
 
 def view_utilities(detect: jax.Array, cost: jax.Array) -> jax.Array:

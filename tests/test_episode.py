@@ -179,9 +179,7 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
     )
     prior_p = jnp.asarray(np.stack(priors))
     prior_out = jnp.full(len(draws), params.p_out, jnp.float32)
-    run = jax.jit(
-        jax.vmap(lambda dr, pp, po: episode.run_episode(dr, room, tables, cfg, params, (pp, po)))
-    )
+    run = jax.jit(lambda dr, pp, po: episode.run_batch(dr, room, tables, cfg, params, (pp, po)))
     final = run(d, prior_p, prior_out)
     first_look = np.asarray(final.found) & (np.asarray(final.actions) == 1)
     print(f"found by the first look: {first_look.mean():.3f}")
@@ -207,3 +205,17 @@ def test_default_office_runs_a_batch(default_config, params):
     w = load_world("office", default_config)
     r = as_np(episode.run_episodes(jax.random.PRNGKey(0), w, default_config, params, 16))
     assert r["found"].shape == (16,) and np.all(np.isfinite(r["time_s"]))
+
+
+def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params):
+    key = jax.random.PRNGKey(21)
+    batch = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 6))
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    for i in (0, 5):
+        state, draws = episode.reset(
+            episode.episode_key(key, i), coarse_room, coarse_config, params, coarse_room.visible
+        )
+        assert float(state.p.sum() + state.p_out) == pytest.approx(1.0, abs=1e-5)
+        final = episode.run_episode(draws, coarse_room, tables, coarse_config, params)
+        assert int(final.actions) == batch["actions"][i] and bool(final.found) == batch["found"][i]
+        assert np.array_equal(np.asarray(final.view_log), batch["view_log"][i])

@@ -32,23 +32,51 @@ def test_geodesic_goes_around_a_wall_not_through_it():
     assert np.isinf(d[30, 5]) and np.isinf(d[20, 5])
 
 
-def test_score_all_matches_brute_force(coarse_room, coarse_config, params):
+def test_scores_match_brute_force(coarse_room, coarse_config, params):
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
     rng = np.random.default_rng()
     a = coarse_room.num_admissible
     p = rng.random(a).astype(np.float32)
     p /= p.sum()
-    s = planner.score_all(tables, jnp.asarray(p))
+    detect, cover, union = planner.score_all(tables, jnp.asarray(p))
     num_p, num_v = tables.num_positions, tables.num_views
-    assert s.detect.shape == (num_p, num_v) and s.union.shape == (num_p,)
+    assert detect.shape == (num_p, num_v) and union.shape == (num_p,)
+    ub = np.asarray(tables.union(), np.float64)
     for j in range(num_p):
         bj = np.asarray(tables.b_position(j), np.float64)
-        np.testing.assert_allclose(np.asarray(s.detect[j]), bj @ p, rtol=1e-5, atol=1e-9)
-        np.testing.assert_allclose(np.asarray(s.cover[j]), (bj > 0) @ p, rtol=1e-5, atol=1e-9)
-        np.testing.assert_allclose(float(s.union[j]), p[(bj > 0).any(0)].sum(), rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(detect[j]), bj @ p, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(cover[j]), (bj > 0) @ p, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(float(union[j]), p[(bj > 0).any(0)].sum(), rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(ub[j]), (bj > 0).any(0).astype(float))
         np.testing.assert_array_equal(
             np.asarray(tables.b(j, 3)), np.asarray(tables.b_position(j))[3]
         )
+        one = planner.score_position(tables, jnp.int32(j), jnp.asarray(p))
+        np.testing.assert_allclose(np.asarray(one.detect), np.asarray(detect[j]), rtol=1e-6)
+
+
+def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config, params):
+    """Tiles of episodes sharing a position give each episode its own block's product."""
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    rng = np.random.default_rng()
+    num_e, a = 37, coarse_room.num_admissible
+    p = rng.random((num_e, a)).astype(np.float32)
+    pos = rng.integers(0, tables.num_positions, num_e).astype(np.int32)
+    pos[:12] = 1  # one crowded position (spans several tiles)
+    active = rng.random(num_e) < 0.8
+    for tile in (1, 4, 16):
+        s = planner.score_episodes(
+            tables, jnp.asarray(pos), jnp.asarray(p), jnp.asarray(active), tile
+        )
+        for e in range(num_e):
+            want = planner.score_position(tables, jnp.int32(pos[e]), jnp.asarray(p[e]))
+            for got, ref in zip(s, want, strict=True):
+                if active[e]:
+                    np.testing.assert_allclose(
+                        np.asarray(got[e]), np.asarray(ref), rtol=1e-5, atol=1e-7
+                    )
+                else:
+                    assert not np.asarray(got[e]).any()
 
 
 def test_view_tables_match_reference(coarse_room, coarse_config, params):
