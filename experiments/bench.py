@@ -119,6 +119,8 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 1024, 4096])
     ap.add_argument("--reference-episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
+    ap.add_argument("--tile", type=int, default=16, help="StaticConfig.score_tile")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
     if a.quick:
@@ -142,12 +144,15 @@ def main(argv=None) -> int:
             "mode": "abstract",
             "attention": False,
             "device": device,
+            "tile": a.tile,
         }
-        rec = bench_reference(world, config, params, a.reference_episodes, key)
-        records.append({**common, **rec, "device": "numpy-cpu"})
+        if a.reference_episodes > 0:
+            rec = bench_reference(world, config, params, a.reference_episodes, key)
+            records.append({**common, **rec, "device": "numpy-cpu"})
         print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
-            rec = bench_jax(world, config, params, batch, key)
+            cfg = config.replace(episode_chunk=min(batch, a.chunk), score_tile=a.tile)
+            rec = bench_jax(world, cfg, params, batch, key)
             records.append({**common, **rec})
             print(
                 f"{name}: jaxsearch batch {batch}: {rec['episode_steps_per_s']:.0f} steps/s",
@@ -169,7 +174,8 @@ def print_table(records: list[dict]) -> None:
     )
     print("| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in records:
-        ratio = r["episode_steps_per_s"] / ref[r["scene"]]["episode_steps_per_s"]
+        base = ref.get(r["scene"])
+        ratio = r["episode_steps_per_s"] / base["episode_steps_per_s"] if base else float("nan")
         print(
             f"| {r['scene']} | {r['voxels']} | {r['admissible']} | {r['impl']} | {r['batch']} | "
             f"{r['episode_steps_per_s']:.0f} | {r['episodes_per_s']:.1f} | {ratio:.2f}x | "
