@@ -51,24 +51,11 @@ def bench_reference(world, config, params, episodes: int, key) -> dict:
     t0 = time.perf_counter()
     ref = ReferenceSearch(world, config, params)
     build_s = time.perf_counter() - t0
-    draw = jax.jit(
-        jax.vmap(
-            lambda i: episode.draw_episode(
-                episode.episode_key(key, i), world, config, params, world.visible
-            )
-        )
-    )
-    d = {k: np.asarray(v) for k, v in vars(draw(jnp.arange(episodes))).items()}
+    draws = jax.tree.map(np.asarray, episode.draw_episodes(key, world, config, params, episodes))
     steps = 0
     t0 = time.perf_counter()
     for i in range(episodes):
-        out = ref.run_episode(
-            d["start_position"][i],
-            d["target_index"][i],
-            float(d["target_yaw"][i]),
-            d["detect_u"][i],
-        )
-        steps += out.actions
+        steps += ref.replay(draws, i).actions
     run_s = time.perf_counter() - t0
     return {
         "impl": "reference",

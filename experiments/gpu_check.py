@@ -13,7 +13,6 @@ import argparse
 import sys
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode
@@ -35,23 +34,11 @@ def main(argv=None) -> int:
         k: np.asarray(v)
         for k, v in vars(episode.run_episodes(key, world, config, params, a.episodes)).items()
     }
-    draw = jax.jit(
-        jax.vmap(
-            lambda i: episode.draw_episode(
-                episode.episode_key(key, i), world, config, params, world.visible
-            )
-        )
-    )
-    d = {k: np.asarray(v) for k, v in vars(draw(jnp.arange(a.episodes))).items()}
+    draws = jax.tree.map(np.asarray, episode.draw_episodes(key, world, config, params, a.episodes))
     ref = ReferenceSearch(world, config, params)
     same = 0
     for i in range(a.episodes):
-        out = ref.run_episode(
-            d["start_position"][i],
-            d["target_index"][i],
-            float(d["target_yaw"][i]),
-            d["detect_u"][i],
-        )
+        out = ref.replay(draws, i)
         k = res["actions"][i]
         same += (
             out.views == res["view_log"][i][:k].tolist()

@@ -62,7 +62,7 @@ def _check_range(
         raise ConfigError(f"{owner}.{name} = {value!r} is out of range; allowed {interval}")
 
 
-def _pytree_dataclass(cls):
+def pytree_dataclass(cls):
     """Frozen dataclass registered as a JAX pytree whose fields are all data (traced) leaves."""
     cls = dataclasses.dataclass(frozen=True)(cls)
     names = [f.name for f in dataclasses.fields(cls)]
@@ -74,7 +74,7 @@ def _pytree_dataclass(cls):
 # --------------------------------------------------------------------------------------------
 
 
-@_pytree_dataclass
+@pytree_dataclass
 class DetectionProfile:
     """Detection function b(c, f) inside the influence range, as documented in ``sensor.py``.
 
@@ -110,7 +110,7 @@ class DetectionProfile:
                 )
 
 
-@_pytree_dataclass
+@pytree_dataclass
 class Params:
     """Dynamic (traced) parameters of the search model and of the simulated truth.
 

@@ -17,7 +17,6 @@ of batch size, chunking or device count, and the NumPy reference can replay the 
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import jax
@@ -25,17 +24,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import belief, geometry, planner, sensor
-from jaxsearch.config import ConfigError, Params, StaticConfig, check_compatible
+from jaxsearch.config import ConfigError, Params, StaticConfig, check_compatible, pytree_dataclass
 from jaxsearch.world import World
 
 
-def _register(cls):
-    cls = dataclasses.dataclass(frozen=True)(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    return jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
-
-
-@_register
+@pytree_dataclass
 class Draws:
     """The random draws of one episode.
 
@@ -54,7 +47,7 @@ class Draws:
     detect_u: jax.Array
 
 
-@_register
+@pytree_dataclass
 class EpisodeState:
     """State of one episode (all arrays; vmapped over episodes).
 
@@ -82,7 +75,7 @@ class EpisodeState:
     position_log: jax.Array
 
 
-@_register
+@pytree_dataclass
 class EpisodeResult:
     """Per-episode outcome (each field has a leading episode axis when batched).
 
@@ -161,6 +154,27 @@ def draw_episode(
 def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:
     """The key of episode number ``episode`` of a run with base key ``key``."""
     return jax.random.fold_in(key, episode)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "num_episodes"))
+def _draw_many(key, world, params, first_episode, config, num_episodes):
+    ids = first_episode + jnp.arange(num_episodes, dtype=jnp.int32)
+    return jax.vmap(
+        lambda e: draw_episode(episode_key(key, e), world, config, params, world.visible)
+    )(ids)
+
+
+def draw_episodes(
+    key: jax.Array,
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    num_episodes: int,
+    first_episode: int = 0,
+) -> Draws:
+    """The draws of episodes first_episode .. first_episode + num_episodes - 1 of a run with base
+    key ``key`` (exactly those :func:`run_episodes` uses), batched along a leading axis."""
+    return _draw_many(key, world, canonical_params(params), first_episode, config, num_episodes)
 
 
 def reset_from_draws(

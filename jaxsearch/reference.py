@@ -174,6 +174,15 @@ class ReferenceSearch:
             for v in range(len(self.angles))
         )
 
+    def replay(self, draws, i: int) -> EpisodeOutcome:
+        """Run episode ``i`` of a batch of :class:`jaxsearch.episode.Draws` (any array type)."""
+        return self.run_episode(
+            int(draws.start_position[i]),
+            int(draws.target_index[i]),
+            float(draws.target_yaw[i]),
+            np.asarray(draws.detect_u[i]),
+        )
+
     def run_episode(
         self, start_position: int, target_index: int, target_yaw: float, detect_u
     ) -> EpisodeOutcome:

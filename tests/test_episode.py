@@ -21,22 +21,10 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params):
     key = jax.random.PRNGKey(np.random.default_rng().integers(2**31))
     res = as_np(episode.run_episodes(key, room, default_config, params, n))
     ref = ReferenceSearch(room, default_config, params)
-    draws_of = jax.jit(
-        jax.vmap(
-            lambda i: episode.draw_episode(
-                episode.episode_key(key, i), room, default_config, params, room.visible
-            )
-        )
-    )
-    draws = {k: np.asarray(v) for k, v in vars(draws_of(jnp.arange(n))).items()}
+    draws = jax.tree.map(np.asarray, episode.draw_episodes(key, room, default_config, params, n))
     moved = 0
     for i in range(n):
-        out = ref.run_episode(
-            draws["start_position"][i],
-            draws["target_index"][i],
-            float(draws["target_yaw"][i]),
-            draws["detect_u"][i],
-        )
+        out = ref.replay(draws, i)
         k = res["actions"][i]
         assert out.views == res["view_log"][i][:k].tolist(), f"episode {i}"
         assert out.positions == res["position_log"][i][:k].tolist(), f"episode {i}"
@@ -44,9 +32,8 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params):
         assert math.isclose(out.time_s, res["time_s"][i], rel_tol=1e-4)
         assert math.isclose(out.distance_m, res["distance_m"][i], rel_tol=1e-4, abs_tol=1e-4)
         assert math.isclose(out.final_p_out, res["final_p_out"][i], rel_tol=1e-3)
-        assert ref.findable(draws["target_index"][i], float(draws["target_yaw"][i])) == bool(
-            res["findable"][i]
-        )
+        findable = ref.findable(draws.target_index[i], float(draws.target_yaw[i]))
+        assert findable == bool(res["findable"][i])
         moved += out.moves > 0
     assert 0 < moved < n  # both NM and M episodes were compared
     assert (res["view_log"][:, 0] >= 0).all()
