@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reference-episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
-    ap.add_argument("--tile", type=int, default=16, help="StaticConfig.score_tile")
+    ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
     if a.quick:
@@ -136,7 +136,7 @@ def main(argv=None) -> int:
         if a.reference_episodes > 0:
             rec = bench_reference(world, config, params, a.reference_episodes, key)
             records.append({**common, **rec, "device": "numpy-cpu"})
-        print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
+            print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
             cfg = config.replace(episode_chunk=min(batch, a.chunk), score_tile=a.tile)
             rec = bench_jax(world, cfg, params, batch, key)

@@ -216,7 +216,7 @@ class StaticConfig:
     episode_chunk: int = 256
     placement: str = "findable"
     placement_tries: int = 32
-    score_tile: int = 16
+    score_tile: int = 32
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
