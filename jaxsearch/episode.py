@@ -17,6 +17,7 @@ of batch size, chunking or device count, and the NumPy reference can replay the 
 
 from __future__ import annotations
 
+import collections
 import functools
 
 import jax
@@ -332,7 +333,8 @@ def run_batch(
     advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params))
 
     def body(s):
-        sc = planner.score_episodes(tables, s.position, s.p, ~s.done, config.score_tile)
+        tile = min(config.score_tile, s.p.shape[0])
+        sc = planner.score_episodes(tables, s.position, s.p, ~s.done, tile)
         return advance(s, draws, sc)
 
     return jax.lax.while_loop(lambda s: jnp.any(~s.done), body, state)
@@ -373,8 +375,7 @@ def _result(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeRes
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
-def _run(key, world, params, episodes, config):
-    tables = planner.build_view_tables(world, config, params.model)
+def _run_with_tables(key, world, tables, params, episodes, config):
     num = episodes.shape[0]
     chunk = min(config.episode_chunk, num)
     num_chunks = -(-num // chunk)
@@ -391,6 +392,37 @@ def _run(key, world, params, episodes, config):
 
     out = jax.lax.map(one_chunk, padded.reshape(num_chunks, chunk))
     return jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], out)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _run(key, world, params, episodes, config):
+    """Tables and episodes in one traced function (for vmapping over params, e.g. sweeps)."""
+    tables = planner.build_view_tables(world, config, params.model)
+    return _run_with_tables(key, world, tables, params, episodes, config)
+
+
+_build_tables = jax.jit(planner.build_view_tables, static_argnames=("config",))
+_TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
+
+
+def view_tables(world: World, config: StaticConfig, params: Params) -> planner.ViewTables:
+    """The view tables of (world, config, params.model), cached for the last few combinations.
+
+    The key is the world object's identity (the cache keeps it alive), the config and the model
+    profile's values, so repeated small calls do not rebuild the tables.
+    """
+    model = canonical_params(params).model
+    values = tuple(float(x) for x in jax.tree.leaves(model))
+    key = (id(world), config, values)
+    hit = _TABLE_CACHE.get(key)
+    if hit is not None and hit[0] is world:
+        _TABLE_CACHE.move_to_end(key)
+        return hit[1]
+    tables = _build_tables(world, config=config, profile=model)
+    _TABLE_CACHE[key] = (world, tables)
+    while len(_TABLE_CACHE) > 4:
+        _TABLE_CACHE.popitem(last=False)
+    return tables
 
 
 def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:
@@ -442,4 +474,6 @@ def run_episodes(
     if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
         raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
-    return _run(key, world, canonical_params(params), episodes, config)
+    params = canonical_params(params)
+    tables = view_tables(world, config, params)
+    return _run_with_tables(key, world, tables, params, episodes, config)

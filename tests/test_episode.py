@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import episode, planner
-from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.config import ConfigError, DetectionProfile, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
@@ -69,7 +69,7 @@ def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
 
 def test_run_episodes_compiles_once(coarse_room, coarse_config):
     cfg = coarse_config.replace(max_actions=17)  # a config no other test uses
-    episode._run.clear_cache()
+    episode._run_with_tables.clear_cache()
     episode.run_episodes(jax.random.PRNGKey(0), coarse_room, cfg, Params(), 8)
     episode.run_episodes(
         jax.random.PRNGKey(1),
@@ -80,7 +80,12 @@ def test_run_episodes_compiles_once(coarse_room, coarse_config):
         8,
     )
     episode.run_episodes(jax.random.PRNGKey(2), coarse_room, cfg, Params(p_out=np.float64(0.1)), 8)
-    assert episode._run._cache_size() == 1
+    assert episode._run_with_tables._cache_size() == 1
+    # a new detection profile rebuilds the tables (traced values, same compilation)
+    episode.run_episodes(
+        jax.random.PRNGKey(3), coarse_room, cfg, Params(model=DetectionProfile(b_max=0.8)), 8
+    )
+    assert episode._run_with_tables._cache_size() == 1
 
 
 def test_outputs_are_finite_and_consistent(coarse_room, coarse_config, params):
