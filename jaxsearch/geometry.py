@@ -16,13 +16,6 @@ import jax
 import jax.numpy as jnp
 
 
-def voxel_centers(origin: jax.Array, shape: tuple[int, int, int], voxel_size: float) -> jax.Array:
-    """Centres of all voxels, f32[X, Y, Z, 3] in metres."""
-    axes = [jnp.arange(n, dtype=jnp.float32) for n in shape]
-    grid = jnp.stack(jnp.meshgrid(*axes, indexing="ij"), axis=-1)
-    return jnp.asarray(origin, jnp.float32) + (grid + 0.5) * voxel_size
-
-
 def point_to_voxel(points: jax.Array, origin: jax.Array, voxel_size: float) -> jax.Array:
     """Integer voxel index of each point, i32[..., 3] (may lie outside the grid)."""
     return jnp.floor((points - origin) / voxel_size).astype(jnp.int32)
