@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--scene",
         default="office",
-        help="room | office | floor | random:SEED[:WxD] (default office)",
+        help="room | office | floor | random:SEED[:WxD] | office1..3 | FILE.xml (default office)",
     )
     run.add_argument("--episodes", type=int, default=256, help="number of episodes (default 256)")
     run.add_argument(

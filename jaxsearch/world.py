@@ -15,7 +15,7 @@ import numpy as np
 
 from jaxsearch.config import StaticConfig
 from jaxsearch.planner import geodesic_distance_field, visibility_table
-from jaxsearch.scenes.procedural import Box, SceneSpec
+from jaxsearch.scenes.procedural import SceneSpec
 
 # StaticConfig fields that a World's grids depend on (checked again when episodes run)
 WORLD_CONFIG_FIELDS = (
@@ -30,8 +30,7 @@ WORLD_CONFIG_FIELDS = (
 )
 
 
-class SceneError(ValueError):
-    """A scene cannot be searched (no admissible voxels, no free floor, ...)."""
+from jaxsearch.scenes.mjcf import SceneError  # noqa: E402  (one error type for all scenes)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,28 +96,6 @@ jax.tree_util.register_dataclass(
 )
 
 
-def voxelize_boxes(
-    boxes: tuple[Box, ...], origin: np.ndarray, shape: tuple[int, int, int], voxel_size: float
-) -> np.ndarray:
-    """Occupancy bool[X, Y, Z] of axis-aligned boxes.
-
-    A voxel is occupied when its centre lies in the box (lo <= c < hi on each axis).  So that thin
-    boxes never vanish, an axis on which a box is thinner than one voxel is first widened about its
-    centre to one voxel: a 2 cm wall still occupies a full row of 5 cm voxels.
-    """
-    occ = np.zeros(shape, dtype=bool)
-    centers = [origin[a] + (np.arange(shape[a]) + 0.5) * voxel_size for a in range(3)]
-    for box in boxes:
-        lo, hi = box.lo.copy(), box.hi.copy()
-        thin = (hi - lo) < voxel_size
-        mid = (lo + hi) / 2
-        lo[thin] = mid[thin] - voxel_size / 2
-        hi[thin] = mid[thin] + voxel_size / 2
-        masks = [(centers[a] >= lo[a]) & (centers[a] < hi[a]) for a in range(3)]
-        occ |= masks[0][:, None, None] & masks[1][None, :, None] & masks[2][None, None, :]
-    return occ
-
-
 def admissible_mask(occupancy: np.ndarray, voxel_size: float, config: StaticConfig) -> np.ndarray:
     """Target-admissible voxels bool[X, Y, Z]: free, centre within the height band, and resting
     on a supporting surface (occupied voxel or the floor) at most ``support_band_m`` below."""
@@ -151,12 +128,10 @@ def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
 
 
 def build_world(spec: SceneSpec, config: StaticConfig) -> World:
-    """Voxelize a scene and derive its admissible voxels, floor map, positions and travel table."""
-    vs = config.voxel_size_m
-    shape = tuple(int(round(s / vs)) for s in spec.size)
-    origin = np.zeros(3)
-    occ = voxelize_boxes(spec.boxes, origin, shape, vs)
-    return build_world_from_grid(occ, origin, vs, config, spec.name)
+    """Voxelize a procedural scene and derive admissible voxels, floor map, positions, travel."""
+    from jaxsearch.scenes import scene_from_spec, voxelize
+
+    return voxelize(scene_from_spec(spec), config)
 
 
 def build_world_from_grid(
@@ -231,7 +206,13 @@ def _lattice_cells(free: np.ndarray, voxel_size: float, spacing: float) -> np.nd
 
 
 def load_world(name: str, config: StaticConfig) -> World:
-    """World of a built-in procedural scene (see :func:`jaxsearch.scenes.builtin_scene`)."""
-    from jaxsearch.scenes.procedural import builtin_scene
+    """World of a scene: a built-in procedural name (``room``, ``office``, ``floor``,
+    ``random:SEED[:WxD]``), a built-in MJCF office, or a path to any MJCF file."""
+    from jaxsearch.scenes import builtin_mjcf_path, load, voxelize
+    from jaxsearch.scenes.procedural import BUILTIN, builtin_scene
 
-    return build_world(builtin_scene(name), config)
+    if name in BUILTIN or name.startswith("random:"):
+        return build_world(builtin_scene(name), config)
+    if builtin_mjcf_path(name) is not None or name.endswith(".xml"):
+        return voxelize(load(name), config)
+    return build_world(builtin_scene(name), config)  # raises the unknown-scene error

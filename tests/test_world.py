@@ -2,16 +2,23 @@ import numpy as np
 import pytest
 
 from jaxsearch.config import StaticConfig
-from jaxsearch.scenes.procedural import Box, builtin_scene, random_office
-from jaxsearch.world import SceneError, admissible_mask, build_world, load_world, voxelize_boxes
+from jaxsearch.scenes import scene_from_spec
+from jaxsearch.scenes.mjcf import occupancy_grid
+from jaxsearch.scenes.procedural import Box, SceneSpec, builtin_scene, random_office
+from jaxsearch.world import SceneError, admissible_mask, build_world, load_world
 
 
-def test_voxelize_keeps_thin_walls_and_is_exact_for_thick_boxes():
-    thin = Box((0.5, 0.5, 0.5), (0.01, 0.5, 0.5), "wall")  # 2 cm thick
-    occ = voxelize_boxes((thin,), np.zeros(3), (10, 10, 10), 0.1)
-    assert occ[:, 5, 5].sum() == 1 and occ.sum() == 100
+def _grid(boxes, n=10, vs=0.1):
+    spec = SceneSpec("t", (n * vs,) * 3, tuple(boxes))
+    return occupancy_grid(scene_from_spec(spec), vs)[0]
+
+
+def test_voxelize_keeps_thin_walls_and_is_exact_for_grid_aligned_boxes():
+    thin = Box((0.52, 0.5, 0.5), (0.01, 0.5, 0.5), "wall")  # 2 cm thick, inside voxel column 5
+    occ = _grid((thin,))
+    assert occ[:, 5, 5].tolist() == [False] * 5 + [True] + [False] * 4 and occ.sum() == 100
     thick = Box((0.5, 0.5, 0.35), (0.2, 0.3, 0.35), "desk")  # x [0.3,0.7), y [0.2,0.8), z [0,0.7)
-    occ = voxelize_boxes((thick,), np.zeros(3), (10, 10, 10), 0.1)
+    occ = _grid((thick,))
     centers = (np.arange(10) + 0.5) * 0.1
     want = (
         ((centers >= 0.3) & (centers < 0.7))[:, None, None]
@@ -19,6 +26,9 @@ def test_voxelize_keeps_thin_walls_and_is_exact_for_thick_boxes():
         & (centers < 0.7)[None, None, :]
     )
     assert np.array_equal(occ, want)
+    # a face inside a voxel marks it when it reaches the voxel's inscribed ball
+    off = Box((0.5, 0.5, 0.5), (0.21, 0.3, 0.3), "desk")  # x face at 0.71: centre 0.75 is 0.04 away
+    assert _grid((off,))[7, 5, 5] and not _grid((off,))[8, 5, 5]
 
 
 def test_admissible_voxels_rest_on_surfaces():

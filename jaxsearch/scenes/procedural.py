@@ -127,7 +127,39 @@ def random_office(
             continue
         boxes.append(_box(lo, hi, kind, rgba))
         placed += 1
+    boxes += _distractors(rng, [b for b in boxes if b.kind in ("desk", "table", "cabinet")])
     return SceneSpec(name or f"random:{seed}", (w, d, h), tuple(boxes))
+
+
+# colours of distractor objects: muted ones and a few salient ones
+MUTED = [
+    (0.55, 0.5, 0.45, 1.0),
+    (0.4, 0.45, 0.5, 1.0),
+    (0.6, 0.6, 0.55, 1.0),
+    (0.35, 0.3, 0.3, 1.0),
+]
+SALIENT = [(0.95, 0.85, 0.05, 1.0), (0.05, 0.75, 0.2, 1.0), (0.95, 0.3, 0.75, 1.0)]
+
+
+def _distractors(rng: np.random.Generator, tops: list[Box]) -> list[Box]:
+    """Small boxes of varied colours on furniture tops (about one in four salient)."""
+    out: list[Box] = []
+    for top in tops:
+        for _ in range(int(rng.integers(0, 3))):
+            sx, sy, sz = rng.uniform(0.08, 0.25), rng.uniform(0.08, 0.25), rng.uniform(0.05, 0.3)
+            lo, hi = top.lo, top.hi
+            if hi[0] - lo[0] < sx or hi[1] - lo[1] < sy:
+                continue
+            x = rng.uniform(lo[0], hi[0] - sx)
+            y = rng.uniform(lo[1], hi[1] - sy)
+            blo = np.array([x, y, hi[2]])
+            bhi = blo + np.array([sx, sy, sz])
+            if any(_overlaps(blo, bhi, b, 0.02) for b in out):
+                continue
+            palette = SALIENT if rng.random() < 0.25 else MUTED
+            rgba = palette[int(rng.integers(len(palette)))]
+            out.append(_box(blo, bhi, "distractor", rgba))
+    return out
 
 
 BUILTIN: dict[str, dict] = {
