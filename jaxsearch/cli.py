@@ -120,6 +120,39 @@ def cmd_run(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(a: argparse.Namespace) -> int:
+    import cv2
+    import numpy as np
+
+    from jaxsearch.render import Renderer, frame_images
+    from jaxsearch.scenes import builtin_mjcf_path, builtin_scene, load, scene_from_spec
+    from jaxsearch.scenes.procedural import BUILTIN
+
+    if a.scene in BUILTIN or a.scene.startswith("random:"):
+        scene = scene_from_spec(builtin_scene(a.scene))
+    elif builtin_mjcf_path(a.scene) is not None or a.scene.endswith(".xml"):
+        scene = load(a.scene)
+    else:
+        scene = scene_from_spec(builtin_scene(a.scene))  # raises the unknown-scene error
+    if a.pose is None:
+        lo, hi = np.array(scene.region_lo), np.array(scene.region_hi)
+        x, y, yaw = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0
+    else:
+        x, y, yaw = a.pose[0], a.pose[1], math.radians(a.pose[2])
+    if a.width < 8 or a.height < 8:
+        raise ConfigError(f"--size {a.width} {a.height}: width and height must be >= 8 pixels")
+    renderer = Renderer(scene, a.width, a.height)
+    frame = renderer.render(x, y, yaw, math.radians(a.pan), math.radians(a.tilt))
+    color, depth = frame_images(frame)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    depth_path = out.with_name(out.stem + "_depth" + out.suffix)
+    if not (cv2.imwrite(str(out), color) and cv2.imwrite(str(depth_path), depth)):
+        raise ConfigError(f"--out {out}: could not write the image (use .png)")
+    print(f"wrote {out} and {depth_path} (camera at x={x:.2f} y={y:.2f} m)", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jaxsearch",
@@ -146,12 +179,29 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_model_args(run)
     run.set_defaults(func=cmd_run)
+
+    ren = sub.add_parser(
+        "render",
+        help="render one RGB-D frame from the robot camera to PNG",
+        description="Render the robot camera's view; writes OUT (colour) and OUT_depth (depth).",
+    )
+    ren.add_argument("--scene", default="office1", help="scene name or MJCF path (default office1)")
+    ren.add_argument(
+        "--pose", type=float, nargs=3, metavar=("X", "Y", "YAW"), help="base pose: m, m, deg"
+    )
+    ren.add_argument("--pan", type=float, default=0.0, help="pan (deg)")
+    ren.add_argument("--tilt", type=float, default=0.0, help="tilt (deg)")
+    ren.add_argument("--size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"))
+    ren.add_argument("--out", default="frame.png", help="colour PNG; depth goes to *_depth.png")
+    ren.set_defaults(func=cmd_render)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "size", None) is not None:
+        args.width, args.height = args.size
     try:
         return args.func(args)
     except (ConfigError, ValueError, FileExistsError) as exc:

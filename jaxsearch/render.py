@@ -1,0 +1,210 @@
+"""Batched RGB-D frames from the robot's camera by ray casting with ``mjx.ray``.
+
+Each pixel casts one ray from the optical centre of camera ``eye`` (pose from MJX forward
+kinematics, :class:`jaxsearch.scenes.robot.RobotKinematics`).  The robot's own bodies are excluded.
+``mjx.ray`` gives the distance and geom id of the first hit.  Colour is computed from the hit
+point in the hit geom's own frame:
+
+* the geom's material colour times a procedural texture that depends on its kind (read off the geom
+  name): floor tiles, wall plaster, wood grain on desks, tables and shelves, and a fine pattern on
+  cabinets and chairs.  The target's front face (+x of its body) carries a high-contrast
+  checkerboard inside a dark frame, so that the recognizer has a distinctive template;
+* Lambert shading with the analytic surface normal of the primitive: ambient 0.25, a fixed light
+  0.45 and a camera headlight 0.3.
+
+Depth is the z-depth along the optical axis in metres, NaN where no geom is hit.  Frames are
+pure functions of (x, y, yaw, pan, tilt): jit- and vmap-able.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.scenes.mjcf import Scene
+from jaxsearch.scenes.robot import RobotKinematics
+
+KINDS = ("plain", "floor", "wall", "wood", "fine", "target")
+_KIND_OF = {
+    "floor": "floor",
+    "wall": "wall",
+    "desk": "wood",
+    "table": "wood",
+    "shelf": "wood",
+    "cabinet": "fine",
+    "chair": "fine",
+    "target": "target",
+}
+LIGHT = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class Frame:
+    """One camera frame (shared by the simulator and the real-robot adapter).
+
+    Attributes:
+        rgb: f32[H, W, 3] colour in [0, 1].
+        depth: f32[H, W] z-depth along the optical axis (m); NaN where nothing was hit.
+        intrinsics: f32[4] pinhole (fx, fy, cx, cy) in pixels.
+        cam_pos: f32[3] optical centre (m, world frame).
+        cam_axes: f32[3, 3] rows right, up, forward of the camera frame (world frame).
+    """
+
+    rgb: jax.Array
+    depth: jax.Array
+    intrinsics: jax.Array
+    cam_pos: jax.Array
+    cam_axes: jax.Array
+
+
+jax.tree_util.register_dataclass(
+    Frame, data_fields=["rgb", "depth", "intrinsics", "cam_pos", "cam_axes"], meta_fields=[]
+)
+
+
+def intrinsics_for(width: int, height: int, fov_h: float) -> np.ndarray:
+    """Square-pixel pinhole intrinsics (fx, fy, cx, cy) for a horizontal field of view (rad)."""
+    f = (width / 2) / np.tan(fov_h / 2)
+    return np.array([f, f, width / 2, height / 2], np.float32)
+
+
+def pixel_rays(width: int, height: int, intr: np.ndarray) -> np.ndarray:
+    """Camera-frame directions f32[H, W, 3] (x right, y up, z forward = 1) through pixel centres."""
+    fx, fy, cx, cy = intr
+    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    return np.stack([(u - cx) / fx, -(v - cy) / fy, np.ones_like(u)], axis=-1).astype(np.float32)
+
+
+def _kind(name: str) -> int:
+    base = name.rstrip("0123456789_").split("_")[0]
+    return KINDS.index(_KIND_OF.get(base, "plain"))
+
+
+class Renderer:
+    """Ray-cast RGB-D frames of a scene with the robot in it."""
+
+    def __init__(
+        self, scene: Scene, width: int = 160, height: int = 120, fov_h: float = np.radians(66)
+    ):
+        self.kin = RobotKinematics(scene.xml)
+        m = self.kin.mj_model
+        self.width, self.height = width, height
+        self.intrinsics = intrinsics_for(width, height, fov_h)
+        self._rays = jnp.asarray(pixel_rays(width, height, self.intrinsics).reshape(-1, 3))
+        names = [m.geom(g).name for g in range(m.ngeom)]
+        body_names = [m.body(int(m.geom_bodyid[g])).name for g in range(m.ngeom)]
+        kinds = [
+            _kind(n) if b != "target" else KINDS.index("target")
+            for n, b in zip(names, body_names, strict=True)
+        ]
+        self._kind = jnp.asarray(kinds, jnp.int32)
+        self._type = jnp.asarray(m.geom_type, jnp.int32)
+        self._size = jnp.asarray(m.geom_size, jnp.float32)
+        rgba = np.array(m.geom_rgba, np.float32)
+        for g in range(m.ngeom):  # material colour where the geom uses one
+            if m.geom_matid[g] >= 0:
+                rgba[g] = m.mat_rgba[m.geom_matid[g]]
+        self._rgba = jnp.asarray(rgba)
+        self.geom_names = names
+
+    def render(self, x, y, yaw, pan, tilt) -> Frame:
+        """One frame for base pose (x, y, yaw) and pan, tilt (rad); traceable (jit/vmap)."""
+        from mujoco import mjx
+
+        d = self.kin.data(x, y, yaw, pan, tilt)
+        cam = d.cam_xpos[self.kin.eye_id]
+        xmat = d.cam_xmat[self.kin.eye_id]
+        axes = jnp.stack([xmat[:, 0], xmat[:, 1], -xmat[:, 2]])
+        world_dirs = self._rays @ axes  # (N, 3), z-component 1 in camera frame
+        unit = world_dirs / jnp.linalg.norm(world_dirs, axis=-1, keepdims=True)
+        exclude = self.kin.robot_body_ids
+
+        def cast(v):
+            dist, geom = mjx.ray(self.kin.model, d, cam, v, bodyexclude=exclude)
+            return jnp.asarray(dist, jnp.float32), jnp.asarray(geom, jnp.int32)
+
+        dist, geom = jax.vmap(cast)(unit)
+        hit = (geom >= 0) & (dist >= 0)
+        g = jnp.maximum(geom, 0)
+        point = cam + unit * dist[:, None]
+        local = jnp.einsum("nj,nji->ni", point - d.geom_xpos[g], d.geom_xmat[g].reshape(-1, 3, 3))
+        normal_local = _normals(self._type[g], self._size[g], local)
+        normal = jnp.einsum("nij,nj->ni", d.geom_xmat[g].reshape(-1, 3, 3), normal_local)
+        normal = jnp.where(jnp.sum(normal * unit, -1, keepdims=True) > 0, -normal, normal)
+        shade = 0.25 + 0.45 * jnp.maximum(normal @ jnp.asarray(LIGHT, jnp.float32), 0.0)
+        shade = shade + 0.3 * jnp.abs(jnp.sum(normal * unit, -1))
+        tex = _texture(self._kind[g], self._size[g], local)
+        color = self._rgba[g, :3] * (tex * shade)[:, None]
+        color = jnp.where(hit[:, None], jnp.clip(color, 0.0, 1.0), 0.0)
+        zdepth = jnp.where(hit, dist * (unit @ axes[2]), jnp.nan)
+        h, w = self.height, self.width
+        return Frame(
+            rgb=color.reshape(h, w, 3),
+            depth=zdepth.reshape(h, w),
+            intrinsics=jnp.asarray(self.intrinsics),
+            cam_pos=cam,
+            cam_axes=axes,
+        )
+
+
+def _normals(gtype: jax.Array, size: jax.Array, local: jax.Array) -> jax.Array:
+    """Outward unit normals f32[N, 3] in the geom frame at hit points ``local`` (MuJoCo types)."""
+    # box: the axis where the point is closest to the face
+    rel = jnp.abs(local) / jnp.maximum(size, 1e-9)
+    axis = jnp.argmax(rel, axis=-1)
+    box = jax.nn.one_hot(axis, 3) * jnp.sign(jnp.take_along_axis(local, axis[:, None], -1))
+    sphere = local
+    ellipsoid = local / jnp.maximum(size * size, 1e-12)
+    capsule = local - jnp.stack(
+        [
+            jnp.zeros_like(local[:, 0]),
+            jnp.zeros_like(local[:, 0]),
+            jnp.clip(local[:, 2], -size[:, 1], size[:, 1]),
+        ],
+        -1,
+    )
+    plane = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0]), local.shape)
+    n = jnp.select(
+        [gtype[:, None] == 0, gtype[:, None] == 2, gtype[:, None] == 3, gtype[:, None] == 4],
+        [plane, sphere, capsule, ellipsoid],
+        box,
+    )
+    return n / jnp.maximum(jnp.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+
+
+def _texture(kind: jax.Array, size: jax.Array, local: jax.Array) -> jax.Array:
+    """Procedural texture factor f32[N] from the hit point in the geom frame."""
+    x, y, z = local[:, 0], local[:, 1], local[:, 2]
+    floor = 0.8 + 0.2 * ((jnp.floor(x / 0.5) + jnp.floor(y / 0.5)) % 2)
+    wall = 0.95 + 0.05 * jnp.sin(23.0 * x + 17.0 * y) * jnp.sin(19.0 * z)
+    wood = 0.8 + 0.2 * jnp.sin(40.0 * (x + y) + 3.0 * jnp.sin(7.0 * z))
+    fine = 0.85 + 0.15 * jnp.sign(jnp.sin(60.0 * x) * jnp.sin(60.0 * y) * jnp.sin(60.0 * z))
+    # target: front face (+x) checkerboard in a dark frame, other faces plain
+    front = x > size[:, 0] * 0.98
+    u, v = y / size[:, 1], z / size[:, 2]
+    inner = (jnp.abs(u) < 0.8) & (jnp.abs(v) < 0.8)
+    checker = ((jnp.floor((u + 1) * 2.5) + jnp.floor((v + 1) * 2.5)) % 2) * 1.2 + 0.1
+    target = jnp.where(front, jnp.where(inner, checker, 0.1), 0.9)
+    return jnp.select(
+        [kind == 1, kind == 2, kind == 3, kind == 4, kind == 5],
+        [floor, wall, wood, fine, target],
+        jnp.ones_like(x),
+    )
+
+
+def frame_images(frame: Frame, max_depth_m: float = 6.0) -> tuple[np.ndarray, np.ndarray]:
+    """(BGR uint8 colour image, BGR uint8 colour-mapped depth image) of a frame, for people."""
+    import cv2
+
+    rgb = np.clip(np.asarray(frame.rgb), 0.0, 1.0)
+    color = cv2.cvtColor((rgb * 255).round().astype(np.uint8), cv2.COLOR_RGB2BGR)
+    depth = np.asarray(frame.depth)
+    scaled = np.where(np.isfinite(depth), np.clip(depth / max_depth_m, 0, 1) * 255, 0).astype(
+        np.uint8
+    )
+    depth_img = cv2.applyColorMap(255 - scaled, cv2.COLORMAP_VIRIDIS)
+    depth_img[~np.isfinite(depth)] = 0
+    return color, depth_img
