@@ -99,35 +99,46 @@ class EpisodeResult:
     position_log: jax.Array
 
 
+def true_detection(
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    position: jax.Array,
+    pan: jax.Array,
+    tilt: jax.Array,
+    target_index: jax.Array,
+    target_yaw: jax.Array,
+) -> jax.Array:
+    """Ground-truth probability that a look detects the target; pan and tilt may be f32[V]
+    arrays (one value per view) or scalars.  The truth's b (``params.truth``, line of sight from
+    ``World.visible``) times the recognizer's facing rule."""
+    target = world.admissible_centers[target_index]
+    cam = planner.camera_positions(world, config)[position]
+    axes = geometry.camera_axes(world.position_yaw[position], pan, tilt)  # (..., 3, 3)
+    coords = jnp.einsum("...ij,j->...i", axes, target - cam)
+    seen = jnp.broadcast_to(world.visible[position, target_index], coords.shape[:-1])
+    b = sensor.detection_probability(coords, seen, params.truth, config.fov_h_rad, config.fov_v_rad)
+    faces = sensor.faces_camera(target, target_yaw, cam, params.facing_limit_rad)
+    return jnp.where(faces, b, 0.0)
+
+
 def target_detectability(
     world: World,
     config: StaticConfig,
     params: Params,
-    visible: jax.Array,
     target_index: jax.Array,
     target_yaw: jax.Array,
 ) -> jax.Array:
-    """Ground-truth detection probability of a target from every view, f32[P, V]."""
+    """Ground-truth detection probability of a target placement from every view, f32[P, V]."""
     angles = jnp.asarray(config.view_angles())
-    target = world.admissible_centers[target_index]
-    cams = planner.camera_positions(world, config)
-
-    def at(position):
-        axes = geometry.camera_axes(world.position_yaw[position], angles[:, 0], angles[:, 1])
-        coords = jnp.einsum("vij,j->vi", axes, target - cams[position])
-        seen = jnp.broadcast_to(visible[position, target_index], (angles.shape[0],))
-        b = sensor.detection_probability(
-            coords, seen, params.truth, config.fov_h_rad, config.fov_v_rad
+    return jax.vmap(
+        lambda j: true_detection(
+            world, config, params, j, angles[:, 0], angles[:, 1], target_index, target_yaw
         )
-        faces = sensor.faces_camera(target, target_yaw, cams[position], params.facing_limit_rad)
-        return jnp.where(faces, b, 0.0)
-
-    return jax.vmap(at)(jnp.arange(world.num_positions))
+    )(jnp.arange(world.num_positions))
 
 
-def draw_episode(
-    key: jax.Array, world: World, config: StaticConfig, params: Params, visible: jax.Array
-) -> Draws:
+def draw_episode(key: jax.Array, world: World, config: StaticConfig, params: Params) -> Draws:
     """All random draws of one episode from its key.
 
     Start position uniform over the candidate positions; target voxel uniform over the admissible
@@ -139,9 +150,9 @@ def draw_episode(
     tries = 1 if config.placement == "uniform" else config.placement_tries
     idx = jax.random.randint(k_tgt, (tries,), 0, world.num_admissible, jnp.int32)
     yaw = jax.random.uniform(k_yaw, (tries,), jnp.float32, -jnp.pi, jnp.pi)
-    ok = jax.vmap(
-        lambda i, y: jnp.any(target_detectability(world, config, params, visible, i, y) > 0)
-    )(idx, yaw)
+    ok = jax.vmap(lambda i, y: jnp.any(target_detectability(world, config, params, i, y) > 0))(
+        idx, yaw
+    )
     pick = jnp.argmax(ok)
     return Draws(
         start_position=jax.random.randint(k_pos, (), 0, world.num_positions, jnp.int32),
@@ -160,9 +171,7 @@ def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:
 @functools.partial(jax.jit, static_argnames=("config", "num_episodes"))
 def _draw_many(key, world, params, first_episode, config, num_episodes):
     ids = first_episode + jnp.arange(num_episodes, dtype=jnp.int32)
-    return jax.vmap(
-        lambda e: draw_episode(episode_key(key, e), world, config, params, world.visible)
-    )(ids)
+    return jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params))(ids)
 
 
 def draw_episodes(
@@ -212,37 +221,11 @@ def reset_from_draws(
 
 
 def reset(
-    key: jax.Array, world: World, config: StaticConfig, params: Params, visible: jax.Array
+    key: jax.Array, world: World, config: StaticConfig, params: Params
 ) -> tuple[EpisodeState, Draws]:
-    """Randomize robot start, target position and yaw; return the initial state and the draws.
-
-    ``visible`` is the line-of-sight table (``World.visible``) used to check placements.
-    """
-    draws = draw_episode(key, world, config, params, visible)
+    """Randomize robot start, target position and yaw; return the initial state and the draws."""
+    draws = draw_episode(key, world, config, params)
     return reset_from_draws(draws, world, config, params), draws
-
-
-def true_detection(
-    world: World,
-    config: StaticConfig,
-    params: Params,
-    visible: jax.Array,
-    position: jax.Array,
-    pan: jax.Array,
-    tilt: jax.Array,
-    draws: Draws,
-) -> jax.Array:
-    """Ground-truth probability that a look detects the target, f32[]."""
-    target = world.admissible_centers[draws.target_index]
-    cam = planner.camera_positions(world, config)[position]
-    axes = geometry.camera_axes(world.position_yaw[position], pan, tilt)
-    coords = geometry.camera_coordinates(target[None, :], cam, axes)
-    seen = visible[position, draws.target_index][None]
-    b = sensor.detection_probability(
-        coords, seen, params.truth, config.fov_h_rad, config.fov_v_rad
-    )[0]
-    faces = sensor.faces_camera(target, draws.target_yaw, cam, params.facing_limit_rad)
-    return jnp.where(faces, b, 0.0)
 
 
 def step(
@@ -286,7 +269,9 @@ def step(
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides
-    b_true = true_detection(world, config, params, world.visible, here, pan, tilt, draws)
+    b_true = true_detection(
+        world, config, params, here, pan, tilt, draws.target_index, draws.target_yaw
+    )
     found = draws.detect_u[state.actions] < b_true
     p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
     actions = state.actions + 1
@@ -383,9 +368,7 @@ def _run_with_tables(key, world, tables, params, episodes, config):
 
     def one_chunk(ids):
         live = ids >= 0
-        draw = jax.vmap(
-            lambda e: draw_episode(episode_key(key, e), world, config, params, world.visible)
-        )
+        draw = jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params))
         draws = draw(jnp.maximum(ids, 0))
         final = run_batch(draws, world, tables, config, params, live=live)
         return jax.vmap(_result)(ids, draws, final)

@@ -205,7 +205,7 @@ def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
     for i in (0, 5):
         state, draws = episode.reset(
-            episode.episode_key(key, i), coarse_room, coarse_config, params, coarse_room.visible
+            episode.episode_key(key, i), coarse_room, coarse_config, params
         )
         assert float(state.p.sum() + state.p_out) == pytest.approx(1.0, abs=1e-5)
         final = episode.run_episode(draws, coarse_room, tables, coarse_config, params)
