@@ -21,29 +21,14 @@ def test_help_lists_commands():
     assert out.returncode == 0 and "--episodes" in out.stdout and "--theta-move" in out.stdout
 
 
+SMALL_RUN = (
+    "run --scene room --voxel-mm 100 --episodes 40 --chunk 16 --seed 4 --max-actions 30 --quiet"
+)
+
+
 def test_run_writes_rows_config_and_table(tmp_path, capsys):
     out = tmp_path / "room.parquet"
-    rc = main(
-        [
-            "run",
-            "--scene",
-            "room",
-            "--voxel-mm",
-            "100",
-            "--episodes",
-            "40",
-            "--chunk",
-            "16",
-            "--seed",
-            "4",
-            "--max-actions",
-            "30",
-            "--out",
-            str(out),
-            "--quiet",
-        ]
-    )
-    assert rc == 0
+    assert main(SMALL_RUN.split() + ["--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "| actions |" in printed and "found within budget" in printed
     cols = results.read_table(out)
@@ -65,26 +50,7 @@ def test_run_writes_rows_config_and_table(tmp_path, capsys):
     assert meta["params"]["theta_move"] == 0.05
     assert not (tmp_path / "room.parquet.chunks").exists()
     # CSV too, same rows
-    rc = main(
-        [
-            "run",
-            "--scene",
-            "room",
-            "--voxel-mm",
-            "100",
-            "--episodes",
-            "40",
-            "--chunk",
-            "16",
-            "--seed",
-            "4",
-            "--max-actions",
-            "30",
-            "--out",
-            str(tmp_path / "room.csv"),
-            "--quiet",
-        ]
-    )
+    assert main(SMALL_RUN.split() + ["--out", str(tmp_path / "room.csv")]) == 0
     csv = results.read_table(tmp_path / "room.csv")
     assert np.allclose(csv["time_s"], cols["time_s"]) and (csv["actions"] == cols["actions"]).all()
 
