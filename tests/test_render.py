@@ -10,7 +10,7 @@ from jaxsearch import geometry
 from jaxsearch.cli import main
 from jaxsearch.render import Renderer, pixel_rays
 from jaxsearch.scenes import scene_from_xml
-from jaxsearch.scenes.mjcf import Geom
+from jaxsearch.scenes.mjcf import Geom, signed_distance
 from jaxsearch.scenes.robot import RobotKinematics
 
 BOXES = """
@@ -57,8 +57,11 @@ def test_rendered_depth_matches_analytic_ray_box_distances(scene):
     render = jax.jit(r.render)
     rng = np.random.default_rng()
     errs = []
-    for _ in range(4):
+    while len(errs) < 4:
         x, y = rng.uniform(0.6, 3.4, 2)
+        cam_point = np.array([[x, y, 0.72]])
+        if min(signed_distance(g, cam_point)[0] for g in scene.obstacles) < 0.1:
+            continue  # the camera must stand in free space
         yaw, pan, tilt = rng.uniform(-math.pi, math.pi), rng.uniform(-1, 1), rng.uniform(-0.4, 0.3)
         fr = render(x, y, yaw, pan, tilt)
         cam = np.asarray(fr.cam_pos, np.float64)
