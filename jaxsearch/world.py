@@ -134,6 +134,19 @@ def build_world(spec: SceneSpec, config: StaticConfig) -> World:
     return voxelize(scene_from_spec(spec), config)
 
 
+def floor_map(
+    occupancy: np.ndarray, voxel_size: float, config: StaticConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(free bool[X, Y], lattice cells i32[P, 2]): floor cells where the robot's centre may stand
+    and the candidate cells.  A cell is free when no occupied voxel below ``robot_height_m`` has
+    its centre within ``robot_radius_m`` plus half a voxel, so the robot's disc clears every
+    obstacle to within half a voxel (checked analytically in ``scenes.validate``)."""
+    low = int(math.ceil(config.robot_height_m / voxel_size))
+    blocked = occupancy[:, :, :low].any(axis=2)
+    free = ~inflate(blocked, config.robot_radius_m / voxel_size + 0.5)
+    return free, _lattice_cells(free, voxel_size, config.position_spacing_m)
+
+
 def build_world_from_grid(
     occupancy: np.ndarray, origin: np.ndarray, voxel_size: float, config: StaticConfig, name: str
 ) -> World:
@@ -151,11 +164,7 @@ def build_world_from_grid(
     ijk = np.stack(np.unravel_index(adm_index, occupancy.shape), axis=-1)
     adm_centers = (origin + (ijk + 0.5) * voxel_size).astype(np.float32)
 
-    low = int(math.ceil(config.robot_height_m / voxel_size))
-    blocked = occupancy[:, :, :low].any(axis=2)
-    free = ~inflate(blocked, config.robot_radius_m / voxel_size)
-
-    cells = _lattice_cells(free, voxel_size, config.position_spacing_m)
+    free, cells = floor_map(occupancy, voxel_size, config)
     if len(cells) == 0:
         raise SceneError(
             f"scene {name!r} has no free floor for the robot (radius {config.robot_radius_m} m)"

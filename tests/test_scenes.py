@@ -117,3 +117,39 @@ def test_builtin_offices_are_valid_and_differ_in_size():
     assert load_world("office2", cfg).name == "office2"
     with pytest.raises(SceneError, match="no scene file"):
         load("missing.xml")
+
+
+def test_a_thousand_generator_seeds_give_valid_scenes():
+    """Target not inside furniture and resting on a surface, robot positions clear of obstacles
+    (checked analytically, not by the voxel map), target seen from a candidate position."""
+    from jaxsearch.scenes.mjcf import office_with_target
+    from jaxsearch.scenes.validate import check_office
+
+    cfg = StaticConfig(voxel_size_m=0.1)
+    bad = []
+    for seed in range(1000):
+        size = (float(4 + seed % 6), float(3 + (seed // 6) % 5))
+        spec, target = office_with_target(seed, size, cfg)
+        r = check_office(spec, target, cfg)
+        if not (
+            r["target_free"]
+            and r["target_supported"]
+            and r["positions_free"]
+            and r["target_visible"]
+        ):
+            bad.append((seed, r))
+    assert not bad, bad[:3]
+
+
+def test_the_validator_catches_bad_placements():
+    from jaxsearch.scenes.validate import check_office
+
+    spec = random_office(3, (6.0, 5.0))
+    desk = next(b for b in spec.boxes if b.kind in ("desk", "table", "cabinet"))
+    cfg = StaticConfig(voxel_size_m=0.1)
+    inside = check_office(spec, (tuple(desk.center), 0.0), cfg)
+    assert not inside["target_free"]
+    floating = check_office(spec, ((3.0, 2.5, 1.5), 0.0), cfg)
+    assert not floating["target_supported"]
+    on_desk = (float(desk.center[0]), float(desk.center[1]), float(desk.hi[2] + 0.1))
+    assert check_office(spec, (on_desk, 0.3), cfg)["target_supported"]

@@ -65,13 +65,16 @@ def random_office(
     size_m: tuple[float, float] = (6.0, 5.0),
     height_m: float = 2.0,
     name: str | None = None,
+    attempt: int = 0,
 ) -> SceneSpec:
     """A random office: outer walls, maybe an interior wall with a doorway, and furniture.
 
-    Deterministic in ``seed``.  Furniture is placed against walls or free-standing with at least
-    0.1 m between pieces and a clear 0.9 m corridor through every doorway.
+    Deterministic in (``seed``, ``attempt``); ``attempt`` > 0 gives other layouts of the same
+    seed (used to redraw a layout that leaves no valid target placement).  Furniture is placed
+    against walls or free-standing with at least 0.1 m between pieces and a clear 0.9 m corridor
+    through every doorway.
     """
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed if attempt == 0 else [seed, attempt])
     w, d = float(size_m[0]), float(size_m[1])
     if w < 2.0 or d < 2.0 or height_m < 1.0:
         raise ValueError(
