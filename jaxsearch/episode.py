@@ -250,7 +250,7 @@ def step(
     # where to move next
     move = ~state.just_moved & planner.must_move(scores.cover, params)
     travel = world.travel_distance_m[here]
-    best = jnp.argmax(planner.move_scores(scores.union, travel, here, params)).astype(jnp.int32)
+    best = planner.first_best(planner.move_scores(scores.union, travel, here, params))
     dist = travel[best]
     moved = EpisodeState(
         **{
@@ -265,7 +265,7 @@ def step(
 
     # where to look next
     cost = sensor.look_cost(state.pan, state.tilt, angles[:, 0], angles[:, 1], params)
-    view = jnp.argmax(planner.view_utilities(scores.detect, cost)).astype(jnp.int32)
+    view = planner.first_best(planner.view_utilities(scores.detect, cost))
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides

@@ -211,6 +211,22 @@ def score_all(tables: ViewTables, p: jax.Array) -> tuple[jax.Array, jax.Array, j
     return s.detect, s.cover, s.union[0]
 
 
+TIE_RTOL = 1e-5
+
+
+def first_best(scores: jax.Array, rtol: float = TIE_RTOL) -> jax.Array:
+    """Index of the best score, treating scores within ``rtol`` (relative) of the maximum as tied
+    and taking the lowest index among them, i32[].
+
+    Scores that are equal in exact arithmetic (two positions whose unions hold the same voxels,
+    symmetric views) come out a few ulps apart in float32 depending on summation order, which
+    differs between devices and libraries; this makes such ties break the same way everywhere.
+    """
+    best = jnp.max(scores)
+    tied = scores >= best - rtol * jnp.abs(best)
+    return jnp.argmax(tied).astype(jnp.int32)
+
+
 def view_utilities(detect: jax.Array, cost: jax.Array) -> jax.Array:
     """E(f) = P_Psi(f) / t(f) for the views of one position: f32[V] / f32[V]."""
     return detect / cost

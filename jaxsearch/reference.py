@@ -116,6 +116,14 @@ class EpisodeOutcome:
     final_p_out: float
 
 
+def first_best(scores: np.ndarray, rtol: float = 1e-5) -> int:
+    """Lowest index among the scores within ``rtol`` (relative) of the maximum."""
+    best = scores.max()
+    if not np.isfinite(best):
+        return 0
+    return int(np.flatnonzero(scores >= best - rtol * abs(best))[0])
+
+
 class ReferenceSearch:
     """The search algorithm for one scene, in NumPy; tables are built once at construction."""
 
@@ -209,7 +217,7 @@ class ReferenceSearch:
                     )
                 score[~np.isfinite(self.travel[pos])] = -np.inf
                 score[pos] = -np.inf
-                new = int(np.argmax(score))
+                new = first_best(score)
                 distance += self.travel[pos, new]
                 time_s += self.travel[pos, new] / float(prm.speed_m_per_s)
                 pos = new
@@ -219,7 +227,7 @@ class ReferenceSearch:
                 np.abs(tilts - tilt) * float(prm.tilt_time_s_per_rad),
             )
             cost = slew + float(prm.look_time_s)
-            view = int(np.argmax((self.b[pos] @ p) / cost))
+            view = first_best((self.b[pos] @ p) / cost)
             pan, tilt = self.angles[view]
             time_s += cost[view]
             views.append(view)
