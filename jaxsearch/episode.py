@@ -115,7 +115,7 @@ def true_detection(
     target = world.admissible_centers[target_index]
     cam = planner.camera_positions(world, config)[position]
     axes = geometry.camera_axes(world.position_yaw[position], pan, tilt)  # (..., 3, 3)
-    coords = jnp.einsum("...ij,j->...i", axes, target - cam)
+    coords = jnp.einsum("...ij,j->...i", axes, target - cam, precision=jax.lax.Precision.HIGHEST)
     seen = jnp.broadcast_to(world.visible[position, target_index], coords.shape[:-1])
     b = sensor.detection_probability(coords, seen, params.truth, config.fov_h_rad, config.fov_v_rad)
     faces = sensor.faces_camera(target, target_yaw, cam, params.facing_limit_rad)

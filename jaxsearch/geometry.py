@@ -45,8 +45,11 @@ def camera_axes(yaw: jax.Array, pan: jax.Array, tilt: jax.Array) -> jax.Array:
 
 
 def camera_coordinates(points: jax.Array, cam_pos: jax.Array, axes: jax.Array) -> jax.Array:
-    """Points f32[N, 3] expressed in the camera frame (x_c right, y_c up, z_c depth), f32[N, 3]."""
-    return (points - cam_pos) @ axes.T
+    """Points f32[N, 3] expressed in the camera frame (x_c right, y_c up, z_c depth), f32[N, 3].
+
+    Full float32 precision (no TF32 on GPUs): frustum edges and b must not depend on the device.
+    """
+    return jnp.matmul(points - cam_pos, axes.T, precision=jax.lax.Precision.HIGHEST)
 
 
 def frustum_margins(cam_coords: jax.Array, fov_h: float, fov_v: float) -> tuple[jax.Array, ...]:

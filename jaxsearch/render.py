@@ -38,6 +38,7 @@ _KIND_OF = {
     "chair": "fine",
     "target": "target",
 }
+HIGH = jax.lax.Precision.HIGHEST  # full float32 on GPUs (depth must be exact to 1e-4 m)
 LIGHT = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])
 
 
@@ -118,7 +119,7 @@ class Renderer:
         cam = d.cam_xpos[self.kin.eye_id]
         xmat = d.cam_xmat[self.kin.eye_id]
         axes = jnp.stack([xmat[:, 0], xmat[:, 1], -xmat[:, 2]])
-        world_dirs = self._rays @ axes  # (N, 3), z-component 1 in camera frame
+        world_dirs = jnp.matmul(self._rays, axes, precision=HIGH)  # (N, 3), camera z = 1
         unit = world_dirs / jnp.linalg.norm(world_dirs, axis=-1, keepdims=True)
         exclude = self.kin.robot_body_ids
 
@@ -130,16 +131,17 @@ class Renderer:
         hit = (geom >= 0) & (dist >= 0)
         g = jnp.maximum(geom, 0)
         point = cam + unit * dist[:, None]
-        local = jnp.einsum("nj,nji->ni", point - d.geom_xpos[g], d.geom_xmat[g].reshape(-1, 3, 3))
+        rot = d.geom_xmat[g].reshape(-1, 3, 3)
+        local = jnp.einsum("nj,nji->ni", point - d.geom_xpos[g], rot, precision=HIGH)
         normal_local = _normals(self._type[g], self._size[g], local)
-        normal = jnp.einsum("nij,nj->ni", d.geom_xmat[g].reshape(-1, 3, 3), normal_local)
+        normal = jnp.einsum("nij,nj->ni", rot, normal_local, precision=HIGH)
         normal = jnp.where(jnp.sum(normal * unit, -1, keepdims=True) > 0, -normal, normal)
         shade = 0.25 + 0.45 * jnp.maximum(normal @ jnp.asarray(LIGHT, jnp.float32), 0.0)
         shade = shade + 0.3 * jnp.abs(jnp.sum(normal * unit, -1))
         tex = _texture(self._kind[g], self._size[g], local)
         color = self._rgba[g, :3] * (tex * shade)[:, None]
         color = jnp.where(hit[:, None], jnp.clip(color, 0.0, 1.0), 0.0)
-        zdepth = jnp.where(hit, dist * (unit @ axes[2]), jnp.nan)
+        zdepth = jnp.where(hit, dist * jnp.sum(unit * axes[2], axis=-1), jnp.nan)
         h, w = self.height, self.width
         return Frame(
             rgb=color.reshape(h, w, 3),
