@@ -125,15 +125,9 @@ def cmd_render(a: argparse.Namespace) -> int:
     import numpy as np
 
     from jaxsearch.render import Renderer, frame_images
-    from jaxsearch.scenes import builtin_mjcf_path, builtin_scene, load, scene_from_spec
-    from jaxsearch.scenes.procedural import BUILTIN
+    from jaxsearch.scenes import resolve
 
-    if a.scene in BUILTIN or a.scene.startswith("random:"):
-        scene = scene_from_spec(builtin_scene(a.scene))
-    elif builtin_mjcf_path(a.scene) is not None or a.scene.endswith(".xml"):
-        scene = load(a.scene)
-    else:
-        scene = scene_from_spec(builtin_scene(a.scene))  # raises the unknown-scene error
+    scene = resolve(a.scene)
     if a.pose is None:
         lo, hi = np.array(scene.region_lo), np.array(scene.region_hi)
         x, y, yaw = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0

@@ -217,11 +217,6 @@ def _lattice_cells(free: np.ndarray, voxel_size: float, spacing: float) -> np.nd
 def load_world(name: str, config: StaticConfig) -> World:
     """World of a scene: a built-in procedural name (``room``, ``office``, ``floor``,
     ``random:SEED[:WxD]``), a built-in MJCF office, or a path to any MJCF file."""
-    from jaxsearch.scenes import builtin_mjcf_path, load, voxelize
-    from jaxsearch.scenes.procedural import BUILTIN, builtin_scene
+    from jaxsearch.scenes import resolve, voxelize
 
-    if name in BUILTIN or name.startswith("random:"):
-        return build_world(builtin_scene(name), config)
-    if builtin_mjcf_path(name) is not None or name.endswith(".xml"):
-        return voxelize(load(name), config)
-    return build_world(builtin_scene(name), config)  # raises the unknown-scene error
+    return voxelize(resolve(name), config)

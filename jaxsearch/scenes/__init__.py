@@ -37,6 +37,18 @@ def scene_from_spec(spec: SceneSpec) -> Scene:
     return Scene(spec.name, spec_to_mjcf(spec), tuple(geoms), (0.0, 0.0, 0.0), tuple(spec.size))
 
 
+def resolve(name: str) -> Scene:
+    """The scene of any name the commands accept: a built-in procedural scene (``room``,
+    ``office``, ``floor``, ``random:SEED[:WxD]``), a built-in MJCF office, or an MJCF path."""
+    from jaxsearch.scenes.procedural import BUILTIN
+
+    if name in BUILTIN or name.startswith("random:"):
+        return scene_from_spec(builtin_scene(name))
+    if builtin_mjcf_path(name) is not None or name.endswith(".xml"):
+        return load(name)
+    return scene_from_spec(builtin_scene(name))  # raises the unknown-scene error
+
+
 def voxelize(scene: Scene, config):
     """The :class:`~jaxsearch.world.World` of a scene at ``config.voxel_size_m``.
 
@@ -60,6 +72,7 @@ __all__ = [
     "builtin_scene",
     "load",
     "random_office",
+    "resolve",
     "scene_from_spec",
     "scene_from_xml",
     "voxelize",
