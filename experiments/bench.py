@@ -81,7 +81,9 @@ def bench_jax(world, config, params, batch: int, key) -> dict:
     compile_s -= run_s  # first call = compile + one run
     steps = int(np.asarray(res.actions).sum())
     eps = jnp.arange(batch, dtype=jnp.int32)
-    lowered = episode._run.lower(key, world, episode.canonical_params(params), eps, config)
+    prm = episode.canonical_params(params)
+    tables = episode.view_tables(world, config, prm)  # the function timed above
+    lowered = episode._run_with_tables.lower(key, world, tables, prm, eps, config)
     mem = lowered.compile().memory_analysis()
     peak = 0
     if mem is not None:

@@ -168,10 +168,15 @@ def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:
     return jax.random.fold_in(key, episode)
 
 
+def _draw_ids(key, world, config, params, ids):
+    """Draws of the episodes numbered ``ids`` (i32[E]) of a run with base key ``key``."""
+    return jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params))(ids)
+
+
 @functools.partial(jax.jit, static_argnames=("config", "num_episodes"))
 def _draw_many(key, world, params, first_episode, config, num_episodes):
     ids = first_episode + jnp.arange(num_episodes, dtype=jnp.int32)
-    return jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params))(ids)
+    return _draw_ids(key, world, config, params, ids)
 
 
 def draw_episodes(
@@ -368,8 +373,7 @@ def _run_with_tables(key, world, tables, params, episodes, config):
 
     def one_chunk(ids):
         live = ids >= 0
-        draw = jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params))
-        draws = draw(jnp.maximum(ids, 0))
+        draws = _draw_ids(key, world, config, params, jnp.maximum(ids, 0))
         final = run_batch(draws, world, tables, config, params, live=live)
         return jax.vmap(_result)(ids, draws, final)
 

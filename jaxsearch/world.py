@@ -15,6 +15,7 @@ import numpy as np
 
 from jaxsearch.config import StaticConfig
 from jaxsearch.planner import geodesic_distance_field, visibility_table
+from jaxsearch.scenes.mjcf import SceneError  # one error type for all scenes
 from jaxsearch.scenes.procedural import SceneSpec
 
 # StaticConfig fields that a World's grids depend on (checked again when episodes run)
@@ -28,9 +29,6 @@ WORLD_CONFIG_FIELDS = (
     "support_band_m",
     "target_height_band_m",
 )
-
-
-from jaxsearch.scenes.mjcf import SceneError  # noqa: E402  (one error type for all scenes)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,3 +1,4 @@
+import functools
 import json
 import subprocess
 import sys
@@ -67,48 +68,19 @@ def test_resume_after_interruption_gives_the_same_rows(
     tmp_path, coarse_room, coarse_config, params
 ):
     ck = tmp_path / "ck"
-    full = run_monte_carlo(coarse_room, coarse_config, params, 50, seed=9, chunk=16, progress=False)
-    # an interrupted run: only some chunks finished
-    run_monte_carlo(
-        coarse_room, coarse_config, params, 50, seed=9, chunk=16, checkpoint_dir=ck, progress=False
+    run = functools.partial(
+        run_monte_carlo, coarse_room, coarse_config, params, 50, chunk=16, progress=False
     )
-    (ck / "chunk-000000016.parquet").unlink()
+    full = run(seed=9)
+    run(seed=9, checkpoint_dir=ck)
+    (ck / "chunk-000000016.parquet").unlink()  # an interrupted run: one chunk missing
     with pytest.raises(FileExistsError, match="--resume"):
-        run_monte_carlo(
-            coarse_room,
-            coarse_config,
-            params,
-            50,
-            seed=9,
-            chunk=16,
-            checkpoint_dir=ck,
-            progress=False,
-        )
-    resumed = run_monte_carlo(
-        coarse_room,
-        coarse_config,
-        params,
-        50,
-        seed=9,
-        chunk=16,
-        checkpoint_dir=ck,
-        resume=True,
-        progress=False,
-    )
+        run(seed=9, checkpoint_dir=ck)
+    resumed = run(seed=9, checkpoint_dir=ck, resume=True)
     for k in full:
         assert np.array_equal(full[k], resumed[k]), k
     with pytest.raises(ValueError, match="cannot resume"):
-        run_monte_carlo(
-            coarse_room,
-            coarse_config,
-            params,
-            50,
-            seed=10,
-            chunk=16,
-            checkpoint_dir=ck,
-            resume=True,
-            progress=False,
-        )
+        run(seed=10, checkpoint_dir=ck, resume=True)
 
 
 def test_summary_intervals():
