@@ -7,13 +7,14 @@ point in the hit geom's own frame:
 
 * the geom's material colour times a procedural texture that depends on its kind (read off the geom
   name): floor tiles, wall plaster, wood grain on desks, tables and shelves, and a fine pattern on
-  cabinets and chairs.  The target's front face (+x of its body) carries a high-contrast
-  checkerboard inside a dark frame, so that the recognizer has a distinctive template;
+  cabinets and chairs.  The target's front face (+x of its body) carries the recognizer's 4 x 4 code
+  (:func:`jaxsearch.recognizer.face_code`), bright 1.0 and dark 0.12; its other faces are plain;
 * Lambert shading with the analytic surface normal of the primitive: ambient 0.25, a fixed light
   0.45 and a camera headlight 0.3.
 
-Depth is the z-depth along the optical axis in metres, NaN where no geom is hit.  Frames are
-pure functions of (x, y, yaw, pan, tilt): jit- and vmap-able.
+Depth is the z-depth along the optical axis in metres, NaN where no geom is hit.  The scene's
+target is a mocap body (:func:`jaxsearch.scenes.mjcf.with_movable_target`), so frames are pure
+functions of (x, y, yaw, pan, tilt, target position, target yaw): jit- and vmap-able.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch.scenes.mjcf import Scene
+from jaxsearch.recognizer import face_code
+from jaxsearch.scenes.mjcf import Scene, with_movable_target
 from jaxsearch.scenes.robot import RobotKinematics
 
 KINDS = ("plain", "floor", "wall", "wood", "fine", "target")
@@ -90,7 +92,7 @@ class Renderer:
     def __init__(
         self, scene: Scene, width: int = 160, height: int = 120, fov_h: float = np.radians(66)
     ):
-        self.kin = RobotKinematics(scene.xml)
+        self.kin = RobotKinematics(with_movable_target(scene.xml))
         m = self.kin.mj_model
         self.width, self.height = width, height
         self.intrinsics = intrinsics_for(width, height, fov_h)
@@ -111,11 +113,16 @@ class Renderer:
         self._rgba = jnp.asarray(rgba)
         self.geom_names = names
 
-    def render(self, x, y, yaw, pan, tilt) -> Frame:
-        """One frame for base pose (x, y, yaw) and pan, tilt (rad); traceable (jit/vmap)."""
+    def render(self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None) -> Frame:
+        """One frame for base pose (x, y, yaw) and pan, tilt (rad); traceable (jit/vmap).
+
+        ``target_pos`` (f32[3], m) and ``target_yaw`` (rad) place the target cube; None keeps
+        the scene's own target pose (or none)."""
         from mujoco import mjx
 
-        d = self.kin.data(x, y, yaw, pan, tilt)
+        if (target_pos is None) != (target_yaw is None):
+            raise ValueError("give both target_pos and target_yaw, or neither")
+        d = self.kin.data(x, y, yaw, pan, tilt, target_pos, target_yaw)
         cam = d.cam_xpos[self.kin.eye_id]
         xmat = d.cam_xmat[self.kin.eye_id]
         axes = jnp.stack([xmat[:, 0], xmat[:, 1], -xmat[:, 2]])
@@ -184,12 +191,11 @@ def _texture(kind: jax.Array, size: jax.Array, local: jax.Array) -> jax.Array:
     wall = 0.95 + 0.05 * jnp.sin(23.0 * x + 17.0 * y) * jnp.sin(19.0 * z)
     wood = 0.8 + 0.2 * jnp.sin(40.0 * (x + y) + 3.0 * jnp.sin(7.0 * z))
     fine = 0.85 + 0.15 * jnp.sign(jnp.sin(60.0 * x) * jnp.sin(60.0 * y) * jnp.sin(60.0 * z))
-    # target: front face (+x) checkerboard in a dark frame, other faces plain
+    # target: the recognizer's code on the front face (+x; y is right, z up for a camera facing
+    # it), other faces plain
     front = x > size[:, 0] * 0.98
-    u, v = y / size[:, 1], z / size[:, 2]
-    inner = (jnp.abs(u) < 0.8) & (jnp.abs(v) < 0.8)
-    checker = ((jnp.floor((u + 1) * 2.5) + jnp.floor((v + 1) * 2.5)) % 2) * 1.2 + 0.1
-    target = jnp.where(front, jnp.where(inner, checker, 0.1), 0.9)
+    code = face_code(y / size[:, 1], z / size[:, 2])
+    target = jnp.where(front, jnp.where(code > 0, 1.0, 0.12), 0.9)
     return jnp.select(
         [kind == 1, kind == 2, kind == 3, kind == 4, kind == 5],
         [floor, wall, wood, fine, target],

@@ -29,8 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxsearch.recognizer import TARGET_EDGE_M
+
 SUPPORTED = ("plane", "sphere", "capsule", "ellipsoid", "box")
-TARGET_HALF_M = 0.1  # the target is a 0.2 m cube
+TARGET_HALF_M = TARGET_EDGE_M / 2  # the target cube (jaxsearch.recognizer)
 
 
 class SceneError(ValueError):
@@ -232,7 +234,7 @@ def spec_to_mjcf(spec, target: tuple[tuple[float, float, float], float] | None =
     """MJCF text of a procedural :class:`~jaxsearch.scenes.procedural.SceneSpec`.
 
     Boxes become static box geoms with one material each kind; the floor is a plane; the search
-    region is the ``search_region`` site; ``target = ((x, y, z), yaw)`` adds a 0.2 m target cube
+    region is the ``search_region`` site; ``target = ((x, y, z), yaw)`` adds the target cube
     body centred at (x, y, z) with its front face (+x of the body) turned to ``yaw`` (rad).
     """
     root = ET.Element("mujoco", model=spec.name.replace(":", "_"))
@@ -280,10 +282,47 @@ def spec_to_mjcf(spec, target: tuple[tuple[float, float, float], float] | None =
             world, "body", name="target", pos=_fmt((x, y, z)), euler=_fmt((0, 0, math.degrees(yaw)))
         )
         ET.SubElement(
-            body, "geom", name="target_box", type="box", size="0.1 0.1 0.1", material="mat_target"
+            body, "geom", name="target_box", type="box", size=_fmt([TARGET_HALF_M] * 3),
+            material="mat_target",
         )
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def with_movable_target(xml: str, pos=None, yaw: float | None = None) -> str:
+    """The scene's MJCF with its ``target`` body (if any) replaced by a mocap body of the same
+    name carrying the target cube, so that the target's pose is a per-frame input
+    (``mocap_pos`` / ``mocap_quat``).  The default pose is ``pos``/``yaw``, else the scene's
+    target pose, else parked 100 m below the floor (out of every view)."""
+    root = ET.fromstring(xml)
+    world = root.find("worldbody")
+    if world is None:
+        raise SceneError("scene MJCF has no <worldbody>")
+    old = world.find("body[@name='target']")
+    if old is not None:
+        if pos is None:
+            pos = [float(v) for v in old.get("pos", "0 0 0").split()]
+        if yaw is None and old.get("euler"):
+            yaw = math.radians(float(old.get("euler").split()[2]))
+        world.remove(old)
+    asset = root.find("asset")
+    if asset is None:
+        asset = ET.SubElement(root, "asset")
+    if asset.find("material[@name='mat_target']") is None:
+        ET.SubElement(asset, "material", name="mat_target", rgba="0.9 0.1 0.1 1")
+    body = ET.SubElement(
+        world,
+        "body",
+        name="target",
+        mocap="true",
+        pos=_fmt(pos if pos is not None else (0.0, 0.0, -100.0)),
+        euler=_fmt((0, 0, math.degrees(yaw or 0.0))),
+    )
+    ET.SubElement(
+        body, "geom", name="target_box", type="box", size=_fmt([TARGET_HALF_M] * 3),
+        material="mat_target", contype="0", conaffinity="0",
+    )
+    return ET.tostring(root, encoding="unicode")
 
 
 def place_target(spec, seed: int, accept=None) -> tuple[tuple[float, float, float], float]:

@@ -74,16 +74,32 @@ class RobotKinematics:
             [m.jnt_qposadr[m.joint(n).id] for n in ("base_x", "base_y", "base_yaw", "pan", "tilt")]
         )
         self.eye_id = m.camera("eye").id
+        names = [m.body(i).name for i in range(m.nbody)]
+        self.target_mocap_id = int(m.body_mocapid[names.index("target")]) if "target" in names else -1
+        self.has_mocap_target = self.target_mocap_id >= 0
         self.robot_body_ids = tuple(int(m.body(n).id) for n in ROBOT_BODIES)
 
-    def data(self, x, y, yaw, pan, tilt):
-        """MJX data after forward kinematics for one robot configuration (traceable)."""
+    def data(self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None):
+        """MJX data after forward kinematics for one robot configuration (traceable).
+
+        ``target_pos`` (f32[3], m) and ``target_yaw`` (rad) move a mocap ``target`` body (see
+        :func:`jaxsearch.scenes.mjcf.with_movable_target`); None keeps its default pose."""
         from mujoco import mjx
 
         qpos = self._data.qpos.at[jnp.asarray(self._qadr)].set(
             jnp.stack([jnp.asarray(v, jnp.float32) for v in (x, y, yaw, pan, tilt)])
         )
-        d = mjx.kinematics(self.model, self._data.replace(qpos=qpos))
+        data = self._data.replace(qpos=qpos)
+        if target_pos is not None:
+            if not self.has_mocap_target:
+                raise ValueError("this scene has no movable target (use with_movable_target)")
+            half = 0.5 * jnp.asarray(target_yaw, jnp.float32)
+            quat = jnp.stack([jnp.cos(half), 0.0 * half, 0.0 * half, jnp.sin(half)])
+            data = data.replace(
+                mocap_pos=data.mocap_pos.at[self.target_mocap_id].set(jnp.asarray(target_pos, jnp.float32)),
+                mocap_quat=data.mocap_quat.at[self.target_mocap_id].set(quat),
+            )
+        d = mjx.kinematics(self.model, data)
         return mjx.camlight(self.model, d)
 
     def camera_pose(self, x, y, yaw, pan, tilt) -> tuple[jax.Array, jax.Array]:

@@ -2,7 +2,7 @@
 
 ``check_office(spec, target, config)`` tests, analytically where possible:
 
-* the target cube (0.2 m, any yaw) intersects no obstacle and rests on the floor or on the top
+* the target cube (``TARGET_HALF_M``, any yaw) intersects no obstacle and rests on the floor or on the top
   of an obstacle under it;
 * every candidate robot position keeps the robot's disc (radius ``robot_radius_m``, up to
   ``robot_height_m``) clear of every obstacle to within half a voxel, checked by signed distance,

@@ -26,8 +26,8 @@
     <geom name="distractor3" type="box" size="0.0547285 0.0814697 0.0525798" pos="2.47487 0.314726 1.05258" material="mat_distractor" />
     <geom name="distractor4" type="box" size="0.0858738 0.0964526 0.052259" pos="2.28839 0.295225 1.05226" material="mat_distractor" />
     <site name="search_region" type="box" size="3 2.5 1" pos="3 2.5 1" rgba="0 0 0 0" />
-    <body name="target" pos="3.6622 2.221 0.1" euler="0 0 77.2256">
-      <geom name="target_box" type="box" size="0.1 0.1 0.1" material="mat_target" />
+    <body name="target" pos="3.6622 2.221 0.15" euler="0 0 77.2256">
+      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" />
     </body>
   </worldbody>
 </mujoco>

@@ -37,8 +37,8 @@
     <geom name="distractor7" type="box" size="0.0774248 0.105958 0.0985511" pos="8.29819 5.01314 0.848551" material="mat_distractor" />
     <geom name="distractor8" type="box" size="0.10826 0.120052 0.0586897" pos="8.45577 5.71448 0.80869" material="mat_distractor" />
     <site name="search_region" type="box" size="4.5 3.5 1" pos="4.5 3.5 1" rgba="0 0 0 0" />
-    <body name="target" pos="0.318635 1.55395 1.9" euler="0 0 -177.604">
-      <geom name="target_box" type="box" size="0.1 0.1 0.1" material="mat_target" />
+    <body name="target" pos="3.2943 3.23226 0.6" euler="0 0 -83.7764">
+      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" />
     </body>
   </worldbody>
 </mujoco>

@@ -1,0 +1,305 @@
+"""Calibrating the sensor model's b to the pixel recognizer.
+
+:func:`measure` renders the target in an empty hall (``HALL_MJCF``: floor and four textured
+walls, nothing to occlude it) at random distances, off-axis angles and facing angles, runs the
+recognizer on every frame and returns one row per frame.  :func:`fit_profile` fits the
+documented plateau-Gaussian b (``jaxsearch.sensor``) and the facing limit to those outcomes by
+maximum likelihood with optax:
+
+    P(detected) = b(d, alpha) * sigmoid((facing_limit - |facing|) / FACING_WIDTH_RAD)
+
+with the range [d_min, d_max] held at the recognizer's (a hard gate in both).  The fitted profile
+ships as ``jaxsearch/data/rendered_profile.json`` (written by ``experiments/calibrate.py``) and
+:func:`rendered_params` loads it: the default model of rendered-mode episodes.
+
+Conditions (per sample): ``distance_m`` from the optical centre to the target's centre,
+``off_axis_rad`` angle between the optical axis and the direction to the target's centre,
+``facing_rad`` angle between the target's front normal and the horizontal direction to the camera.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.config import DetectionProfile, Params
+from jaxsearch.recognizer import TARGET_EDGE_M, Recognizer, RecognizerConfig
+
+PROFILE_PATH = Path(__file__).parent / "data" / "rendered_profile.json"
+FACING_WIDTH_RAD = math.radians(2.0)
+HALL_SIZE_M = 12.0
+
+HALL_MJCF = f"""<mujoco model="calibration_hall">
+  <asset>
+    <material name="mat_floor" rgba="0.6 0.6 0.6 1"/>
+    <material name="mat_wall" rgba="0.85 0.85 0.8 1"/>
+  </asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="{HALL_SIZE_M / 2} {HALL_SIZE_M / 2} 0.1"
+          pos="{HALL_SIZE_M / 2} {HALL_SIZE_M / 2} 0" material="mat_floor"/>
+    <geom name="wall1" type="box" size="0.05 {HALL_SIZE_M / 2} 1.25"
+          pos="0.05 {HALL_SIZE_M / 2} 1.25" material="mat_wall"/>
+    <geom name="wall2" type="box" size="0.05 {HALL_SIZE_M / 2} 1.25"
+          pos="{HALL_SIZE_M - 0.05} {HALL_SIZE_M / 2} 1.25" material="mat_wall"/>
+    <geom name="wall3" type="box" size="{HALL_SIZE_M / 2} 0.05 1.25"
+          pos="{HALL_SIZE_M / 2} 0.05 1.25" material="mat_wall"/>
+    <geom name="wall4" type="box" size="{HALL_SIZE_M / 2} 0.05 1.25"
+          pos="{HALL_SIZE_M / 2} {HALL_SIZE_M - 0.05} 1.25" material="mat_wall"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+@dataclasses.dataclass(frozen=True)
+class Conditions:
+    """Sampled viewing conditions, NumPy arrays of length N.
+
+    Robot base (x, y, yaw) and tilt (rad; pan is 0), target centre f32[N, 3] and yaw, and the
+    conditions distance_m, off_axis_rad, facing_rad (signed), elevation_rad (of the target seen
+    from the camera).
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    tilt: np.ndarray
+    target_pos: np.ndarray
+    target_yaw: np.ndarray
+    distance_m: np.ndarray
+    off_axis_rad: np.ndarray
+    facing_rad: np.ndarray
+    elevation_rad: np.ndarray
+
+
+def sample_conditions(
+    seed: int,
+    n: int,
+    fov_h: float = math.radians(66.0),
+    fov_v: float = math.radians(50.0),
+    distance_range_m: tuple[float, float] = (0.3, 4.0),
+    max_facing_rad: float = math.radians(90.0),
+    camera_height_m: float = 0.72,
+) -> Conditions:
+    """N random viewing conditions in the hall: the robot in the middle with random heading and
+    a tilt of the view grid (-20, 0, 20 deg); the target's centre at a uniform distance and at
+    uniform horizontal / vertical angles that keep its bounding sphere inside the frustum (where
+    they can), at least its half edge above the floor; its front turned by a uniform facing angle from the camera."""
+    rng = np.random.default_rng(seed)
+    half = TARGET_EDGE_M / 2
+    out: dict[str, list] = {k: [] for k in Conditions.__dataclass_fields__}
+    tilts = np.radians([-20.0, 0.0, 20.0])
+    while len(out["x"]) < n:
+        yaw = rng.uniform(-math.pi, math.pi)
+        tilt = float(rng.choice(tilts))
+        d = rng.uniform(*distance_range_m)
+        # angles inside the frustum, the target's bounding sphere kept inside it
+        margin = math.asin(min(1.0, half * math.sqrt(3.0) / d))
+        ah = rng.uniform(-1, 1) * max(fov_h / 2 - margin, 0.0)
+        av = rng.uniform(-1, 1) * max(fov_v / 2 - margin, 0.0)
+        ray_cam = np.array([math.tan(ah), math.tan(av), 1.0])
+        ray_cam /= np.linalg.norm(ray_cam)
+        az, ct, st = yaw, math.cos(tilt), math.sin(tilt)
+        ca, sa = math.cos(az), math.sin(az)
+        right = np.array([sa, -ca, 0.0])
+        up = np.array([-st * ca, -st * sa, ct])
+        fwd = np.array([ct * ca, ct * sa, st])
+        direction = ray_cam[0] * right + ray_cam[1] * up + ray_cam[2] * fwd
+        base = np.array([HALL_SIZE_M / 2, HALL_SIZE_M / 2])
+        cam = np.array([base[0], base[1], camera_height_m])
+        target = cam + d * direction
+        if target[2] < half + 0.01 or target[2] > 2.3:
+            continue
+        bearing = math.atan2(cam[1] - target[1], cam[0] - target[0])
+        facing = rng.uniform(-1, 1) * max_facing_rad
+        horiz = math.hypot(*(target[:2] - cam[:2]))
+        out["x"].append(base[0])
+        out["y"].append(base[1])
+        out["yaw"].append(yaw)
+        out["tilt"].append(tilt)
+        out["target_pos"].append(target)
+        out["target_yaw"].append(bearing + facing)
+        out["distance_m"].append(d)
+        out["off_axis_rad"].append(math.acos(np.clip(ray_cam[2], -1, 1)))
+        out["facing_rad"].append(facing)
+        out["elevation_rad"].append(math.atan2(target[2] - cam[2], horiz))
+    return Conditions(**{k: np.asarray(v, np.float32) for k, v in out.items()})
+
+
+def measure(
+    conditions: Conditions,
+    recognizer_config: RecognizerConfig | None = None,
+    width: int = 160,
+    height: int = 120,
+    fov_h: float = math.radians(66.0),
+    chunk: int = 128,
+    progress: bool = False,
+) -> dict[str, np.ndarray]:
+    """Render every condition in the hall and recognize; a dict of columns (the conditions plus
+    ``detected``, ``score`` and the recognizer's ``estimated_distance_m``)."""
+    from jaxsearch.render import Renderer
+    from jaxsearch.scenes import scene_from_xml
+
+    renderer = Renderer(scene_from_xml(HALL_MJCF, "calibration_hall"), width, height, fov_h)
+    recognizer = Recognizer(
+        recognizer_config or RecognizerConfig(), renderer.intrinsics, width, height
+    )
+
+    def one(x, y, yaw, tilt, tpos, tyaw):
+        frame = renderer.render(x, y, yaw, 0.0, tilt, tpos, tyaw)
+        return recognizer(frame.rgb, frame.depth)
+
+    run = jax.jit(jax.vmap(one))
+    n = len(conditions.x)
+    fields = ("x", "y", "yaw", "tilt", "target_pos", "target_yaw")
+    parts = []
+    starts = range(0, n, chunk)
+    if progress:
+        from tqdm import tqdm
+
+        starts = tqdm(starts, desc="calibration frames", unit="chunk")
+    for s in starts:
+        idx = np.arange(s, s + chunk) % n  # pad the last chunk: one compilation
+        args = [jnp.asarray(getattr(conditions, f)[idx]) for f in fields]
+        res = jax.device_get(run(*args))
+        parts.append(jax.tree.map(lambda a, m=min(chunk, n - s): np.asarray(a)[:m], res))
+    cols = {k: v for k, v in dataclasses.asdict(conditions).items() if k != "target_pos"}
+    cols["target_z"] = conditions.target_pos[:, 2]
+    cols["detected"] = np.concatenate([p.detected for p in parts])
+    cols["score"] = np.concatenate([p.score for p in parts])
+    cols["estimated_distance_m"] = np.concatenate([p.distance_m for p in parts])
+    return cols
+
+
+def _unpack(raw: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    sp = jax.nn.softplus
+    return {
+        "b_max": 0.001 + 0.998 * jax.nn.sigmoid(raw["b_max"]),
+        "d_plateau_m": sp(raw["d_plateau_m"]),
+        "sigma_d_m": 0.01 + sp(raw["sigma_d_m"]),
+        "alpha_plateau_rad": sp(raw["alpha_plateau_rad"]),
+        "sigma_alpha_rad": 0.005 + sp(raw["sigma_alpha_rad"]),
+        "facing_limit_rad": sp(raw["facing_limit_rad"]),
+    }
+
+
+def _inverse_softplus(y: float) -> float:
+    return float(np.log(np.expm1(y)))
+
+
+def detection_model(values, distance, off_axis, facing, d_min, d_max):
+    """P(detected) of the fitted form for condition arrays (see module doc)."""
+    from jaxsearch.sensor import plateau_gaussian
+
+    b = (
+        values["b_max"]
+        * plateau_gaussian(distance, values["d_plateau_m"], values["sigma_d_m"])
+        * plateau_gaussian(off_axis, values["alpha_plateau_rad"], values["sigma_alpha_rad"])
+    )
+    gate = (distance >= d_min) & (distance <= d_max)
+    facing_ok = jax.nn.sigmoid((values["facing_limit_rad"] - jnp.abs(facing)) / FACING_WIDTH_RAD)
+    return jnp.where(gate, b * facing_ok, 0.0)
+
+
+def fit_profile(
+    rows: dict[str, np.ndarray],
+    d_min_m: float = 0.5,
+    d_max_m: float = 3.0,
+    steps: int = 1500,
+    learning_rate: float = 0.05,
+) -> dict[str, float]:
+    """Maximum-likelihood fit (optax Adam) of b_max, d_plateau_m, sigma_d_m, alpha_plateau_rad,
+    sigma_alpha_rad and facing_limit_rad to measured detections (samples inside the range only;
+    outside it both the model and the recognizer's gate say 0).  Returns the fitted values and
+    the final mean negative log-likelihood ``nll``."""
+    import optax
+
+    d = jnp.asarray(rows["distance_m"], jnp.float32)
+    keep = (d >= d_min_m) & (d <= d_max_m)
+    d = d[keep]
+    a = jnp.asarray(rows["off_axis_rad"], jnp.float32)[keep]
+    f = jnp.asarray(rows["facing_rad"], jnp.float32)[keep]
+    y = jnp.asarray(rows["detected"], jnp.float32)[keep]
+    raw = {
+        "b_max": jnp.float32(2.0),
+        "d_plateau_m": jnp.float32(_inverse_softplus(1.5)),
+        "sigma_d_m": jnp.float32(_inverse_softplus(1.0)),
+        "alpha_plateau_rad": jnp.float32(_inverse_softplus(0.2)),
+        "sigma_alpha_rad": jnp.float32(_inverse_softplus(0.3)),
+        "facing_limit_rad": jnp.float32(_inverse_softplus(math.radians(45.0))),
+    }
+
+    def nll(r):
+        p = detection_model(_unpack(r), d, a, f, d_min_m, d_max_m)
+        p = jnp.clip(p, 1e-6, 1 - 1e-6)
+        return -jnp.mean(y * jnp.log(p) + (1 - y) * jnp.log1p(-p))
+
+    opt = optax.adam(learning_rate)
+
+    @jax.jit
+    def train(r):
+        def body(carry, _):
+            r, state = carry
+            loss, g = jax.value_and_grad(nll)(r)
+            upd, state = opt.update(g, state, r)
+            return (optax.apply_updates(r, upd), state), loss
+
+        (r, _), losses = jax.lax.scan(body, (r, opt.init(r)), None, length=steps)
+        return r, losses
+
+    raw, losses = train(raw)
+    values = {k: float(v) for k, v in _unpack(raw).items()}
+    values["nll"] = float(nll(raw))
+    values["nll_start"] = float(losses[0])
+    return values
+
+
+def rates_by_bin(
+    rows: dict[str, np.ndarray], column: str, edges: np.ndarray, where: np.ndarray | None = None
+) -> list[dict[str, float]]:
+    """Detection rate per bin of ``column`` (optionally only rows where ``where``)."""
+    values = np.asarray(rows[column])
+    det = np.asarray(rows["detected"], bool)
+    mask = np.ones_like(det) if where is None else np.asarray(where, bool)
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = mask & (values >= lo) & (values < hi)
+        n = int(sel.sum())
+        out.append(
+            {"lo": float(lo), "hi": float(hi), "n": n, "rate": float(det[sel].mean()) if n else 0}
+        )
+    return out
+
+
+def profile_from_fit(values: dict[str, float], d_min_m: float, d_max_m: float):
+    """(DetectionProfile, facing_limit_rad) of fitted values."""
+    profile = DetectionProfile(
+        b_max=values["b_max"],
+        d_min_m=d_min_m,
+        d_max_m=d_max_m,
+        d_plateau_m=values["d_plateau_m"],
+        sigma_d_m=values["sigma_d_m"],
+        alpha_plateau_rad=values["alpha_plateau_rad"],
+        sigma_alpha_rad=values["sigma_alpha_rad"],
+    )
+    return profile, values["facing_limit_rad"]
+
+
+def load_profile(path: Path | str = PROFILE_PATH) -> dict:
+    """The calibration record (JSON) shipped with the package, or one written elsewhere."""
+    return json.loads(Path(path).read_text())
+
+
+def rendered_params(path: Path | str = PROFILE_PATH, **changes) -> Params:
+    """Default Params of rendered-mode episodes: model (and truth, which rendered mode uses only
+    to place targets where they can be found) = the calibrated profile, facing limit = the
+    calibrated one.  ``changes`` override other fields."""
+    record = load_profile(path)
+    rc = record["recognizer"]
+    profile, facing = profile_from_fit(record["fit"], rc["d_min_m"], rc["d_max_m"])
+    return Params(model=profile, truth=profile, facing_limit_rad=facing).replace(**changes)

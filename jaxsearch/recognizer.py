@@ -1,0 +1,311 @@
+"""The target and the recognizer on pixels: normalized gray-scale correlation (NCC) with a
+template bank, batched in JAX.
+
+The target is a cube of edge ``TARGET_EDGE_M`` (0.3 m) whose front face carries a 4 x 4 binary
+code ``CODE`` (+1 bright, -1 dark; rows top to bottom, columns left to right as a camera facing the
+front sees them).  The code is the outer product of (1, 1, -1, -1) down and (1, -1, -1, 1) across: blocks
+of two cells survive the blur of a target 12 px wide at 3 m far better than isolated cells do
+(codes with isolated cells, chosen for low correlation with textures, lost 20 points of
+detection rate), and the contrast test of step 2 keeps textures from passing for it.  :func:`face_code` is the one definition of that pattern; the renderer paints it and
+the recognizer's templates are built from it.
+
+Recognition (the paper: normalized gray-scale correlation, view dependent, range limited):
+
+1. Gray levels of the frame (Rec. 601 luma).
+2. For every template (w x h pixels) of the bank and every placement in the frame, the
+   zero-mean normalized cross-correlation, exactly OpenCV's ``TM_CCOEFF_NORMED``:
+   ``R = sum(T' I') / sqrt(sum(T'^2) sum(I'^2))`` with T', I' the template and the window minus
+   their means.  The template is piecewise constant on its 4 x 4 cells, so every sum is a signed
+   sum of box sums read off one integral image (25 reads per placement and template).
+3. A placement counts only when the depth at its centre pixel puts the target inside the
+   recognizer's range [d_min, d_max] and the template's size agrees with the size the target
+   would have at that depth: width in [min_width_ratio, max_size_ratio] and height in
+   [min_height_ratio, max_size_ratio] times ``f * edge / z``.  The distance is that of the
+   target's centre, estimated as the depth ray's length to the face plus half an edge (the
+   model's b is a function of the distance to the voxel the target is centred in).  The
+   smallest width ratio is what makes the recognizer view dependent: the best-matching width of
+   a face turned by phi is about 0.88 cos(phi) of its upright size (perspective and the cells'
+   blur), so 0.60 puts the cut near 47 degrees; a face turned further is too narrow for every
+   template that its depth allows.
+4. The verdict is ``score >= threshold`` with score the best counting correlation.
+
+Shapes: frames f32[H, W, 3] rgb in [0, 1], depth f32[H, W] z-depth (m, NaN for no return).
+Everything is jit- and vmap-able; the bank is static (Python ints).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.config import ConfigError, _check_range, pytree_dataclass
+
+TARGET_EDGE_M = 0.3
+CODE = (
+    (1, -1, -1, 1),
+    (1, -1, -1, 1),
+    (-1, 1, 1, -1),
+    (-1, 1, 1, -1),
+)
+LUMA = (0.299, 0.587, 0.114)
+
+
+def face_code(u: jax.Array, v: jax.Array) -> jax.Array:
+    """The front face's pattern, +1 (bright) or -1 (dark), at face coordinates u (right) and
+    v (up), both in [-1, 1] as seen by a camera facing the front.  Any broadcastable shapes."""
+    col = jnp.clip(jnp.floor((u + 1.0) * 2.0), 0, 3).astype(jnp.int32)
+    row = jnp.clip(jnp.floor((1.0 - v) * 2.0), 0, 3).astype(jnp.int32)
+    return jnp.asarray(CODE, jnp.float32)[row, col]
+
+
+@dataclasses.dataclass(frozen=True)
+class RecognizerConfig:
+    """Settings of the pixel recognizer (static: they fix the template bank).
+
+    Attributes:
+        threshold: NCC score at or above which the target is declared found, in (0, 1].
+        d_min_m, d_max_m: recognizer range (m); matches outside it do not count.
+        edge_m: edge of the target's front face (m).
+        min_width_ratio: narrowest template width relative to the upright size at the match's
+            depth (the view dependence; 0.60 cuts near 47 degrees of facing).
+        min_height_ratio: shortest template height relative to that size (the camera looks
+            down or up at targets below or above it).
+        max_size_ratio: largest template width or height relative to that size.
+        scale_step: ratio between consecutive template sizes of the bank.
+        min_size_px: smallest template edge (px); the code's cells must stay >= 2 px.
+        min_contrast: windows whose gray standard deviation is below this score 0.
+        min_relative_contrast: windows whose gray standard deviation is below this fraction of
+            their mean gray level score 0.  The code is printed dark on bright (about 1 : 8), so
+            the target's windows have a ratio near 0.8, while wood grain, plaster, fabric and
+            floor tiles stay under 0.25: NCC alone is blind to contrast and matches them.
+    """
+
+    threshold: float = 0.6
+    d_min_m: float = 0.5
+    d_max_m: float = 3.0
+    edge_m: float = TARGET_EDGE_M
+    min_width_ratio: float = 0.60
+    min_height_ratio: float = 0.55
+    max_size_ratio: float = 1.3
+    scale_step: float = 1.2
+    min_size_px: int = 8
+    min_contrast: float = 0.02
+    min_relative_contrast: float = 0.4
+
+    def __post_init__(self) -> None:
+        o = "RecognizerConfig"
+        _check_range(o, "threshold", self.threshold, 0.0, 1.0, lo_open=True)
+        _check_range(o, "d_min_m", self.d_min_m, 0.0, 100.0)
+        _check_range(o, "d_max_m", self.d_max_m, 0.0, 100.0, lo_open=True)
+        if self.d_min_m >= self.d_max_m:
+            raise ConfigError(
+                f"{o}.d_min_m = {self.d_min_m} must be below {o}.d_max_m = {self.d_max_m}"
+            )
+        _check_range(o, "edge_m", self.edge_m, 0.0, 10.0, lo_open=True)
+        _check_range(o, "min_width_ratio", self.min_width_ratio, 0.0, 1.0, lo_open=True)
+        _check_range(o, "min_height_ratio", self.min_height_ratio, 0.0, 1.0, lo_open=True)
+        _check_range(o, "max_size_ratio", self.max_size_ratio, 1.0, 10.0)
+        _check_range(o, "scale_step", self.scale_step, 1.01, 2.0)
+        _check_range(o, "min_size_px", self.min_size_px, 4, 1024)
+        _check_range(o, "min_contrast", self.min_contrast, 0.0, 1.0)
+        _check_range(o, "min_relative_contrast", self.min_relative_contrast, 0.0, 10.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Template:
+    """One template of the bank: w x h pixels, cell boundaries (px) along x and y."""
+
+    width: int
+    height: int
+    col_edges: tuple[int, ...]  # 5 boundaries 0 .. width
+    row_edges: tuple[int, ...]  # 5 boundaries 0 .. height
+
+    def image(self) -> np.ndarray:
+        """The template as f32[h, w] of +1 / -1 (for people and for OpenCV's matchTemplate)."""
+        code = np.asarray(CODE, np.float32)
+        return np.repeat(np.repeat(code, np.diff(self.row_edges), 0), np.diff(self.col_edges), 1)
+
+
+def _edges(size: int) -> tuple[int, ...]:
+    return tuple(int(math.floor(k * size / 4 + 0.5)) for k in range(5))
+
+
+def template_bank(
+    config: RecognizerConfig, focal_px: float, width: int, height: int
+) -> tuple[Template, ...]:
+    """Templates covering every (width, height) a target in range can show in a frame of
+    ``width`` x ``height`` pixels with focal length ``focal_px``: sizes on a geometric grid of
+    ratio ``scale_step`` from the smallest (target at d_max, most foreshortened) to the largest
+    (target at d_min), pairs whose aspect the size test could ever accept."""
+    half = 0.5 * config.edge_m  # the face is half an edge nearer than the target's centre
+    s_far = focal_px * config.edge_m / max(config.d_max_m - half, 1e-3)
+    s_near = focal_px * config.edge_m / max(config.d_min_m - half, 1e-3)
+    lo = max(config.min_size_px, min(config.min_width_ratio, config.min_height_ratio) * s_far)
+    hi = min(min(width, height), config.max_size_ratio * s_near)
+    if lo > hi:
+        raise ConfigError(
+            f"RecognizerConfig: a target of edge {config.edge_m} m spans "
+            f"{s_far:.1f} px at d_max_m = {config.d_max_m} m, below min_size_px = "
+            f"{config.min_size_px}; shorten the range or enlarge the frame"
+        )
+    n = int(math.floor(math.log(hi / lo) / math.log(config.scale_step))) + 1
+    sizes = sorted({int(round(lo * config.scale_step**k)) for k in range(n)})
+    aspect_lo = config.min_width_ratio / config.max_size_ratio
+    aspect_hi = config.max_size_ratio / config.min_height_ratio
+    return tuple(
+        Template(w, h, _edges(w), _edges(h))
+        for h in sizes
+        for w in sizes
+        if aspect_lo <= w / h <= aspect_hi
+    )
+
+
+def gray(rgb: jax.Array) -> jax.Array:
+    """Luma f32[..., H, W] of rgb f32[..., H, W, 3]."""
+    return rgb @ jnp.asarray(LUMA, jnp.float32)
+
+
+def _integral(image: jax.Array) -> jax.Array:
+    """Zero-padded integral image f32[H + 1, W + 1] of f32[H, W]."""
+    s = jnp.cumsum(jnp.cumsum(image, axis=0), axis=1)
+    return jnp.pad(s, ((1, 0), (1, 0)))
+
+
+def _box(s: jax.Array, r0: int, r1: int, c0: int, c1: int, ny: int, nx: int) -> jax.Array:
+    """Sums of the window rows [y + r0, y + r1) x cols [x + c0, x + c1) for all ny x nx (y, x)."""
+    return s[r1 : r1 + ny, c1 : c1 + nx] - s[r0 : r0 + ny, c1 : c1 + nx] - (
+        s[r1 : r1 + ny, c0 : c0 + nx] - s[r0 : r0 + ny, c0 : c0 + nx]
+    )
+
+
+def _corner_weights() -> np.ndarray:
+    """f64[5, 5] weights of the cell corners in sum_cells code_ij * box_ij: corner (m, n) gets
+    c[m-1, n-1] - c[m-1, n] - c[m, n-1] + c[m, n] (c = 0 outside the code)."""
+    c = np.pad(np.asarray(CODE, np.float64), 1)
+    return c[:-1, :-1] - c[:-1, 1:] - c[1:, :-1] + c[1:, 1:]
+
+
+def ncc_map(
+    image: jax.Array, template: Template, min_contrast: float = 0.0, min_relative: float = 0.0
+) -> jax.Array:
+    """Zero-mean NCC of ``template`` at every placement of a gray image f32[H, W]:
+    f32[H - h + 1, W - w + 1], entry (y, x) for the window whose top-left pixel is (y, x).
+    Equal to OpenCV's ``matchTemplate(image, template.image(), TM_CCOEFF_NORMED)``, except that
+    windows with gray standard deviation below ``min_contrast`` or below ``min_relative`` times
+    their mean gray level score 0."""
+    h, w = template.height, template.width
+    big_h, big_w = image.shape
+    ny, nx = big_h - h + 1, big_w - w + 1
+    offset = jnp.mean(image)
+    centred = image - offset  # smaller sums, less cancellation in float32
+    s = _integral(centred)
+    s2 = _integral(centred * centred)
+    n = float(h * w)
+    # sum(T * I) as a weighted sum of integral-image reads at the cell corners
+    cross = jnp.zeros((ny, nx), jnp.float32)
+    for (m, k), weight in np.ndenumerate(_corner_weights()):
+        if weight != 0.0:
+            r, c = template.row_edges[m], template.col_edges[k]
+            cross = cross + float(weight) * s[r : r + ny, c : c + nx]
+    t_img = template.image()
+    t_mean = float(t_img.mean())
+    t_energy = float(((t_img - t_mean) ** 2).sum())
+    total = _box(s, 0, h, 0, w, ny, nx)
+    energy = _box(s2, 0, h, 0, w, ny, nx) - total * total / n
+    numerator = cross - t_mean * total
+    floor = max(min_contrast**2 * n, 1e-12 * n)
+    mean = total / n + offset
+    ok = (energy > floor) & (energy >= n * (min_relative * mean) ** 2)
+    score = numerator / jnp.sqrt(jnp.maximum(energy, floor) * t_energy)
+    return jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
+
+
+@pytree_dataclass
+class Recognition:
+    """The recognizer's output for one frame (leading axes when batched).
+
+    Attributes:
+        detected: bool[] score >= threshold.
+        score: f32[] best counting NCC (-1 when no placement counted).
+        distance_m: f32[] estimated distance (m) from the optical centre to the centre of the
+            best match's target (face distance + half an edge; NaN if no placement counted).
+        row, col: i32[] pixel of the best match's centre.
+    """
+
+    detected: jax.Array
+    score: jax.Array
+    distance_m: jax.Array
+    row: jax.Array
+    col: jax.Array
+
+
+class Recognizer:
+    """Template-bank NCC recognizer for frames of one size and focal length.
+
+    Args:
+        config: recognizer settings.
+        intrinsics: (fx, fy, cx, cy) of the frames, pixels (square pixels: fx is used).
+        width, height: frame size (px).
+    """
+
+    def __init__(self, config: RecognizerConfig, intrinsics, width: int, height: int):
+        if not isinstance(config, RecognizerConfig):
+            raise ConfigError(f"config must be a RecognizerConfig, got {type(config).__name__}")
+        self.config = config
+        self.intrinsics = np.asarray(intrinsics, np.float32)
+        self.width, self.height = int(width), int(height)
+        self.bank = template_bank(config, float(self.intrinsics[0]), self.width, self.height)
+        fx, fy, cx, cy = self.intrinsics
+        u, v = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
+        self._ray_norm = np.sqrt(1.0 + ((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2).astype(
+            np.float32
+        )
+
+    def __call__(self, rgb: jax.Array, depth: jax.Array) -> Recognition:
+        """Recognize the target in one frame: rgb f32[H, W, 3], depth f32[H, W] (m)."""
+        if rgb.shape != (self.height, self.width, 3) or depth.shape != (self.height, self.width):
+            raise ConfigError(
+                f"frame shapes rgb {rgb.shape}, depth {depth.shape}; the recognizer was built "
+                f"for rgb ({self.height}, {self.width}, 3) and depth ({self.height}, {self.width})"
+            )
+        c = self.config
+        image = gray(rgb)
+        fx = float(self.intrinsics[0])
+        z = jnp.where(jnp.isfinite(depth), depth, -1.0)
+        dist = z * jnp.asarray(self._ray_norm) + 0.5 * c.edge_m  # to the target's centre
+        expected = fx * c.edge_m / jnp.maximum(z, 1e-6)  # upright face size at that depth (px)
+        in_range = (z > 0) & (dist >= c.d_min_m) & (dist <= c.d_max_m)
+        best = jnp.float32(-1.0)
+        best_pix = jnp.int32(0)
+        for t in self.bank:
+            ncc = ncc_map(image, t, c.min_contrast, c.min_relative_contrast)
+            ny, nx = ncc.shape
+            r0, c0 = t.height // 2, t.width // 2  # centre pixel of each window
+            e = expected[r0 : r0 + ny, c0 : c0 + nx]
+            counts = (
+                in_range[r0 : r0 + ny, c0 : c0 + nx]
+                & (t.width >= c.min_width_ratio * e)
+                & (t.height >= c.min_height_ratio * e)
+                & (t.width <= c.max_size_ratio * e)
+                & (t.height <= c.max_size_ratio * e)
+            )
+            masked = jnp.where(counts, ncc, -1.0)
+            flat = jnp.argmax(masked)
+            score = masked.reshape(-1)[flat]
+            pix = (flat // nx + r0) * self.width + (flat % nx + c0)
+            better = score > best
+            best = jnp.where(better, score, best)
+            best_pix = jnp.where(better, pix, best_pix)
+        row, col = best_pix // self.width, best_pix % self.width
+        found_any = best > -1.0
+        return Recognition(
+            detected=found_any & (best >= c.threshold),
+            score=best,
+            distance_m=jnp.where(found_any, dist[row, col], jnp.nan),
+            row=row,
+            col=col,
+        )
