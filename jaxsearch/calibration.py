@@ -89,7 +89,8 @@ def sample_conditions(
     """N random viewing conditions in the hall: the robot in the middle with random heading and
     a tilt of the view grid (-20, 0, 20 deg); the target's centre at a uniform distance and at
     uniform horizontal / vertical angles that keep its bounding sphere inside the frustum (where
-    they can), at least its half edge above the floor; its front turned by a uniform facing angle from the camera."""
+    they can), at least its half edge above the floor; its front turned by a uniform facing
+    angle from the camera."""
     rng = np.random.default_rng(seed)
     half = TARGET_EDGE_M / 2
     out: dict[str, list] = {k: [] for k in Conditions.__dataclass_fields__}
@@ -167,7 +168,8 @@ def measure(
         idx = np.arange(s, s + chunk) % n  # pad the last chunk: one compilation
         args = [jnp.asarray(getattr(conditions, f)[idx]) for f in fields]
         res = jax.device_get(run(*args))
-        parts.append(jax.tree.map(lambda a, m=min(chunk, n - s): np.asarray(a)[:m], res))
+        keep = min(chunk, n - s)
+        parts.append(jax.tree.map(lambda a, keep=keep: np.asarray(a)[:keep], res))
     cols = {k: v for k, v in dataclasses.asdict(conditions).items() if k != "target_pos"}
     cols["target_z"] = conditions.target_pos[:, 2]
     cols["detected"] = np.concatenate([p.detected for p in parts])

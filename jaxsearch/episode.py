@@ -138,17 +138,28 @@ def target_detectability(
     )(jnp.arange(world.num_positions))
 
 
-def draw_episode(key: jax.Array, world: World, config: StaticConfig, params: Params) -> Draws:
+def draw_episode(
+    key: jax.Array,
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    candidates: jax.Array | None = None,
+) -> Draws:
     """All random draws of one episode from its key.
 
     Start position uniform over the candidate positions; target voxel uniform over the admissible
-    voxels and yaw uniform in [-pi, pi).  With ``config.placement == "findable"`` up to
+    voxels (or over ``candidates``, i32[K] admissible indices, e.g. those where the rendered
+    target cube fits) and yaw uniform in [-pi, pi).  With ``config.placement == "findable"`` up to
     ``config.placement_tries`` (voxel, yaw) pairs are drawn and the first one that the truth can
     detect from some position and view is kept (``Draws.findable`` records whether one was).
     """
     k_pos, k_tgt, k_yaw, k_det = jax.random.split(key, 4)
     tries = 1 if config.placement == "uniform" else config.placement_tries
-    idx = jax.random.randint(k_tgt, (tries,), 0, world.num_admissible, jnp.int32)
+    if candidates is None:
+        idx = jax.random.randint(k_tgt, (tries,), 0, world.num_admissible, jnp.int32)
+    else:
+        pick_c = jax.random.randint(k_tgt, (tries,), 0, candidates.shape[0], jnp.int32)
+        idx = jnp.asarray(candidates, jnp.int32)[pick_c]
     yaw = jax.random.uniform(k_yaw, (tries,), jnp.float32, -jnp.pi, jnp.pi)
     ok = jax.vmap(lambda i, y: jnp.any(target_detectability(world, config, params, i, y) > 0))(
         idx, yaw
@@ -168,9 +179,11 @@ def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:
     return jax.random.fold_in(key, episode)
 
 
-def _draw_ids(key, world, config, params, ids):
+def _draw_ids(key, world, config, params, ids, candidates=None):
     """Draws of the episodes numbered ``ids`` (i32[E]) of a run with base key ``key``."""
-    return jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params))(ids)
+    return jax.vmap(lambda e: draw_episode(episode_key(key, e), world, config, params, candidates))(
+        ids
+    )
 
 
 @functools.partial(jax.jit, static_argnames=("config", "num_episodes"))
@@ -233,6 +246,24 @@ def reset(
     return reset_from_draws(draws, world, config, params), draws
 
 
+def abstract_observation(
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    draws: Draws,
+    position: jax.Array,
+    pan: jax.Array,
+    tilt: jax.Array,
+    look: jax.Array,
+) -> jax.Array:
+    """Abstract mode: the look ``look`` (i32[]) finds the target when its uniform draw falls
+    below the truth's detection probability (:func:`true_detection`)."""
+    b_true = true_detection(
+        world, config, params, position, pan, tilt, draws.target_index, draws.target_yaw
+    )
+    return draws.detect_u[look] < b_true
+
+
 def step(
     state: EpisodeState,
     draws: Draws,
@@ -241,8 +272,13 @@ def step(
     tables: planner.ViewTables,
     config: StaticConfig,
     params: Params,
+    observe=None,
 ) -> EpisodeState:
     """Advance one episode by one decision, given its scores at the current position.
+
+    ``observe(draws, position, pan, tilt, look_index) -> bool[]`` decides whether a look finds
+    the target; the default is the abstract truth (:func:`abstract_observation`), rendered mode
+    passes the recognizer's verdict on a rendered frame (``jaxsearch.rendered``).
 
     The decision is a move when the best view here covers less than ``theta_move`` (and the robot
     did not just arrive); otherwise it is a look.  A move is always followed by a look from the
@@ -274,10 +310,10 @@ def step(
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides
-    b_true = true_detection(
-        world, config, params, here, pan, tilt, draws.target_index, draws.target_yaw
-    )
-    found = draws.detect_u[state.actions] < b_true
+    if observe is None:
+        found = abstract_observation(world, config, params, draws, here, pan, tilt, state.actions)
+    else:
+        found = observe(draws, here, pan, tilt, state.actions)
     p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
     actions = state.actions + 1
     looked = EpisodeState(
@@ -308,19 +344,20 @@ def run_batch(
     params: Params,
     prior: tuple[jax.Array, jax.Array] | None = None,
     live: jax.Array | None = None,
+    observe=None,
 ) -> EpisodeState:
     """Run a batch of episodes (leading axis E on every ``draws`` field) to the end, on device.
 
     One ``lax.while_loop`` iteration scores every unfinished episode against its own position
     (:func:`planner.score_episodes`) and advances each by one decision; finished episodes are
     masked.  ``prior`` optionally gives per-episode priors (p: f32[E, A], p_out: f32[E]); ``live``
-    (bool[E]) marks padding episodes as already finished.
+    (bool[E]) marks padding episodes as already finished; ``observe`` as in :func:`step`.
     """
     reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr))
     state = reset(draws, prior)
     if live is not None:
         state = EpisodeState(**{**vars(state), "done": state.done | ~live})
-    advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params))
+    advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params, observe))
 
     def body(s):
         tile = min(config.score_tile, s.p.shape[0])
@@ -364,8 +401,9 @@ def _result(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeRes
     )
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def _run_with_tables(key, world, tables, params, episodes, config):
+@functools.partial(jax.jit, static_argnames=("config", "observe"))
+def _run_with_tables(key, world, tables, params, episodes, config, candidates=None, observe=None):
+    """Episodes ``episodes`` (i32[N]) in chunks of ``config.episode_chunk`` (``lax.map``)."""
     num = episodes.shape[0]
     chunk = min(config.episode_chunk, num)
     num_chunks = -(-num // chunk)
@@ -373,8 +411,8 @@ def _run_with_tables(key, world, tables, params, episodes, config):
 
     def one_chunk(ids):
         live = ids >= 0
-        draws = _draw_ids(key, world, config, params, jnp.maximum(ids, 0))
-        final = run_batch(draws, world, tables, config, params, live=live)
+        draws = _draw_ids(key, world, config, params, jnp.maximum(ids, 0), candidates)
+        final = run_batch(draws, world, tables, config, params, live=live, observe=observe)
         return jax.vmap(_result)(ids, draws, final)
 
     out = jax.lax.map(one_chunk, padded.reshape(num_chunks, chunk))

@@ -2,12 +2,13 @@
 template bank, batched in JAX.
 
 The target is a cube of edge ``TARGET_EDGE_M`` (0.3 m) whose front face carries a 4 x 4 binary
-code ``CODE`` (+1 bright, -1 dark; rows top to bottom, columns left to right as a camera facing the
-front sees them).  The code is the outer product of (1, 1, -1, -1) down and (1, -1, -1, 1) across: blocks
-of two cells survive the blur of a target 12 px wide at 3 m far better than isolated cells do
-(codes with isolated cells, chosen for low correlation with textures, lost 20 points of
-detection rate), and the contrast test of step 2 keeps textures from passing for it.  :func:`face_code` is the one definition of that pattern; the renderer paints it and
-the recognizer's templates are built from it.
+code ``CODE`` (+1 bright, -1 dark; rows top to bottom, columns left to right as a camera facing
+the front sees them).  The code is the outer product of (1, 1, -1, -1) down and (1, -1, -1, 1)
+across: blocks of two cells survive the blur of a target 12 px wide at 3 m far better than
+isolated cells do (codes with isolated cells, chosen for low correlation with textures, lost 20
+points of detection rate), and the contrast test of step 2 keeps textures from passing for it.
+:func:`face_code` is the one definition of that pattern; the renderer paints it and the
+recognizer's templates are built from it.
 
 Recognition (the paper: normalized gray-scale correlation, view dependent, range limited):
 
@@ -177,8 +178,10 @@ def _integral(image: jax.Array) -> jax.Array:
 
 def _box(s: jax.Array, r0: int, r1: int, c0: int, c1: int, ny: int, nx: int) -> jax.Array:
     """Sums of the window rows [y + r0, y + r1) x cols [x + c0, x + c1) for all ny x nx (y, x)."""
-    return s[r1 : r1 + ny, c1 : c1 + nx] - s[r0 : r0 + ny, c1 : c1 + nx] - (
-        s[r1 : r1 + ny, c0 : c0 + nx] - s[r0 : r0 + ny, c0 : c0 + nx]
+    return (
+        s[r1 : r1 + ny, c1 : c1 + nx]
+        - s[r0 : r0 + ny, c1 : c1 + nx]
+        - (s[r1 : r1 + ny, c0 : c0 + nx] - s[r0 : r0 + ny, c0 : c0 + nx])
     )
 
 

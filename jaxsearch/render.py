@@ -118,6 +118,17 @@ class Renderer:
 
         ``target_pos`` (f32[3], m) and ``target_yaw`` (rad) place the target cube; None keeps
         the scene's own target pose (or none)."""
+        return self.render_with_geoms(x, y, yaw, pan, tilt, target_pos, target_yaw)[0]
+
+    @property
+    def target_geom(self) -> int:
+        """Geom id of the target cube."""
+        return self.geom_names.index("target_box")
+
+    def render_with_geoms(
+        self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None
+    ) -> tuple[Frame, jax.Array]:
+        """:meth:`render` plus the geom id hit by each pixel, i32[H, W] (-1 for none)."""
         from mujoco import mjx
 
         if (target_pos is None) != (target_yaw is None):
@@ -150,13 +161,14 @@ class Renderer:
         color = jnp.where(hit[:, None], jnp.clip(color, 0.0, 1.0), 0.0)
         zdepth = jnp.where(hit, dist * jnp.sum(unit * axes[2], axis=-1), jnp.nan)
         h, w = self.height, self.width
-        return Frame(
+        frame = Frame(
             rgb=color.reshape(h, w, 3),
             depth=zdepth.reshape(h, w),
             intrinsics=jnp.asarray(self.intrinsics),
             cam_pos=cam,
             cam_axes=axes,
         )
+        return frame, jnp.where(hit, geom, -1).reshape(h, w)
 
 
 def _normals(gtype: jax.Array, size: jax.Array, local: jax.Array) -> jax.Array:

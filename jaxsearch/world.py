@@ -218,3 +218,30 @@ def load_world(name: str, config: StaticConfig) -> World:
     from jaxsearch.scenes import resolve, voxelize
 
     return voxelize(resolve(name), config)
+
+
+def target_clearance(world: World, half_m: float) -> np.ndarray:
+    """bool[A]: admissible voxels where a cube of half edge ``half_m`` centred on the voxel
+    centre, at any yaw, stays above the floor and clear of obstacles (no occupied voxel centre
+    within +-half_m * sqrt(2) horizontally and +-half_m vertically).  Rendered mode draws
+    targets from these, so that the rendered cube never sinks into furniture."""
+    occ = np.asarray(world.occupancy)
+    vs = world.voxel_size
+    r_h = int(np.floor(half_m * np.sqrt(2.0) / vs + 0.5))
+    r_v = int(np.floor(half_m / vs + 0.5))
+    padded = np.pad(occ, ((r_h, r_h), (r_h, r_h), (r_v, r_v))).astype(np.int32)
+    s = np.pad(padded.cumsum(0).cumsum(1).cumsum(2), ((1, 0), (1, 0), (1, 0)))
+    a0, b0, c0 = np.unravel_index(np.asarray(world.admissible_index), occ.shape)
+    a1, b1, c1 = a0 + 2 * r_h + 1, b0 + 2 * r_h + 1, c0 + 2 * r_v + 1
+    count = (
+        s[a1, b1, c1]
+        - s[a0, b1, c1]
+        - s[a1, b0, c1]
+        - s[a1, b1, c0]
+        + s[a0, b0, c1]
+        + s[a0, b1, c0]
+        + s[a1, b0, c0]
+        - s[a0, b0, c0]
+    )
+    above_floor = np.asarray(world.admissible_centers)[:, 2] >= half_m
+    return (count == 0) & above_floor

@@ -282,7 +282,11 @@ def spec_to_mjcf(spec, target: tuple[tuple[float, float, float], float] | None =
             world, "body", name="target", pos=_fmt((x, y, z)), euler=_fmt((0, 0, math.degrees(yaw)))
         )
         ET.SubElement(
-            body, "geom", name="target_box", type="box", size=_fmt([TARGET_HALF_M] * 3),
+            body,
+            "geom",
+            name="target_box",
+            type="box",
+            size=_fmt([TARGET_HALF_M] * 3),
             material="mat_target",
         )
     ET.indent(root)
@@ -319,8 +323,14 @@ def with_movable_target(xml: str, pos=None, yaw: float | None = None) -> str:
         euler=_fmt((0, 0, math.degrees(yaw or 0.0))),
     )
     ET.SubElement(
-        body, "geom", name="target_box", type="box", size=_fmt([TARGET_HALF_M] * 3),
-        material="mat_target", contype="0", conaffinity="0",
+        body,
+        "geom",
+        name="target_box",
+        type="box",
+        size=_fmt([TARGET_HALF_M] * 3),
+        material="mat_target",
+        contype="0",
+        conaffinity="0",
     )
     return ET.tostring(root, encoding="unicode")
 

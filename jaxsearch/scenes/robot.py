@@ -75,7 +75,9 @@ class RobotKinematics:
         )
         self.eye_id = m.camera("eye").id
         names = [m.body(i).name for i in range(m.nbody)]
-        self.target_mocap_id = int(m.body_mocapid[names.index("target")]) if "target" in names else -1
+        self.target_mocap_id = (
+            int(m.body_mocapid[names.index("target")]) if "target" in names else -1
+        )
         self.has_mocap_target = self.target_mocap_id >= 0
         self.robot_body_ids = tuple(int(m.body(n).id) for n in ROBOT_BODIES)
 
@@ -96,7 +98,9 @@ class RobotKinematics:
             half = 0.5 * jnp.asarray(target_yaw, jnp.float32)
             quat = jnp.stack([jnp.cos(half), 0.0 * half, 0.0 * half, jnp.sin(half)])
             data = data.replace(
-                mocap_pos=data.mocap_pos.at[self.target_mocap_id].set(jnp.asarray(target_pos, jnp.float32)),
+                mocap_pos=data.mocap_pos.at[self.target_mocap_id].set(
+                    jnp.asarray(target_pos, jnp.float32)
+                ),
                 mocap_quat=data.mocap_quat.at[self.target_mocap_id].set(quat),
             )
         d = mjx.kinematics(self.model, data)

@@ -2,8 +2,8 @@
 
 ``check_office(spec, target, config)`` tests, analytically where possible:
 
-* the target cube (``TARGET_HALF_M``, any yaw) intersects no obstacle and rests on the floor or on the top
-  of an obstacle under it;
+* the target cube (half edge ``TARGET_HALF_M``, any yaw) intersects no obstacle and rests on
+  the floor or on the top of an obstacle under it;
 * every candidate robot position keeps the robot's disc (radius ``robot_radius_m``, up to
   ``robot_height_m``) clear of every obstacle to within half a voxel, checked by signed distance,
   not by the voxel map;

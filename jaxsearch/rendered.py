@@ -1,0 +1,157 @@
+"""Rendered-mode episodes: every look renders a frame and the recognizer's verdict decides.
+
+The planner, the view tables and the belief update are the abstract mode's
+(:mod:`jaxsearch.episode`); only the observation differs.  A look renders the robot camera's
+RGB-D frame at the episode's position and view with the target cube placed at the drawn voxel
+centre and yaw (:class:`jaxsearch.render.Renderer`), and the target is found when the
+recognizer (:class:`jaxsearch.recognizer.Recognizer`) fires on it.  Targets are drawn only
+where the cube fits (:func:`jaxsearch.world.target_clearance`).
+
+The robot's model should be the calibrated profile (:func:`jaxsearch.calibration.rendered_params`),
+so that what it believes a look can see matches what the pixels do.  A recognizer can fire on
+something that is not the target: :meth:`RenderedSearch.false_alarms` re-renders each
+episode's last look and reports the episodes whose match was not on the target.
+
+The loop stays on device; every iteration renders one frame per unfinished episode (a move
+iteration renders too and discards it: the batch moves in lockstep).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.episode import (
+    Draws,
+    EpisodeResult,
+    _check_inputs,
+    _run_with_tables,
+    canonical_params,
+    view_tables,
+)
+from jaxsearch.recognizer import TARGET_EDGE_M, Recognition, Recognizer, RecognizerConfig
+from jaxsearch.render import Frame, Renderer
+from jaxsearch.scenes import Scene, SceneError, voxelize
+from jaxsearch.world import World, target_clearance
+
+
+class RenderedSearch:
+    """Rendered-mode search in one scene.
+
+    Args:
+        scene: the scene (its own target, if any, is replaced by each episode's).
+        config: static config (image size and field of view come from it).
+        recognizer_config: the recognizer's settings.
+        world: the scene's World at ``config`` (built by voxelizing the scene when None).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        config: StaticConfig | None = None,
+        recognizer_config: RecognizerConfig | None = None,
+        world: World | None = None,
+    ):
+        self.scene = scene
+        self.config = config or StaticConfig()
+        self.world = world if world is not None else voxelize(scene, self.config)
+        c = self.config
+        self.renderer = Renderer(scene, c.image_width, c.image_height, c.fov_h_rad)
+        self.recognizer = Recognizer(
+            recognizer_config or RecognizerConfig(),
+            self.renderer.intrinsics,
+            c.image_width,
+            c.image_height,
+        )
+        fits = target_clearance(self.world, TARGET_EDGE_M / 2)
+        if not fits.any():
+            raise SceneError(
+                f"scene {scene.name!r}: no admissible voxel has room for the "
+                f"{TARGET_EDGE_M} m target cube"
+            )
+        self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
+
+    def frame(self, position, pan, tilt, target_index, target_yaw) -> Frame:
+        """The frame of a look from candidate position ``position`` (i32[]) with the target at
+        admissible voxel ``target_index`` turned to ``target_yaw`` (rad); traceable."""
+        return self._frame(position, pan, tilt, target_index, target_yaw)[0]
+
+    def _frame(self, position, pan, tilt, target_index, target_yaw):
+        w = self.world
+        xy = w.positions[position]
+        return self.renderer.render_with_geoms(
+            xy[0],
+            xy[1],
+            w.position_yaw[position],
+            pan,
+            tilt,
+            w.admissible_centers[target_index],
+            target_yaw,
+        )
+
+    def recognize(self, frame: Frame) -> Recognition:
+        """The recognizer's verdict on one frame."""
+        return self.recognizer(frame.rgb, frame.depth)
+
+    def observe(self, draws: Draws, position, pan, tilt, look) -> jax.Array:
+        """bool[]: the recognizer fires on the look's rendered frame (``episode.step``'s hook)."""
+        del look
+        frame = self.frame(position, pan, tilt, draws.target_index, draws.target_yaw)
+        return self.recognize(frame).detected
+
+    def run(
+        self,
+        key: jax.Array,
+        params: Params,
+        num_episodes: int,
+        first_episode: int = 0,
+    ) -> EpisodeResult:
+        """Run ``num_episodes`` rendered episodes (as :func:`jaxsearch.episode.run_episodes`:
+        episode i uses ``fold_in(key, i)``)."""
+        _check_inputs(self.world, self.config, params)
+        if not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
+            raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
+        if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
+            raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
+        params = canonical_params(params)
+        tables = view_tables(self.world, self.config, params)
+        episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
+        return _run_with_tables(
+            key,
+            self.world,
+            tables,
+            params,
+            episodes,
+            self.config,
+            self.candidates,
+            observe=self.observe,
+        )
+
+    def false_alarms(self, result: EpisodeResult) -> np.ndarray:
+        """bool[E]: found episodes whose final detection matched something other than the
+        target (the best match's centre pixel does not show the target cube)."""
+        return np.asarray(self._false_alarms(result)) & np.asarray(result.found)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _false_alarms(self, result: EpisodeResult) -> jax.Array:
+        angles = jnp.asarray(self.config.view_angles())
+        target = self.renderer.target_geom
+
+        def one(r):
+            look = jnp.maximum(r.actions - 1, 0)
+            view = jnp.maximum(r.view_log[look], 0)
+            frame, geoms = self._frame(
+                jnp.maximum(r.position_log[look], 0),
+                angles[view, 0],
+                angles[view, 1],
+                r.target_index,
+                r.target_yaw,
+            )
+            rec = self.recognize(frame)
+            return geoms[rec.row, rec.col] != target
+
+        return jax.vmap(one)(result)
