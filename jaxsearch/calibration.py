@@ -85,12 +85,13 @@ def sample_conditions(
     distance_range_m: tuple[float, float] = (0.3, 4.0),
     max_facing_rad: float = math.radians(90.0),
     camera_height_m: float = 0.72,
+    min_facing_rad: float = 0.0,
 ) -> Conditions:
     """N random viewing conditions in the hall: the robot in the middle with random heading and
     a tilt of the view grid (-20, 0, 20 deg); the target's centre at a uniform distance and at
     uniform horizontal / vertical angles that keep its bounding sphere inside the frustum (where
     they can), at least its half edge above the floor; its front turned by a uniform facing
-    angle from the camera."""
+    angle from the camera, |facing| uniform in [min_facing_rad, max_facing_rad]."""
     rng = np.random.default_rng(seed)
     half = TARGET_EDGE_M / 2
     out: dict[str, list] = {k: [] for k in Conditions.__dataclass_fields__}
@@ -117,7 +118,7 @@ def sample_conditions(
         if target[2] < half + 0.01 or target[2] > 2.3:
             continue
         bearing = math.atan2(cam[1] - target[1], cam[0] - target[0])
-        facing = rng.uniform(-1, 1) * max_facing_rad
+        facing = rng.choice([-1.0, 1.0]) * rng.uniform(min_facing_rad, max_facing_rad)
         horiz = math.hypot(*(target[:2] - cam[:2]))
         out["x"].append(base[0])
         out["y"].append(base[1])

@@ -147,14 +147,14 @@ def template_bank(
     s_near = focal_px * config.edge_m / max(config.d_min_m - half, 1e-3)
     lo = max(config.min_size_px, min(config.min_width_ratio, config.min_height_ratio) * s_far)
     hi = min(min(width, height), config.max_size_ratio * s_near)
-    if lo > hi:
+    if s_far < config.min_size_px or lo > hi:
         raise ConfigError(
             f"RecognizerConfig: a target of edge {config.edge_m} m spans "
             f"{s_far:.1f} px at d_max_m = {config.d_max_m} m, below min_size_px = "
             f"{config.min_size_px}; shorten the range or enlarge the frame"
         )
     n = int(math.floor(math.log(hi / lo) / math.log(config.scale_step))) + 1
-    sizes = sorted({int(round(lo * config.scale_step**k)) for k in range(n)})
+    sizes = sorted({int(round(lo * config.scale_step**k)) for k in range(n)} | {int(hi)})
     aspect_lo = config.min_width_ratio / config.max_size_ratio
     aspect_hi = config.max_size_ratio / config.min_height_ratio
     return tuple(

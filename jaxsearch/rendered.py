@@ -134,10 +134,13 @@ class RenderedSearch:
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:
         """bool[E]: found episodes whose final detection matched something other than the
         target (the best match's centre pixel does not show the target cube)."""
-        return np.asarray(self._false_alarms(result)) & np.asarray(result.found)
+        _, on_target = self.last_look(result)
+        return ~np.asarray(on_target) & np.asarray(result.found)
 
     @functools.partial(jax.jit, static_argnums=0)
-    def _false_alarms(self, result: EpisodeResult) -> jax.Array:
+    def last_look(self, result: EpisodeResult) -> tuple[Recognition, jax.Array]:
+        """Re-render each episode's last look: its :class:`Recognition` and whether the best
+        match's centre pixel shows the target cube (bool[E])."""
         angles = jnp.asarray(self.config.view_angles())
         target = self.renderer.target_geom
 
@@ -152,6 +155,6 @@ class RenderedSearch:
                 r.target_yaw,
             )
             rec = self.recognize(frame)
-            return geoms[rec.row, rec.col] != target
+            return rec, geoms[rec.row, rec.col] == target
 
         return jax.vmap(one)(result)

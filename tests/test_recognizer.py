@@ -1,0 +1,218 @@
+"""The pixel recognizer: NCC against OpenCV, the template bank, detection rates on rendered frames,
+false alarms in the offices, and the calibration fit."""
+
+import math
+
+import chex
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from jaxsearch import calibration as cal
+from jaxsearch.config import ConfigError, StaticConfig
+from jaxsearch.recognizer import (
+    CODE,
+    Recognizer,
+    RecognizerConfig,
+    Template,
+    _edges,
+    face_code,
+    gray,
+    ncc_map,
+    template_bank,
+)
+from jaxsearch.render import Renderer
+from jaxsearch.scenes import load, scene_from_xml, voxelize
+
+
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    w=st.integers(8, 40),
+    h=st.integers(8, 40),
+    smooth=st.booleans(),
+)
+def test_ncc_map_equals_opencv_tm_ccoeff_normed(seed, w, h, smooth):
+    rng = np.random.default_rng(seed)
+    image = rng.random((48, 64)).astype(np.float32)
+    if smooth:  # low-contrast, correlated images stress the float32 sums
+        image = cv2.GaussianBlur(image, (0, 0), 3.0) * 0.2 + 0.5
+    t = Template(w, h, _edges(w), _edges(h))
+    ours = np.asarray(ncc_map(jnp.asarray(image), t))
+    ref = cv2.matchTemplate(image, t.image(), cv2.TM_CCOEFF_NORMED)
+    assert ours.shape == ref.shape
+    np.testing.assert_allclose(ours, ref, atol=2e-3)
+
+
+def test_face_code_is_the_code_and_templates_paint_it():
+    u = (np.arange(4) - 1.5) / 2  # cell centres, left to right
+    v = (1.5 - np.arange(4)) / 2  # top to bottom
+    grid = np.asarray(face_code(jnp.asarray(u)[None, :], jnp.asarray(v)[:, None]))
+    np.testing.assert_array_equal(grid, np.asarray(CODE))
+    t = Template(8, 12, _edges(8), _edges(12))
+    np.testing.assert_array_equal(t.image()[::3, ::2], np.asarray(CODE))
+
+
+def test_bank_covers_the_range_and_bad_settings_name_the_field():
+    intr = np.array([123.2, 123.2, 80, 60])
+    bank = template_bank(RecognizerConfig(), intr[0], 160, 120)
+    heights = sorted({t.height for t in bank})
+    assert heights[0] <= 0.55 * intr[0] * 0.3 / 2.85 + 1  # target at d_max, looked down on
+    assert heights[-1] >= int(min(120, 1.3 * 123.2 * 0.3 / 0.35))  # target at d_min
+    for field, value in [("threshold", 1.5), ("scale_step", 3.0), ("min_width_ratio", 0.0)]:
+        with pytest.raises(ConfigError, match=f"RecognizerConfig.{field}"):
+            RecognizerConfig(**{field: value})
+    with pytest.raises(ConfigError, match="d_min_m"):
+        RecognizerConfig(d_min_m=3.0, d_max_m=2.0)
+    with pytest.raises(ConfigError, match="min_size_px"):
+        template_bank(RecognizerConfig(d_max_m=20.0), intr[0], 160, 120)
+    rec = Recognizer(RecognizerConfig(), intr, 160, 120)
+    with pytest.raises(ConfigError, match="built for rgb"):
+        rec(jnp.zeros((60, 80, 3)), jnp.zeros((60, 80)))
+
+
+@pytest.fixture(scope="module")
+def hall():
+    renderer = Renderer(scene_from_xml(cal.HALL_MJCF, "hall"))
+    return renderer, Recognizer(RecognizerConfig(), renderer.intrinsics, 160, 120)
+
+
+def _rates(conditions):
+    rows = cal.measure(conditions, chunk=64)
+    return rows["detected"].astype(bool), rows
+
+
+def test_detection_rate_in_range_and_facing_is_at_least_90_percent():
+    seed = int(np.random.default_rng().integers(1 << 30))  # fresh conditions each run
+    cond = cal.sample_conditions(
+        seed, 128, distance_range_m=(0.55, 2.95), max_facing_rad=math.radians(45)
+    )
+    det, rows = _rates(cond)
+    assert det.mean() >= 0.9, (seed, det.mean())
+    # where it fires, its distance estimate is the target's (face depth + half an edge)
+    err = np.abs(rows["estimated_distance_m"][det] - rows["distance_m"][det])
+    assert np.median(err) < 0.1, (seed, np.median(err))
+
+
+def test_about_zero_beyond_45_degrees_of_facing_or_beyond_range():
+    seed = int(np.random.default_rng().integers(1 << 30))
+    turned = cal.sample_conditions(
+        seed,
+        64,
+        distance_range_m=(0.6, 2.9),
+        min_facing_rad=math.radians(55),
+        max_facing_rad=math.radians(90),
+    )
+    far = cal.sample_conditions(seed + 1, 64, distance_range_m=(3.15, 4.5))
+    assert _rates(turned)[0].mean() <= 0.05, seed
+    assert _rates(far)[0].mean() <= 0.03, seed
+
+
+def test_no_false_alarms_in_an_office_without_target():
+    config = StaticConfig()
+    scene = load("office1")
+    world = voxelize(scene, config)
+    renderer = Renderer(scene)
+    rec = Recognizer(RecognizerConfig(), renderer.intrinsics, 160, 120)
+    angles = config.view_angles()
+    pos = np.asarray(world.positions)
+    pi, vi = np.meshgrid(np.arange(len(pos)), np.arange(len(angles)), indexing="ij")
+    pi, vi = pi.ravel()[::2], vi.ravel()[::2]
+    park = jnp.asarray([0.0, 0.0, -100.0])
+
+    def score(x, y, pan, tilt):
+        f = renderer.render(x, y, 0.0, pan, tilt, park, 0.0)
+        return rec(f.rgb, f.depth)
+
+    out = jax.jit(jax.vmap(score))(
+        *(jnp.asarray(a) for a in (pos[pi, 0], pos[pi, 1], angles[vi, 0], angles[vi, 1]))
+    )
+    assert not np.any(out.detected), np.max(out.score)
+
+
+def test_recognizer_jit_vmap_match_single_frames_and_compile_once(hall):
+    renderer, rec = hall
+    cond = cal.sample_conditions(5, 4, distance_range_m=(0.8, 2.5))
+    frames = jax.jit(jax.vmap(lambda *a: renderer.render(*a)))(
+        jnp.asarray(cond.x),
+        jnp.asarray(cond.y),
+        jnp.asarray(cond.yaw),
+        jnp.zeros(4),
+        jnp.asarray(cond.tilt),
+        jnp.asarray(cond.target_pos),
+        jnp.asarray(cond.target_yaw),
+    )
+    counted = chex.assert_max_traces(rec.__call__, n=1)
+    run = jax.jit(jax.vmap(counted))
+    batched = run(frames.rgb, frames.depth)
+    batched_again = run(frames.rgb * 1.0, frames.depth)  # new values: no retrace
+    single = jax.jit(rec.__call__)
+    for i in range(4):
+        one = single(frames.rgb[i], frames.depth[i])
+        assert bool(one.detected) == bool(batched.detected[i])
+        np.testing.assert_allclose(float(one.score), float(batched.score[i]), atol=1e-5)
+    np.testing.assert_array_equal(batched.detected, batched_again.detected)
+    assert np.all(np.isfinite(np.asarray(batched.score)))
+    # an upside-down code is not the target: its rows come out negated, and the best a window
+    # can do is to cover half of the code (about 1 / sqrt 2)
+    head_on = cal.sample_conditions(6, 8, distance_range_m=(1.0, 2.0), max_facing_rad=0.05)
+    f = renderer.render(
+        head_on.x[0], head_on.y[0], head_on.yaw[0], 0.0, head_on.tilt[0],
+        head_on.target_pos[0], head_on.target_yaw[0],
+    )  # fmt: skip
+    straight = single(f.rgb, f.depth)
+    flipped = single(f.rgb[::-1], f.depth[::-1])
+    assert bool(straight.detected) and float(straight.score) > 0.8
+    assert float(flipped.score) < 0.8 < float(straight.score)
+    assert gray(f.rgb).shape == (120, 160)
+
+
+def test_fit_recovers_a_known_profile_from_bernoulli_draws():
+    rng = np.random.default_rng()
+    n = 6000
+    truth = {
+        "b_max": 0.85,
+        "d_plateau_m": 1.2,
+        "sigma_d_m": 0.8,
+        "alpha_plateau_rad": 0.15,
+        "sigma_alpha_rad": 0.25,
+        "facing_limit_rad": math.radians(40),
+    }
+    rows = {
+        "distance_m": rng.uniform(0.3, 4.0, n),
+        "off_axis_rad": rng.uniform(0, 0.6, n),
+        "facing_rad": rng.uniform(-1.6, 1.6, n),
+    }
+    p = np.asarray(
+        cal.detection_model(
+            truth, *(jnp.asarray(rows[k]) for k in ("distance_m", "off_axis_rad", "facing_rad")),
+            0.5, 3.0,
+        )
+    )  # fmt: skip
+    rows["detected"] = rng.random(n) < p
+    fit = cal.fit_profile(rows, 0.5, 3.0, steps=2500)
+    assert abs(fit["b_max"] - truth["b_max"]) < 0.06
+    assert abs(fit["facing_limit_rad"] - truth["facing_limit_rad"]) < math.radians(3)
+    # the fitted curve, not each parameter (plateau and width trade off), matches the truth's
+    grid = {k: jnp.asarray(v) for k, v in zip(
+        ("d", "a", "f"), np.meshgrid(np.linspace(0.5, 3, 11), np.linspace(0, 0.6, 7), [0.0]),
+        strict=True,
+    )}  # fmt: skip
+    fitted = cal.detection_model(fit, grid["d"], grid["a"], grid["f"], 0.5, 3.0)
+    true = cal.detection_model(truth, grid["d"], grid["a"], grid["f"], 0.5, 3.0)
+    assert float(jnp.max(jnp.abs(fitted - true))) < 0.1
+    assert fit["nll"] < fit["nll_start"]
+
+
+def test_shipped_profile_is_the_rendered_default():
+    record = cal.load_profile()
+    assert record["summary"]["in_range_and_facing_45"]["rate"] >= 0.9
+    assert record["summary"]["facing_beyond_55"]["rate"] <= 0.02
+    assert record["recognizer"]["threshold"] == RecognizerConfig().threshold
+    params = cal.rendered_params()
+    assert params.model.b_max == pytest.approx(record["fit"]["b_max"])
+    assert params.facing_limit_rad == pytest.approx(record["fit"]["facing_limit_rad"])
+    assert params.model.d_max_m == RecognizerConfig().d_max_m

@@ -1,0 +1,95 @@
+"""Rendered-mode episodes: a frame per look, the recognizer decides, the planner is unchanged."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsearch import episode
+from jaxsearch.calibration import rendered_params
+from jaxsearch.config import ConfigError, StaticConfig
+from jaxsearch.recognizer import TARGET_EDGE_M
+from jaxsearch.rendered import RenderedSearch
+from jaxsearch.scenes import load
+from jaxsearch.world import target_clearance
+
+
+@pytest.fixture(scope="module")
+def search():
+    config = StaticConfig(max_actions=14, episode_chunk=8)
+    return RenderedSearch(load("office1"), config)
+
+
+@pytest.fixture(scope="module")
+def run(search):
+    params = rendered_params()
+    key = jax.random.key(int(np.random.default_rng().integers(1 << 30)))
+    return key, params, search.run(key, params, 16)
+
+
+def test_rendered_episodes_follow_the_abstract_planner_until_a_detection(search, run):
+    key, params, rendered = run
+    config, world = search.config, search.world
+    tables = episode.view_tables(world, config, params)
+    ids = jnp.arange(16, dtype=jnp.int32)
+    abstract = episode._run_with_tables(
+        key, world, tables, episode.canonical_params(params), ids, config, search.candidates
+    )
+    for name in ("start_position", "target_index", "target_yaw"):
+        np.testing.assert_array_equal(getattr(rendered, name), getattr(abstract, name))
+    for i in range(16):
+        n = int(min(rendered.actions[i], abstract.actions[i]))
+        np.testing.assert_array_equal(rendered.view_log[i, :n], abstract.view_log[i, :n])
+        np.testing.assert_array_equal(rendered.position_log[i, :n], abstract.position_log[i, :n])
+    assert np.all(np.asarray(rendered.actions) >= 1)
+    ended = np.asarray(rendered.found) | (np.asarray(rendered.actions) == config.max_actions)
+    assert ended.all()
+    assert np.all(np.isfinite(np.asarray(rendered.final_p_out)))
+
+
+def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
+    _, _, rendered = run
+    assert not search.false_alarms(rendered).any()
+    verdict, on_target = search.last_look(rendered)
+    found = np.nonzero(np.asarray(rendered.found))[0]
+    assert found.size >= 1  # about 40% are found in 14 looks: all 16 missing is ~1e-4
+    assert np.asarray(verdict.detected)[found].all() and np.asarray(on_target)[found].all()
+    for i in found:
+        look = int(rendered.actions[i]) - 1
+        centre = np.asarray(search.world.admissible_centers[rendered.target_index[i]])
+        cam = np.asarray(search.world.positions[rendered.position_log[i, look]])
+        dist = np.linalg.norm(centre - np.r_[cam, search.config.camera_height_m])
+        assert abs(float(verdict.distance_m[i]) - dist) < 0.25
+
+
+def test_targets_are_drawn_where_the_cube_fits(search, run):
+    _, _, rendered = run
+    fits = target_clearance(search.world, TARGET_EDGE_M / 2)
+    assert fits[np.asarray(rendered.target_index)].all()
+    # brute force on random admissible voxels: no occupied voxel centre within the swept cube
+    occ = np.asarray(search.world.occupancy)
+    vs = search.world.voxel_size
+    centres = np.stack(np.nonzero(occ), -1)
+    rng = np.random.default_rng()
+    half = TARGET_EDGE_M / 2
+    for a in rng.choice(search.world.num_admissible, 200, replace=False):
+        c = np.array(np.unravel_index(int(search.world.admissible_index[a]), occ.shape))
+        delta = np.abs(centres - c) * vs
+        near = (delta[:, 0] <= half * np.sqrt(2) + 1e-9) & (delta[:, 1] <= half * np.sqrt(2) + 1e-9)
+        near &= delta[:, 2] <= half + 1e-9
+        z = float(search.world.admissible_centers[a, 2])
+        assert fits[a] == (not near.any() and z >= half), a
+
+
+def test_rendered_run_rejects_bad_input(search):
+    params = rendered_params()
+    with pytest.raises(ConfigError, match="num_episodes"):
+        search.run(jax.random.key(0), params, 0)
+    with pytest.raises(ConfigError, match="d_max_m"):
+        search.run(
+            jax.random.key(0),
+            params.replace(model=dataclasses.replace(params.model, d_max_m=9.0)),
+            4,
+        )
