@@ -10,7 +10,13 @@ Compile time (first call) is reported apart from run time (a second call with a 
 Rates are episode-steps (looks) per second and episodes per second; ``peak_bytes`` is XLA's
 estimate of the call's device memory (arguments + outputs + temporaries), per episode in the table.
 
-Only abstract mode with attention off exists so far (rendered mode and attention are later issues).
+``--mode rendered`` runs rendered-mode episodes instead (a frame rendered and recognized per look,
+``jaxsearch.rendered``) on MJCF scenes (default office1), and abstract mode on the same world with
+the same calibrated params in the same run, so the cost of pixels is a ratio:
+
+    python experiments/bench.py --mode rendered --scenes office1 --batches 256
+
+Attention is off (a later issue).
 """
 
 from __future__ import annotations
@@ -70,16 +76,37 @@ def bench_reference(world, config, params, episodes: int, key) -> dict:
     }
 
 
-def bench_jax(world, config, params, batch: int, key) -> dict:
+def _timed_twice(run, key):
+    """(result, compile_s, run_s) of ``run(key)``: the first call compiles, the second runs
+    (with a new key)."""
     t0 = time.perf_counter()
-    jax.block_until_ready(episode.run_episodes(key, world, config, params, batch))
-    compile_s = time.perf_counter() - t0
-    key2 = jax.random.fold_in(key, 1)
+    jax.block_until_ready(run(key))
+    first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = jax.block_until_ready(episode.run_episodes(key2, world, config, params, batch))
+    res = jax.block_until_ready(run(jax.random.fold_in(key, 1)))
     run_s = time.perf_counter() - t0
-    compile_s -= run_s  # first call = compile + one run
+    return res, max(first - run_s, 0.0), run_s
+
+
+def _record(res, batch: int, compile_s: float, run_s: float, peak: int) -> dict:
     steps = int(np.asarray(res.actions).sum())
+    return {
+        "impl": "jaxsearch",
+        "batch": batch,
+        "episodes": batch,
+        "episode_steps_per_s": steps / run_s,
+        "episodes_per_s": batch / run_s,
+        "compile_s": compile_s,
+        "peak_bytes": peak,
+        "run_s": run_s,
+        "steps": steps,
+    }
+
+
+def bench_jax(world, config, params, batch: int, key) -> dict:
+    res, compile_s, run_s = _timed_twice(
+        lambda k: episode.run_episodes(k, world, config, params, batch), key
+    )
     eps = jnp.arange(batch, dtype=jnp.int32)
     prm = episode.canonical_params(params)
     tables = episode.view_tables(world, config, prm)  # the function timed above
@@ -88,17 +115,52 @@ def bench_jax(world, config, params, batch: int, key) -> dict:
     peak = 0
     if mem is not None:
         peak = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
+    return _record(res, batch, compile_s, run_s, peak)
+
+
+def bench_rendered(search, params, batch: int, key) -> dict:
+    res, compile_s, run_s = _timed_twice(lambda k: search.run(k, params, batch), key)
     return {
-        "impl": "jaxsearch",
-        "batch": batch,
-        "episodes": batch,
-        "episode_steps_per_s": steps / run_s,
-        "episodes_per_s": batch / run_s,
-        "compile_s": max(compile_s, 0.0),
-        "peak_bytes": peak,
-        "run_s": run_s,
-        "steps": steps,
+        **_record(res, batch, compile_s, run_s, 0),
+        "found_rate": float(np.asarray(res.found).mean()),
+        "false_alarms": int(search.false_alarms(res).sum()),
     }
+
+
+def main_rendered(a, key, device) -> list[dict]:
+    from jaxsearch.calibration import rendered_params
+    from jaxsearch.rendered import RenderedSearch
+    from jaxsearch.scenes import load
+
+    params = rendered_params()
+    records = []
+    for name in a.scenes:
+        for batch in a.batches:
+            cfg = StaticConfig(episode_chunk=min(batch, a.chunk), score_tile=a.tile)
+            search = RenderedSearch(load(name), cfg)
+            w = search.world
+            common = {
+                "scene": name,
+                "voxels": int(np.prod(w.shape)),
+                "admissible": w.num_admissible,
+                "positions": w.num_positions,
+                "attention": False,
+                "device": device,
+                "tile": a.tile,
+                "image": f"{cfg.image_width}x{cfg.image_height}",
+                "templates": len(search.recognizer.bank),
+            }
+            rec = bench_rendered(search, params, batch, key)
+            records.append({**common, "mode": "rendered", **rec})
+            print(
+                f"{name}: rendered batch {batch}: {rec['episodes_per_s']:.2f} eps/s",
+                file=sys.stderr,
+            )
+            abstract = bench_jax(w, cfg, params, batch, key)
+            records.append({**common, "mode": "abstract", **abstract})
+            ratio = abstract["episode_steps_per_s"] / rec["episode_steps_per_s"]
+            print(f"{name}: abstract/rendered steps/s = {ratio:.1f}", file=sys.stderr)
+    return records
 
 
 def main(argv=None) -> int:
@@ -111,6 +173,7 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
     ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--mode", choices=("abstract", "rendered"), default="abstract")
     a = ap.parse_args(argv)
     if a.quick:
         a.batches = [1, 1024]
@@ -122,6 +185,18 @@ def main(argv=None) -> int:
     device = str(
         jax.devices()[0].device_kind if hasattr(jax.devices()[0], "device_kind") else "cpu"
     )
+    if a.mode == "rendered":
+        if a.scenes == ["room", "office"]:
+            a.scenes = ["office1"]
+        if a.batches == [1, 64, 1024, 4096]:
+            a.batches = [256]
+        records = main_rendered(a, key, device)
+        print_table(records)
+        if a.json:
+            a.json.parent.mkdir(parents=True, exist_ok=True)
+            out = {"machine": machine(), "records": records}
+            a.json.write_text(json.dumps(out, indent=2) + "\n")
+        return 0
     for name in a.scenes:
         world = load_world(name, config)
         voxels = int(np.prod(world.shape))
@@ -166,7 +241,8 @@ def print_table(records: list[dict]) -> None:
         base = ref.get(r["scene"])
         ratio = r["episode_steps_per_s"] / base["episode_steps_per_s"] if base else float("nan")
         print(
-            f"| {r['scene']} | {r['voxels']} | {r['admissible']} | {r['impl']} | {r['batch']} | "
+            f"| {r['scene']} | {r['voxels']} | {r['admissible']} | "
+            f"{r['impl']} {r.get('mode', '')} | {r['batch']} | "
             f"{r['episode_steps_per_s']:.0f} | {r['episodes_per_s']:.1f} | {ratio:.2f}x | "
             f"{r['compile_s']:.1f} | {r['peak_bytes'] / max(r['batch'], 1) / 1e6:.1f} |"
         )

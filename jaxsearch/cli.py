@@ -78,7 +78,21 @@ def cmd_run(a: argparse.Namespace) -> int:
     out = Path(a.out)
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
-    world = load_world(a.scene, config)
+    search = None
+    if a.mode == "rendered":
+        from jaxsearch.calibration import rendered_params
+        from jaxsearch.rendered import RenderedSearch
+        from jaxsearch.scenes import resolve
+
+        # the model is the profile calibrated to the pixel recognizer, which decides the looks
+        params = rendered_params(**{
+            k: getattr(params, k)
+            for k in ("theta_move", "p_out", "look_time_s", "speed_m_per_s", "move_by_cost")
+        })  # fmt: skip
+        search = RenderedSearch(resolve(a.scene), config)
+        world = search.world
+    else:
+        world = load_world(a.scene, config)
     print(
         f"scene {world.name}: grid {world.shape} at {config.voxel_size_m * 1000:.0f} mm, "
         f"{world.num_admissible} admissible voxels, {world.num_positions} positions, "
@@ -97,12 +111,16 @@ def cmd_run(a: argparse.Namespace) -> int:
         checkpoint_dir=chunks,
         resume=a.resume,
         progress=not a.quiet,
+        search=search,
     )
     wall = time.perf_counter() - t0
     (results.write_csv if out.suffix == ".csv" else results.write_parquet)(cols, out)
     summary = results.summarize(cols)
+    if "false_alarm" in cols:
+        summary["false_alarms"] = int(sum(bool(x) for x in cols["false_alarm"]))
     meta = results.run_metadata(
         command="jaxsearch run",
+        mode=a.mode,
         scene=a.scene,
         episodes=a.episodes,
         seed=a.seed,
@@ -114,8 +132,12 @@ def cmd_run(a: argparse.Namespace) -> int:
     results.write_json(meta, out.with_suffix(".json"))
     shutil.rmtree(chunks, ignore_errors=True)  # everything is in the final file now
     print(
-        results.format_summary(summary, title=f"{world.name}: {a.episodes} episodes, seed {a.seed}")
+        results.format_summary(
+            summary, title=f"{world.name} ({a.mode}): {a.episodes} episodes, seed {a.seed}"
+        )
     )
+    if "false_alarms" in summary:
+        print(f"false alarms (found, but the match was not the target): {summary['false_alarms']}")
     print(f"\nwrote {out} and {out.with_suffix('.json')} ({wall:.1f} s)", file=sys.stderr)
     return 0
 
@@ -171,6 +193,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--chunk", type=int, default=256, help="episodes per device call / checkpoint")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--mode",
+        choices=("abstract", "rendered"),
+        default="abstract",
+        help="abstract: detection drawn from b (fast); rendered: each look renders a frame and "
+        "the pixel recognizer decides, with b calibrated to it (--d-min/--d-max/--facing-deg "
+        "do not apply)",
+    )
     _add_model_args(run)
     run.set_defaults(func=cmd_run)
 

@@ -264,6 +264,18 @@ def abstract_observation(
     return draws.detect_u[look] < b_true
 
 
+def plan(
+    state: EpisodeState, scores: planner.Scores, config: StaticConfig, params: Params
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The decision :func:`step` takes: (move: bool[], view: i32[], cost: f32[V]) with cost the
+    t(f) of every view from the current pan and tilt."""
+    angles = jnp.asarray(config.view_angles())
+    move = ~state.just_moved & planner.must_move(scores.cover, params)
+    cost = sensor.look_cost(state.pan, state.tilt, angles[:, 0], angles[:, 1], params)
+    view = planner.first_best(planner.view_utilities(scores.detect, cost))
+    return move, view, cost
+
+
 def step(
     state: EpisodeState,
     draws: Draws,
@@ -273,12 +285,14 @@ def step(
     config: StaticConfig,
     params: Params,
     observe=None,
+    found: jax.Array | None = None,
 ) -> EpisodeState:
     """Advance one episode by one decision, given its scores at the current position.
 
     ``observe(draws, position, pan, tilt, look_index) -> bool[]`` decides whether a look finds
     the target; the default is the abstract truth (:func:`abstract_observation`), rendered mode
-    passes the recognizer's verdict on a rendered frame (``jaxsearch.rendered``).
+    passes the recognizer's verdict on a rendered frame (``jaxsearch.rendered``).  ``found``
+    (bool[]), when given, is that verdict computed beforehand (``observe`` is then unused).
 
     The decision is a move when the best view here covers less than ``theta_move`` (and the robot
     did not just arrive); otherwise it is a look.  A move is always followed by a look from the
@@ -288,8 +302,9 @@ def step(
     angles = jnp.asarray(config.view_angles())
     here = state.position
 
+    move, view, cost = plan(state, scores, config, params)
+
     # where to move next
-    move = ~state.just_moved & planner.must_move(scores.cover, params)
     travel = world.travel_distance_m[here]
     best = planner.first_best(planner.move_scores(scores.union, travel, here, params))
     dist = travel[best]
@@ -305,12 +320,12 @@ def step(
     )
 
     # where to look next
-    cost = sensor.look_cost(state.pan, state.tilt, angles[:, 0], angles[:, 1], params)
-    view = planner.first_best(planner.view_utilities(scores.detect, cost))
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides
-    if observe is None:
+    if found is not None:
+        pass
+    elif observe is None:
         found = abstract_observation(world, config, params, draws, here, pan, tilt, state.actions)
     else:
         found = observe(draws, here, pan, tilt, state.actions)
@@ -345,6 +360,7 @@ def run_batch(
     prior: tuple[jax.Array, jax.Array] | None = None,
     live: jax.Array | None = None,
     observe=None,
+    observe_slots: int | None = None,
 ) -> EpisodeState:
     """Run a batch of episodes (leading axis E on every ``draws`` field) to the end, on device.
 
@@ -352,6 +368,13 @@ def run_batch(
     (:func:`planner.score_episodes`) and advances each by one decision; finished episodes are
     masked.  ``prior`` optionally gives per-episode priors (p: f32[E, A], p_out: f32[E]); ``live``
     (bool[E]) marks padding episodes as already finished; ``observe`` as in :func:`step`.
+
+    ``observe_slots`` (K, static) bounds the observations made per iteration: at most K of the
+    episodes that look this iteration are observed (lowest index first) and advanced; the other
+    lookers wait, unchanged, for a later iteration (their decision is a pure function of their
+    state, so it will be the same).  Results are identical for every K; an expensive
+    ``observe`` (a rendered frame) then runs K times per iteration instead of E times, which
+    saves the frames that finished or moving episodes would otherwise render.
     """
     reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr))
     state = reset(draws, prior)
@@ -362,9 +385,40 @@ def run_batch(
     def body(s):
         tile = min(config.score_tile, s.p.shape[0])
         sc = planner.score_episodes(tables, s.position, s.p, ~s.done, tile)
-        return advance(s, draws, sc)
+        if observe_slots is None or observe is None:
+            return advance(s, draws, sc)
+        return _advance_slotted(s, sc)
+
+    angles = jnp.asarray(config.view_angles())
+    stepped = jax.vmap(
+        lambda s, d, sc, f: step(s, d, sc, world, tables, config, params, observe, found=f)
+    )
+
+    def _advance_slotted(s, sc):
+        move, view, _ = jax.vmap(lambda st, c: plan(st, c, config, params))(s, sc)
+        looking = ~s.done & ~move
+        served = looking & (jnp.cumsum(looking) <= observe_slots)
+        slots = jnp.nonzero(served, size=observe_slots, fill_value=0)[0]
+        pick = lambda x: x[slots]  # noqa: E731
+        seen = jax.vmap(observe)(
+            jax.tree.map(pick, draws),
+            s.position[slots],
+            angles[view[slots], 0],
+            angles[view[slots], 1],
+            s.actions[slots],
+        )
+        hit = (seen & served[slots]).astype(jnp.int32)
+        found = jnp.zeros(looking.shape, jnp.int32).at[slots].max(hit) > 0
+        new = stepped(s, draws, sc, found)
+        wait = looking & ~served
+        return jax.tree.map(lambda old, nw: jnp.where(_bcast(wait, old), old, nw), s, new)
 
     return jax.lax.while_loop(lambda s: jnp.any(~s.done), body, state)
+
+
+def _bcast(mask: jax.Array, like: jax.Array) -> jax.Array:
+    """bool[E] reshaped to broadcast against an array with leading axis E."""
+    return mask.reshape(mask.shape + (1,) * (like.ndim - 1))
 
 
 def run_episode(
@@ -401,8 +455,18 @@ def _result(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeRes
     )
 
 
-@functools.partial(jax.jit, static_argnames=("config", "observe"))
-def _run_with_tables(key, world, tables, params, episodes, config, candidates=None, observe=None):
+@functools.partial(jax.jit, static_argnames=("config", "observe", "observe_slots"))
+def _run_with_tables(
+    key,
+    world,
+    tables,
+    params,
+    episodes,
+    config,
+    candidates=None,
+    observe=None,
+    observe_slots=None,
+):
     """Episodes ``episodes`` (i32[N]) in chunks of ``config.episode_chunk`` (``lax.map``)."""
     num = episodes.shape[0]
     chunk = min(config.episode_chunk, num)
@@ -412,7 +476,16 @@ def _run_with_tables(key, world, tables, params, episodes, config, candidates=No
     def one_chunk(ids):
         live = ids >= 0
         draws = _draw_ids(key, world, config, params, jnp.maximum(ids, 0), candidates)
-        final = run_batch(draws, world, tables, config, params, live=live, observe=observe)
+        final = run_batch(
+            draws,
+            world,
+            tables,
+            config,
+            params,
+            live=live,
+            observe=observe,
+            observe_slots=None if observe_slots is None else min(observe_slots, chunk),
+        )
         return jax.vmap(_result)(ids, draws, final)
 
     out = jax.lax.map(one_chunk, padded.reshape(num_chunks, chunk))

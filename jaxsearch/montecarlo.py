@@ -24,11 +24,17 @@ from jaxsearch.world import World
 
 
 def run_fingerprint(
-    world: World, config: StaticConfig, params: Params, seed: int, chunk: int
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    seed: int,
+    chunk: int,
+    mode: str = "abstract",
 ) -> dict[str, Any]:
     """What must match for a checkpoint to be reused."""
     return {
         "scene": world.name,
+        "mode": mode,
         "grid": list(world.shape),
         "seed": int(seed),
         "chunk": int(chunk),
@@ -47,13 +53,18 @@ def run_monte_carlo(
     checkpoint_dir: Path | None = None,
     resume: bool = False,
     progress: bool = True,
+    search=None,
 ) -> dict[str, np.ndarray]:
-    """Run ``num_episodes`` episodes and return their result columns (episode order)."""
+    """Run ``num_episodes`` episodes and return their result columns (episode order).
+
+    ``search`` (a :class:`jaxsearch.rendered.RenderedSearch` of the same world and config) runs
+    rendered-mode episodes instead of abstract ones and adds a ``false_alarm`` column."""
     if num_episodes < 1:
         raise ValueError(f"num_episodes = {num_episodes} must be >= 1")
     chunk = max(1, min(int(chunk), int(num_episodes)))
     key = jax.random.PRNGKey(seed)
-    fingerprint = run_fingerprint(world, config, params, seed, chunk)
+    mode = "abstract" if search is None else "rendered"
+    fingerprint = run_fingerprint(world, config, params, seed, chunk, mode)
     if checkpoint_dir is not None:
         checkpoint_dir = Path(checkpoint_dir)
         checkpoint_dir.mkdir(parents=True, exist_ok=True)
@@ -81,8 +92,13 @@ def run_monte_carlo(
         if path is not None and path.exists():
             cols = results.read_table(path)
         else:
-            res = run_episodes(key, world, config, params, chunk, first_episode=start)
-            cols = results.episode_rows(res, world, seed)
+            if search is None:
+                res = run_episodes(key, world, config, params, chunk, first_episode=start)
+                cols = results.episode_rows(res, world, seed)
+            else:
+                res = search.run(key, params, chunk, first_episode=start)
+                cols = results.episode_rows(res, world, seed)
+                cols["false_alarm"] = search.false_alarms(res)
             cols = {k: v[:n] for k, v in cols.items()}
             if path is not None:
                 results.write_parquet(cols, path)

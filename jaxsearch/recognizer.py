@@ -21,9 +21,11 @@ Recognition (the paper: normalized gray-scale correlation, view dependent, range
 3. A placement counts only when the depth at its centre pixel puts the target inside the
    recognizer's range [d_min, d_max] and the template's size agrees with the size the target
    would have at that depth: width in [min_width_ratio, max_size_ratio] and height in
-   [min_height_ratio, max_size_ratio] times ``f * edge / z``.  The distance is that of the
-   target's centre, estimated as the depth ray's length to the face plus half an edge (the
-   model's b is a function of the distance to the voxel the target is centred in).  The
+   [min_height_ratio, max_size_ratio] times ``f * edge / z``, and the depth over the middle
+   2 x 2 cells of the window is that of one surface (spread at most ``max_depth_spread_m``).
+   The distance is that of the target's centre, estimated as the depth ray's length to the
+   face plus half an edge (the model's b is a function of the distance to the voxel the target
+   is centred in).  The
    smallest width ratio is what makes the recognizer view dependent: the best-matching width of
    a face turned by phi is about 0.88 cos(phi) of its upright size (perspective and the cells'
    blur), so 0.60 puts the cut near 47 degrees; a face turned further is too narrow for every
@@ -83,6 +85,9 @@ class RecognizerConfig:
             their mean gray level score 0.  The code is printed dark on bright (about 1 : 8), so
             the target's windows have a ratio near 0.8, while wood grain, plaster, fabric and
             floor tiles stay under 0.25: NCC alone is blind to contrast and matches them.
+        max_depth_spread_m: a match's middle 2 x 2 cells must lie on one surface: the standard
+            deviation of their depth at most this (m).  The face turned by 45 degrees spreads
+            about 0.03 m there; junctions of furniture, floor and walls spread far more.
     """
 
     threshold: float = 0.6
@@ -96,6 +101,7 @@ class RecognizerConfig:
     min_size_px: int = 8
     min_contrast: float = 0.02
     min_relative_contrast: float = 0.4
+    max_depth_spread_m: float = 0.08
 
     def __post_init__(self) -> None:
         o = "RecognizerConfig"
@@ -114,6 +120,7 @@ class RecognizerConfig:
         _check_range(o, "min_size_px", self.min_size_px, 4, 1024)
         _check_range(o, "min_contrast", self.min_contrast, 0.0, 1.0)
         _check_range(o, "min_relative_contrast", self.min_relative_contrast, 0.0, 10.0)
+        _check_range(o, "max_depth_spread_m", self.max_depth_spread_m, 0.0, 100.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,6 +244,7 @@ class Recognition:
         distance_m: f32[] estimated distance (m) from the optical centre to the centre of the
             best match's target (face distance + half an edge; NaN if no placement counted).
         row, col: i32[] pixel of the best match's centre.
+        width, height: i32[] size (px) of the best match's template (0 if none counted).
     """
 
     detected: jax.Array
@@ -244,6 +252,8 @@ class Recognition:
     distance_m: jax.Array
     row: jax.Array
     col: jax.Array
+    width: jax.Array
+    height: jax.Array
 
 
 class Recognizer:
@@ -282,15 +292,27 @@ class Recognizer:
         dist = z * jnp.asarray(self._ray_norm) + 0.5 * c.edge_m  # to the target's centre
         expected = fx * c.edge_m / jnp.maximum(z, 1e-6)  # upright face size at that depth (px)
         in_range = (z > 0) & (dist >= c.d_min_m) & (dist <= c.d_max_m)
+        # depth clipped just past the range (no return counts as far): small values keep the
+        # float32 integral images exact enough for a variance of 0.08 m squared
+        z_far = jnp.where(z > 0, jnp.minimum(z, c.d_max_m + 1.0), c.d_max_m + 1.0)
+        z_offset = jnp.mean(z_far)
+        sz = _integral(z_far - z_offset)
+        sz2 = _integral((z_far - z_offset) ** 2)
         best = jnp.float32(-1.0)
         best_pix = jnp.int32(0)
+        best_size = jnp.zeros(2, jnp.int32)
         for t in self.bank:
             ncc = ncc_map(image, t, c.min_contrast, c.min_relative_contrast)
             ny, nx = ncc.shape
             r0, c0 = t.height // 2, t.width // 2  # centre pixel of each window
             e = expected[r0 : r0 + ny, c0 : c0 + nx]
+            mid = (t.row_edges[1], t.row_edges[3], t.col_edges[1], t.col_edges[3])
+            m_n = float((mid[1] - mid[0]) * (mid[3] - mid[2]))
+            m_sum = _box(sz, *mid, ny, nx)
+            m_var = _box(sz2, *mid, ny, nx) / m_n - (m_sum / m_n) ** 2
             counts = (
                 in_range[r0 : r0 + ny, c0 : c0 + nx]
+                & (m_var <= c.max_depth_spread_m**2)
                 & (t.width >= c.min_width_ratio * e)
                 & (t.height >= c.min_height_ratio * e)
                 & (t.width <= c.max_size_ratio * e)
@@ -303,6 +325,7 @@ class Recognizer:
             better = score > best
             best = jnp.where(better, score, best)
             best_pix = jnp.where(better, pix, best_pix)
+            best_size = jnp.where(better, jnp.asarray([t.width, t.height], jnp.int32), best_size)
         row, col = best_pix // self.width, best_pix % self.width
         found_any = best > -1.0
         return Recognition(
@@ -311,4 +334,6 @@ class Recognizer:
             distance_m=jnp.where(found_any, dist[row, col], jnp.nan),
             row=row,
             col=col,
+            width=jnp.where(found_any, best_size[0], 0),
+            height=jnp.where(found_any, best_size[1], 0),
         )

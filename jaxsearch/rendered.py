@@ -12,8 +12,9 @@ so that what it believes a look can see matches what the pixels do.  A recognize
 something that is not the target: :meth:`RenderedSearch.false_alarms` re-renders each
 episode's last look and reports the episodes whose match was not on the target.
 
-The loop stays on device; every iteration renders one frame per unfinished episode (a move
-iteration renders too and discards it: the batch moves in lockstep).
+The loop stays on device.  Each iteration renders at most ``frames_per_iteration`` frames, for
+the episodes that look in it (lowest index first; the others wait an iteration, which changes
+no result), so finished and moving episodes cost no frames.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ class RenderedSearch:
         config: static config (image size and field of view come from it).
         recognizer_config: the recognizer's settings.
         world: the scene's World at ``config`` (built by voxelizing the scene when None).
+        frames_per_iteration: frames rendered per loop iteration (K of
+            :func:`jaxsearch.episode.run_batch`'s ``observe_slots``); default a quarter of
+            ``config.episode_chunk``.  Results do not depend on it, only the speed does.
     """
 
     def __init__(
@@ -55,6 +59,7 @@ class RenderedSearch:
         config: StaticConfig | None = None,
         recognizer_config: RecognizerConfig | None = None,
         world: World | None = None,
+        frames_per_iteration: int | None = None,
     ):
         self.scene = scene
         self.config = config or StaticConfig()
@@ -74,6 +79,10 @@ class RenderedSearch:
                 f"{TARGET_EDGE_M} m target cube"
             )
         self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
+        k = frames_per_iteration or max(1, -(-c.episode_chunk // 4))
+        if not isinstance(k, (int, np.integer)) or k < 1:
+            raise ConfigError(f"frames_per_iteration = {k!r} must be an int >= 1")
+        self.frames_per_iteration = int(k)
 
     def frame(self, position, pan, tilt, target_index, target_yaw) -> Frame:
         """The frame of a look from candidate position ``position`` (i32[]) with the target at
@@ -129,6 +138,7 @@ class RenderedSearch:
             self.config,
             self.candidates,
             observe=self.observe,
+            observe_slots=self.frames_per_iteration,
         )
 
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:

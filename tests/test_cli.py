@@ -88,3 +88,19 @@ def test_summary_intervals():
     assert m == 2.5 and np.isclose(hi - m, 1.96 * np.std([1, 2, 3, 4], ddof=1) / 2)
     r, lo, hi = results.wilson_ci95(90, 100)
     assert r == 0.9 and 0.82 < lo < 0.84 and 0.94 < hi < 0.95
+
+
+def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
+    out = tmp_path / "rendered.csv"
+    argv = "run --mode rendered --scene office1 --episodes 6 --chunk 6 --max-actions 4 --quiet"
+    assert main(argv.split() + ["--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "(rendered)" in printed and "false alarms" in printed
+    cols = results.read_table(out)
+    assert len(cols["episode"]) == 6 and "false_alarm" in cols
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["mode"] == "rendered" and "false_alarms" in meta["summary"]
+    # the model is the calibrated profile, not the command line's abstract one
+    from jaxsearch.calibration import load_profile
+
+    assert meta["params"]["model"]["b_max"] == pytest.approx(load_profile()["fit"]["b_max"])

@@ -218,3 +218,23 @@ def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params
         final = episode.run_episode(draws, coarse_room, tables, coarse_config, params)
         assert int(final.actions) == batch["actions"][i] and bool(final.found) == batch["found"][i]
         assert np.array_equal(np.asarray(final.view_log), batch["view_log"][i])
+
+
+def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config, params):
+    """run_batch with at most K observations per iteration (others wait) equals the plain loop."""
+    world, config = coarse_room, coarse_config.replace(episode_chunk=12)
+    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    prm = episode.canonical_params(params)
+    tables = episode.view_tables(world, config, prm)
+    ids = jnp.arange(12, dtype=jnp.int32)
+
+    def observe(draws, position, pan, tilt, look):
+        return episode.abstract_observation(world, config, prm, draws, position, pan, tilt, look)
+
+    plain = episode._run_with_tables(key, world, tables, prm, ids, config)
+    for k in (1, 5):
+        slotted = episode._run_with_tables(
+            key, world, tables, prm, ids, config, observe=observe, observe_slots=k
+        )
+        for a, b in zip(jax.tree.leaves(plain), jax.tree.leaves(slotted), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
