@@ -148,7 +148,8 @@ def template_bank(
     """Templates covering every (width, height) a target in range can show in a frame of
     ``width`` x ``height`` pixels with focal length ``focal_px``: sizes on a geometric grid of
     ratio ``scale_step`` from the smallest (target at d_max, most foreshortened) to the largest
-    (target at d_min), pairs whose aspect the size test could ever accept."""
+    (target at d_min), pairs with width / height in [min_width_ratio, max_size_ratio /
+    min_height_ratio]."""
     half = 0.5 * config.edge_m  # the face is half an edge nearer than the target's centre
     s_far = focal_px * config.edge_m / max(config.d_max_m - half, 1e-3)
     s_near = focal_px * config.edge_m / max(config.d_min_m - half, 1e-3)
@@ -162,7 +163,10 @@ def template_bank(
         )
     n = int(math.floor(math.log(hi / lo) / math.log(config.scale_step))) + 1
     sizes = sorted({int(round(lo * config.scale_step**k)) for k in range(n)} | {int(hi)})
-    aspect_lo = config.min_width_ratio / config.max_size_ratio
+    # a face is narrowed by turning it (down to min_width_ratio) but never made taller than
+    # wide: templates narrower than min_width_ratio of their height would only match
+    # junctions and edges (the false alarms seen in office1 were 12 x 24 px windows)
+    aspect_lo = config.min_width_ratio
     aspect_hi = config.max_size_ratio / config.min_height_ratio
     return tuple(
         Template(w, h, _edges(w), _edges(h))

@@ -35,16 +35,23 @@ from jaxsearch.scenes import load, scene_from_xml, voxelize
     h=st.integers(8, 40),
     smooth=st.booleans(),
 )
-def test_ncc_map_equals_opencv_tm_ccoeff_normed(seed, w, h, smooth):
+def test_ncc_map_equals_exact_ncc_and_opencv_tm_ccoeff_normed(seed, w, h, smooth):
     rng = np.random.default_rng(seed)
     image = rng.random((48, 64)).astype(np.float32)
     if smooth:  # low-contrast, correlated images stress the float32 sums
         image = cv2.GaussianBlur(image, (0, 0), 3.0) * 0.2 + 0.5
     t = Template(w, h, _edges(w), _edges(h))
     ours = np.asarray(ncc_map(jnp.asarray(image), t))
-    ref = cv2.matchTemplate(image, t.image(), cv2.TM_CCOEFF_NORMED)
-    assert ours.shape == ref.shape
-    np.testing.assert_allclose(ours, ref, atol=2e-3)
+    # exact float64 oracle: every window, brute force
+    windows = np.lib.stride_tricks.sliding_window_view(image.astype(np.float64), (h, w))
+    tz = t.image().astype(np.float64) - t.image().mean()
+    wz = windows - windows.mean(axis=(-2, -1), keepdims=True)
+    exact = (wz * tz).sum((-2, -1)) / np.sqrt((wz**2).sum((-2, -1)) * (tz**2).sum())
+    assert ours.shape == exact.shape
+    np.testing.assert_allclose(ours, exact, atol=2e-3)
+    if not smooth:  # OpenCV zeroes windows whose float32 sums it cannot trust; ours are exact
+        ref = cv2.matchTemplate(image, t.image(), cv2.TM_CCOEFF_NORMED)
+        np.testing.assert_allclose(ours, ref, atol=2e-3)
 
 
 def test_face_code_is_the_code_and_templates_paint_it():
