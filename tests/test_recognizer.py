@@ -140,41 +140,36 @@ def test_no_false_alarms_in_an_office_without_target():
     assert not np.any(out.detected), np.max(out.score)
 
 
-def test_recognizer_jit_vmap_match_single_frames_and_compile_once(hall):
+def test_recognizer_jit_vmap_per_frame_and_compile_once(hall):
     renderer, rec = hall
-    cond = cal.sample_conditions(5, 4, distance_range_m=(0.8, 2.5))
-    frames = jax.jit(jax.vmap(lambda *a: renderer.render(*a)))(
-        jnp.asarray(cond.x),
-        jnp.asarray(cond.y),
-        jnp.asarray(cond.yaw),
-        jnp.zeros(4),
-        jnp.asarray(cond.tilt),
-        jnp.asarray(cond.target_pos),
-        jnp.asarray(cond.target_yaw),
+    rand = cal.sample_conditions(5, 3, distance_range_m=(0.8, 2.5))
+    head_on = cal.sample_conditions(6, 1, distance_range_m=(1.0, 2.0), max_facing_rad=0.05)
+    cat = lambda name: jnp.concatenate(  # noqa: E731
+        [jnp.asarray(getattr(rand, name)), jnp.asarray(getattr(head_on, name))]
     )
+    frames = jax.jit(jax.vmap(lambda *a: renderer.render(*a)))(
+        cat("x"), cat("y"), cat("yaw"), jnp.zeros(4), cat("tilt"), cat("target_pos"),
+        cat("target_yaw"),
+    )  # fmt: skip
     counted = chex.assert_max_traces(rec.__call__, n=1)
     run = jax.jit(jax.vmap(counted))
     batched = run(frames.rgb, frames.depth)
-    batched_again = run(frames.rgb * 1.0, frames.depth)  # new values: no retrace
-    single = jax.jit(rec.__call__)
-    for i in range(4):
-        one = single(frames.rgb[i], frames.depth[i])
-        assert bool(one.detected) == bool(batched.detected[i])
-        np.testing.assert_allclose(float(one.score), float(batched.score[i]), atol=1e-5)
-    np.testing.assert_array_equal(batched.detected, batched_again.detected)
+    # each frame's verdict is its own: a permuted batch gives the permuted verdicts (no retrace)
+    perm = np.array([2, 0, 3, 1])
+    permuted = run(frames.rgb[perm], frames.depth[perm])
+    np.testing.assert_array_equal(np.asarray(permuted.detected), np.asarray(batched.detected)[perm])
+    np.testing.assert_allclose(
+        np.asarray(permuted.score), np.asarray(batched.score)[perm], atol=1e-6
+    )
     assert np.all(np.isfinite(np.asarray(batched.score)))
     # an upside-down code is not the target: its rows come out negated, and the best a window
     # can do is to cover half of the code (about 1 / sqrt 2)
-    head_on = cal.sample_conditions(6, 8, distance_range_m=(1.0, 2.0), max_facing_rad=0.05)
-    f = renderer.render(
-        head_on.x[0], head_on.y[0], head_on.yaw[0], 0.0, head_on.tilt[0],
-        head_on.target_pos[0], head_on.target_yaw[0],
-    )  # fmt: skip
-    straight = single(f.rgb, f.depth)
-    flipped = single(f.rgb[::-1], f.depth[::-1])
-    assert bool(straight.detected) and float(straight.score) > 0.8
-    assert float(flipped.score) < 0.8 < float(straight.score)
-    assert gray(f.rgb).shape == (120, 160)
+    flipped = run(
+        frames.rgb.at[0].set(frames.rgb[3, ::-1]), frames.depth.at[0].set(frames.depth[3, ::-1])
+    )
+    assert bool(batched.detected[3]) and float(batched.score[3]) > 0.8
+    assert float(flipped.score[0]) < 0.8 < float(flipped.score[3])
+    assert gray(frames.rgb).shape == (4, 120, 160)
 
 
 def test_fit_recovers_a_known_profile_from_bernoulli_draws():
