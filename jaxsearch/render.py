@@ -92,7 +92,9 @@ class Renderer:
     def __init__(
         self, scene: Scene, width: int = 160, height: int = 120, fov_h: float = np.radians(66)
     ):
-        self.kin = RobotKinematics(with_movable_target(scene.xml))
+        self.kin = RobotKinematics(
+            with_movable_target(scene.xml, scene.target_pos, scene.target_yaw)
+        )
         m = self.kin.mj_model
         self.width, self.height = width, height
         self.intrinsics = intrinsics_for(width, height, fov_h)

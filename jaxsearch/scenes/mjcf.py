@@ -277,50 +277,20 @@ def spec_to_mjcf(spec, target: tuple[tuple[float, float, float], float] | None =
         rgba="0 0 0 0",
     )
     if target is not None:
-        (x, y, z), yaw = target
-        body = ET.SubElement(
-            world, "body", name="target", pos=_fmt((x, y, z)), euler=_fmt((0, 0, math.degrees(yaw)))
-        )
-        ET.SubElement(
-            body,
-            "geom",
-            name="target_box",
-            type="box",
-            size=_fmt([TARGET_HALF_M] * 3),
-            material="mat_target",
-        )
+        _add_target(world, *target)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def with_movable_target(xml: str, pos=None, yaw: float | None = None) -> str:
-    """The scene's MJCF with its ``target`` body (if any) replaced by a mocap body of the same
-    name carrying the target cube, so that the target's pose is a per-frame input
-    (``mocap_pos`` / ``mocap_quat``).  The default pose is ``pos``/``yaw``, else the scene's
-    target pose, else parked 100 m below the floor (out of every view)."""
-    root = ET.fromstring(xml)
-    world = root.find("worldbody")
-    if world is None:
-        raise SceneError("scene MJCF has no <worldbody>")
-    old = world.find("body[@name='target']")
-    if old is not None:
-        if pos is None:
-            pos = [float(v) for v in old.get("pos", "0 0 0").split()]
-        if yaw is None and old.get("euler"):
-            yaw = math.radians(float(old.get("euler").split()[2]))
-        world.remove(old)
-    asset = root.find("asset")
-    if asset is None:
-        asset = ET.SubElement(root, "asset")
-    if asset.find("material[@name='mat_target']") is None:
-        ET.SubElement(asset, "material", name="mat_target", rgba="0.9 0.1 0.1 1")
+def _add_target(world: ET.Element, pos, yaw: float, **body_attrs: str) -> None:
+    """Append the target cube's body (front face +x turned to ``yaw`` rad) to a worldbody."""
     body = ET.SubElement(
         world,
         "body",
         name="target",
-        mocap="true",
-        pos=_fmt(pos if pos is not None else (0.0, 0.0, -100.0)),
-        euler=_fmt((0, 0, math.degrees(yaw or 0.0))),
+        pos=_fmt(pos),
+        euler=_fmt((0, 0, math.degrees(yaw))),
+        **body_attrs,
     )
     ET.SubElement(
         body,
@@ -332,6 +302,27 @@ def with_movable_target(xml: str, pos=None, yaw: float | None = None) -> str:
         contype="0",
         conaffinity="0",
     )
+
+
+def with_movable_target(xml: str, pos=None, yaw: float | None = None) -> str:
+    """The scene's MJCF with its ``target`` body (if any) replaced by a mocap body of the same
+    name carrying the target cube, so that the target's pose is a per-frame input
+    (``mocap_pos`` / ``mocap_quat``).  The default pose is ``pos``/``yaw`` (pass the scene's
+    parsed target pose, :class:`Scene`), else parked 100 m below the floor (out of every
+    view)."""
+    root = ET.fromstring(xml)
+    world = root.find("worldbody")
+    if world is None:
+        raise SceneError("scene MJCF has no <worldbody>")
+    old = world.find("body[@name='target']")
+    if old is not None:
+        world.remove(old)
+    asset = root.find("asset")
+    if asset is None:
+        asset = ET.SubElement(root, "asset")
+    if asset.find("material[@name='mat_target']") is None:
+        ET.SubElement(asset, "material", name="mat_target", rgba="0.9 0.1 0.1 1")
+    _add_target(world, pos if pos is not None else (0.0, 0.0, -100.0), yaw or 0.0, mocap="true")
     return ET.tostring(root, encoding="unicode")
 
 

@@ -22,7 +22,7 @@
     <geom name="distractor3" type="box" size="0.0840153 0.116661 0.114287" pos="1.50401 2.92469 0.834287" material="mat_distractor" />
     <site name="search_region" type="box" size="2 1.75 1" pos="2 1.75 1" rgba="0 0 0 0" />
     <body name="target" pos="1.82002 0.428356 0.87" euler="0 0 66.5638">
-      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" />
+      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" contype="0" conaffinity="0" />
     </body>
   </worldbody>
 </mujoco>

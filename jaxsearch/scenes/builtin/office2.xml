@@ -27,7 +27,7 @@
     <geom name="distractor4" type="box" size="0.0858738 0.0964526 0.052259" pos="2.28839 0.295225 1.05226" material="mat_distractor" />
     <site name="search_region" type="box" size="3 2.5 1" pos="3 2.5 1" rgba="0 0 0 0" />
     <body name="target" pos="3.6622 2.221 0.15" euler="0 0 77.2256">
-      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" />
+      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" contype="0" conaffinity="0" />
     </body>
   </worldbody>
 </mujoco>

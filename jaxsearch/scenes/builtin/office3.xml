@@ -38,7 +38,7 @@
     <geom name="distractor8" type="box" size="0.10826 0.120052 0.0586897" pos="8.45577 5.71448 0.80869" material="mat_distractor" />
     <site name="search_region" type="box" size="4.5 3.5 1" pos="4.5 3.5 1" rgba="0 0 0 0" />
     <body name="target" pos="3.2943 3.23226 0.6" euler="0 0 -83.7764">
-      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" />
+      <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" contype="0" conaffinity="0" />
     </body>
   </worldbody>
 </mujoco>
