@@ -323,12 +323,9 @@ def step(
     pan, tilt = angles[view, 0], angles[view, 1]
 
     # the truth decides
-    if found is not None:
-        pass
-    elif observe is None:
-        found = abstract_observation(world, config, params, draws, here, pan, tilt, state.actions)
-    else:
-        found = observe(draws, here, pan, tilt, state.actions)
+    if found is None:
+        look = observe or functools.partial(abstract_observation, world, config, params)
+        found = look(draws, here, pan, tilt, state.actions)
     p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
     actions = state.actions + 1
     looked = EpisodeState(
