@@ -2,6 +2,7 @@
 
     python experiments/calibrate.py                    # 4096 frames, writes the shipped profile
     python experiments/calibrate.py --samples 256 --out /tmp/profile.json --plot /tmp/cal.png
+    python experiments/calibrate.py --template jaxsearch/data/target_template.npy  # only that
 
 Renders the target in the empty calibration hall at random distances, off-axis angles and facing
 angles (``jaxsearch.calibration.sample_conditions``), runs the recognizer on every frame, fits the
@@ -124,7 +125,24 @@ def main(argv: list[str] | None = None) -> int:
         "--rows", type=Path, default=None, help="write the per-frame rows (Parquet)"
     )
     parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument(
+        "--template",
+        type=Path,
+        default=None,
+        help="only render the target's template for backprojection (.npy) and exit",
+    )
     args = parser.parse_args(argv)
+    if args.template is not None:
+        from jaxsearch.rendered import target_template
+
+        template = target_template()
+        fd, tmp = tempfile.mkstemp(dir=args.template.parent, suffix=".npy")
+        with os.fdopen(fd, "wb") as fh:
+            np.save(fh, template)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, args.template)
+        print(f"wrote {args.template}: template {template.shape}")
+        return 0
     if args.samples < 16:
         parser.error(f"--samples = {args.samples} must be >= 16")
 

@@ -42,6 +42,24 @@ def bayes_update(p: jax.Array, p_out: jax.Array, b: jax.Array) -> tuple[jax.Arra
     return miss / norm, p_out / norm
 
 
+def saliency_update(
+    p: jax.Array, p_out: jax.Array, saliency: jax.Array, kappa: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Attention's update (DESIGN.md section 1; the paper gives no rule): a likelihood ratio of
+    (1 + kappa s(c)) for each voxel, renormalized together with p_out,
+
+        p'(c_i) = p(c_i) (1 + kappa s_i) / (p_out + sum_j p(c_j) (1 + kappa s_j)),
+        p'_out  = p_out                  / (same).
+
+    Args:
+        p: f32[...] belief; p_out: f32[]; saliency: f32[...] (shape of p) s(c) in [0, 1];
+        kappa: f32[] >= 0.  kappa = 0 or s = 0 everywhere leaves the belief unchanged.
+    """
+    raised = p * (1.0 + kappa * saliency)
+    norm = p_out + jnp.sum(raised)
+    return raised / norm, p_out / norm
+
+
 def to_grid(p: jax.Array, admissible_index: jax.Array, shape: tuple[int, int, int]) -> jax.Array:
     """Scatter a flat belief f32[A] onto the full grid f32[X, Y, Z] (zeros elsewhere)."""
     grid = jnp.zeros((shape[0] * shape[1] * shape[2],), p.dtype)

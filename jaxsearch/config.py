@@ -111,6 +111,43 @@ class DetectionProfile:
 
 
 @pytree_dataclass
+class AttentionParams:
+    """Dynamic parameters of the attention pipeline (``jaxsearch.attention``); all traced, so
+    they can be swept or differentiated.
+
+    Attributes:
+        enabled: the on/off switch of attention in episodes (after each unsuccessful look the
+            frame goes through AIM, backprojection and the saliency update; each look costs
+            ``Params.saliency_time_s`` more).  Off by default (the Ye & Tsotsos baseline).
+        mask_quantile: AIM is thresholded at this quantile to the salient mask (paper: 0.8, the
+            80th percentile; released code 0.95). Range (0, 1).
+        aim_weight, hb_weight: conspicuity = aim_weight * AIM + hb_weight * HB (paper 0.4 / 0.6).
+            Each in [0, 1].
+        kappa: the saliency update p(c) <- p(c) (1 + kappa s(c)), renormalized with p_out: a
+            voxel of saliency 1 is believed (1 + kappa) times as likely to hold the target as
+            before. Range [0, 1e4].
+        mask_sharpness: 0 (default) thresholds AIM with a hard step; s > 0 uses the smooth mask
+            sigmoid(s * (AIM - threshold)) on the normalized AIM (for gradients through the
+            quantile). Range [0, 1e6].
+    """
+
+    enabled: Any = False
+    mask_quantile: Any = 0.8
+    aim_weight: Any = 0.4
+    hb_weight: Any = 0.6
+    kappa: Any = 20.0
+    mask_sharpness: Any = 0.0
+
+    def __post_init__(self) -> None:
+        o = "AttentionParams"
+        _check_range(o, "mask_quantile", self.mask_quantile, 0.0, 1.0, lo_open=True, hi_open=True)
+        _check_range(o, "aim_weight", self.aim_weight, 0.0, 1.0)
+        _check_range(o, "hb_weight", self.hb_weight, 0.0, 1.0)
+        _check_range(o, "kappa", self.kappa, 0.0, 1e4)
+        _check_range(o, "mask_sharpness", self.mask_sharpness, 0.0, 1e6)
+
+
+@pytree_dataclass
 class Params:
     """Dynamic (traced) parameters of the search model and of the simulated truth.
 
@@ -130,6 +167,7 @@ class Params:
         move_by_cost: where-to-move switch. False (paper): the position with the most probability
             in the union of its views' influence ranges. True: that probability divided by
             (travel time + look_time_s).
+        attention: the attention pipeline's parameters and on/off switch (rendered mode).
     """
 
     theta_move: Any = 0.05
@@ -143,6 +181,7 @@ class Params:
     tilt_time_s_per_rad: Any = 0.027 * 180.0 / math.pi
     speed_m_per_s: Any = 0.35
     move_by_cost: Any = False
+    attention: AttentionParams = dataclasses.field(default_factory=AttentionParams)
 
     def __post_init__(self) -> None:
         o = "Params"

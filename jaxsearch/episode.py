@@ -268,12 +268,22 @@ def plan(
     state: EpisodeState, scores: planner.Scores, config: StaticConfig, params: Params
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The decision :func:`step` takes: (move: bool[], view: i32[], cost: f32[V]) with cost the
-    t(f) of every view from the current pan and tilt."""
+    t(f) of every view from the current pan and tilt (with the saliency time when
+    ``params.attention.enabled``)."""
     angles = jnp.asarray(config.view_angles())
     move = ~state.just_moved & planner.must_move(scores.cover, params)
-    cost = sensor.look_cost(state.pan, state.tilt, angles[:, 0], angles[:, 1], params)
+    cost = sensor.look_cost(
+        state.pan, state.tilt, angles[:, 0], angles[:, 1], params, params.attention.enabled
+    )
     view = planner.first_best(planner.view_utilities(scores.detect, cost))
     return move, view, cost
+
+
+def _abstract_hook(world: World, config: StaticConfig):
+    """The abstract observation as an ``observe`` hook."""
+    return lambda d, pos, pan, tilt, look, prm: abstract_observation(
+        world, config, prm, d, pos, pan, tilt, look
+    )
 
 
 def step(
@@ -286,13 +296,19 @@ def step(
     params: Params,
     observe=None,
     found: jax.Array | None = None,
+    saliency: jax.Array | None = None,
 ) -> EpisodeState:
     """Advance one episode by one decision, given its scores at the current position.
 
-    ``observe(draws, position, pan, tilt, look_index) -> bool[]`` decides whether a look finds
-    the target; the default is the abstract truth (:func:`abstract_observation`), rendered mode
-    passes the recognizer's verdict on a rendered frame (``jaxsearch.rendered``).  ``found``
-    (bool[]), when given, is that verdict computed beforehand (``observe`` is then unused).
+    ``observe(draws, position, pan, tilt, look_index, params)`` decides whether a look finds the
+    target: it returns bool[], or (bool[], saliency f32[A]) with the attention pipeline's voxel
+    saliency of the look's frame.  The default is the abstract truth
+    (:func:`abstract_observation`); rendered mode passes the recognizer's verdict on a rendered
+    frame (``jaxsearch.rendered``).  ``found`` (bool[]) and ``saliency``, when given, are those
+    outputs computed beforehand (``observe`` is then unused).
+
+    After an unsuccessful look the belief takes eq. (2) and, when ``params.attention.enabled``
+    and a saliency is given, the saliency update (:func:`jaxsearch.belief.saliency_update`).
 
     The decision is a move when the best view here covers less than ``theta_move`` (and the robot
     did not just arrive); otherwise it is a look.  A move is always followed by a look from the
@@ -324,9 +340,15 @@ def step(
 
     # the truth decides
     if found is None:
-        look = observe or functools.partial(abstract_observation, world, config, params)
-        found = look(draws, here, pan, tilt, state.actions)
+        look = observe or _abstract_hook(world, config)
+        out = look(draws, here, pan, tilt, state.actions, params)
+        found, saliency = out if isinstance(out, tuple) else (out, None)
     p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
+    if saliency is not None:
+        raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
+        on = params.attention.enabled
+        p_new = jnp.where(on, raised[0], p_new)
+        p_out_new = jnp.where(on, raised[1], p_out_new)
     actions = state.actions + 1
     looked = EpisodeState(
         **{
@@ -388,7 +410,9 @@ def run_batch(
 
     angles = jnp.asarray(config.view_angles())
     stepped = jax.vmap(
-        lambda s, d, sc, f: step(s, d, sc, world, tables, config, params, observe, found=f)
+        lambda s, d, sc, f, sal: step(
+            s, d, sc, world, tables, config, params, observe, found=f, saliency=sal
+        )
     )
 
     def _advance_slotted(s, sc):
@@ -397,16 +421,22 @@ def run_batch(
         served = looking & (jnp.cumsum(looking) <= observe_slots)
         slots = jnp.nonzero(served, size=observe_slots, fill_value=0)[0]
         pick = lambda x: x[slots]  # noqa: E731
-        seen = jax.vmap(observe)(
+        out = jax.vmap(observe, in_axes=(0, 0, 0, 0, 0, None))(
             jax.tree.map(pick, draws),
             s.position[slots],
             angles[view[slots], 0],
             angles[view[slots], 1],
             s.actions[slots],
+            params,
         )
+        seen, sal_k = out if isinstance(out, tuple) else (out, None)
         hit = (seen & served[slots]).astype(jnp.int32)
         found = jnp.zeros(looking.shape, jnp.int32).at[slots].max(hit) > 0
-        new = stepped(s, draws, sc, found)
+        sal = None
+        if sal_k is not None:  # slots repeat index 0 as padding; max keeps the served value
+            kept = jnp.where(served[slots][:, None], sal_k, 0.0)
+            sal = jnp.zeros(s.p.shape, jnp.float32).at[slots].max(kept)
+        new = stepped(s, draws, sc, found, sal)
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(_bcast(wait, old), old, nw), s, new)
 
@@ -568,6 +598,13 @@ def run_episodes(
         raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
     if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
         raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
+    enabled = params.attention.enabled
+    if not isinstance(enabled, jax.core.Tracer) and bool(np.any(enabled)):
+        raise ConfigError(
+            "Params.attention.enabled = True needs frames: abstract episodes have no images; "
+            "run rendered episodes (jaxsearch.rendered.RenderedSearch, or jaxsearch run "
+            "--mode rendered --attention)"
+        )
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)
     tables = view_tables(world, config, params)

@@ -19,12 +19,11 @@ functions of (x, y, yaw, pan, tilt, target position, target yaw): jit- and vmap-
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch.frame import Frame, intrinsics_for, pixel_rays
 from jaxsearch.recognizer import face_code
 from jaxsearch.scenes.mjcf import Scene, with_movable_target
 from jaxsearch.scenes.robot import RobotKinematics
@@ -42,43 +41,6 @@ _KIND_OF = {
 }
 HIGH = jax.lax.Precision.HIGHEST  # full float32 on GPUs (depth must be exact to 1e-4 m)
 LIGHT = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])
-
-
-@dataclasses.dataclass(frozen=True)
-class Frame:
-    """One camera frame (shared by the simulator and the real-robot adapter).
-
-    Attributes:
-        rgb: f32[H, W, 3] colour in [0, 1].
-        depth: f32[H, W] z-depth along the optical axis (m); NaN where nothing was hit.
-        intrinsics: f32[4] pinhole (fx, fy, cx, cy) in pixels.
-        cam_pos: f32[3] optical centre (m, world frame).
-        cam_axes: f32[3, 3] rows right, up, forward of the camera frame (world frame).
-    """
-
-    rgb: jax.Array
-    depth: jax.Array
-    intrinsics: jax.Array
-    cam_pos: jax.Array
-    cam_axes: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    Frame, data_fields=["rgb", "depth", "intrinsics", "cam_pos", "cam_axes"], meta_fields=[]
-)
-
-
-def intrinsics_for(width: int, height: int, fov_h: float) -> np.ndarray:
-    """Square-pixel pinhole intrinsics (fx, fy, cx, cy) for a horizontal field of view (rad)."""
-    f = (width / 2) / np.tan(fov_h / 2)
-    return np.array([f, f, width / 2, height / 2], np.float32)
-
-
-def pixel_rays(width: int, height: int, intr: np.ndarray) -> np.ndarray:
-    """Camera-frame directions f32[H, W, 3] (x right, y up, z forward = 1) through pixel centres."""
-    fx, fy, cx, cy = intr
-    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
-    return np.stack([(u - cx) / fx, -(v - cy) / fy, np.ones_like(u)], axis=-1).astype(np.float32)
 
 
 def _kind(name: str) -> int:

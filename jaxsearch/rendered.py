@@ -12,6 +12,13 @@ so that what it believes a look can see matches what the pixels do.  A recognize
 something that is not the target: :meth:`RenderedSearch.false_alarms` re-renders each
 episode's last look and reports the episodes whose match was not on the target.
 
+Attention (``params.attention.enabled``): after every look the frame also goes through the
+attention pipeline (:class:`jaxsearch.attention.Attention`: AIM, backprojection of the target's
+colours, fusion, pixels to voxels) and an unsuccessful look raises the belief of salient voxels
+beyond the recognizer's range.  The target's template is a rendered close-up of the cube
+(:func:`target_template`), so the colour model is learned from pixels like the ones searched.
+With attention off the pipeline is skipped (``lax.cond``), so it costs nothing.
+
 The loop stays on device.  Each iteration renders at most ``frames_per_iteration`` frames, for
 the episodes that look in it (lowest index first; the others wait an iteration, which changes
 no result), so finished and moving episodes cost no frames.
@@ -20,11 +27,13 @@ no result), so finished and moving episodes cost no frames.
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch.attention import Attention, AttentionConfig
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.episode import (
     Draws,
@@ -36,8 +45,10 @@ from jaxsearch.episode import (
 )
 from jaxsearch.recognizer import TARGET_EDGE_M, Recognition, Recognizer, RecognizerConfig
 from jaxsearch.render import Frame, Renderer
-from jaxsearch.scenes import Scene, SceneError, voxelize
+from jaxsearch.scenes import Scene, SceneError, scene_from_xml, voxelize
 from jaxsearch.world import World, target_clearance
+
+TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
 
 
 class RenderedSearch:
@@ -51,6 +62,9 @@ class RenderedSearch:
         frames_per_iteration: frames rendered per loop iteration (K of
             :func:`jaxsearch.episode.run_batch`'s ``observe_slots``); default a quarter of
             ``config.episode_chunk``.  Results do not depend on it, only the speed does.
+        attention_config: static settings of the attention pipeline.
+        template: the target's template image f32[h, w, 3] for backprojection (default the
+            shipped :func:`target_template` render, ``jaxsearch/data/target_template.npy``).
     """
 
     def __init__(
@@ -60,6 +74,8 @@ class RenderedSearch:
         recognizer_config: RecognizerConfig | None = None,
         world: World | None = None,
         frames_per_iteration: int | None = None,
+        attention_config: AttentionConfig | None = None,
+        template=None,
     ):
         self.scene = scene
         self.config = config or StaticConfig()
@@ -83,6 +99,9 @@ class RenderedSearch:
         if not isinstance(k, (int, np.integer)) or k < 1:
             raise ConfigError(f"frames_per_iteration = {k!r} must be an int >= 1")
         self.frames_per_iteration = int(k)
+        if template is None:
+            template = np.load(TEMPLATE_PATH, allow_pickle=False)
+        self.attention = Attention(template, attention_config)
 
     def frame(self, position, pan, tilt, target_index, target_yaw) -> Frame:
         """The frame of a look from candidate position ``position`` (i32[]) with the target at
@@ -106,11 +125,31 @@ class RenderedSearch:
         """The recognizer's verdict on one frame."""
         return self.recognizer(frame.rgb, frame.depth)
 
-    def observe(self, draws: Draws, position, pan, tilt, look) -> jax.Array:
-        """bool[]: the recognizer fires on the look's rendered frame (``episode.step``'s hook)."""
+    def observe(
+        self, draws: Draws, position, pan, tilt, look, params: Params
+    ) -> tuple[jax.Array, jax.Array]:
+        """``episode.step``'s hook: (bool[] the recognizer fires on the look's rendered frame,
+        f32[A] the frame's voxel saliency, zeros when attention is off)."""
         del look
         frame = self.frame(position, pan, tilt, draws.target_index, draws.target_yaw)
-        return self.recognize(frame).detected
+        return self.recognize(frame).detected, self.saliency(frame, params)
+
+    def saliency(self, frame: Frame, params: Params) -> jax.Array:
+        """Voxel saliency f32[A] of a frame (zeros, without computing it, when
+        ``params.attention.enabled`` is False)."""
+        world = self.world
+
+        def on(fr):
+            return self.attention.frame_saliency(
+                fr, world, params.attention, params.model.d_max_m, self.config.max_range_m
+            )
+
+        return jax.lax.cond(
+            params.attention.enabled,
+            on,
+            lambda fr: jnp.zeros((world.num_admissible,), jnp.float32),
+            frame,
+        )
 
     def run(
         self,
@@ -168,3 +207,25 @@ class RenderedSearch:
             return rec, geoms[rec.row, rec.col] == target
 
         return jax.vmap(one)(result)
+
+
+def target_template(
+    width: int = 160, height: int = 120, fov_h: float = np.radians(66.0), distance_m: float = 1.2
+) -> np.ndarray:
+    """A rendered close-up of the target cube, f32[h, w, 3]: the cube ``distance_m`` ahead of
+    the camera in the empty calibration hall, turned 30 degrees so that its front and a side
+    show, cropped to twice its projected size (so the hall's wall and floor surround it, for
+    the EM split of the template into target and background).  The default render ships as
+    ``jaxsearch/data/target_template.npy`` (``python experiments/calibrate.py --template``)."""
+    from jaxsearch.calibration import HALL_MJCF, HALL_SIZE_M
+
+    renderer = Renderer(scene_from_xml(HALL_MJCF, "calibration_hall"), width, height, fov_h)
+    x = y = HALL_SIZE_M / 2
+    cam_z = StaticConfig().camera_height_m
+    target = np.array([x + distance_m, y, cam_z], np.float32)
+    frame = renderer.render(x, y, 0.0, 0.0, 0.0, jnp.asarray(target), np.radians(180.0 - 30.0))
+    fx, _, cx, cy = renderer.intrinsics
+    half = int(np.ceil(fx * TARGET_EDGE_M / distance_m))  # twice the cube's half size, in px
+    r0, c0 = int(cy) - half, int(cx) - half
+    rgb = np.asarray(frame.rgb)[max(r0, 0) : r0 + 2 * half, max(c0, 0) : c0 + 2 * half]
+    return np.clip(rgb, 0.0, 1.0).astype(np.float32)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import episode, planner
-from jaxsearch.config import ConfigError, DetectionProfile, Params, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, DetectionProfile, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
@@ -221,20 +221,32 @@ def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params
 
 
 def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config, params):
-    """run_batch with at most K observations per iteration (others wait) equals the plain loop."""
+    """run_batch with at most K observations per iteration (others wait) equals the plain loop,
+    with and without a saliency returned by the observation."""
     world, config = coarse_room, coarse_config.replace(episode_chunk=12)
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
     prm = episode.canonical_params(params)
     tables = episode.view_tables(world, config, prm)
     ids = jnp.arange(12, dtype=jnp.int32)
 
-    def observe(draws, position, pan, tilt, look):
+    def observe(draws, position, pan, tilt, look, prm):
         return episode.abstract_observation(world, config, prm, draws, position, pan, tilt, look)
 
+    def observe_salient(draws, position, pan, tilt, look, prm):
+        # a saliency that depends on the look: a band of voxels beyond the range, raised
+        far = jnp.linalg.norm(world.admissible_centers[:, :2] - world.positions[position], axis=1)
+        band = (far > 3.0) & (far < 3.0 + 0.5 * (1 + look % 3))
+        return observe(draws, position, pan, tilt, look, prm), band.astype(jnp.float32)
+
     plain = episode._run_with_tables(key, world, tables, prm, ids, config)
-    for k in (1, 5):
-        slotted = episode._run_with_tables(
-            key, world, tables, prm, ids, config, observe=observe, observe_slots=k
-        )
-        for a, b in zip(jax.tree.leaves(plain), jax.tree.leaves(slotted), strict=True):
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    on = episode.canonical_params(params.replace(attention=AttentionParams(enabled=True)))
+    for hook, prm_k, ref in ((observe, prm, plain), (observe_salient, on, None)):
+        if ref is None:  # the lockstep loop (observe in every episode's step) is the reference
+            ref = episode._run_with_tables(key, world, tables, prm_k, ids, config, observe=hook)
+            assert not np.array_equal(ref.view_log, plain.view_log)  # saliency changed looks
+        for k in (1, 5):
+            slotted = episode._run_with_tables(
+                key, world, tables, prm_k, ids, config, observe=hook, observe_slots=k
+            )
+            for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(slotted), strict=True):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

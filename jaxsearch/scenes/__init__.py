@@ -42,7 +42,7 @@ def resolve(name: str) -> Scene:
     ``office``, ``floor``, ``random:SEED[:WxD]``), a built-in MJCF office, or an MJCF path."""
     from jaxsearch.scenes.procedural import BUILTIN
 
-    if name in BUILTIN or name.startswith("random:"):
+    if name in BUILTIN or name == "hall" or name.startswith("random:"):
         return scene_from_spec(builtin_scene(name))
     if builtin_mjcf_path(name) is not None or name.endswith(".xml"):
         return load(name)

@@ -172,12 +172,33 @@ BUILTIN: dict[str, dict] = {
 }
 
 
+def hall() -> SceneSpec:
+    """A 6.5 x 3 x 2 m hall for far-target studies: a table at the far end (x = 5.0 .. 5.9 m),
+    grey cabinets and a desk along the walls of the near half.  A target on the far table is
+    4 - 5 m from the near end: beyond the recognizer's 3 m, within the stereo camera's 5 m."""
+    w, d, h, t = 6.5, 3.0, 2.0, WALL_THICKNESS_M
+    boxes = [
+        _box((0, 0, 0), (t, d, h), "wall"),
+        _box((w - t, 0, 0), (w, d, h), "wall"),
+        _box((t, 0, 0), (w - t, t, h), "wall"),
+        _box((t, d - t, 0), (w - t, d, h), "wall"),
+        _box((5.0, 1.05, 0), (5.9, 1.95, 0.72), "table", FURNITURE["table"][1]),
+        _box((1.0, t, 0), (1.5, t + 0.5, 1.0), "cabinet", FURNITURE["cabinet"][1]),
+        _box((2.6, d - t - 0.7, 0), (4.0, d - t, 0.75), "desk", FURNITURE["desk"][1]),
+        _box((3.2, t, 0), (3.7, t + 0.5, 1.0), "cabinet", FURNITURE["cabinet"][1]),
+    ]
+    return SceneSpec("hall", (w, d, h), tuple(boxes))
+
+
 def builtin_scene(name: str) -> SceneSpec:
     """A built-in procedural scene by name.
 
-    Names: ``room`` (4 x 3 x 2 m), ``office`` (6 x 5 x 2 m), ``floor`` (10 x 8 x 2.5 m), or
-    ``random:SEED`` / ``random:SEED:WxD`` for a generated office of that seed (and size in m).
+    Names: ``room`` (4 x 3 x 2 m), ``office`` (6 x 5 x 2 m), ``floor`` (10 x 8 x 2.5 m),
+    ``hall`` (6.5 x 3 x 2 m, :func:`hall`), or ``random:SEED`` / ``random:SEED:WxD`` for a
+    generated office of that seed (and size in m).
     """
+    if name == "hall":
+        return hall()
     if name in BUILTIN:
         return random_office(name=name, **BUILTIN[name])
     if name.startswith("random:"):
@@ -191,5 +212,5 @@ def builtin_scene(name: str) -> SceneSpec:
         except (ValueError, IndexError) as exc:
             raise ValueError(f"scene {name!r}: expected random:SEED or random:SEED:WxD") from exc
         return random_office(seed, size, name=name)
-    known = ", ".join(sorted(BUILTIN))
+    known = ", ".join(sorted([*BUILTIN, "hall"]))
     raise ValueError(f"unknown scene {name!r}; built-in scenes: {known}, random:SEED[:WxD]")

@@ -1,0 +1,142 @@
+"""The paper's attention: AIM saliency, histogram backprojection, fusion, pixels to voxels.
+
+Public functions:
+
+* :func:`aim_saliency` (rgb f32[H, W, 3] or f32[B, H, W, 3] in [0, 1]) -> f32[H, W] / f32[B, H, W]
+* :func:`backproject` (image f32[H, W, 3], template f32[h, w, 3]) -> f32[H, W] in [0, 1]
+* :class:`Attention`: the whole pipeline for one target, frame -> voxel saliency f32[A] -> the
+  belief update :func:`jaxsearch.belief.saliency_update`.
+
+The pipeline is pure JAX (jit / vmap over frames) and needs no MuJoCo: a rendered frame and a
+camera's (:meth:`jaxsearch.frame.Frame.from_arrays`) go through the same functions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.attention import aim as _aim
+from jaxsearch.attention import backprojection as _bp
+from jaxsearch.attention.aim import aim_saliency
+from jaxsearch.attention.backprojection import backproject, target_histogram
+from jaxsearch.attention.basis import load_basis
+from jaxsearch.attention.fusion import fuse
+from jaxsearch.attention.projection import pixel_voxels, voxel_saliency
+from jaxsearch.config import AttentionParams
+from jaxsearch.frame import Frame
+from jaxsearch.world import World
+
+
+@dataclasses.dataclass(frozen=True)
+class AttentionConfig:
+    """Static settings of the pipeline (they fix shapes or loop bounds).
+
+    Attributes:
+        aim_bins: histogram bins of AIM's density estimate (see :mod:`jaxsearch.attention.aim`).
+        blur_sigma_px: AIM's final Gaussian blur (px).
+        hb_bins: backprojection bins per chromaticity channel.
+        ratio_histogram: backproject Swain & Ballard's ratio histogram min(M / I, 1) with I the
+            frame's own histogram, instead of the model histogram M.
+    """
+
+    aim_bins: int = _aim.DEFAULT_BINS
+    blur_sigma_px: float = _aim.DEFAULT_BLUR_SIGMA_PX
+    hb_bins: int = _bp.DEFAULT_BINS
+    ratio_histogram: bool = False
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.aim_bins, int) and 2 <= self.aim_bins <= 4096):
+            raise ValueError(f"AttentionConfig.aim_bins = {self.aim_bins!r}; allowed [2, 4096]")
+        if not 0.0 <= self.blur_sigma_px <= 50.0:
+            raise ValueError(
+                f"AttentionConfig.blur_sigma_px = {self.blur_sigma_px!r}; allowed [0, 50]"
+            )
+        if not (isinstance(self.hb_bins, int) and 2 <= self.hb_bins <= 64):
+            raise ValueError(f"AttentionConfig.hb_bins = {self.hb_bins!r}; allowed [2, 64]")
+
+
+@dataclasses.dataclass(frozen=True)
+class Maps:
+    """The pipeline's maps of a frame (or a batch, with a leading axis), each f32[H, W]:
+    aim (nats), hb (backprojection of the unmasked image, [0, 1]), mask, conspicuity and
+    salient (= conspicuity x mask, what is projected to voxels)."""
+
+    aim: jax.Array
+    hb: jax.Array
+    mask: jax.Array
+    conspicuity: jax.Array
+    salient: jax.Array
+
+
+jax.tree_util.register_dataclass(
+    Maps, data_fields=["aim", "hb", "mask", "conspicuity", "salient"], meta_fields=[]
+)
+
+
+class Attention:
+    """The attention pipeline for one target.
+
+    Args:
+        template: f32[h, w, 3] RGB in [0, 1] (or uint8) image of the target, roughly centred,
+            with some background around it (EM separates them).
+        config: static settings.
+        filters: the AIM filter bank f32[K, P, P, 3] (default: the shipped ICA basis).
+    """
+
+    def __init__(self, template, config: AttentionConfig | None = None, filters=None):
+        self.config = config or AttentionConfig()
+        template = np.asarray(template)
+        if template.dtype == np.uint8:
+            template = template.astype(np.float32) / 255.0
+        shape = template.shape
+        if template.ndim != 3 or shape[2] != 3 or min(shape[:2]) < 4:
+            raise ValueError(f"template has shape {shape}; expected (h, w, 3) with h, w >= 4")
+        _aim._check_unit_range("template", template)
+        self.template = jnp.asarray(template, jnp.float32)
+        self.filters = jnp.asarray(load_basis()[0] if filters is None else filters, jnp.float32)
+        self.histogram = target_histogram(self.template, self.config.hb_bins)
+
+    def maps(self, rgb: jax.Array, params: AttentionParams) -> Maps:
+        """The maps of frames f32[B, H, W, 3] (leading batch axis); traceable."""
+        c = self.config
+        aim = _aim.aim_batch(rgb, self.filters, c.aim_bins, c.blur_sigma_px)
+
+        def hb_one(img):
+            hist = _bp.ratio_histogram(self.histogram, img) if c.ratio_histogram else None
+            return _bp.backproject_histogram(img, self.histogram if hist is None else hist)
+
+        hb = jax.vmap(hb_one)(rgb)
+        consp, mask, salient = fuse(aim, hb, params)
+        return Maps(aim=aim, hb=hb, mask=mask, conspicuity=consp, salient=salient)
+
+    def frame_saliency(
+        self,
+        frame: Frame,
+        world: World,
+        params: AttentionParams,
+        d_max_m: float | jax.Array,
+        max_range_m: float | jax.Array,
+    ) -> jax.Array:
+        """Saliency f32[A] of the admissible voxels seen in one frame (beyond the recognizer's
+        range ``d_max_m``, within the stereo range ``max_range_m``); traceable."""
+        salient = self.maps(frame.rgb[None], params).salient[0]
+        return voxel_saliency(frame, salient, world, d_max_m, max_range_m)
+
+
+__all__ = [
+    "Attention",
+    "AttentionConfig",
+    "AttentionParams",
+    "Maps",
+    "aim_saliency",
+    "backproject",
+    "fuse",
+    "load_basis",
+    "pixel_voxels",
+    "target_histogram",
+    "voxel_saliency",
+]

@@ -1,0 +1,133 @@
+"""AIM: Attention based on Information Maximization (Bruce & Tsotsos), batched in JAX.
+
+For an image I (f32[H, W, 3], RGB in [0, 1]):
+
+1. responses r_k = I correlated with filter k of the ICA bank (:mod:`jaxsearch.attention.basis`,
+   f32[K, P, P, 3]) at every pixel, the image reflect-padded by P // 2 so that the output keeps
+   H x W (by FFT);
+2. the density of each filter's response over the image estimated by a histogram of ``bins``
+   equal bins between that response's minimum and maximum (the paper's eq. (3) with the context
+   Psi = the whole image and a box kernel);
+3. self-information info(x) = sum_k -log p_k(r_k(x)) (the filters are independent, eq. (4));
+4. a Gaussian blur of ``blur_sigma_px`` (reflect padding).
+
+Bins: 64 by default.  A 160 x 120 frame has 19 200 responses per filter, about 300 per bin on
+average, so the estimate of a common response is stable while a rare one (a few hundred pixels
+of a singleton) still falls in a bin of its own; 32 and 128 bins give the same pop-out results
+within a few percent (see tests/test_attention_aim.py).  The map is in nats (not normalized);
+:func:`jaxsearch.attention.fusion.normalize` maps it to [0, 1].
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.attention.basis import load_basis
+
+DEFAULT_BINS = 64
+DEFAULT_BLUR_SIGMA_PX = 3.0
+
+
+@functools.lru_cache(maxsize=1)
+def _shipped_filters() -> np.ndarray:
+    return load_basis()[0]
+
+
+def responses(images: jax.Array, filters: jax.Array) -> jax.Array:
+    """Filter responses f32[B, H, W, K] of images f32[B, H, W, 3] to filters f32[K, P, P, 3]:
+    out[b, y, x, k] = sum_{i, j, c} padded[b, y + i, x + j, c] filters[k, i, j, c] with the
+    image reflect-padded by P // 2 (so the output keeps H x W).
+
+    Computed by FFT (the correlation of the padded image with each filter; the cropped part has
+    no wrap-around), about 5x faster on a CPU than ``lax.conv`` with 3 input channels.
+    """
+    p = filters.shape[1]
+    pad = p // 2
+    _, h, w, _ = images.shape
+    padded = jnp.pad(images, ((0, 0), (pad, p - 1 - pad), (pad, p - 1 - pad), (0, 0)), "reflect")
+    size = (h + p - 1, w + p - 1)
+    kernel_f = jnp.fft.rfft2(filters[:, ::-1, ::-1, :], s=size, axes=(1, 2))
+    image_f = jnp.fft.rfft2(padded, axes=(1, 2))
+    prod = jnp.einsum("bhwc,khwc->bhwk", image_f, kernel_f)
+    full = jnp.fft.irfft2(prod, s=size, axes=(1, 2))
+    return full[:, p - 1 : p - 1 + h, p - 1 : p - 1 + w, :].astype(jnp.float32)
+
+
+def self_information(resp: jax.Array, bins: int) -> jax.Array:
+    """sum_k -log p_k(r_k(x)), f32[H, W], for one image's responses f32[H, W, K]; p_k is the
+    histogram density of response k over the image (``bins`` equal bins, min to max)."""
+    h, w, k = resp.shape
+    flat = resp.reshape(h * w, k)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    span = jnp.maximum(hi - lo, 1e-12)
+    idx = jnp.clip(jnp.floor((flat - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :]
+    counts = jax.ops.segment_sum(jnp.ones(h * w * k), seg.ravel(), num_segments=k * bins)
+    p = counts[seg] / (h * w)
+    return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
+
+
+def gaussian_blur(maps: jax.Array, sigma_px: float) -> jax.Array:
+    """Separable Gaussian blur of f32[B, H, W] maps (reflect padding; radius 3 sigma)."""
+    if sigma_px <= 0:
+        return maps
+    r = max(1, int(np.ceil(3 * sigma_px)))
+    x = np.arange(-r, r + 1)
+    g = np.exp(-0.5 * (x / sigma_px) ** 2)
+    g = jnp.asarray(g / g.sum(), maps.dtype)
+    padded = jnp.pad(maps, ((0, 0), (r, r), (r, r)), "reflect")
+    hp = padded.shape[1]
+    rows = sum(g[i] * padded[:, :, i : i + maps.shape[2]] for i in range(2 * r + 1))
+    return sum(g[i] * rows[:, i : i + hp - 2 * r, :] for i in range(2 * r + 1))
+
+
+@functools.partial(jax.jit, static_argnames=("bins", "blur_sigma_px"))
+def aim_batch(images: jax.Array, filters: jax.Array, bins: int, blur_sigma_px: float) -> jax.Array:
+    """AIM maps f32[B, H, W] (nats) of images f32[B, H, W, 3]; jitted, no input checks."""
+    resp = responses(images.astype(jnp.float32), filters.astype(jnp.float32))
+    info = jax.vmap(lambda r: self_information(r, bins))(resp)
+    return gaussian_blur(info, blur_sigma_px)
+
+
+def aim_saliency(
+    rgb,
+    filters=None,
+    bins: int = DEFAULT_BINS,
+    blur_sigma_px: float = DEFAULT_BLUR_SIGMA_PX,
+) -> jax.Array:
+    """AIM saliency of an image f32[H, W, 3] (RGB in [0, 1]) or a batch f32[B, H, W, 3].
+
+    Returns f32[H, W] (or f32[B, H, W]): self-information in nats, higher = rarer.  ``filters``
+    defaults to the shipped ICA basis (:func:`jaxsearch.attention.basis.load_basis`).
+    Raises ValueError naming the argument for a wrong shape, bins or sigma, and for values
+    outside [0, 1] or not finite (checked on concrete inputs).
+    """
+    filters = _shipped_filters() if filters is None else filters
+    p = int(np.shape(filters)[1])
+    shape = tuple(np.shape(rgb))
+    if len(shape) not in (3, 4) or shape[-1] != 3:
+        raise ValueError(f"rgb has shape {shape}; expected (H, W, 3) or (B, H, W, 3)")
+    h, w = shape[-3], shape[-2]
+    if h <= p // 2 or w <= p // 2:
+        raise ValueError(f"rgb is {h} x {w} px; AIM's {p} x {p} filters need at least {p // 2 + 1}")
+    if not (isinstance(bins, int) and 2 <= bins <= 4096):
+        raise ValueError(f"bins = {bins!r}; allowed int in [2, 4096]")
+    if not 0.0 <= blur_sigma_px <= min(h, w) / 3:
+        raise ValueError(f"blur_sigma_px = {blur_sigma_px!r}; allowed [0, {min(h, w) / 3:.1f}]")
+    _check_unit_range("rgb", rgb)
+    batch = jnp.asarray(rgb, jnp.float32).reshape((-1, h, w, 3))
+    out = aim_batch(batch, jnp.asarray(filters), bins, float(blur_sigma_px))
+    return out[0] if len(shape) == 3 else out
+
+
+def _check_unit_range(name: str, x) -> None:
+    """ValueError unless a concrete array is finite and within [0, 1]."""
+    if isinstance(x, jax.core.Tracer):
+        return
+    lo, hi = float(jnp.min(x)), float(jnp.max(x))
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0.0 or hi > 1.0:
+        raise ValueError(f"{name} values span [{lo}, {hi}]; allowed finite values in [0, 1]")

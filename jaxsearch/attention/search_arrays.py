@@ -1,0 +1,67 @@
+"""Synthetic visual search arrays (Treisman-style) for testing bottom-up saliency.
+
+An array is a grey canvas with bars on a jittered grid in a random layout (random number of
+items and cells); all bars but one share a colour and an orientation, the singleton differs in
+one feature: its colour (``kind="colour"``: the hue turned by a third of the colour wheel, either
+way) or its orientation (``kind="orientation"``: vertical among horizontal, or the reverse).  The
+canvas is a dark or a light grey, the bars' hue random, 16 to 36 items.
+
+Measured with the shipped basis (tests/test_attention.py): colour and orientation singletons
+pop out in 100% of such arrays.  Hue pairs near complementary (offsets 0.25 - 0.75 of the wheel)
+pop out in only about 90%: the basis keeps 95% of natural-image variance, 32 filters, mostly
+luminance ones, and a near-complementary pair differs little in luminance.
+"""
+
+from __future__ import annotations
+
+import colorsys
+
+import numpy as np
+
+KINDS = ("colour", "orientation")
+# a dark or a light grey canvas: not mid-grey, where a hue and its complement are mirror images
+# about the background and every linear filter answers them with mirrored values
+BACKGROUNDS = (0.15, 0.85)
+
+
+def search_array(
+    rng: np.random.Generator,
+    kind: str,
+    height: int = 192,
+    width: int = 192,
+    cell_px: int = 30,
+    min_items: int = 16,
+    bar_px: tuple[int, int] = (14, 4),
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """(image f32[H, W, 3] in [0, 1], item centres i64[N, 2] (row, col), singleton index)."""
+    if kind not in KINDS:
+        raise ValueError(f"kind = {kind!r}; allowed {KINDS}")
+    img = np.full((height, width, 3), BACKGROUNDS[int(rng.integers(2))], np.float32)
+    margin = 5
+    ny, nx = (height - 2 * margin) // cell_px, (width - 2 * margin) // cell_px
+    cells = [(i, j) for i in range(ny) for j in range(nx)]
+    n = int(rng.integers(min(min_items, len(cells)), len(cells) + 1))
+    chosen = rng.choice(len(cells), n, replace=False)
+    single = int(rng.integers(n))
+    hue = rng.uniform(0.0, 1.0)
+    base = colorsys.hsv_to_rgb(hue, 0.8, 0.85)
+    odd = colorsys.hsv_to_rgb((hue + rng.choice([1 / 3, 2 / 3])) % 1.0, 0.8, 0.85)
+    horizontal = bool(rng.integers(2))
+    length, thick = bar_px
+    jitter = 2  # more lets neighbours touch and make shapes rarer than the singleton
+    centres = []
+    for m, c in enumerate(chosen):
+        i, j = cells[c]
+        cy = margin + cell_px * i + cell_px // 2 + int(rng.integers(-jitter, jitter + 1))
+        cx = margin + cell_px * j + cell_px // 2 + int(rng.integers(-jitter, jitter + 1))
+        colour = odd if (kind == "colour" and m == single) else base
+        flat = horizontal != (kind == "orientation" and m == single)
+        hh, ww = (thick, length) if flat else (length, thick)
+        img[cy - hh // 2 : cy - hh // 2 + hh, cx - ww // 2 : cx - ww // 2 + ww] = colour
+        centres.append((cy, cx))
+    return img, np.asarray(centres), single
+
+
+def nearest_item(centres: np.ndarray, row: float, col: float) -> int:
+    """Index of the item whose centre is nearest to (row, col)."""
+    return int(np.argmin(np.hypot(centres[:, 0] - row, centres[:, 1] - col)))

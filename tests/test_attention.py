@@ -1,0 +1,395 @@
+"""Attention pipeline: AIM, the learned basis, backprojection, fusion, projection, update."""
+
+import math
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from jaxsearch import belief, reference
+from jaxsearch.attention import (
+    Attention,
+    aim_saliency,
+    backproject,
+    fuse,
+    search_arrays,
+    voxel_saliency,
+)
+from jaxsearch.attention import aim as aim_mod
+from jaxsearch.attention import backprojection as bp
+from jaxsearch.attention.basis import BasisSpec, learn_basis, load_basis
+from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
+from jaxsearch.frame import Frame, frame_points
+from jaxsearch.geometry import camera_axes
+from jaxsearch.world import build_world_from_grid
+
+
+def fresh_rng():
+    seed = int(np.random.default_rng().integers(1 << 31))
+    print("seed", seed)
+    return np.random.default_rng(seed)
+
+
+# ---------------------------------------------------------------- AIM
+
+
+def test_responses_equal_a_direct_correlation():
+    rng = fresh_rng()
+    img = rng.uniform(0, 1, (2, 23, 31, 3)).astype(np.float32)
+    filters = rng.normal(size=(4, 7, 7, 3)).astype(np.float32)
+    got = np.asarray(aim_mod.responses(jnp.asarray(img), jnp.asarray(filters)))
+    for b in range(2):
+        want = reference.correlate(img[b], filters)
+        np.testing.assert_allclose(got[b], want, atol=2e-4)
+
+
+def test_aim_matches_the_numpy_reference_on_a_real_photo_crop():
+    import skimage.data
+
+    rng = fresh_rng()
+    photo = skimage.data.chelsea().astype(np.float32) / 255
+    r, c = rng.integers(0, 300 - 60), rng.integers(0, 451 - 80)
+    img = photo[r : r + 60, c : c + 80]
+    filters = load_basis()[0]
+    got = np.asarray(aim_saliency(img))
+    want = reference.aim(img, filters, aim_mod.DEFAULT_BINS, aim_mod.DEFAULT_BLUR_SIGMA_PX)
+    assert got.shape == img.shape[:2] and np.isfinite(got).all()
+    # a response on a bin edge may fall either side in float32 vs float64: compare robustly
+    close = np.abs(got - want) <= 1e-3 * np.abs(want).max()
+    assert close.mean() > 0.98 and np.median(np.abs(got - want)) < 1e-4 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("kind", search_arrays.KINDS)
+def test_singletons_pop_out_in_at_least_95_percent_of_arrays(kind):
+    rng = fresh_rng()
+    arrays = [search_arrays.search_array(rng, kind) for _ in range(60)]
+    maps = np.asarray(aim_saliency(np.stack([a[0] for a in arrays])))
+    hits = [
+        search_arrays.nearest_item(centres, *np.unravel_index(m.argmax(), m.shape)) == single
+        for m, (_, centres, single) in zip(maps, arrays, strict=True)
+    ]
+    assert np.mean(hits) >= 0.95
+
+
+def test_aim_runs_on_real_photographs_batched_and_single():
+    import skimage.data
+
+    photos = [skimage.data.astronaut(), skimage.data.coffee(), skimage.data.rocket()]
+    crops = np.stack([p[:240, :320, :3] for p in photos]).astype(np.float32) / 255
+    batch = np.asarray(aim_saliency(crops))
+    assert batch.shape == (3, 240, 320) and np.isfinite(batch).all()
+    assert all(m.std() > 0 for m in batch)
+    single = np.asarray(aim_saliency(crops[1]))  # FFT sizes differ: float32 round-off only
+    assert (np.abs(single - batch[1]) <= 1e-3 * batch[1].max()).mean() > 0.999
+
+
+def test_aim_compiles_once_for_new_images():
+    rng = fresh_rng()
+    aim_mod.aim_batch.clear_cache()
+    for _ in range(3):
+        aim_saliency(rng.uniform(0, 1, (2, 40, 48, 3)).astype(np.float32))
+    assert aim_mod.aim_batch._cache_size() == 1
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.zeros((30, 40)), "shape"),
+        (np.zeros((30, 40, 4)), "shape"),
+        (np.full((30, 40, 3), 2.0), r"\[0, 1\]"),
+        (np.full((30, 40, 3), np.nan), "finite"),
+        (np.zeros((5, 40, 3)), "at least"),
+    ],
+)
+def test_aim_rejects_bad_images(bad, match):
+    with pytest.raises(ValueError, match=match):
+        aim_saliency(bad)
+    with pytest.raises(ValueError, match="bins"):
+        aim_saliency(np.zeros((30, 40, 3)), bins=1)
+
+
+def test_shipped_basis_is_what_its_metadata_says_and_relearning_reproduces_it():
+    filters, meta = load_basis()
+    assert list(filters.shape) == meta["shape"] and meta["variance_explained"] >= 0.95
+    spec = BasisSpec(
+        patch_px=meta["patch_px"],
+        variance_kept=meta["variance_kept"],
+        photos=tuple(meta["photos"]),
+        downsample=meta["downsample"],
+        patches_per_photo=meta["patches_per_photo"],
+        seed=meta["seed"],
+        max_iter=meta["max_iter"],
+        tol=meta["tol"],
+    )
+    again, meta2 = learn_basis(spec)
+    assert again.shape == filters.shape and meta2["num_filters"] == meta["num_filters"]
+    a = filters.reshape(len(filters), -1)
+    b = again.reshape(len(again), -1)
+    corr = np.abs(
+        (a / np.linalg.norm(a, axis=1, keepdims=True))
+        @ (b / np.linalg.norm(b, axis=1, keepdims=True)).T
+    )
+    assert np.all(corr.max(axis=1) > 0.99)  # every shipped filter is found again
+
+
+# ---------------------------------------------------------------- backprojection
+
+
+def test_backprojection_agrees_with_opencv_on_the_same_histogram():
+    rng = fresh_rng()
+    img = rng.uniform(0.02, 1, (50, 70, 3)).astype(np.float32)
+    template = rng.uniform(0.02, 1, (20, 24, 3)).astype(np.float32)
+    hist = np.asarray(bp.target_histogram(jnp.asarray(template), 16), np.float32)
+    chroma = np.asarray(bp.chromaticity(jnp.asarray(img))[0], np.float32)
+    ours = np.asarray(bp.backproject_histogram(jnp.asarray(img), jnp.asarray(hist)))
+    cv = cv2.calcBackProject(
+        [np.ascontiguousarray(chroma)],
+        [0, 1, 2],
+        cv2.Mat(hist, wrap_channels=False),
+        [0, 1, 0, 1, 0, 1],
+        1,
+    )
+    np.testing.assert_allclose(ours, cv, atol=1e-6)
+    np.testing.assert_allclose(ours, reference.backproject(img, hist, bp.DARK), atol=1e-6)
+
+
+def test_em_separates_a_template_foreground_from_its_background():
+    rng = fresh_rng()
+    h, w = 40, 52
+    fg_col, bg_col = rng.uniform(0.1, 0.9, 3), rng.uniform(0.1, 0.9, 3)
+    while np.linalg.norm(fg_col - bg_col) < 0.3:
+        bg_col = rng.uniform(0.1, 0.9, 3)
+    yy, xx = np.mgrid[:h, :w]
+    truth = ((yy - h / 2) / (h * 0.3)) ** 2 + ((xx - w / 2) / (w * 0.3)) ** 2 < 1
+    tmpl = np.where(truth[..., None], fg_col, bg_col) + rng.normal(0, 0.03, (h, w, 3))
+    resp = np.asarray(bp.em_foreground(jnp.asarray(np.clip(tmpl, 0, 1), jnp.float32)))
+    assert resp.min() >= 0 and resp.max() <= 1
+    assert ((resp > 0.5) == truth).mean() > 0.97
+
+
+def test_a_template_from_a_real_photo_backprojects_higher_on_the_object():
+    import skimage.data
+
+    img = skimage.data.astronaut().astype(np.float32) / 255
+    template = img[380:512, 0:150]  # the orange suit's arm with the black helmet beside it
+    hb = np.asarray(backproject(img, template))
+    assert hb.shape == img.shape[:2] and hb.min() >= 0 and hb.max() <= 1
+    suit = np.concatenate([hb[300:380, 40:120].ravel(), hb[260:360, 200:260].ravel()])
+    background = np.concatenate(
+        [hb[0:200, 100:400].ravel(), hb[60:220, 180:300].ravel(), hb[0:300, 0:60].ravel()]
+    )
+    assert suit.mean() > 5 * background.mean()
+    ratio = np.asarray(backproject(img, template, ratio=True))
+    assert ratio.min() >= 0 and ratio.max() <= 1 and np.isfinite(ratio).all()
+
+
+def test_backprojection_is_blind_to_illumination_intensity():
+    rng = fresh_rng()
+    img = rng.uniform(0.1, 1, (30, 40, 3)).astype(np.float32)
+    template = rng.uniform(0.1, 1, (16, 16, 3)).astype(np.float32)
+    scale = rng.uniform(0.4, 0.9)
+    a = np.asarray(backproject(img, template))
+    b = np.asarray(backproject(img * scale, template))
+    assert (np.abs(a - b) < 1e-6).mean() > 0.99  # bin edges may move a pixel in float32
+
+
+def test_backproject_rejects_bad_input():
+    with pytest.raises(ValueError, match="template"):
+        backproject(np.zeros((10, 10, 3)), np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="image"):
+        backproject(np.full((10, 10, 3), -1.0), np.zeros((5, 5, 3)))
+    with pytest.raises(ValueError, match="bins"):
+        backproject(np.zeros((10, 10, 3)), np.zeros((5, 5, 3)), bins=100)
+
+
+# ---------------------------------------------------------------- fusion
+
+
+def test_fusion_matches_the_reference_and_masks_the_top_fifth():
+    rng = fresh_rng()
+    aim = rng.gamma(2.0, 3.0, (2, 30, 40)).astype(np.float32)
+    hb = rng.uniform(0, 1, (2, 30, 40)).astype(np.float32)
+    params = AttentionParams()
+    consp, mask, salient = (np.asarray(x) for x in fuse(jnp.asarray(aim), jnp.asarray(hb), params))
+    for i in range(2):
+        c, m, s = reference.fuse(aim[i], hb[i], 0.8, 0.4, 0.6)
+        np.testing.assert_allclose(consp[i], c, atol=1e-5)
+        np.testing.assert_array_equal(mask[i], m)
+        np.testing.assert_allclose(salient[i], s, atol=1e-5)
+        assert mask[i].mean() == pytest.approx(0.2, abs=0.01)
+    assert consp.min() >= 0 and consp.max() <= 1 + 1e-6
+
+
+def test_fusion_is_differentiable_in_weights_and_quantile():
+    rng = fresh_rng()
+    aim = jnp.asarray(rng.gamma(2.0, 3.0, (30, 40)), jnp.float32)
+    hb = jnp.asarray(rng.uniform(0, 1, (30, 40)), jnp.float32)
+
+    def total(q, wa, wh):
+        prm = AttentionParams(mask_quantile=q, aim_weight=wa, hb_weight=wh, mask_sharpness=20.0)
+        return jnp.sum(fuse(aim, hb, prm)[2])
+
+    grads = jax.grad(total, argnums=(0, 1, 2))(0.8, 0.4, 0.6)
+    assert all(np.isfinite(g) and g != 0 for g in grads)
+    assert grads[0] < 0  # a higher quantile masks more away
+
+
+def test_attention_params_are_validated():
+    with pytest.raises(ConfigError, match="mask_quantile"):
+        AttentionParams(mask_quantile=1.0)
+    with pytest.raises(ConfigError, match="kappa"):
+        AttentionParams(kappa=-1.0)
+
+
+# ---------------------------------------------------------------- the saliency update
+
+
+@given(
+    st.lists(st.floats(0.0, 1.0), min_size=4, max_size=40),
+    st.floats(0.0, 0.9),
+    st.floats(0.0, 100.0),
+    st.integers(0, 2**31 - 1),
+)
+def test_saliency_update_keeps_a_distribution_and_raises_salient_voxels(raw, p_out, kappa, seed):
+    rng = np.random.default_rng(seed)
+    p = np.asarray(raw, np.float64) + 1e-3
+    p = p / p.sum() * (1 - p_out)
+    s = rng.uniform(0, 1, len(p)) * (rng.uniform(size=len(p)) < 0.5)
+    new, new_out = belief.saliency_update(
+        jnp.asarray(p, jnp.float32), jnp.float32(p_out), jnp.asarray(s, jnp.float32), kappa
+    )
+    new = np.asarray(new, np.float64)
+    assert new.min() >= 0 and float(new_out) >= 0
+    assert new.sum() + float(new_out) == pytest.approx(1.0, abs=1e-5)
+    ref, ref_out = reference.saliency_update(p, p_out, s, kappa)
+    np.testing.assert_allclose(new, ref, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(float(new_out), ref_out, rtol=1e-4, atol=1e-7)
+    ratio = new / p  # voxels of equal saliency scale alike; more salient ones more
+    order = np.argsort(s)
+    assert np.all(np.diff(ratio[order]) >= -1e-4 * ratio.max())
+
+
+# ---------------------------------------------------------------- projection
+
+
+@pytest.fixture(scope="module")
+def open_floor():
+    """An empty 6 x 3 x 1 m box at 100 mm voxels: admissible voxels up to 0.3 m over the floor."""
+    config = StaticConfig(voxel_size_m=0.1)
+    occ = np.zeros((60, 30, 10), bool)
+    return build_world_from_grid(occ, np.zeros(3), 0.1, config, "open_floor"), config
+
+
+def _frame(depth: np.ndarray, cam, yaw, pan, tilt) -> Frame:
+    h, w = depth.shape
+    f = (w / 2) / math.tan(math.radians(33))
+    axes = np.asarray(camera_axes(jnp.float32(yaw), jnp.float32(pan), jnp.float32(tilt)))
+    rgb = np.full((h, w, 3), 0.5, np.float32)
+    return Frame.from_arrays(rgb, depth, [f, f, w / 2, h / 2], cam, axes)
+
+
+def test_a_far_salient_blob_raises_exactly_its_voxels_and_near_ones_are_ignored(open_floor):
+    world, config = open_floor
+    rng = fresh_rng()
+    h, w = 60, 80
+    cam = np.array([0.5, 1.5, 0.72])
+    tilt = -math.atan2(0.72 - 0.15, 4.0)  # the optical axis meets z = 0.15 m 4 m ahead
+    depth = np.full((h, w), np.nan, np.float32)
+    far = (slice(26, 34), slice(36, 44))  # around the image centre: ~4.04 m away
+    near = (slice(h - 6, h), slice(0, 10))  # bottom left corner at 1.5 m (inside 3 m)
+    z_far = 4.0 / math.cos(tilt) * rng.uniform(0.98, 1.02)
+    depth[far] = z_far
+    depth[near] = 1.5
+    frame = _frame(depth, cam, 0.0, 0.0, tilt)
+    salient = np.zeros((h, w), np.float32)
+    salient[far] = rng.uniform(0.5, 1.0, (8, 8))
+    salient[near] = 1.0
+    got = np.asarray(voxel_saliency(frame, jnp.asarray(salient), world, 3.0, 5.0))
+    want = reference.voxel_saliency(
+        (h, w),
+        depth,
+        np.asarray(frame.intrinsics),
+        cam,
+        np.asarray(frame.cam_axes),
+        salient,
+        world.shape,
+        np.zeros(3),
+        0.1,
+        np.asarray(world.admissible_index),
+        3.0,
+        5.0,
+    )
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    raised = np.nonzero(got)[0]
+    assert raised.size >= 4
+    # exactly the voxels holding the blob's 3D points
+    pts = np.asarray(frame_points(frame))[far].reshape(-1, 3)
+    centres = np.asarray(world.admissible_centers)[raised]
+    assert np.all(np.abs(centres[:, None, :] - pts[None]).max(-1).min(1) <= 0.05 + 1e-5)
+    dist = np.linalg.norm(centres - cam, axis=1)
+    assert dist.min() > 3.0  # nothing inside the recognizer's range
+    # the update: far blob voxels up, everything else only renormalized
+    p, p_out = belief.uniform_prior(world.num_admissible, 0.05)
+    new, _ = belief.saliency_update(p, p_out, jnp.asarray(got), 20.0)
+    ratio = np.asarray(new) / np.asarray(p)
+    others = np.setdiff1d(np.arange(world.num_admissible), raised)
+    assert np.ptp(ratio[others]) < 1e-5 and ratio[raised].min() > ratio[others].max()
+
+
+def test_frame_from_camera_arrays_equals_the_float_frame():
+    rng = fresh_rng()
+    rgb8 = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
+    depth_mm = rng.integers(0, 6000, (12, 16)).astype(np.uint16)
+    axes = np.eye(3)[[0, 2, 1]] * np.array([[1], [1], [1]])
+    axes = np.asarray(camera_axes(jnp.float32(0.3), jnp.float32(0.0), jnp.float32(0.0)))
+    fr = Frame.from_arrays(rgb8, depth_mm, [20, 20, 8, 6], [1, 2, 0.7], axes, depth_scale_m=1e-3)
+    np.testing.assert_allclose(np.asarray(fr.rgb), rgb8 / 255, atol=1e-6)
+    d = np.asarray(fr.depth)
+    assert np.all(np.isnan(d[depth_mm == 0]))
+    np.testing.assert_allclose(d[depth_mm > 0], depth_mm[depth_mm > 0] / 1000, rtol=1e-6)
+    for kwargs, match in [
+        ({"rgb": rgb8[..., :2]}, "rgb"),
+        ({"depth": depth_mm[:5]}, "depth"),
+        ({"intrinsics": [0, 1, 2, 3]}, "intrinsics"),
+        ({"cam_axes": np.ones((3, 3))}, "cam_axes"),
+        ({"cam_pos": [0, 0]}, "cam_pos"),
+    ]:
+        args = {
+            "rgb": rgb8,
+            "depth": depth_mm,
+            "intrinsics": [20, 20, 8, 6],
+            "cam_pos": [1, 2, 0.7],
+            "cam_axes": axes,
+            **kwargs,
+        }
+        with pytest.raises(ValueError, match=match):
+            Frame.from_arrays(**args)
+
+
+def test_the_pipeline_runs_jitted_and_vmapped_on_frames(open_floor):
+    world, _ = open_floor
+    rng = fresh_rng()
+    template = np.full((20, 20, 3), 0.7, np.float32)
+    template[5:15, 5:15] = (0.9, 0.1, 0.1)
+    att = Attention(template)
+    depth = np.full((48, 64), 4.2, np.float32)
+    frames = [_frame(depth, np.array([0.5, 1.5, 0.72]), 0.0, 0.0, -0.15) for _ in range(3)]
+    rgbs = rng.uniform(0, 1, (3, 48, 64, 3)).astype(np.float32)
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *frames)
+    stacked = Frame(
+        jnp.asarray(rgbs), stacked.depth, stacked.intrinsics, stacked.cam_pos, stacked.cam_axes
+    )
+    fn = jax.jit(jax.vmap(lambda f: att.frame_saliency(f, world, AttentionParams(), 3.0, 5.0)))
+    out = np.asarray(fn(stacked))
+    assert out.shape == (3, world.num_admissible) and np.isfinite(out).all()
+    assert out.min() >= 0 and out.max() <= 1
+    single = np.asarray(
+        att.frame_saliency(
+            jax.tree.map(lambda x: x[1], stacked), world, AttentionParams(), 3.0, 5.0
+        )
+    )
+    np.testing.assert_allclose(out[1], single, atol=1e-3)
