@@ -16,7 +16,14 @@ the same calibrated params in the same run, so the cost of pixels is a ratio:
 
     python experiments/bench.py --mode rendered --scenes office1 --batches 256
 
-Attention is off (a later issue).
+Rendered mode runs each batch with attention off and on (``Params.attention.enabled``: AIM,
+backprojection and the saliency update after every look) in the same run.
+
+``--mode attention`` measures the attention pipeline alone (frame -> AIM, backprojection, fusion,
+voxel saliency) in frames per second for batches of rendered 160 x 120 frames of office1, and
+the NumPy reference AIM (``jaxsearch.reference.aim``, one frame at a time) in the same run:
+
+    python experiments/bench.py --mode attention --batches 1 16 64
 """
 
 from __future__ import annotations
@@ -118,6 +125,90 @@ def bench_jax(world, config, params, batch: int, key) -> dict:
     return _record(res, batch, compile_s, run_s, peak)
 
 
+def main_attention(a, key, device) -> list[dict]:
+    """Frames per second of the attention pipeline (and the NumPy reference AIM)."""
+    from jaxsearch import reference
+    from jaxsearch.attention.aim import DEFAULT_BINS, DEFAULT_BLUR_SIGMA_PX
+    from jaxsearch.calibration import rendered_params
+    from jaxsearch.config import AttentionParams
+    from jaxsearch.rendered import RenderedSearch
+    from jaxsearch.scenes import load
+
+    scene = a.scenes[0] if a.scenes != ["room", "office"] else "office1"
+    search = RenderedSearch(load(scene), StaticConfig())
+    w = search.world
+    prm = episode.canonical_params(
+        rendered_params().replace(attention=AttentionParams(enabled=True))
+    )
+    angles = np.asarray(search.config.view_angles())
+    n = max(a.batches)
+    rng = np.random.default_rng(a.seed)
+    pos = rng.integers(0, w.num_positions, n)
+    view = rng.integers(0, len(angles), n)
+    frames = jax.jit(
+        jax.vmap(
+            lambda p, pa, ti: search.renderer.render(
+                w.positions[p, 0], w.positions[p, 1], w.position_yaw[p], pa, ti
+            )
+        )
+    )(jnp.asarray(pos), jnp.asarray(angles[view, 0]), jnp.asarray(angles[view, 1]))
+    att = search.attention
+    pipeline = jax.jit(jax.vmap(
+        lambda f: att.frame_saliency(f, w, prm.attention, prm.model.d_max_m, 5.0)
+    ))  # fmt: skip
+    common = {
+        "scene": scene,
+        "voxels": int(np.prod(w.shape)),
+        "admissible": w.num_admissible,
+        "positions": w.num_positions,
+        "mode": "attention-pipeline",
+        "attention": True,
+        "device": device,
+        "image": "160x120",
+        "filters": int(att.filters.shape[0]),
+    }
+    records = []
+    ref_frames = min(a.reference_frames, n)
+    if ref_frames > 0:
+        rgb = np.asarray(frames.rgb)
+        filters = np.asarray(att.filters)
+        t0 = time.perf_counter()
+        for i in range(ref_frames):
+            reference.aim(rgb[i], filters, DEFAULT_BINS, DEFAULT_BLUR_SIGMA_PX)
+        run_s = time.perf_counter() - t0
+        records.append({**common, "impl": "reference", "batch": 1, "device": "numpy-cpu",
+                        "frames_per_s": ref_frames / run_s, "compile_s": 0.0, "run_s": run_s,
+                        "what": "AIM only"})  # fmt: skip
+    for batch in a.batches:
+        sub = jax.tree.map(lambda x, b=batch: x[:b], frames)
+        t0 = time.perf_counter()
+        jax.block_until_ready(pipeline(sub))
+        first = time.perf_counter() - t0
+        reps = max(1, int(np.ceil(2.0 / max(first, 1e-3))))
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            jax.block_until_ready(pipeline(sub))
+        run_s = (time.perf_counter() - t0) / reps
+        records.append({**common, "impl": "jaxsearch", "batch": batch,
+                        "frames_per_s": batch / run_s, "compile_s": max(first - run_s, 0.0),
+                        "run_s": run_s, "what": "AIM + HB + fusion + voxels"})  # fmt: skip
+        print(f"attention batch {batch}: {batch / run_s:.1f} frames/s", file=sys.stderr)
+    return records
+
+
+def print_attention_table(records: list[dict]) -> None:
+    ref = next((r for r in records if r["impl"] == "reference"), None)
+    print(f"machine: {machine()}")
+    print("| scene | impl | what | batch | frames/s | vs reference AIM | compile s |")
+    print("| --- | --- | --- | ---: | ---: | ---: | ---: |")
+    for r in records:
+        ratio = r["frames_per_s"] / ref["frames_per_s"] if ref else float("nan")
+        print(
+            f"| {r['scene']} | {r['impl']} | {r['what']} | {r['batch']} | "
+            f"{r['frames_per_s']:.1f} | {ratio:.1f}x | {r['compile_s']:.1f} |"
+        )
+
+
 def bench_rendered(search, params, batch: int, key) -> dict:
     res, compile_s, run_s = _timed_twice(lambda k: search.run(k, params, batch), key)
     return {
@@ -129,6 +220,7 @@ def bench_rendered(search, params, batch: int, key) -> dict:
 
 def main_rendered(a, key, device) -> list[dict]:
     from jaxsearch.calibration import rendered_params
+    from jaxsearch.config import AttentionParams
     from jaxsearch.rendered import RenderedSearch
     from jaxsearch.scenes import load
 
@@ -156,6 +248,16 @@ def main_rendered(a, key, device) -> list[dict]:
                 f"{name}: rendered batch {batch}: {rec['episodes_per_s']:.2f} eps/s",
                 file=sys.stderr,
             )
+            on = params.replace(attention=AttentionParams(enabled=True))
+            rec_on = bench_rendered(search, on, batch, key)
+            records.append({**common, "mode": "rendered", **rec_on, "attention": True})
+            print(
+                f"{name}: rendered + attention batch {batch}: "
+                f"{rec_on['episodes_per_s']:.2f} eps/s, {rec_on['episode_steps_per_s']:.1f} "
+                f"looks/s ({rec['episode_steps_per_s'] / rec_on['episode_steps_per_s']:.2f}x "
+                "slower per look than without)",
+                file=sys.stderr,
+            )
             abstract = bench_jax(w, cfg, params, batch, key)
             records.append({**common, "mode": "abstract", **abstract})
             ratio = abstract["episode_steps_per_s"] / rec["episode_steps_per_s"]
@@ -173,7 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
     ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--mode", choices=("abstract", "rendered"), default="abstract")
+    ap.add_argument("--mode", choices=("abstract", "rendered", "attention"), default="abstract")
+    ap.add_argument("--reference-frames", type=int, default=4, help="NumPy AIM frames (attention)")
     a = ap.parse_args(argv)
     if a.quick:
         a.batches = [1, 1024]
@@ -185,6 +288,16 @@ def main(argv=None) -> int:
     device = str(
         jax.devices()[0].device_kind if hasattr(jax.devices()[0], "device_kind") else "cpu"
     )
+    if a.mode == "attention":
+        if a.batches == [1, 64, 1024, 4096]:
+            a.batches = [1, 16, 64]
+        records = main_attention(a, key, device)
+        print_attention_table(records)
+        if a.json:
+            a.json.parent.mkdir(parents=True, exist_ok=True)
+            out = {"machine": machine(), "records": records}
+            a.json.write_text(json.dumps(out, indent=2) + "\n")
+        return 0
     if a.mode == "rendered":
         if a.scenes == ["room", "office"]:
             a.scenes = ["office1"]

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxsearch.config import ConfigError, DetectionProfile, Params, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, DetectionProfile, Params, StaticConfig
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
@@ -42,6 +42,18 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--position-spacing", type=float, default=1.0, help="candidate position lattice (m)"
     )
+    g = p.add_argument_group("attention (rendered mode)")
+    g.add_argument(
+        "--attention",
+        action="store_true",
+        help="AIM saliency + backprojection raise far salient voxels after each failed look",
+    )
+    g.add_argument(
+        "--kappa", type=float, default=20.0, help="saliency update p(c)(1 + kappa s(c)) (20)"
+    )
+    g.add_argument(
+        "--saliency-time", type=float, default=1.2, help="extra time per look with attention (s)"
+    )
 
 
 def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
@@ -62,7 +74,11 @@ def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
         look_time_s=a.look_time,
         speed_m_per_s=a.speed,
         move_by_cost=a.move_by_cost,
+        saliency_time_s=a.saliency_time,
+        attention=AttentionParams(enabled=a.attention, kappa=a.kappa),
     )
+    if a.attention and getattr(a, "mode", "rendered") != "rendered":
+        raise ConfigError("--attention needs frames: use it with --mode rendered")
     return config, params
 
 
@@ -87,7 +103,8 @@ def cmd_run(a: argparse.Namespace) -> int:
         # the model is the profile calibrated to the pixel recognizer, which decides the looks
         params = rendered_params(**{
             k: getattr(params, k)
-            for k in ("theta_move", "p_out", "look_time_s", "speed_m_per_s", "move_by_cost")
+            for k in ("theta_move", "p_out", "look_time_s", "speed_m_per_s", "move_by_cost",
+                      "saliency_time_s", "attention")
         })  # fmt: skip
         search = RenderedSearch(resolve(a.scene), config)
         world = search.world

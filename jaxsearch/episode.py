@@ -174,6 +174,44 @@ def draw_episode(
     )
 
 
+def placement_draws(
+    key: jax.Array,
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    start_position,
+    target_index,
+    target_yaw,
+) -> Draws:
+    """Draws for chosen placements (i32[E] start positions, i32[E] admissible target voxels,
+    f32[E] target yaws in rad), with ``findable`` computed from the truth and fresh detection
+    draws from ``key``: for studies that fix where the robot and the target are."""
+    start = jnp.asarray(start_position, jnp.int32)
+    target = jnp.asarray(target_index, jnp.int32)
+    yaw = jnp.asarray(target_yaw, jnp.float32)
+    n = start.shape[0]
+    if target.shape != (n,) or yaw.shape != (n,):
+        raise ConfigError(
+            f"start_position, target_index and target_yaw need one value per episode; got "
+            f"shapes {start.shape}, {target.shape}, {yaw.shape}"
+        )
+    if n and (int(start.min()) < 0 or int(start.max()) >= world.num_positions):
+        raise ConfigError(f"start_position must lie in [0, {world.num_positions - 1}]")
+    if n and (int(target.min()) < 0 or int(target.max()) >= world.num_admissible):
+        raise ConfigError(f"target_index must lie in [0, {world.num_admissible - 1}]")
+    prm = canonical_params(params)
+    findable = jax.vmap(lambda i, y: jnp.any(target_detectability(world, config, prm, i, y) > 0))(
+        target, yaw
+    )
+    return Draws(
+        start_position=start,
+        target_index=target,
+        target_yaw=yaw,
+        findable=findable,
+        detect_u=jax.random.uniform(key, (n, config.max_actions), jnp.float32),
+    )
+
+
 def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:
     """The key of episode number ``episode`` of a run with base key ``key``."""
     return jax.random.fold_in(key, episode)

@@ -99,6 +99,7 @@ def run_monte_carlo(
                 res = search.run(key, params, chunk, first_episode=start)
                 cols = results.episode_rows(res, world, seed)
                 cols["false_alarm"] = search.false_alarms(res)
+            cols["attention"] = np.full(len(cols["episode"]), bool(params.attention.enabled))
             cols = {k: v[:n] for k, v in cols.items()}
             if path is not None:
                 results.write_parquet(cols, path)

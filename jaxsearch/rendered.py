@@ -39,8 +39,10 @@ from jaxsearch.episode import (
     Draws,
     EpisodeResult,
     _check_inputs,
+    _result,
     _run_with_tables,
     canonical_params,
+    run_batch,
     view_tables,
 )
 from jaxsearch.recognizer import TARGET_EDGE_M, Recognition, Recognizer, RecognizerConfig
@@ -179,6 +181,29 @@ class RenderedSearch:
             observe=self.observe,
             observe_slots=self.frames_per_iteration,
         )
+
+    def run_draws(self, draws: Draws, params: Params) -> EpisodeResult:
+        """Run rendered episodes from given draws (every field with a leading axis E, e.g.
+        :func:`jaxsearch.episode.placement_draws` for chosen placements; a paired study runs
+        the same draws with attention on and off).  Results are numbered 0 .. E - 1."""
+        _check_inputs(self.world, self.config, params)
+        params = canonical_params(params)
+        tables = view_tables(self.world, self.config, params)
+        return self._run_draws(draws, tables, params)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _run_draws(self, draws, tables, params):
+        num = draws.start_position.shape[0]
+        final = run_batch(
+            draws,
+            self.world,
+            tables,
+            self.config,
+            params,
+            observe=self.observe,
+            observe_slots=min(self.frames_per_iteration, num),
+        )
+        return jax.vmap(_result)(jnp.arange(num, dtype=jnp.int32), draws, final)
 
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:
         """bool[E]: found episodes whose final detection matched something other than the

@@ -62,6 +62,8 @@ def test_bad_arguments_give_clear_errors(tmp_path, capsys):
     assert main(["run", "--scene", "nowhere", "--out", str(tmp_path / "x.parquet")]) == 2
     assert "unknown scene 'nowhere'" in capsys.readouterr().err
     assert main(["run", "--out", str(tmp_path / "x.txt")]) == 2
+    assert main(["run", "--attention", "--out", str(tmp_path / "x.parquet")]) == 2
+    assert "--attention needs frames" in capsys.readouterr().err
 
 
 def test_resume_after_interruption_gives_the_same_rows(
@@ -92,7 +94,10 @@ def test_summary_intervals():
 
 def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
     out = tmp_path / "rendered.csv"
-    argv = "run --mode rendered --scene office1 --episodes 6 --chunk 6 --max-actions 4 --quiet"
+    argv = (
+        "run --mode rendered --attention --kappa 30 --scene office1 --episodes 6 --chunk 6 "
+        "--max-actions 4 --quiet"
+    )
     assert main(argv.split() + ["--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "(rendered)" in printed and "false alarms" in printed
@@ -100,6 +105,8 @@ def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
     assert len(cols["episode"]) == 6 and "false_alarm" in cols
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["mode"] == "rendered" and "false_alarms" in meta["summary"]
+    assert cols["attention"].all() and meta["params"]["attention"]["enabled"] is True
+    assert meta["params"]["attention"]["kappa"] == 30.0
     # the model is the calibrated profile, not the command line's abstract one
     from jaxsearch.calibration import load_profile
 

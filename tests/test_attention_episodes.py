@@ -1,0 +1,131 @@
+"""Attention inside rendered episodes: the far-salient-target hall, frames from any source."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsearch import episode, planner
+from jaxsearch.calibration import rendered_params
+from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
+from jaxsearch.frame import Frame
+from jaxsearch.rendered import TEMPLATE_PATH, RenderedSearch, target_template
+from jaxsearch.scenes import resolve
+
+
+@pytest.fixture(scope="module")
+def hall():
+    config = StaticConfig(max_actions=30, episode_chunk=16)
+    return RenderedSearch(resolve("hall"), config)
+
+
+def far_placements(search, rng, n):
+    """Targets on the hall's far table facing the near end; robots start at the near end."""
+    w = search.world
+    cand = np.asarray(search.candidates)
+    c = np.asarray(w.admissible_centers)[cand]
+    on_table = (
+        (c[:, 0] > 5.05)
+        & (c[:, 0] < 5.85)
+        & (c[:, 1] > 1.2)
+        & (c[:, 1] < 1.8)
+        & (c[:, 2] > 0.72)
+        & (c[:, 2] < 0.95)
+    )
+    starts = np.nonzero(np.asarray(w.positions)[:, 0] < 1.6)[0]
+    return (
+        rng.choice(starts, n),
+        rng.choice(cand[on_table], n),
+        np.pi + rng.uniform(-0.5, 0.5, n),
+    )
+
+
+def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
+    seed = int(np.random.default_rng().integers(1 << 30))
+    print("seed", seed)
+    rng = np.random.default_rng(seed)
+    params = rendered_params()
+    start, target, yaw = far_placements(hall, rng, 12)
+    draws = episode.placement_draws(
+        jax.random.key(seed), hall.world, hall.config, params, start, target, yaw
+    )
+    off = hall.run_draws(draws, params)
+    on = hall.run_draws(draws, params.replace(attention=AttentionParams(enabled=True)))
+    a_off, a_on = np.asarray(off.actions), np.asarray(on.actions)
+    print("actions off", a_off, "on", a_on)
+    assert np.asarray(off.found).mean() >= 0.9 and np.asarray(on.found).mean() >= 0.9
+    assert a_on.mean() < a_off.mean()
+    assert (a_on < a_off).sum() > (a_on > a_off).sum()
+    assert np.all(np.isfinite(np.asarray(on.final_p_out)))
+
+
+def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall):
+    w = hall.world
+    rng = np.random.default_rng()
+    start, target, yaw = far_placements(hall, rng, 1)
+    params = episode.canonical_params(
+        rendered_params().replace(attention=AttentionParams(enabled=True))
+    )
+    centre = np.asarray(w.admissible_centers)[int(target[0])]
+    cams = np.column_stack([np.asarray(w.positions), np.full(w.num_positions, 0.72)])
+    dist = np.linalg.norm(cams - centre, axis=1)
+    seen = np.asarray(w.visible)[:, int(target[0])]
+    pos = int(rng.choice(np.nonzero((dist > 3.5) & (dist < 4.8) & seen)[0]))
+    cam = cams[pos]  # beyond the recognizer, within the stereo range, in plain sight
+    pan = float(np.arctan2(centre[1] - cam[1], centre[0] - cam[0]))
+    frame = jax.jit(hall.frame)(pos, pan, 0.0, int(target[0]), float(yaw[0]))
+    saliency = jax.jit(hall.saliency)
+    sal = np.asarray(saliency(frame, params))
+    centres = np.asarray(w.admissible_centers)
+    top = np.argsort(sal)[-10:]
+    assert np.linalg.norm(centres[top] - centre, axis=1).max() < 0.45
+    assert np.linalg.norm(centres[sal > 0] - cam, axis=1).min() > params.model.d_max_m
+    # the same frame as a camera would deliver it: uint8 colour, 16-bit millimetre depth
+    depth_mm = np.nan_to_num(np.asarray(frame.depth) * 1000, nan=0).round().astype(np.uint16)
+    rgb8 = (np.asarray(frame.rgb) * 255).round().astype(np.uint8)
+    camera = Frame.from_arrays(
+        rgb8, depth_mm, frame.intrinsics, frame.cam_pos, frame.cam_axes, depth_scale_m=1e-3
+    )
+    sal_cam = np.asarray(saliency(camera, params))
+    top_cam = np.argsort(sal_cam)[-10:]
+    assert np.linalg.norm(centres[top_cam] - centre, axis=1).max() < 0.45
+    off = np.asarray(saliency(frame, episode.canonical_params(rendered_params())))
+    assert not off.any()  # attention off: no saliency at all
+
+
+def test_attention_adds_its_processing_time_to_every_look(hall):
+    params = rendered_params()
+    on = params.replace(attention=AttentionParams(enabled=True))
+    draws = episode.placement_draws(
+        jax.random.key(0), hall.world, hall.config, params, [0], [0], [0.0]
+    )
+    state = episode.reset_from_draws(
+        jax.tree.map(lambda x: x[0], draws), hall.world, hall.config, params
+    )
+    tables = episode.view_tables(hall.world, hall.config, params)
+    scores = planner.score_position(tables, state.position, state.p)
+    _, _, cost_off = episode.plan(state, scores, hall.config, episode.canonical_params(params))
+    _, _, cost_on = episode.plan(state, scores, hall.config, episode.canonical_params(on))
+    np.testing.assert_allclose(
+        np.asarray(cost_on) - np.asarray(cost_off), params.saliency_time_s, rtol=1e-5
+    )
+
+
+def test_abstract_episodes_refuse_attention(coarse_room, coarse_config):
+    params = rendered_params().replace(attention=AttentionParams(enabled=True))
+    with pytest.raises(ConfigError, match="attention"):
+        episode.run_episodes(jax.random.key(0), coarse_room, coarse_config, params, 2)
+
+
+@pytest.mark.slow
+def test_the_shipped_template_is_the_current_render():
+    np.testing.assert_allclose(np.load(TEMPLATE_PATH), target_template(), atol=1e-5)
+
+
+def test_the_shipped_template_splits_into_the_red_cube_and_the_hall():
+    from jaxsearch.attention.backprojection import em_foreground
+
+    t = np.load(TEMPLATE_PATH)
+    fg = np.asarray(em_foreground(jnp.asarray(t))) > 0.5
+    red = (t[..., 0] > 2 * t[..., 1]) & (t[..., 0] > 2 * t[..., 2])
+    assert (fg == red).mean() > 0.95 and 0.2 < fg.mean() < 0.6
