@@ -352,11 +352,12 @@ def print_table(records: list[dict]) -> None:
     print("| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in records:
         base = ref.get(r["scene"])
-        ratio = r["episode_steps_per_s"] / base["episode_steps_per_s"] if base else float("nan")
+        ratio = f"{r['episode_steps_per_s'] / base['episode_steps_per_s']:.2f}x" if base else "-"
+        attention = " + attention" if r.get("attention") else ""
         print(
             f"| {r['scene']} | {r['voxels']} | {r['admissible']} | "
-            f"{r['impl']} {r.get('mode', '')} | {r['batch']} | "
-            f"{r['episode_steps_per_s']:.0f} | {r['episodes_per_s']:.1f} | {ratio:.2f}x | "
+            f"{r['impl']} {r.get('mode', '')}{attention} | {r['batch']} | "
+            f"{r['episode_steps_per_s']:.0f} | {r['episodes_per_s']:.1f} | {ratio} | "
             f"{r['compile_s']:.1f} | {r['peak_bytes'] / max(r['batch'], 1) / 1e6:.1f} |"
         )
 

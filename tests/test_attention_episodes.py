@@ -11,6 +11,7 @@ from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
 from jaxsearch.frame import Frame
 from jaxsearch.rendered import TEMPLATE_PATH, RenderedSearch, target_template
 from jaxsearch.scenes import resolve
+from jaxsearch.scenes.procedural import hall_far_placements
 
 
 @pytest.fixture(scope="module")
@@ -19,33 +20,12 @@ def hall():
     return RenderedSearch(resolve("hall"), config)
 
 
-def far_placements(search, rng, n):
-    """Targets on the hall's far table facing the near end; robots start at the near end."""
-    w = search.world
-    cand = np.asarray(search.candidates)
-    c = np.asarray(w.admissible_centers)[cand]
-    on_table = (
-        (c[:, 0] > 5.05)
-        & (c[:, 0] < 5.85)
-        & (c[:, 1] > 1.2)
-        & (c[:, 1] < 1.8)
-        & (c[:, 2] > 0.72)
-        & (c[:, 2] < 0.95)
-    )
-    starts = np.nonzero(np.asarray(w.positions)[:, 0] < 1.6)[0]
-    return (
-        rng.choice(starts, n),
-        rng.choice(cand[on_table], n),
-        np.pi + rng.uniform(-0.5, 0.5, n),
-    )
-
-
 def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
     seed = int(np.random.default_rng().integers(1 << 30))
     print("seed", seed)
     rng = np.random.default_rng(seed)
     params = rendered_params()
-    start, target, yaw = far_placements(hall, rng, 12)
+    start, target, yaw = hall_far_placements(hall.world, hall.candidates, rng, 12)
     draws = episode.placement_draws(
         jax.random.key(seed), hall.world, hall.config, params, start, target, yaw
     )
@@ -62,7 +42,7 @@ def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
 def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall):
     w = hall.world
     rng = np.random.default_rng()
-    start, target, yaw = far_placements(hall, rng, 1)
+    start, target, yaw = hall_far_placements(hall.world, hall.candidates, rng, 1)
     params = episode.canonical_params(
         rendered_params().replace(attention=AttentionParams(enabled=True))
     )

@@ -190,6 +190,26 @@ def hall() -> SceneSpec:
     return SceneSpec("hall", (w, d, h), tuple(boxes))
 
 
+def hall_far_placements(world, candidates, rng: np.random.Generator, n: int):
+    """n far-target placements in the :func:`hall`: (start positions i64[n] at its near end,
+    x < 1.6 m; target voxels i64[n] on the far table's top among ``candidates`` (admissible
+    indices where the cube fits); yaws f64[n], the front turned to the near end +- 0.5 rad)."""
+    cand = np.asarray(candidates)
+    c = np.asarray(world.admissible_centers)[cand]
+    on_table = (
+        (c[:, 0] > 5.05)
+        & (c[:, 0] < 5.85)
+        & (c[:, 1] > 1.2)
+        & (c[:, 1] < 1.8)
+        & (c[:, 2] > 0.72)
+        & (c[:, 2] < 0.95)
+    )
+    starts = np.nonzero(np.asarray(world.positions)[:, 0] < 1.6)[0]
+    if not on_table.any() or starts.size == 0:
+        raise ValueError(f"world {world.name!r} is not the hall at 50 mm voxels")
+    return rng.choice(starts, n), rng.choice(cand[on_table], n), np.pi + rng.uniform(-0.5, 0.5, n)
+
+
 def builtin_scene(name: str) -> SceneSpec:
     """A built-in procedural scene by name.
 
