@@ -37,6 +37,7 @@ def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
     assert a_on.mean() < a_off.mean()
     assert (a_on < a_off).sum() > (a_on > a_off).sum()
     assert np.all(np.isfinite(np.asarray(on.final_p_out)))
+    assert hall._run_draws._cache_size() == 1  # the switch is traced: on and off share a compile
 
 
 def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall):
