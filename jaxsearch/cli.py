@@ -82,6 +82,31 @@ def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
     return config, params
 
 
+def cmd_table1(a: argparse.Namespace) -> int:
+    from jaxsearch import paired
+    from jaxsearch.table1 import run_table1
+
+    t0 = time.perf_counter()
+    summary = run_table1(
+        a.out,
+        a.episodes,
+        tuple(a.scenes),
+        seed=a.seed,
+        chunk=a.chunk,
+        max_actions=a.max_actions,
+        kappa=a.kappa,
+        resume=a.resume,
+        progress=not a.quiet,
+    )
+    title = f"Table I: {a.episodes} placements x {len(a.scenes)} scenes, seed {a.seed}"
+    print(paired.format_table1(summary, title))
+    print(
+        f"\nwrote {a.out}/ (episodes.parquet, summary.json, table1.md, PNGs) in "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
+    return 0
+
+
 def cmd_run(a: argparse.Namespace) -> int:
     from jaxsearch import results
     from jaxsearch.config import config_to_dict, params_to_dict
@@ -220,6 +245,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_model_args(run)
     run.set_defaults(func=cmd_run)
+
+    t1 = sub.add_parser(
+        "table1",
+        help="the paper's Table I: paired rendered searches without and with attention",
+        description="Paired Monte Carlo reproduction of Table I in the built-in offices; "
+        "writes episodes.parquet, summary.json, table1.md and PNG plots into --out.",
+    )
+    t1.add_argument("--episodes", type=int, default=12, help="placements per scene (default 12)")
+    t1.add_argument("--out", default="results/table1-quick", help="output folder")
+    t1.add_argument(
+        "--scenes", nargs="+", default=["office1", "office2", "office3"], help="MJCF scenes"
+    )
+    t1.add_argument("--seed", type=int, default=0)
+    t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
+    t1.add_argument("--max-actions", type=int, default=60)
+    t1.add_argument("--kappa", type=float, default=20.0, help="saliency update kappa")
+    t1.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    t1.add_argument("--quiet", action="store_true", help="no progress bar")
+    t1.set_defaults(func=cmd_table1)
 
     ren = sub.add_parser(
         "render",

@@ -9,7 +9,6 @@ re-chunked run gives exactly the rows of an uninterrupted one.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -66,23 +65,7 @@ def run_monte_carlo(
     mode = "abstract" if search is None else "rendered"
     fingerprint = run_fingerprint(world, config, params, seed, chunk, mode)
     if checkpoint_dir is not None:
-        checkpoint_dir = Path(checkpoint_dir)
-        checkpoint_dir.mkdir(parents=True, exist_ok=True)
-        fp_path = checkpoint_dir / "run.json"
-        if fp_path.exists():
-            old = json.loads(fp_path.read_text())
-            if not resume:
-                raise FileExistsError(
-                    f"{checkpoint_dir} holds chunks of an earlier run; pass --resume to continue "
-                    "or choose another output"
-                )
-            if old != json.loads(json.dumps(fingerprint)):
-                raise ValueError(
-                    f"cannot resume: {fp_path} was written by a run with other scene/seed/config/"
-                    "params/chunk; use a fresh output"
-                )
-        else:
-            results.write_json(fingerprint, fp_path)
+        checkpoint_dir = results.open_checkpoints(Path(checkpoint_dir), fingerprint, resume)
     parts = []
     starts = list(range(0, num_episodes, chunk))
     bar = tqdm(total=num_episodes, unit="ep", disable=not progress, desc=world.name)

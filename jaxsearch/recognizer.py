@@ -341,3 +341,13 @@ class Recognizer:
             width=jnp.where(found_any, best_size[0], 0),
             height=jnp.where(found_any, best_size[1], 0),
         )
+
+
+def map_frames(fn, xs):
+    """``fn`` over the leading axis of the pytree ``xs`` with ``lax.map`` (one frame at a time).
+
+    Use this, not ``jit(vmap(...))``, around the recognizer outside the episode loop: XLA on the
+    CPU compiles the 100-template graph in about 20 s as an unbatched loop body, but takes 2 - 3
+    minutes at top level or vmapped (measured on the 2-core CPU).
+    """
+    return jax.lax.map(fn, xs)

@@ -42,10 +42,20 @@ from jaxsearch.episode import (
     _result,
     _run_with_tables,
     canonical_params,
+    plan,
+    reset_from_draws,
     run_batch,
+    step,
     view_tables,
 )
-from jaxsearch.recognizer import TARGET_EDGE_M, Recognition, Recognizer, RecognizerConfig
+from jaxsearch.planner import score_position
+from jaxsearch.recognizer import (
+    TARGET_EDGE_M,
+    Recognition,
+    Recognizer,
+    RecognizerConfig,
+    map_frames,
+)
 from jaxsearch.render import Frame, Renderer
 from jaxsearch.scenes import Scene, SceneError, scene_from_xml, voxelize
 from jaxsearch.world import World, target_clearance
@@ -205,33 +215,82 @@ class RenderedSearch:
         )
         return jax.vmap(_result)(jnp.arange(num, dtype=jnp.int32), draws, final)
 
+    def trace(self, draws: Draws, params: Params) -> list[dict]:
+        """One episode (unbatched ``draws``) decision by decision, for figures: a list with the
+        state after each decision, as dicts of NumPy values: ``p`` f32[A], ``p_out``,
+        ``position``, ``pan``, ``tilt``, ``actions``, ``moved_now`` (the decision was a move),
+        ``found`` and ``saliency`` f32[A] (the voxel saliency the look's frame gave; zeros for
+        moves and with attention off).  The decisions are those of :meth:`run_draws`."""
+        _check_inputs(self.world, self.config, params)
+        params = canonical_params(params)
+        tables = view_tables(self.world, self.config, params)
+        state = reset_from_draws(draws, self.world, self.config, params)
+        out = []
+        while not bool(state.done):
+            state, sal, moved = self._trace_step(state, draws, tables, params)
+            out.append(
+                {
+                    **{k: np.asarray(getattr(state, k)) for k in ("p", "p_out", "position",
+                                                                   "pan", "tilt", "actions",
+                                                                   "found")},
+                    "moved_now": bool(moved),
+                    "saliency": np.asarray(sal),
+                }
+            )  # fmt: skip
+        return out
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _trace_step(self, state, draws, tables, params):
+        scores = score_position(tables, state.position, state.p)
+        move, view, _ = plan(state, scores, self.config, params)
+        angles = jnp.asarray(self.config.view_angles())
+        found, sal = self.observe(
+            draws, state.position, angles[view, 0], angles[view, 1], state.actions, params
+        )
+        sal = jnp.where(move, 0.0, sal)
+        new = step(
+            state, draws, scores, self.world, tables, self.config, params,
+            found=found, saliency=sal,
+        )  # fmt: skip
+        return new, sal, move
+
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:
         """bool[E]: found episodes whose final detection matched something other than the
         target (the best match's centre pixel does not show the target cube)."""
-        _, on_target = self.last_look(result)
-        return ~np.asarray(on_target) & np.asarray(result.found)
+        return ~np.asarray(self._on_target(result)) & np.asarray(result.found)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _on_target(self, result: EpisodeResult) -> jax.Array:
+        """bool[E]: the best match of each episode's re-rendered last look is on the target.
+        Only that is computed: XLA compiles it in about a fifth of :meth:`last_look`'s time."""
+        target = self.renderer.target_geom
+
+        def one(r):
+            frame, geoms = self._frame(*self._last_view(r), r.target_index, r.target_yaw)
+            rec = self.recognize(frame)
+            return geoms[rec.row, rec.col] == target
+
+        return map_frames(one, result)
+
+    def _last_view(self, r):
+        """(position, pan, tilt) of an episode result's last look."""
+        angles = jnp.asarray(self.config.view_angles())
+        look = jnp.maximum(r.actions - 1, 0)
+        view = jnp.maximum(r.view_log[look], 0)
+        return jnp.maximum(r.position_log[look], 0), angles[view, 0], angles[view, 1]
 
     @functools.partial(jax.jit, static_argnums=0)
     def last_look(self, result: EpisodeResult) -> tuple[Recognition, jax.Array]:
         """Re-render each episode's last look: its :class:`Recognition` and whether the best
         match's centre pixel shows the target cube (bool[E])."""
-        angles = jnp.asarray(self.config.view_angles())
         target = self.renderer.target_geom
 
         def one(r):
-            look = jnp.maximum(r.actions - 1, 0)
-            view = jnp.maximum(r.view_log[look], 0)
-            frame, geoms = self._frame(
-                jnp.maximum(r.position_log[look], 0),
-                angles[view, 0],
-                angles[view, 1],
-                r.target_index,
-                r.target_yaw,
-            )
+            frame, geoms = self._frame(*self._last_view(r), r.target_index, r.target_yaw)
             rec = self.recognize(frame)
             return rec, geoms[rec.row, rec.col] == target
 
-        return jax.vmap(one)(result)
+        return map_frames(one, result)
 
 
 def target_template(

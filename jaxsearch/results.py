@@ -131,6 +131,32 @@ def run_metadata(**extra: Any) -> dict[str, Any]:
     return meta
 
 
+def open_checkpoints(folder: Path, fingerprint: dict[str, Any], resume: bool) -> Path:
+    """Prepare a checkpoint folder for a run described by ``fingerprint`` (JSON-able).
+
+    A new folder gets ``run.json``.  A folder that already holds one is refused unless
+    ``resume`` is set, and refused when its fingerprint differs (other scene, seed, config...).
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    fp_path = folder / "run.json"
+    if fp_path.exists():
+        old = json.loads(fp_path.read_text())
+        if not resume:
+            raise FileExistsError(
+                f"{folder} holds chunks of an earlier run; pass --resume to continue "
+                "or choose another output"
+            )
+        if old != json.loads(json.dumps(fingerprint)):
+            raise ValueError(
+                f"cannot resume: {fp_path} was written by a run with other scene/seed/config/"
+                "params/chunk; use a fresh output"
+            )
+    else:
+        write_json(fingerprint, fp_path)
+    return folder
+
+
 def mean_ci95(x: np.ndarray) -> tuple[float, float, float]:
     """(mean, low, high): 95% interval of the mean by the normal approximation (nan if n < 2)."""
     x = np.asarray(x, np.float64)

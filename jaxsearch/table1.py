@@ -1,0 +1,127 @@
+"""The paper's Table I at scale: paired rendered searches without and with attention.
+
+In each scene (default the three built-in MJCF offices) N random placements (robot start,
+target voxel and yaw) are drawn; every placement is searched in rendered mode twice, attention
+off and on, with the same draws (episode i of a scene uses ``fold_in(scene key, i)`` in both
+conditions; the conditions differ only in ``Params.attention.enabled``).  The work goes in
+chunks of placements; each finished chunk (both conditions) is written atomically to
+``DIR/chunks/`` and a resumed run (``resume=True``) computes only the missing chunks, so its
+results are identical to an uninterrupted run's.
+
+Outputs in DIR: ``episodes.parquet`` (one row per episode and condition), ``summary.json``
+(:func:`jaxsearch.paired.summarize_paired` plus the run's config, seeds, versions and device),
+``table1.md`` (the paper's layout beside the paper's numbers), ``distributions.png`` and
+``paired.png``.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from jaxsearch import paired, results
+from jaxsearch.config import AttentionParams, Params, StaticConfig, config_to_dict, params_to_dict
+
+DEFAULT_SCENES = ("office1", "office2", "office3")
+
+
+def scene_key(seed: int, scene: str) -> jax.Array:
+    """The base key of a scene's placements: independent of the scene list's order."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed), zlib.crc32(scene.encode()) & 0x7FFFFFFF)
+
+
+def condition_params(base: Params, attention: bool, kappa: float) -> Params:
+    return base.replace(attention=AttentionParams(enabled=attention, kappa=kappa))
+
+
+def run_table1(
+    out_dir: str | Path,
+    episodes: int,
+    scenes: tuple[str, ...] = DEFAULT_SCENES,
+    seed: int = 0,
+    chunk: int = 64,
+    max_actions: int = 60,
+    kappa: float = 20.0,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) the experiment and write its outputs; returns the summary."""
+    from jaxsearch.calibration import rendered_params
+    from jaxsearch.rendered import RenderedSearch
+    from jaxsearch.scenes import load
+
+    if episodes < 1:
+        raise ValueError(f"episodes = {episodes} must be >= 1 (placements per scene)")
+    if chunk < 1:
+        raise ValueError(f"chunk = {chunk} must be >= 1")
+    out = Path(out_dir)
+    chunk = min(chunk, episodes)
+    config = StaticConfig(max_actions=max_actions, episode_chunk=chunk)
+    base = rendered_params()
+    fingerprint = {
+        "experiment": "table1",
+        "scenes": list(scenes),
+        "episodes": episodes,
+        "seed": seed,
+        "chunk": chunk,
+        "kappa": kappa,
+        "config": config_to_dict(config),
+        "params": params_to_dict(condition_params(base, True, kappa)),
+    }
+    chunks = results.open_checkpoints(out / "chunks", fingerprint, resume)
+    bar = tqdm(total=2 * episodes * len(scenes), unit="ep", disable=not progress, desc="table1")
+    parts = []
+    for scene in scenes:
+        search = None
+        key = scene_key(seed, scene)
+        for start in range(0, episodes, chunk):
+            path = chunks / f"{scene}-{start:09d}.parquet"
+            n = min(chunk, episodes - start)
+            if path.exists():
+                parts.append(results.read_table(path))
+                bar.update(2 * n)
+                continue
+            if search is None:
+                search = RenderedSearch(load(scene), config)
+            rows = []
+            for attention in (False, True):
+                prm = condition_params(base, attention, kappa)
+                res = search.run(key, prm, chunk, first_episode=start)
+                cols = results.episode_rows(res, search.world, seed)
+                cols["false_alarm"] = search.false_alarms(res)
+                cols["placement"] = cols["episode"]
+                cols["attention"] = np.full(len(cols["episode"]), attention)
+                rows.append({k: v[:n] for k, v in cols.items()})
+                bar.update(n)
+            part = results.concat_columns(rows)
+            results.write_parquet(part, path)
+            parts.append(part)
+    bar.close()
+    cols = results.concat_columns(parts)
+    return write_outputs(cols, out, fingerprint)
+
+
+def write_outputs(cols: dict[str, np.ndarray], out: Path, fingerprint: dict) -> dict[str, Any]:
+    """episodes.parquet, summary.json, table1.md and the plots of finished results."""
+    order = np.lexsort((cols["attention"], cols["placement"], cols["scene"]))
+    cols = {k: v[order] for k, v in cols.items()}
+    results.write_parquet(cols, out / "episodes.parquet")
+    summary = paired.summarize_paired(cols)
+    meta = results.run_metadata(command="table1", run=fingerprint, summary=summary)
+    results.write_json(meta, out / "summary.json")
+    title = (
+        f"Table I: {fingerprint['episodes']} placements x {len(fingerprint['scenes'])} scenes, "
+        f"seed {fingerprint['seed']}, rendered mode"
+    )
+    table = paired.format_table1(summary, title)
+    tmp = out / "table1.md.tmp"
+    tmp.write_text(table + "\n")
+    tmp.replace(out / "table1.md")
+    paired.plot_distributions(cols, out / "distributions.png")
+    paired.plot_paired(cols, out / "paired.png")
+    return summary

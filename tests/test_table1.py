@@ -1,0 +1,124 @@
+"""Table I experiment: outputs, kill-and-resume identity, and the analysis notebook."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxsearch import results
+
+ROOT = Path(__file__).resolve().parents[1]
+ARGS = ["--scenes", "office1", "--episodes", "3", "--chunk", "1", "--max-actions", "6", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def cache_env(tmp_path_factory):
+    """Subprocesses share a persistent compilation cache: the program compiles once."""
+    env = dict(os.environ)
+    env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
+    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    return env
+
+
+def table1(out: Path, env, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, str(ROOT / "experiments" / "table1.py"), "--out", str(out), *ARGS]
+    return subprocess.Popen([*cmd, *extra], env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def interrupted_then_resumed(tmp_path_factory, cache_env):
+    out = tmp_path_factory.mktemp("resumed")
+    proc = table1(out, cache_env)
+    first = out / "chunks" / "office1-000000000.parquet"
+    deadline = time.time() + 600
+    while not first.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    assert first.exists(), proc.communicate()[0][-2000:]
+    proc.send_signal(signal.SIGKILL)  # killed mid-way: after the first of three chunks
+    proc.wait()
+    done_before = sorted(p.name for p in (out / "chunks").glob("*.parquet"))
+    assert len(done_before) < 3 and not (out / "episodes.parquet").exists()
+    resumed = table1(out, cache_env, "--resume")
+    log = resumed.communicate(timeout=900)[0]
+    assert resumed.returncode == 0, log[-3000:]
+    return out, done_before
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, cache_env):
+    out = tmp_path_factory.mktemp("straight")
+    proc = table1(out, cache_env)
+    log = proc.communicate(timeout=900)[0]
+    assert proc.returncode == 0, log[-3000:]
+    assert "Table I" in log and "paper" in log
+    return out
+
+
+def test_a_killed_run_resumes_to_the_uninterrupted_results(interrupted_then_resumed, uninterrupted):
+    resumed, _ = interrupted_then_resumed
+    a = results.read_table(resumed / "episodes.parquet")
+    b = results.read_table(uninterrupted / "episodes.parquet")
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    sa = json.loads((resumed / "summary.json").read_text())["summary"]
+    sb = json.loads((uninterrupted / "summary.json").read_text())["summary"]
+    assert sa == sb
+
+
+def test_outputs_hold_paired_rows_table_and_plots(uninterrupted):
+    cols = results.read_table(uninterrupted / "episodes.parquet")
+    for name in ("scene", "placement", "seed", "attention", "found", "actions", "time_s",
+                 "distance_m", "moves", "moved", "false_alarm"):  # fmt: skip
+        assert name in cols, name
+    assert len(cols["scene"]) == 6 and cols["attention"].sum() == 3
+    off, on = (cols["attention"] == v for v in (False, True))
+    # paired: the same placements (start and target) in both conditions
+    for name in ("placement", "start_position", "target_voxel_i", "target_yaw_rad"):
+        np.testing.assert_array_equal(cols[name][off], cols[name][on])
+    meta = json.loads((uninterrupted / "summary.json").read_text())
+    assert meta["run"]["seed"] == 0 and meta["jax"] and meta["devices"]
+    assert "fewer_actions_with_attention" in meta["summary"]["paired"]
+    table = (uninterrupted / "table1.md").read_text()
+    assert "Search with attention" in table and "paper 8.49" in table
+    for png in ("distributions.png", "paired.png"):
+        assert (uninterrupted / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_resume_refuses_a_different_run(interrupted_then_resumed, cache_env):
+    from jaxsearch.table1 import run_table1
+
+    out, _ = interrupted_then_resumed
+    with pytest.raises(ValueError, match="cannot resume"):
+        run_table1(out, 3, ("office1",), seed=1, chunk=1, max_actions=6, resume=True,
+                   progress=False)  # fmt: skip
+    with pytest.raises(FileExistsError, match="--resume"):
+        run_table1(out, 3, ("office1",), chunk=1, max_actions=6, progress=False)
+
+
+def test_the_analysis_notebook_runs_on_a_fresh_results_folder(uninterrupted, cache_env):
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(ROOT / "notebooks" / "analysis.ipynb", as_version=4)
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")  # cleared in git
+    os.environ["JAXSEARCH_RESULTS"] = str(uninterrupted)
+    for k in ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):
+        os.environ[k] = cache_env[k]
+    try:
+        where = {"metadata": {"path": str(ROOT / "notebooks")}}
+        NotebookClient(nb, timeout=900, kernel_name="python3", resources=where).execute()
+    finally:
+        for k in ("JAXSEARCH_RESULTS", "JAX_COMPILATION_CACHE_DIR",
+                  "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):  # fmt: skip
+            os.environ.pop(k, None)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert any("image/png" in o.get("data", {}) for o in outputs)
