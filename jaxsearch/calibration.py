@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.config import DetectionProfile, Params
-from jaxsearch.recognizer import TARGET_EDGE_M, Recognizer, RecognizerConfig, map_frames
+from jaxsearch.recognizer import TARGET_EDGE_M, Recognizer, RecognizerConfig
 
 PROFILE_PATH = Path(__file__).parent / "data" / "rendered_profile.json"
 FACING_WIDTH_RAD = math.radians(2.0)
@@ -152,12 +152,11 @@ def measure(
         recognizer_config or RecognizerConfig(), renderer.intrinsics, width, height
     )
 
-    def one(args):
-        x, y, yaw, tilt, tpos, tyaw = args
+    def one(x, y, yaw, tilt, tpos, tyaw):
         frame = renderer.render(x, y, yaw, 0.0, tilt, tpos, tyaw)
         return recognizer(frame.rgb, frame.depth)
 
-    run = jax.jit(lambda *args: map_frames(one, args))
+    run = jax.jit(jax.vmap(one))
     n = len(conditions.x)
     fields = ("x", "y", "yaw", "tilt", "target_pos", "target_yaw")
     parts = []

@@ -346,8 +346,8 @@ class Recognizer:
 def map_frames(fn, xs):
     """``fn`` over the leading axis of the pytree ``xs`` with ``lax.map`` (one frame at a time).
 
-    Use this, not ``jit(vmap(...))``, around the recognizer outside the episode loop: XLA on the
-    CPU compiles the 100-template graph in about 20 s as an unbatched loop body, but takes 2 - 3
-    minutes at top level or vmapped (measured on the 2-core CPU).
+    For small outputs of the recognizer (a verdict, a pixel) outside the episode loop: XLA on
+    the 2-core CPU compiles that as a loop body in about 20 - 35 s, while a top-level or
+    batch-of-one ``vmap`` of the full :class:`Recognition` took 2 - 3 minutes (measured).
     """
     return jax.lax.map(fn, xs)

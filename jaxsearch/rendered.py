@@ -290,7 +290,7 @@ class RenderedSearch:
             rec = self.recognize(frame)
             return rec, geoms[rec.row, rec.col] == target
 
-        return map_frames(one, result)
+        return jax.vmap(one)(result)
 
 
 def target_template(

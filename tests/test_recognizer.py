@@ -22,7 +22,6 @@ from jaxsearch.recognizer import (
     _edges,
     face_code,
     gray,
-    map_frames,
     ncc_map,
     template_bank,
 )
@@ -135,7 +134,7 @@ def test_no_false_alarms_in_an_office_without_target():
         f = renderer.render(x, y, 0.0, pan, tilt, park, 0.0)
         return rec(f.rgb, f.depth)
 
-    out = jax.jit(lambda *a: map_frames(lambda x: score(*x), a))(
+    out = jax.jit(jax.vmap(score))(
         *(jnp.asarray(a) for a in (pos[pi, 0], pos[pi, 1], angles[vi, 0], angles[vi, 1]))
     )
     assert not np.any(out.detected), np.max(out.score)
