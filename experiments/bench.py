@@ -293,10 +293,7 @@ def main(argv=None) -> int:
             a.batches = [1, 16, 64]
         records = main_attention(a, key, device)
         print_attention_table(records)
-        if a.json:
-            a.json.parent.mkdir(parents=True, exist_ok=True)
-            out = {"machine": machine(), "records": records}
-            a.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_records(a.json, records)
         return 0
     if a.mode == "rendered":
         if a.scenes == ["room", "office"]:
@@ -305,10 +302,7 @@ def main(argv=None) -> int:
             a.batches = [256]
         records = main_rendered(a, key, device)
         print_table(records)
-        if a.json:
-            a.json.parent.mkdir(parents=True, exist_ok=True)
-            out = {"machine": machine(), "records": records}
-            a.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_records(a.json, records)
         return 0
     for name in a.scenes:
         world = load_world(name, config)
@@ -336,10 +330,16 @@ def main(argv=None) -> int:
                 file=sys.stderr,
             )
     print_table(records)
-    if a.json:
-        a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps({"machine": machine(), "records": records}, indent=2) + "\n")
+    write_records(a.json, records)
     return 0
+
+
+def write_records(path: Path | None, records: list[dict]) -> None:
+    """The benchmark's JSON: {"machine": ..., "records": [...]} (nothing when path is None)."""
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"machine": machine(), "records": records}, indent=2) + "\n")
 
 
 def print_table(records: list[dict]) -> None:

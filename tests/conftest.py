@@ -3,6 +3,14 @@
 import os
 
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
+# one persistent compilation cache for the session, shared with the subprocesses and notebook
+# kernels that the tests start (they inherit the environment): a program that a test compiled
+# is loaded, not compiled again, by a later process (tests/test_table1.py)
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import tempfile
+
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxsearch-jit-cache-")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "2")
 
 import pytest  # noqa: E402
 from hypothesis import settings  # noqa: E402

@@ -344,7 +344,6 @@ def test_frame_from_camera_arrays_equals_the_float_frame():
     rng = fresh_rng()
     rgb8 = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
     depth_mm = rng.integers(0, 6000, (12, 16)).astype(np.uint16)
-    axes = np.eye(3)[[0, 2, 1]] * np.array([[1], [1], [1]])
     axes = np.asarray(camera_axes(jnp.float32(0.3), jnp.float32(0.0), jnp.float32(0.0)))
     fr = Frame.from_arrays(rgb8, depth_mm, [20, 20, 8, 6], [1, 2, 0.7], axes, depth_scale_m=1e-3)
     np.testing.assert_allclose(np.asarray(fr.rgb), rgb8 / 255, atol=1e-6)

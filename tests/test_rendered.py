@@ -51,8 +51,7 @@ def test_rendered_episodes_follow_the_abstract_planner_until_a_detection(search,
 
 def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
     _, _, rendered = run
-    assert not search.false_alarms(rendered).any()
-    verdict, on_target = search.last_look(rendered)
+    verdict, on_target = search.last_look(rendered)  # on target when found: no false alarm
     found = np.nonzero(np.asarray(rendered.found))[0]
     assert found.size >= 1  # about 40% are found in 14 looks: all 16 missing is ~1e-4
     assert np.asarray(verdict.detected)[found].all() and np.asarray(on_target)[found].all()

@@ -14,16 +14,15 @@ import pytest
 from jaxsearch import results
 
 ROOT = Path(__file__).resolve().parents[1]
-ARGS = ["--scenes", "office1", "--episodes", "3", "--chunk", "1", "--max-actions", "6", "--quiet"]
+# the config of tests/test_cli.py's rendered run (office1, 6 episodes a chunk, 4 actions): the
+# programs are the same, so the session's compilation cache (conftest.py) already holds them
+ARGS = ["--scenes", "office1", "--episodes", "12", "--chunk", "6", "--max-actions", "4", "--quiet"]
 
 
 @pytest.fixture(scope="module")
-def cache_env(tmp_path_factory):
-    """Subprocesses share a persistent compilation cache: the program compiles once."""
-    env = dict(os.environ)
-    env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
-    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
-    return env
+def cache_env():
+    """The environment of the subprocesses: the session's compilation cache (conftest.py)."""
+    return dict(os.environ)
 
 
 def table1(out: Path, env, *extra: str) -> subprocess.Popen:
@@ -41,10 +40,10 @@ def interrupted_then_resumed(tmp_path_factory, cache_env):
     while not first.exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.2)
     assert first.exists(), proc.communicate()[0][-2000:]
-    proc.send_signal(signal.SIGKILL)  # killed mid-way: after the first of three chunks
+    proc.send_signal(signal.SIGKILL)  # killed mid-way: after the first of two chunks
     proc.wait()
     done_before = sorted(p.name for p in (out / "chunks").glob("*.parquet"))
-    assert len(done_before) < 3 and not (out / "episodes.parquet").exists()
+    assert len(done_before) < 2 and not (out / "episodes.parquet").exists()
     resumed = table1(out, cache_env, "--resume")
     log = resumed.communicate(timeout=900)[0]
     assert resumed.returncode == 0, log[-3000:]
@@ -78,7 +77,7 @@ def test_outputs_hold_paired_rows_table_and_plots(uninterrupted):
     for name in ("scene", "placement", "seed", "attention", "found", "actions", "time_s",
                  "distance_m", "moves", "moved", "false_alarm"):  # fmt: skip
         assert name in cols, name
-    assert len(cols["scene"]) == 6 and cols["attention"].sum() == 3
+    assert len(cols["scene"]) == 24 and cols["attention"].sum() == 12
     off, on = (cols["attention"] == v for v in (False, True))
     # paired: the same placements (start and target) in both conditions
     for name in ("placement", "start_position", "target_voxel_i", "target_yaw_rad"):
@@ -97,10 +96,10 @@ def test_resume_refuses_a_different_run(interrupted_then_resumed, cache_env):
 
     out, _ = interrupted_then_resumed
     with pytest.raises(ValueError, match="cannot resume"):
-        run_table1(out, 3, ("office1",), seed=1, chunk=1, max_actions=6, resume=True,
+        run_table1(out, 12, ("office1",), seed=1, chunk=6, max_actions=4, resume=True,
                    progress=False)  # fmt: skip
     with pytest.raises(FileExistsError, match="--resume"):
-        run_table1(out, 3, ("office1",), chunk=1, max_actions=6, progress=False)
+        run_table1(out, 12, ("office1",), chunk=6, max_actions=4, progress=False)
 
 
 def test_the_analysis_notebook_runs_on_a_fresh_results_folder(uninterrupted, cache_env):
@@ -110,15 +109,11 @@ def test_the_analysis_notebook_runs_on_a_fresh_results_folder(uninterrupted, cac
     nb = nbformat.read(ROOT / "notebooks" / "analysis.ipynb", as_version=4)
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")  # cleared in git
     os.environ["JAXSEARCH_RESULTS"] = str(uninterrupted)
-    for k in ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):
-        os.environ[k] = cache_env[k]
     try:
         where = {"metadata": {"path": str(ROOT / "notebooks")}}
         NotebookClient(nb, timeout=900, kernel_name="python3", resources=where).execute()
     finally:
-        for k in ("JAXSEARCH_RESULTS", "JAX_COMPILATION_CACHE_DIR",
-                  "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):  # fmt: skip
-            os.environ.pop(k, None)
+        os.environ.pop("JAXSEARCH_RESULTS", None)
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)

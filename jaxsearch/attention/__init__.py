@@ -106,8 +106,8 @@ class Attention:
         aim = _aim.aim_batch(rgb, self.filters, c.aim_bins, c.blur_sigma_px)
 
         def hb_one(img):
-            hist = _bp.ratio_histogram(self.histogram, img) if c.ratio_histogram else None
-            return _bp.backproject_histogram(img, self.histogram if hist is None else hist)
+            hist = _bp.ratio_histogram(self.histogram, img) if c.ratio_histogram else self.histogram
+            return _bp.backproject_histogram(img, hist)
 
         hb = jax.vmap(hb_one)(rgb)
         consp, mask, salient = fuse(aim, hb, params)
