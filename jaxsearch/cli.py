@@ -95,6 +95,8 @@ def cmd_table1(a: argparse.Namespace) -> int:
         chunk=a.chunk,
         max_actions=a.max_actions,
         kappa=a.kappa,
+        theta_move=a.theta_move,
+        position_spacing_m=a.position_spacing,
         resume=a.resume,
         progress=not a.quiet,
     )
@@ -261,6 +263,12 @@ def build_parser() -> argparse.ArgumentParser:
     t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
     t1.add_argument("--max-actions", type=int, default=60)
     t1.add_argument("--kappa", type=float, default=20.0, help="saliency update kappa")
+    t1.add_argument(
+        "--theta-move", type=float, default=0.05, help="coverage below which the robot moves"
+    )
+    t1.add_argument(
+        "--position-spacing", type=float, default=1.0, help="candidate-position lattice (m)"
+    )
     t1.add_argument("--resume", action="store_true", help="continue an interrupted run")
     t1.add_argument("--quiet", action="store_true", help="no progress bar")
     t1.set_defaults(func=cmd_table1)

@@ -437,15 +437,15 @@ def run_batch(
     state = reset(draws, prior)
     if live is not None:
         state = EpisodeState(**{**vars(state), "done": state.done | ~live})
+    iterate = _iteration(world, tables, config, params, observe, observe_slots)
+    return jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
+
+
+def _iteration(world, tables, config, params, observe=None, observe_slots=None):
+    """One loop iteration of a batch, ``(state, draws) -> state`` (leading axis E on both):
+    score every unfinished episode at its position and advance it by one decision (at most
+    ``observe_slots`` observations, see :func:`run_batch`)."""
     advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params, observe))
-
-    def body(s):
-        tile = min(config.score_tile, s.p.shape[0])
-        sc = planner.score_episodes(tables, s.position, s.p, ~s.done, tile)
-        if observe_slots is None or observe is None:
-            return advance(s, draws, sc)
-        return _advance_slotted(s, sc)
-
     angles = jnp.asarray(config.view_angles())
     stepped = jax.vmap(
         lambda s, d, sc, f, sal: step(
@@ -453,11 +453,16 @@ def run_batch(
         )
     )
 
-    def _advance_slotted(s, sc):
+    def iterate(s, draws):
+        tile = min(config.score_tile, s.p.shape[0])
+        sc = planner.score_episodes(tables, s.position, s.p, ~s.done, tile)
+        if observe_slots is None or observe is None:
+            return advance(s, draws, sc)
+        k = min(observe_slots, s.p.shape[0])
         move, view, _ = jax.vmap(lambda st, c: plan(st, c, config, params))(s, sc)
         looking = ~s.done & ~move
-        served = looking & (jnp.cumsum(looking) <= observe_slots)
-        slots = jnp.nonzero(served, size=observe_slots, fill_value=0)[0]
+        served = looking & (jnp.cumsum(looking) <= k)
+        slots = jnp.nonzero(served, size=k, fill_value=0)[0]
         pick = lambda x: x[slots]  # noqa: E731
         out = jax.vmap(observe, in_axes=(0, 0, 0, 0, 0, None))(
             jax.tree.map(pick, draws),
@@ -478,7 +483,73 @@ def run_batch(
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(_bcast(wait, old), old, nw), s, new)
 
-    return jax.lax.while_loop(lambda s: jnp.any(~s.done), body, state)
+    return iterate
+
+
+def run_stream(
+    draws: Draws,
+    world: World,
+    tables: planner.ViewTables,
+    config: StaticConfig,
+    params: Params,
+    slots: int,
+    observe=None,
+    observe_slots: int | None = None,
+) -> EpisodeState:
+    """Run N episodes (leading axis N on every ``draws`` field) through ``slots`` (S, static)
+    concurrent slots, refilling each slot with the next episode as soon as its episode ends.
+
+    The same as :func:`run_batch` on all N at once, episode by episode (each episode's decisions
+    are a pure function of its draws), but the loop keeps S episodes busy until the last S:
+    a fixed batch runs until its longest episode ends, with finished slots idle (in the default
+    office 43% of slot-iterations did work, in the room 10%; BENCHMARKS.md).  Memory is that of
+    S episodes plus the N final states (without beliefs).
+
+    Returns:
+        The final EpisodeState of each episode, leading axis N, in the order of ``draws``,
+        without the beliefs (``p`` is f32[N, 0]: N final beliefs need not fit in memory).
+    """
+    num = draws.start_position.shape[0]
+    s_num = min(slots, num)
+    reset = jax.vmap(lambda d: reset_from_draws(d, world, config, params))
+    iterate = _iteration(world, tables, config, params, observe, observe_slots)
+    take = lambda tree, idx: jax.tree.map(lambda x: x[idx], tree)  # noqa: E731
+    src = jnp.arange(s_num, dtype=jnp.int32)
+    slot_draws = take(draws, src)
+    state = reset(slot_draws)
+    kept = lambda st: EpisodeState(**{**vars(st), "p": st.p[:, :0]})  # noqa: E731
+    final = jax.tree.map(lambda x: jnp.zeros((num + 1,) + x.shape[1:], x.dtype), kept(state))
+
+    def body(carry):
+        s, d, src, nxt, final = carry
+        s = iterate(s, d)
+        ended = s.done & (src < num)
+
+        def collect(args):
+            s, d, src, nxt, final = args
+            final = jax.tree.map(
+                lambda f, x: f.at[jnp.where(ended, src, num)].set(x), final, kept(s)
+            )
+            new_src = jnp.where(ended, nxt + jnp.cumsum(ended) - 1, src)
+            new_src = jnp.where(ended & (new_src >= num), num, new_src)
+            nxt = nxt + jnp.sum(ended, dtype=jnp.int32)
+            refill = ended & (new_src < num)
+            fresh_d = take(draws, jnp.minimum(new_src, num - 1))
+            fresh = reset(fresh_d)
+            pick = lambda new, old: jnp.where(_bcast(refill, old), new, old)  # noqa: E731
+            return (
+                jax.tree.map(pick, fresh, s),
+                jax.tree.map(pick, fresh_d, d),
+                new_src,
+                nxt,
+                final,
+            )
+
+        return jax.lax.cond(jnp.any(ended), collect, lambda a: a, (s, d, src, nxt, final))
+
+    carry = (state, slot_draws, src, jnp.int32(s_num), final)
+    out = jax.lax.while_loop(lambda c: jnp.any(c[2] < num), body, carry)
+    return jax.tree.map(lambda x: x[:num], out[4])
 
 
 def _bcast(mask: jax.Array, like: jax.Array) -> jax.Array:
@@ -532,29 +603,28 @@ def _run_with_tables(
     observe=None,
     observe_slots=None,
 ):
-    """Episodes ``episodes`` (i32[N]) in chunks of ``config.episode_chunk`` (``lax.map``)."""
+    """Episodes ``episodes`` (i32[N]) streamed through ``config.episode_chunk`` slots
+    (:func:`run_stream`)."""
     num = episodes.shape[0]
     chunk = min(config.episode_chunk, num)
     num_chunks = -(-num // chunk)
-    padded = jnp.concatenate([episodes, jnp.full((num_chunks * chunk - num,), -1, jnp.int32)])
-
-    def one_chunk(ids):
-        live = ids >= 0
-        draws = _draw_ids(key, world, config, params, jnp.maximum(ids, 0), candidates)
-        final = run_batch(
-            draws,
-            world,
-            tables,
-            config,
-            params,
-            live=live,
-            observe=observe,
-            observe_slots=None if observe_slots is None else min(observe_slots, chunk),
-        )
-        return jax.vmap(_result)(ids, draws, final)
-
-    out = jax.lax.map(one_chunk, padded.reshape(num_chunks, chunk))
-    return jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], out)
+    padded = jnp.concatenate([episodes, jnp.zeros((num_chunks * chunk - num,), jnp.int32)])
+    drawn = jax.lax.map(  # in chunks: a placement's draw has temporaries of its own
+        lambda ids: _draw_ids(key, world, config, params, ids, candidates),
+        padded.reshape(num_chunks, chunk),
+    )
+    draws = jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], drawn)
+    final = run_stream(
+        draws,
+        world,
+        tables,
+        config,
+        params,
+        config.episode_chunk,
+        observe=observe,
+        observe_slots=observe_slots,
+    )
+    return jax.vmap(_result)(episodes, draws, final)
 
 
 @functools.partial(jax.jit, static_argnames=("config",))

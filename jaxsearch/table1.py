@@ -47,10 +47,17 @@ def run_table1(
     chunk: int = 64,
     max_actions: int = 60,
     kappa: float = 20.0,
+    theta_move: float = 0.05,
+    position_spacing_m: float = 1.0,
     resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run (or resume) the experiment and write its outputs; returns the summary."""
+    """Run (or resume) the experiment and write its outputs; returns the summary.
+
+    ``theta_move`` (Params.theta_move, the coverage below which the robot moves) and
+    ``position_spacing_m`` (the candidate-position lattice) default to the paper's 0.05 and our
+    1 m; they are exposed for the controlled runs of ``experiments/table1_sweep.py``.
+    """
     from jaxsearch.calibration import rendered_params
     from jaxsearch.rendered import RenderedSearch
     from jaxsearch.scenes import load
@@ -61,8 +68,10 @@ def run_table1(
         raise ValueError(f"chunk = {chunk} must be >= 1")
     out = Path(out_dir)
     chunk = min(chunk, episodes)
-    config = StaticConfig(max_actions=max_actions, episode_chunk=chunk)
-    base = rendered_params()
+    config = StaticConfig(
+        max_actions=max_actions, episode_chunk=chunk, position_spacing_m=position_spacing_m
+    )
+    base = rendered_params().replace(theta_move=theta_move)
     fingerprint = {
         "experiment": "table1",
         "scenes": list(scenes),

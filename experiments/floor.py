@@ -1,0 +1,162 @@
+"""The memory-bandwidth floor of the abstract step, against what the loop achieves.
+
+    python experiments/floor.py --scene office --slots 4096 16384 --tiles 128 256 --json F.json
+    python experiments/floor.py --quick                        # CPU-sized
+
+The floor (DESIGN.md section 4): a decision must at least read and write the episode's belief,
+8 bytes per admissible voxel (f32).  Over the device's measured bandwidth BW (a large
+``x * 2`` copy, read + write) that gives the fastest possible rate,
+
+    floor looks/s = BW / (8 A x decisions per look)
+
+(a decision is a look or a move; both score the belief).  The script measures
+
+* BW on the device;
+* full runs: N = ``--rounds`` x S episodes streamed through S slots (``episode.run_stream``), and
+  the same S episodes as one fixed batch (no refill, N = S), looks/s of each;
+* one loop iteration at full occupancy (S busy slots, random beliefs), split into scoring
+  (``planner.score_episodes``, the grouped products) and the whole iteration, with the bytes
+  the scoring must read (each tile reads its position's (2V + P) x A block);
+
+and prints the fraction of the floor achieved.  ``--json`` writes the records.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import episode, planner
+from jaxsearch.config import Params, StaticConfig
+from jaxsearch.world import load_world
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench import machine  # noqa: E402
+
+
+def best_time(fn, *args, repeats: int = 5) -> float:
+    """Smallest wall time (s) of ``fn(*args)`` over ``repeats`` calls after one warm-up."""
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bandwidth(nbytes: int) -> float:
+    """Measured device memory bandwidth (bytes/s) of an elementwise f32 copy (read + write)."""
+    x = jnp.ones((nbytes // 4,), jnp.float32)
+    return 2 * nbytes / best_time(jax.jit(lambda v: v * 2.0), x)
+
+
+def run_rate(world, config, params, num: int, key) -> dict:
+    """Looks/s, decisions per look of ``num`` episodes streamed through config.episode_chunk."""
+    prm = episode.canonical_params(params)
+    tables = episode.view_tables(world, config, prm)
+    ids = jnp.arange(num, dtype=jnp.int32)
+    fn = lambda k: episode._run_with_tables(k, world, tables, prm, ids, config)  # noqa: E731
+    jax.block_until_ready(fn(key))
+    t0 = time.perf_counter()
+    res = jax.block_until_ready(fn(jax.random.fold_in(key, 1)))
+    run_s = time.perf_counter() - t0
+    looks = int(np.asarray(res.actions).sum())
+    decisions = looks + int(np.asarray(res.moves).sum())
+    return {"episodes": num, "looks_per_s": looks / run_s, "decisions_per_look": decisions / looks}
+
+
+def iteration_times(world, config, params, slots: int, key) -> dict:
+    """Seconds per loop iteration at full occupancy: scoring alone and the whole iteration."""
+    prm = episode.canonical_params(params)
+    tables = episode.view_tables(world, config, prm)
+    draws = episode.draw_episodes(key, world, config, prm, slots)
+    state = jax.vmap(lambda d: episode.reset_from_draws(d, world, config, prm))(draws)
+    p = jax.random.dirichlet(key, jnp.ones(world.num_admissible), (slots,)).astype(jnp.float32)
+    state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
+    tile = min(config.score_tile, slots)
+    score = jax.jit(lambda s: planner.score_episodes(tables, s.position, s.p, ~s.done, tile))
+    iterate = jax.jit(episode._iteration(world, tables, config, prm))
+    pos = np.asarray(state.position)
+    counts = np.bincount(pos, minlength=tables.num_positions)
+    tiles = int(np.sum(-(-counts // tile)))
+    block_bytes = tables.blocks.shape[1] * tables.blocks.shape[2] * 4
+    return {
+        "score_s": best_time(score, state),
+        "iteration_s": best_time(iterate, state, draws),
+        "score_bytes": tiles * block_bytes + slots * world.num_admissible * 4,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scene", default="office")
+    ap.add_argument("--slots", nargs="+", type=int, default=[4096, 16384])
+    ap.add_argument("--tiles", nargs="+", type=int, default=[128])
+    ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
+    ap.add_argument("--bandwidth-mib", type=int, default=2048)
+    ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.slots, a.tiles, a.bandwidth_mib, a.rounds = [256], [32], 256, 2
+    key = jax.random.PRNGKey(0)
+    bw = bandwidth(a.bandwidth_mib << 20)
+    print(f"machine: {machine()}\nmeasured bandwidth: {bw / 1e9:.0f} GB/s", flush=True)
+    records = []
+    for tile in a.tiles:
+        for slots in a.slots:
+            config = StaticConfig(episode_chunk=slots, score_tile=tile)
+            world = load_world(a.scene, config)
+            params = Params()
+            fixed = run_rate(world, config, params, slots, key)
+            streamed = run_rate(world, config, params, a.rounds * slots, key)
+            it = iteration_times(world, config, params, slots, key)
+            floor_bytes = 8 * world.num_admissible
+            floor = bw / (floor_bytes * streamed["decisions_per_look"])
+            rec = {
+                "scene": a.scene,
+                "admissible": world.num_admissible,
+                "slots": slots,
+                "tile": tile,
+                "bandwidth_Bps": bw,
+                "fixed_looks_per_s": fixed["looks_per_s"],
+                "streamed_looks_per_s": streamed["looks_per_s"],
+                "streamed_episodes": streamed["episodes"],
+                "decisions_per_look": streamed["decisions_per_look"],
+                "floor_looks_per_s": floor,
+                "fraction_of_floor": streamed["looks_per_s"] / floor,
+                **it,
+                "score_fraction_of_iteration": it["score_s"] / it["iteration_s"],
+                "score_bandwidth_Bps": it["score_bytes"] / it["score_s"],
+                "iteration_decisions_per_s": slots / it["iteration_s"],
+            }
+            records.append(rec)
+            print(json.dumps(rec), flush=True)
+    print(
+        "\n| slots | tile | fixed batch looks/s | streamed looks/s | floor looks/s | of floor "
+        "| iteration ms | scoring share | scoring GB/s |"
+    )
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for r in records:
+        print(
+            f"| {r['slots']} | {r['tile']} | {r['fixed_looks_per_s']:.0f} "
+            f"| {r['streamed_looks_per_s']:.0f} | {r['floor_looks_per_s']:.3g} "
+            f"| {r['fraction_of_floor']:.1%} | {1e3 * r['iteration_s']:.2f} "
+            f"| {r['score_fraction_of_iteration']:.0%} | {r['score_bandwidth_Bps'] / 1e9:.0f} |"
+        )
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps({"machine": machine(), "records": records}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
