@@ -287,6 +287,10 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"))
     ren.add_argument("--out", default="frame.png", help="colour PNG; depth goes to *_depth.png")
     ren.set_defaults(func=cmd_render)
+
+    from jaxsearch.robot.cli import add_parser as add_robot_parser
+
+    add_robot_parser(sub)
     return parser
 
 
@@ -295,9 +299,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "size", None) is not None:
         args.width, args.height = args.size
+    from jaxsearch.robot.session import SessionError
+    from jaxsearch.robot.sources import CameraError
+
     try:
         return args.func(args)
-    except (ConfigError, ValueError, FileExistsError) as exc:
+    except (ConfigError, ValueError, FileExistsError, SessionError, CameraError) as exc:
         print(f"jaxsearch: error: {exc}", file=sys.stderr)
         return 2
 

@@ -347,3 +347,28 @@ def config_to_dict(config: StaticConfig) -> dict[str, Any]:
     """Plain dict of a StaticConfig (for JSON records)."""
     out = dataclasses.asdict(config)
     return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+
+def config_from_dict(raw: dict[str, Any]) -> StaticConfig:
+    """The StaticConfig of :func:`config_to_dict`'s output (lists back to tuples); unknown
+    fields raise ConfigError naming them."""
+    names = {f.name for f in dataclasses.fields(StaticConfig)}
+    unknown = sorted(set(raw) - names)
+    if unknown:
+        raise ConfigError(f"unknown StaticConfig field(s) {unknown}")
+    return StaticConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+
+
+def params_from_dict(raw: dict[str, Any]) -> Params:
+    """The Params of :func:`params_to_dict`'s output; unknown fields raise ConfigError."""
+    nested = {"model": DetectionProfile, "truth": DetectionProfile, "attention": AttentionParams}
+
+    def build(cls, values: dict[str, Any], where: str):
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ConfigError(f"unknown {where} field(s) {unknown}")
+        return cls(**values)
+
+    parts = {k: build(nested[k], v, f"Params.{k}") if k in nested else v for k, v in raw.items()}
+    return build(Params, parts, "Params")

@@ -147,21 +147,8 @@ class RenderedSearch:
         return self.recognize(frame).detected, self.saliency(frame, params)
 
     def saliency(self, frame: Frame, params: Params) -> jax.Array:
-        """Voxel saliency f32[A] of a frame (zeros, without computing it, when
-        ``params.attention.enabled`` is False)."""
-        world = self.world
-
-        def on(fr):
-            return self.attention.frame_saliency(
-                fr, world, params.attention, params.model.d_max_m, self.config.max_range_m
-            )
-
-        return jax.lax.cond(
-            params.attention.enabled,
-            on,
-            lambda fr: jnp.zeros((world.num_admissible,), jnp.float32),
-            frame,
-        )
+        """Voxel saliency f32[A] of a frame (:func:`look_saliency`)."""
+        return look_saliency(self.attention, frame, self.world, params, self.config)
 
     def run(
         self,
@@ -291,6 +278,27 @@ class RenderedSearch:
             return rec, geoms[rec.row, rec.col] == target
 
         return jax.vmap(one)(result)
+
+
+def look_saliency(
+    attention: Attention, frame: Frame, world: World, params: Params, config: StaticConfig
+) -> jax.Array:
+    """Voxel saliency f32[A] of a look's frame for the saliency update: the attention pipeline
+    beyond the model's recognition range, within the stereo range (``config.max_range_m``);
+    zeros, without computing it, when ``params.attention.enabled`` is False.  Rendered
+    episodes and real-robot sessions (``jaxsearch.robot.session``) both call this."""
+
+    def on(fr):
+        return attention.frame_saliency(
+            fr, world, params.attention, params.model.d_max_m, config.max_range_m
+        )
+
+    return jax.lax.cond(
+        params.attention.enabled,
+        on,
+        lambda fr: jnp.zeros((world.num_admissible,), jnp.float32),
+        frame,
+    )
 
 
 def target_template(

@@ -1,0 +1,172 @@
+"""``jaxsearch robot ...``: run a session on a robot, record one in the simulator, replay one.
+
+    jaxsearch robot run --config robot.json
+    jaxsearch robot record-sim --scene office1 --steps 20 --out sessions/sim1
+    jaxsearch robot replay sessions/sim1
+
+``robot.json`` for ``run`` (the console driver: an operator executes the commands)::
+
+    {
+      "scene": "office1",                      # built-in scene or MJCF path, or instead:
+      "room": {"size_m": [5, 4, 2.5], "obstacles": [{"lo": [0, 0, 0], "hi": [1, 0.6, 0.75]}]},
+      "out": "sessions/run1",                  # a new folder
+      "start_position": 0,
+      "max_actions": 60,
+      "attention": true,
+      "camera": {"kind": "stereo", "calibration": "stereo.yaml", "left": 0, "right": 1}
+             or {"kind": "stereo", "calibration": "stereo.json", "side_by_side": 0}
+             or {"kind": "rgbd", "folder": "frames/", "intrinsics": [fx, fy, cx, cy],
+                 "depth_scale_m": 0.001}
+    }
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from jaxsearch.config import ConfigError, StaticConfig
+
+
+def add_parser(sub) -> None:
+    rob = sub.add_parser(
+        "robot",
+        help="real-robot sessions: run, record in the simulator, replay",
+        description="Sessions that drive a robot with the simulator's own functions.",
+    )
+    rsub = rob.add_subparsers(dest="robot_command", required=True)
+    run = rsub.add_parser("run", help="a session with the console driver and a camera")
+    run.add_argument("--config", required=True, help="session JSON (see jaxsearch.robot.cli)")
+    run.set_defaults(func=cmd_run)
+    rec = rsub.add_parser("record-sim", help="record a session with the simulator driver")
+    rec.add_argument("--scene", default="office1", help="built-in scene or MJCF path")
+    rec.add_argument("--steps", type=int, default=None, help="stop after N decisions")
+    rec.add_argument("--out", required=True, help="new session folder")
+    rec.add_argument("--seed", type=int, default=0)
+    rec.add_argument("--placement", type=int, default=0, help="episode number of the seed")
+    rec.add_argument("--max-actions", type=int, default=60)
+    rec.add_argument("--attention", action="store_true", help="saliency update after each look")
+    rec.set_defaults(func=cmd_record_sim)
+    rep = rsub.add_parser("replay", help="re-run a session's decisions from its frames")
+    rep.add_argument("folder")
+    rep.set_defaults(func=cmd_replay)
+
+
+def _print_decision(d) -> None:
+    what = f"look view {d.view:2d}" if d.kind == "look" else "move      "
+    print(f"step {d.step:3d}: {what} at position {d.position:2d}, found={d.found}", flush=True)
+
+
+def _params(attention: bool):
+    from jaxsearch.calibration import rendered_params
+    from jaxsearch.config import AttentionParams
+
+    return rendered_params(attention=AttentionParams(enabled=attention))
+
+
+def cmd_record_sim(a: argparse.Namespace) -> int:
+    from jaxsearch.robot.drivers import record_sim
+
+    if a.steps is not None and a.steps < 1:
+        raise ConfigError(f"--steps = {a.steps} must be >= 1")
+    config = StaticConfig(max_actions=a.max_actions)
+    log, decisions = record_sim(
+        a.scene,
+        a.out,
+        a.seed,
+        a.placement,
+        _params(a.attention),
+        config,
+        a.steps,
+        _print_decision,
+    )
+    found = any(d.found for d in decisions)
+    print(f"recorded {len(decisions)} decisions in {log.folder} (found: {found})")
+    return 0
+
+
+def cmd_replay(a: argparse.Namespace) -> int:
+    from jaxsearch.robot.drivers import replay
+
+    report = replay(a.folder)
+    for step, logged, replayed in report["mismatches"]:
+        print(f"step {step}: logged {logged}, replayed {replayed}")
+    print(f"{report['matching']} of {report['steps']} decisions match")
+    return 0 if report["matching"] == report["steps"] else 1
+
+
+def _scene(cfg: dict):
+    from jaxsearch.scenes import resolve, scene_from_spec
+    from jaxsearch.scenes.procedural import SceneSpec, _box
+
+    if "room" in cfg:
+        room = cfg["room"]
+        try:
+            size = tuple(float(v) for v in room["size_m"])
+            boxes = tuple(_box(o["lo"], o["hi"], "furniture") for o in room.get("obstacles", []))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"robot config 'room': {exc!r}; expected size_m and obstacles"
+            ) from exc
+        if len(size) != 3 or min(size) <= 0:
+            raise ConfigError(f"robot config room.size_m = {size}; expected [w, d, h] > 0")
+        return scene_from_spec(SceneSpec("room", size, boxes))
+    if "scene" not in cfg:
+        raise ConfigError("robot config needs 'scene' (name or MJCF path) or 'room'")
+    return resolve(cfg["scene"])
+
+
+def _camera(spec: dict):
+    from jaxsearch.robot.sources import RGBDSource, StereoSource
+    from jaxsearch.robot.stereo import StereoCalibration
+
+    kind = spec.get("kind")
+    if kind == "stereo":
+        calib = StereoCalibration.load(spec["calibration"])
+        return StereoSource(
+            calib,
+            left=spec.get("left"),
+            right=spec.get("right"),
+            side_by_side=spec.get("side_by_side"),
+            max_disparity=int(spec.get("max_disparity", 128)),
+        )
+    if kind == "rgbd":
+        return RGBDSource.from_folder(
+            spec["folder"], spec["intrinsics"], float(spec.get("depth_scale_m", 0.001))
+        )
+    raise ConfigError(f"robot config camera.kind = {kind!r}; allowed: 'stereo', 'rgbd'")
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    import numpy as np
+
+    from jaxsearch.attention import Attention
+    from jaxsearch.recognizer import Recognizer, RecognizerConfig
+    from jaxsearch.rendered import TEMPLATE_PATH
+    from jaxsearch.robot.drivers import ConsoleDriver
+    from jaxsearch.robot.session import Searcher, SessionLog, run_session, session_meta
+    from jaxsearch.scenes import voxelize
+
+    try:
+        cfg = json.loads(Path(a.config).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"robot config {a.config}: {exc}") from exc
+    config = StaticConfig(max_actions=int(cfg.get("max_actions", 60)))
+    params = _params(bool(cfg.get("attention", True)))
+    world = voxelize(_scene(cfg), config)
+    source = _camera(cfg.get("camera", {}))
+    rgb, _, intr = source.read()  # the first frame fixes the recognizer's size and focal length
+    recognizer = Recognizer(RecognizerConfig(), intr, rgb.shape[1], rgb.shape[0])
+    attention = Attention(np.load(TEMPLATE_PATH))
+    searcher = Searcher(world, config, params, recognizer, attention)
+    start = int(cfg.get("start_position", 0))
+    meta = session_meta(
+        cfg.get("scene", "room"), config, params, start, driver="console",
+        intrinsics=[float(v) for v in intr], robot_config=cfg,
+    )  # fmt: skip
+    log = SessionLog(cfg.get("out", "sessions/run"), meta)
+    driver = ConsoleDriver(source, world, config)
+    decisions = run_session(searcher, driver, log, start, progress=_print_decision)
+    print(f"{len(decisions)} decisions logged in {log.folder}")
+    return 0

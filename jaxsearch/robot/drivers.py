@@ -1,0 +1,228 @@
+"""Robot drivers for sessions: the simulator, an operator at the console, and a replay.
+
+* :class:`SimDriver`: a rendered scene (built-in or MJCF) with the target placed; frames are
+  rendered by the simulator's renderer (``RenderedSearch.frame``).
+* :class:`ConsoleDriver`: prints each command, waits for the operator to confirm it (Enter) or
+  to type the pose actually reached (``x y yaw_deg``), and takes frames from a camera source
+  (``jaxsearch.robot.sources``).
+* :class:`ReplayDriver`: serves a recorded session's frames and checks every command.
+
+:func:`record_sim` records a session with the simulator driver; :func:`replay` re-runs a
+recorded session's decisions from its stored frames and reports whether each one matches.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from jaxsearch.config import Params, StaticConfig, config_from_dict, params_from_dict
+from jaxsearch.frame import Frame
+from jaxsearch.robot.session import (
+    Searcher,
+    SessionError,
+    SessionLog,
+    camera_pose,
+    run_session,
+    session_meta,
+)
+
+
+class SimDriver:
+    """The simulator as a robot: a :class:`jaxsearch.rendered.RenderedSearch` scene with the
+    target at admissible voxel ``target_index`` turned to ``target_yaw`` (rad)."""
+
+    def __init__(self, search, start_position: int, target_index: int, target_yaw: float):
+        self.search = search
+        self.position, self.pan, self.tilt = int(start_position), 0.0, 0.0
+        self.target_index, self.target_yaw = int(target_index), float(target_yaw)
+        self._render = jax.jit(search.frame)
+
+    def point(self, pan: float, tilt: float) -> None:
+        self.pan, self.tilt = pan, tilt
+
+    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
+        self.position = int(position)
+
+    def capture(self) -> Frame:
+        return self._render(
+            np.int32(self.position),
+            np.float32(self.pan),
+            np.float32(self.tilt),
+            np.int32(self.target_index),
+            np.float32(self.target_yaw),
+        )
+
+
+class ConsoleDriver:
+    """An operator drives the robot: commands are printed; the operator presses Enter when the
+    robot is there, or types the measured pose ``x y yaw_deg`` (logged by ``on_pose``).  Frames
+    come from ``source`` (a camera source with ``read() -> (rgb uint8, depth m, intrinsics)``),
+    posed from the commanded position and pan-tilt."""
+
+    def __init__(self, source, world, config, input_fn: Callable[[str], str] = input, out=None):
+        self.source, self.world, self.config = source, world, config
+        self.input, self.out = input_fn, out or sys.stdout
+        self.position, self.pan, self.tilt = 0, 0.0, 0.0
+        self.poses: list[tuple[float, float, float]] = []
+
+    def _ask(self, command: str) -> None:
+        print(command, file=self.out, flush=True)
+        while True:
+            reply = self.input("done? [Enter, or measured pose 'x y yaw_deg'] ").strip()
+            if not reply:
+                return
+            try:
+                x, y, yaw = (float(v) for v in reply.split())
+            except ValueError:
+                print(f"could not read {reply!r}: type three numbers or nothing", file=self.out)
+                continue
+            self.poses.append((x, y, np.radians(yaw)))
+            return
+
+    def point(self, pan: float, tilt: float) -> None:
+        self.pan, self.tilt = pan, tilt
+        self._ask(f"POINT pan {np.degrees(pan):+.1f} deg, tilt {np.degrees(tilt):+.1f} deg")
+
+    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
+        self.position = int(position)
+        self._ask(
+            f"MOVE to position {position}: x {x:.2f} m, y {y:.2f} m, {np.degrees(yaw):.0f} deg"
+        )
+
+    def capture(self) -> Frame:
+        rgb, depth, intrinsics = self.source.read()
+        pos, axes = camera_pose(self.world, self.config, self.position, self.pan, self.tilt)
+        return Frame.from_arrays(rgb, depth, intrinsics, pos, axes)
+
+
+class ReplayDriver:
+    """Serves a recorded session's frames in order and records the commands it is given."""
+
+    def __init__(self, log: SessionLog, world, config):
+        self.log, self.world, self.config = log, world, config
+        self.position, self.pan, self.tilt = 0, 0.0, 0.0
+
+    def point(self, pan: float, tilt: float) -> None:
+        self.pan, self.tilt = pan, tilt
+
+    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
+        self.position = int(position)
+
+    def capture(self) -> Frame:
+        raise SessionError("replay takes frames from the log (replay() reads them)")
+
+
+def _searcher_for(scene: str, config: StaticConfig, params: Params):
+    """(RenderedSearch of the scene, Searcher with its recognizer and attention)."""
+    from jaxsearch.rendered import RenderedSearch
+    from jaxsearch.scenes import resolve
+
+    search = RenderedSearch(resolve(scene), config)
+    searcher = Searcher(search.world, config, params, search.recognizer, search.attention)
+    return search, searcher
+
+
+def record_sim(
+    scene: str,
+    out: str | Path,
+    seed: int = 0,
+    placement: int = 0,
+    params: Params | None = None,
+    config: StaticConfig | None = None,
+    max_steps: int | None = None,
+    progress=None,
+) -> tuple[SessionLog, list]:
+    """Record a session with the simulator driver: placement ``placement`` of seed ``seed``
+    (the draws of ``RenderedSearch.run``'s episode ``placement``) in ``scene``."""
+    from jaxsearch import episode
+    from jaxsearch.calibration import rendered_params
+
+    config = config or StaticConfig()
+    params = params or rendered_params()
+    search, searcher = _searcher_for(scene, config, params)
+    draws = episode._draw_ids(
+        jax.random.PRNGKey(seed),
+        search.world,
+        config,
+        episode.canonical_params(params),
+        np.array([placement], np.int32),
+        search.candidates,
+    )
+    start, target, yaw = (
+        int(draws.start_position[0]),
+        int(draws.target_index[0]),
+        float(draws.target_yaw[0]),
+    )
+    meta = session_meta(
+        scene,
+        config,
+        params,
+        start,
+        driver="sim",
+        seed=seed,
+        placement=placement,
+        target_index=target,
+        target_yaw=yaw,
+        intrinsics=[float(v) for v in search.renderer.intrinsics],
+    )
+    log = SessionLog(out, meta)
+    driver = SimDriver(search, start, target, yaw)
+    decisions = run_session(searcher, driver, log, start, max_steps, progress)
+    return log, decisions
+
+
+def replay(folder: str | Path, progress=None) -> dict[str, Any]:
+    """Re-run a recorded session from its stored frames: every decision is recomputed by the
+    same functions and compared with the log.  Returns {"steps", "matching", "mismatches":
+    [(step, logged, replayed), ...]}.  Frames missing or corrupt raise SessionError naming the
+    file."""
+    log = SessionLog(folder)
+    meta = log.meta
+    logged = log.decisions()
+    try:
+        config = config_from_dict(meta["config"])
+        params = params_from_dict(meta["params"])
+        start = int(meta["start_position"])
+        intrinsics = np.asarray(meta["intrinsics"], np.float32)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SessionError(f"{log.folder / 'session.json'}: {exc!r}") from exc
+    _, searcher = _searcher_for(meta["scene"], config, params)
+    state = searcher.reset(start)
+    mismatches = []
+    import jax.numpy as jnp
+
+    for rec in logged:
+        move, view = searcher.decide(state)
+        if move:
+            state = searcher.advance(state, jnp.bool_(False), searcher.no_saliency())
+            found, view = False, -1
+        else:
+            pan, tilt = (float(a) for a in searcher.angles[view])
+            pos, axes = camera_pose(searcher.world, config, int(state.position), pan, tilt)
+            frame = log.load_frame(rec["step"], intrinsics, pos, axes)
+            found_a, sal = searcher.perceive(frame)
+            state = searcher.advance(state, found_a, sal)
+            found = bool(found_a)
+        mine = (
+            "move" if move else "look",
+            int(state.position),
+            int(view),
+            found,
+            int(state.actions),
+        )
+        theirs = (rec["kind"], rec["position"], rec["view"], rec["found"], rec["actions"])
+        if mine != theirs:
+            mismatches.append((rec["step"], theirs, mine))
+        if progress is not None:
+            progress(rec["step"])
+    return {
+        "steps": len(logged),
+        "matching": len(logged) - len(mismatches),
+        "mismatches": mismatches,
+    }

@@ -1,0 +1,306 @@
+"""A search session on a robot: the simulator's functions driving a real (or simulated) robot.
+
+:class:`Searcher` binds, for one world, exactly the functions a rendered simulation uses:
+``planner.score_position`` + ``episode.plan`` (where to look or go next), the recognizer's
+verdict and :func:`jaxsearch.rendered.look_saliency` on a frame, and ``episode.step`` (the
+belief update, eq. (2), and the saliency update).  :func:`run_session` loops: decide, command
+the driver (point the pan-tilt or move the base), take a frame, perceive, update, log.
+
+The log (:class:`SessionLog`) is a folder: ``session.json`` (scene, config, params, the
+start), ``decisions.jsonl`` (one line per decision, flushed and fsynced as it is made),
+``frames/NNNN.png`` (colour) and ``frames/NNNN_depth.png`` (16-bit millimetres, 0 = unknown),
+``belief/NNNN.npz`` (p, p_out after the decision).  Frames are perceived as they are stored
+(8-bit colour, millimetre depth), so a replay from the folder sees exactly the same input.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any, Protocol
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import episode, geometry
+from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
+from jaxsearch.frame import Frame
+from jaxsearch.planner import score_position
+from jaxsearch.recognizer import map_frames
+from jaxsearch.world import World
+
+
+class SessionError(RuntimeError):
+    """A session log that cannot be read or continued; the message names the file."""
+
+
+class Driver(Protocol):
+    """What the session needs from a robot (units: m, rad)."""
+
+    def point(self, pan: float, tilt: float) -> None:
+        """Turn the pan-tilt unit (relative to the base's heading)."""
+
+    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
+        """Drive the base to candidate position ``position`` at (x, y), heading yaw."""
+
+    def capture(self) -> Frame:
+        """A frame from the camera at the current pose (Frame.cam_pos / cam_axes set)."""
+
+
+@dataclasses.dataclass
+class Decision:
+    """One decision of a session (a look or a move) as logged."""
+
+    step: int
+    kind: str  # "look" | "move"
+    position: int  # candidate position after the decision
+    view: int  # view index of a look (-1 for a move)
+    pan: float
+    tilt: float
+    found: bool
+    actions: int
+    time_s: float
+
+    def key(self) -> tuple:
+        """What a replay must reproduce exactly."""
+        return (self.kind, self.position, self.view, self.found, self.actions)
+
+
+class Searcher:
+    """The simulator's decision and update functions for one world (jitted once each).
+
+    Args:
+        world, config, params: as for a rendered search.
+        recognizer: a :class:`jaxsearch.recognizer.Recognizer` for the camera's frames.
+        attention: a :class:`jaxsearch.attention.Attention` (used when
+            ``params.attention.enabled``).
+    """
+
+    def __init__(self, world: World, config: StaticConfig, params: Params, recognizer, attention):
+        from jaxsearch.rendered import look_saliency
+
+        self.world, self.config = world, config
+        self.params = episode.canonical_params(params)
+        tables = episode.view_tables(world, config, self.params)
+        self.angles = np.asarray(config.view_angles())
+
+        def decide(state, prm):
+            scores = score_position(tables, state.position, state.p)
+            move, view, _ = episode.plan(state, scores, config, prm)
+            return move, view
+
+        def perceive(frame, prm):
+            def one(fr):
+                found = recognizer(fr.rgb, fr.depth).detected
+                return found, look_saliency(attention, fr, world, prm, config)
+
+            # as a loop body (map_frames): XLA's CPU backend failed to compile this top-level
+            found, sal = map_frames(one, jax.tree.map(lambda x: x[None], frame))
+            return found[0], sal[0]
+
+        def advance(state, found, sal, prm):
+            scores = score_position(tables, state.position, state.p)
+            return episode.step(
+                state, _NO_DRAWS, scores, world, tables, config, prm, found=found, saliency=sal
+            )
+
+        self._decide = jax.jit(decide)
+        self._perceive = jax.jit(perceive)
+        self._advance = jax.jit(advance)
+
+    def reset(self, start_position: int) -> episode.EpisodeState:
+        if not 0 <= start_position < self.world.num_positions:
+            raise ValueError(
+                f"start position {start_position} not in [0, {self.world.num_positions - 1}]"
+            )
+        draws = dataclasses.replace(_NO_DRAWS, start_position=jnp.int32(start_position))
+        return episode.reset_from_draws(draws, self.world, self.config, self.params)
+
+    def decide(self, state) -> tuple[bool, int]:
+        move, view = self._decide(state, self.params)
+        return bool(move), int(view)
+
+    def perceive(self, frame: Frame) -> tuple[jax.Array, jax.Array]:
+        return self._perceive(frame, self.params)
+
+    def advance(self, state, found, saliency) -> episode.EpisodeState:
+        return self._advance(state, found, saliency, self.params)
+
+    def no_saliency(self) -> jax.Array:
+        return jnp.zeros((self.world.num_admissible,), jnp.float32)
+
+
+_NO_DRAWS = episode.Draws(
+    start_position=jnp.int32(0),
+    target_index=jnp.int32(0),
+    target_yaw=jnp.float32(0.0),
+    findable=jnp.bool_(True),
+    detect_u=jnp.zeros((0,), jnp.float32),
+)
+
+
+def camera_pose(
+    world: World, config: StaticConfig, position: int, pan: float, tilt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(cam_pos f32[3], cam_axes f32[3, 3]) of the camera at a candidate position and view."""
+    xy = jnp.asarray(world.positions[position])
+    pos = geometry.camera_position(xy, config.camera_height_m)
+    axes = geometry.camera_axes(world.position_yaw[position], jnp.float32(pan), jnp.float32(tilt))
+    return np.asarray(pos, np.float32), np.asarray(axes, np.float32)
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    tmp.replace(path)
+
+
+class SessionLog:
+    """A session folder (see the module docstring); every write is atomic or fsynced."""
+
+    def __init__(self, folder: str | Path, meta: dict[str, Any] | None = None):
+        self.folder = Path(folder)
+        if meta is not None:
+            if (self.folder / "decisions.jsonl").exists():
+                raise SessionError(f"{self.folder} already holds a session; choose a new folder")
+            (self.folder / "frames").mkdir(parents=True, exist_ok=True)
+            (self.folder / "belief").mkdir(exist_ok=True)
+            _atomic_write(self.folder / "session.json", json.dumps(meta, indent=2).encode())
+            (self.folder / "decisions.jsonl").touch()
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        path = self.folder / "session.json"
+        try:
+            return json.loads(path.read_text())
+        except FileNotFoundError as exc:
+            raise SessionError(f"{path} is missing: not a session folder") from exc
+        except json.JSONDecodeError as exc:
+            raise SessionError(f"{path} is not valid JSON: {exc}") from exc
+
+    def store_frame(self, step: int, frame: Frame) -> Frame:
+        """Write the frame (8-bit colour PNG, 16-bit mm depth PNG) and return it as stored."""
+        rgb8 = np.clip(np.round(np.asarray(frame.rgb) * 255.0), 0, 255).astype(np.uint8)
+        depth = np.asarray(frame.depth)
+        mm = np.where(np.isfinite(depth), np.clip(np.round(depth * 1000.0), 0, 65535), 0)
+        for suffix, img in (("", cv2.cvtColor(rgb8, cv2.COLOR_RGB2BGR)), ("_depth", mm)):
+            ok, buf = cv2.imencode(".png", img.astype(np.uint16) if suffix else img)
+            if not ok:
+                raise SessionError(f"could not encode frame {step}{suffix}")
+            _atomic_write(self.folder / "frames" / f"{step:04d}{suffix}.png", buf.tobytes())
+        return self.load_frame(step, frame.intrinsics, frame.cam_pos, frame.cam_axes)
+
+    def load_frame(self, step: int, intrinsics, cam_pos, cam_axes) -> Frame:
+        """A stored frame, validated (``Frame.from_arrays``); SessionError naming a missing or
+        corrupt file."""
+        base = self.folder / "frames" / f"{step:04d}"
+        color = cv2.imread(f"{base}.png", cv2.IMREAD_COLOR)
+        depth = cv2.imread(f"{base}_depth.png", cv2.IMREAD_UNCHANGED)
+        for name, img in ((f"{base}.png", color), (f"{base}_depth.png", depth)):
+            if img is None:
+                raise SessionError(f"frame file {name} is missing or not a readable PNG")
+        if depth.dtype != np.uint16:
+            raise SessionError(f"{base}_depth.png is {depth.dtype}; expected 16-bit depth")
+        rgb = cv2.cvtColor(color, cv2.COLOR_BGR2RGB)
+        try:
+            return Frame.from_arrays(rgb, depth, intrinsics, cam_pos, cam_axes, 0.001)
+        except ValueError as exc:
+            raise SessionError(f"frame {base}.png: {exc}") from exc
+
+    def store_belief(self, step: int, state) -> None:
+        path = self.folder / "belief" / f"{step:04d}.npz"
+        with open(path.with_name(path.name + ".tmp"), "wb") as fh:
+            np.savez_compressed(fh, p=np.asarray(state.p), p_out=np.asarray(state.p_out))
+            fh.flush()
+            os.fsync(fh.fileno())
+        path.with_name(path.name + ".tmp").replace(path)
+
+    def append(self, decision: Decision, extra: dict[str, Any] | None = None) -> None:
+        line = json.dumps({**dataclasses.asdict(decision), **(extra or {})})
+        with open(self.folder / "decisions.jsonl", "a") as fh:
+            fh.write(line + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def decisions(self) -> list[dict[str, Any]]:
+        """The logged decisions; a torn last line (an interrupted write) is dropped."""
+        path = self.folder / "decisions.jsonl"
+        if not path.exists():
+            raise SessionError(f"{path} is missing: not a session folder")
+        out = []
+        lines = path.read_text().splitlines()
+        for i, line in enumerate(lines):
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                if i == len(lines) - 1:
+                    break  # torn by an interruption
+                raise SessionError(f"{path} line {i + 1} is not valid JSON: {exc}") from exc
+        return out
+
+
+def session_meta(
+    scene: str, config: StaticConfig, params: Params, start_position: int, **extra
+) -> dict[str, Any]:
+    return {
+        "scene": scene,
+        "config": config_to_dict(config),
+        "params": params_to_dict(params),
+        "start_position": int(start_position),
+        **extra,
+    }
+
+
+def run_session(
+    searcher: Searcher,
+    driver: Driver,
+    log: SessionLog,
+    start_position: int,
+    max_steps: int | None = None,
+    progress=None,
+) -> list[Decision]:
+    """Search until found or the action budget is spent (or ``max_steps`` decisions)."""
+    state = searcher.reset(start_position)
+    out: list[Decision] = []
+    step = 0
+    while not bool(state.done) and (max_steps is None or step < max_steps):
+        move, view = searcher.decide(state)
+        if move:
+            state = searcher.advance(state, jnp.bool_(False), searcher.no_saliency())
+            pos = int(state.position)
+            xy = np.asarray(searcher.world.positions[pos])
+            driver.move_to(pos, float(xy[0]), float(xy[1]), float(searcher.world.position_yaw[pos]))
+            pan = tilt = 0.0
+            view, found = -1, False
+        else:
+            pan, tilt = (float(a) for a in searcher.angles[view])
+            driver.point(pan, tilt)
+            frame = log.store_frame(step, driver.capture())
+            found_a, sal = searcher.perceive(frame)
+            state = searcher.advance(state, found_a, sal)
+            found = bool(found_a)
+        decision = Decision(
+            step=step,
+            kind="move" if move else "look",
+            position=int(state.position),
+            view=int(view),
+            pan=pan,
+            tilt=tilt,
+            found=found,
+            actions=int(state.actions),
+            time_s=float(state.time_s),
+        )
+        log.store_belief(step, state)
+        log.append(decision)
+        out.append(decision)
+        if progress is not None:
+            progress(decision)
+        step += 1
+    return out

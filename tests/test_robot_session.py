@@ -1,0 +1,193 @@
+"""Sessions: the simulator driver records, the real-robot path replays, the decisions agree."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import jax
+import numpy as np
+import pytest
+
+from jaxsearch import episode
+from jaxsearch.calibration import rendered_params
+from jaxsearch.config import StaticConfig
+from jaxsearch.robot.drivers import _searcher_for, record_sim, replay
+from jaxsearch.robot.session import SessionError, SessionLog
+from jaxsearch.robot.sources import CameraError, RGBDSource, StereoSource
+from jaxsearch.robot.stereo import StereoCalibration, middlebury_motorcycle
+
+CONFIG = StaticConfig(max_actions=8)
+PLACEMENT = 3
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("session") / "sim"
+    log, decisions = record_sim("office1", folder, 0, PLACEMENT, rendered_params(), CONFIG)
+    return folder, decisions
+
+
+def test_session_folder_is_complete(recorded):
+    folder, decisions = recorded
+    log = SessionLog(folder)
+    lines = log.decisions()
+    assert len(lines) == len(decisions) >= 2
+    looks = [d for d in lines if d["kind"] == "look"]
+    for d in looks:
+        color = cv2.imread(str(folder / "frames" / f"{d['step']:04d}.png"))
+        depth = cv2.imread(str(folder / "frames" / f"{d['step']:04d}_depth.png"), -1)
+        assert color.shape == (120, 160, 3) and depth.dtype == np.uint16 and depth.max() > 0
+    for d in lines:
+        b = np.load(folder / "belief" / f"{d['step']:04d}.npz")
+        assert b["p"].sum() + b["p_out"] == pytest.approx(1.0, abs=1e-4)
+    assert log.meta["scene"] == "office1" and log.meta["start_position"] >= 0
+
+
+def test_replay_matches_every_decision(recorded):
+    folder, _ = recorded
+    report = replay(folder)
+    assert report["steps"] > 0 and report["matching"] == report["steps"], report
+
+
+def test_session_decisions_equal_the_simulators(recorded):
+    """The session (frames stored as 8-bit PNG and mm depth, perceived as stored) makes the
+    decisions RenderedSearch.trace makes for the same draws: the same functions are used."""
+    _, decisions = recorded
+    params = rendered_params()
+    search, _ = _searcher_for("office1", CONFIG, params)
+    draws = episode._draw_ids(
+        jax.random.PRNGKey(0),
+        search.world,
+        CONFIG,
+        episode.canonical_params(params),
+        np.array([PLACEMENT], np.int32),
+        search.candidates,
+    )
+    trace = search.trace(jax.tree.map(lambda x: x[0], draws), params)
+    angles = np.asarray(CONFIG.view_angles())
+    sim = [
+        ("move" if s["moved_now"] else "look", int(s["position"]), bool(s["found"])) for s in trace
+    ]
+    ses = [(d.kind, d.position, d.found) for d in decisions]
+    assert ses == sim
+    for d, s in zip(decisions, trace, strict=True):
+        if d.kind == "look":
+            assert (d.pan, d.tilt) == pytest.approx(tuple(angles[d.view]))
+            assert float(s["pan"]) == pytest.approx(d.pan) and float(s["tilt"]) == pytest.approx(
+                d.tilt
+            )
+
+
+def test_interrupted_and_corrupt_logs(recorded, tmp_path):
+    folder, _ = recorded
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    lines = (copy / "decisions.jsonl").read_text().splitlines()
+    (copy / "decisions.jsonl").write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:10])
+    assert len(SessionLog(copy).decisions()) == len(lines) - 1  # the torn line is dropped
+    report = replay(copy)
+    assert report["matching"] == report["steps"] == len(lines) - 1
+    first_look = next(json.loads(x) for x in lines if json.loads(x)["kind"] == "look")
+    (copy / "frames" / f"{first_look['step']:04d}.png").write_bytes(b"not a png")
+    with pytest.raises(SessionError, match=f"{first_look['step']:04d}.png"):
+        replay(copy)
+    with pytest.raises(SessionError, match="already holds a session"):
+        SessionLog(copy, {"scene": "x"})
+    with pytest.raises(SessionError, match="not a session folder"):
+        SessionLog(tmp_path / "nothing").decisions()
+
+
+def test_cli_record_sim_replay_and_help(recorded, tmp_path):
+    folder, _ = recorded
+    cli = [sys.executable, "-m", "jaxsearch.cli", "robot"]
+    short = tmp_path / "short"
+    args = ["--scene", "office1", "--steps", "2", "--max-actions", "8", "--placement", "3"]
+    rec = subprocess.run(
+        [*cli, "record-sim", *args, "--out", str(short)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert rec.returncode == 0, rec.stderr
+    assert "recorded 2 decisions" in rec.stdout
+    full = SessionLog(folder).decisions()[:2]
+    assert [(d["kind"], d["view"]) for d in SessionLog(short).decisions()] == [
+        (d["kind"], d["view"]) for d in full
+    ]
+    again = subprocess.run(
+        [*cli, "record-sim", *args, "--out", str(short)], capture_output=True, text=True
+    )
+    assert again.returncode == 2 and "already holds a session" in again.stderr
+    out = subprocess.run(
+        [sys.executable, "-m", "jaxsearch.cli", "robot", "replay", str(folder)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "decisions match" in out.stdout
+    helped = subprocess.run(
+        [sys.executable, "-m", "jaxsearch.cli", "robot", "--help"], capture_output=True, text=True
+    )
+    assert "record-sim" in helped.stdout and "replay" in helped.stdout
+
+
+def test_stereo_source_reads_video_files(tmp_path):
+    """Real OpenCV capture I/O: the Middlebury pair written as two video files and as one
+    side-by-side video; read back, rectified and matched into depth."""
+    left, right, _, calib = middlebury_motorcycle()
+    left, right = left[:, :740], right[:, :740]  # MJPG wants an even width
+    calib = StereoCalibration.from_dict({**calib.to_dict(), "image_size": [740, 500]})
+    h, w = left.shape[:2]
+    paths = {}
+    for name, frames in (("left", [left]), ("right", [right]), ("sbs", [np.hstack([left, right])])):
+        path = tmp_path / f"{name}.avi"
+        size = frames[0].shape[1::-1]
+        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 5, size)
+        assert vw.isOpened()
+        for _ in range(2):
+            vw.write(cv2.cvtColor(frames[0], cv2.COLOR_RGB2BGR))
+        vw.release()
+        paths[name] = str(path)
+    for source in (
+        StereoSource(calib, left=paths["left"], right=paths["right"], max_disparity=64),
+        StereoSource(calib, side_by_side=paths["sbs"], max_disparity=64),
+    ):
+        rgb, depth, intr = source.read()
+        assert rgb.shape == (h, w, 3) and depth.shape == (h, w)
+        valid = np.isfinite(depth)
+        assert valid.mean() > 0.6 and 1.5 < np.median(depth[valid]) < 5.5
+        source.read()
+        with pytest.raises(CameraError, match="gave no frame"):
+            source.read()  # the stream ended: a disconnected camera
+        source.close()
+    with pytest.raises(CameraError, match="cannot be opened"):
+        StereoSource(calib, left=str(tmp_path / "none.avi"), right=paths["right"])
+    with pytest.raises(CameraError, match="calibration"):
+        StereoSource(calib, side_by_side=paths["left"]).read()  # wrong frame size
+
+
+def test_rgbd_source(tmp_path):
+    rgb = np.zeros((24, 32, 3), np.uint8)
+    depth = np.full((24, 32), 1500, np.uint16)
+    depth[0, 0] = 0
+    cv2.imwrite(str(tmp_path / "0000.png"), rgb)
+    cv2.imwrite(str(tmp_path / "0000_depth.png"), depth)
+    src = RGBDSource.from_folder(tmp_path, [30.0, 30.0, 16.0, 12.0])
+    _, metres, _ = src.read()
+    assert np.isnan(metres[0, 0]) and metres[1, 1] == pytest.approx(1.5)
+    with pytest.raises(CameraError, match="exhausted"):
+        src.read()
+    cv2.imwrite(str(tmp_path / "0001.png"), rgb)
+    cv2.imwrite(str(tmp_path / "0001_depth.png"), depth.astype(np.uint8))
+    src = RGBDSource.from_folder(tmp_path, [30.0, 30.0, 16.0, 12.0])
+    src.read()
+    with pytest.raises(CameraError, match="16-bit"):
+        src.read()
+    with pytest.raises(ValueError, match="one depth image per colour image"):
+        RGBDSource([tmp_path / "0000.png"], [], [1, 1, 1, 1])
