@@ -191,3 +191,44 @@ def test_rgbd_source(tmp_path):
         src.read()
     with pytest.raises(ValueError, match="one depth image per colour image"):
         RGBDSource([tmp_path / "0000.png"], [], [1, 1, 1, 1])
+
+
+def test_console_run_on_recorded_frames_makes_the_same_decisions(recorded, tmp_path):
+    """``jaxsearch robot run``: the console driver (the operator confirms each command on
+    stdin) with an RGB-D camera source serving the frames the simulator session stored."""
+    folder, decisions = recorded
+    meta = SessionLog(folder).meta
+    cfg = {
+        "scene": "office1",
+        "out": str(tmp_path / "console"),
+        "start_position": meta["start_position"],
+        "max_actions": CONFIG.max_actions,
+        "attention": False,
+        "camera": {
+            "kind": "rgbd",
+            "folder": str(folder / "frames"),
+            "intrinsics": meta["intrinsics"],
+        },
+    }
+    (tmp_path / "robot.json").write_text(json.dumps(cfg))
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jaxsearch.cli",
+            "robot",
+            "run",
+            "--config",
+            str(tmp_path / "robot.json"),
+        ],
+        input="\n" * 200,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "POINT pan" in out.stdout and "MOVE to position" in out.stdout
+    console = SessionLog(tmp_path / "console").decisions()
+    assert [(d["kind"], d["position"], d["view"], d["found"]) for d in console] == [
+        (d.kind, d.position, d.view, d.found) for d in decisions
+    ]

@@ -138,6 +138,21 @@ def _camera(spec: dict):
     raise ConfigError(f"robot config camera.kind = {kind!r}; allowed: 'stereo', 'rgbd'")
 
 
+class _Primed:
+    """A camera source whose first frame is read at once (to size the recognizer) and then
+    served as the first look's frame."""
+
+    def __init__(self, source):
+        self.source, self.first = source, source.read()
+        self._pending = True
+
+    def read(self):
+        if self._pending:
+            self._pending = False
+            return self.first
+        return self.source.read()
+
+
 def cmd_run(a: argparse.Namespace) -> int:
     import numpy as np
 
@@ -155,8 +170,8 @@ def cmd_run(a: argparse.Namespace) -> int:
     config = StaticConfig(max_actions=int(cfg.get("max_actions", 60)))
     params = _params(bool(cfg.get("attention", True)))
     world = voxelize(_scene(cfg), config)
-    source = _camera(cfg.get("camera", {}))
-    rgb, _, intr = source.read()  # the first frame fixes the recognizer's size and focal length
+    source = _Primed(_camera(cfg.get("camera", {})))
+    rgb, _, intr = source.first  # the first frame fixes the recognizer's size and focal length
     recognizer = Recognizer(RecognizerConfig(), intr, rgb.shape[1], rgb.shape[0])
     attention = Attention(np.load(TEMPLATE_PATH))
     searcher = Searcher(world, config, params, recognizer, attention)
