@@ -1,6 +1,6 @@
 """The memory-bandwidth floor of the abstract step, against what the loop achieves.
 
-    python experiments/floor.py --scene office --slots 4096 16384 --tiles 128 256 --json F.json
+    python experiments/floor.py --scene office --slots 1024 4096 --tiles 128 256 --json F.json
     python experiments/floor.py --quick                        # CPU-sized
 
 The floor (DESIGN.md section 4): a decision must at least read and write the episode's belief,
@@ -98,7 +98,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scene", default="office")
-    ap.add_argument("--slots", nargs="+", type=int, default=[4096, 16384])
+    ap.add_argument("--slots", nargs="+", type=int, default=[1024, 4096])
     ap.add_argument("--tiles", nargs="+", type=int, default=[128])
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
@@ -116,9 +116,13 @@ def main(argv=None) -> int:
             config = StaticConfig(episode_chunk=slots, score_tile=tile)
             world = load_world(a.scene, config)
             params = Params()
-            fixed = run_rate(world, config, params, slots, key)
-            streamed = run_rate(world, config, params, a.rounds * slots, key)
-            it = iteration_times(world, config, params, slots, key)
+            try:
+                fixed = run_rate(world, config, params, slots, key)
+                streamed = run_rate(world, config, params, a.rounds * slots, key)
+                it = iteration_times(world, config, params, slots, key)
+            except jax.errors.JaxRuntimeError as exc:  # e.g. out of device memory: go on
+                print(f"slots {slots}, tile {tile}: {str(exc)[:200]}", flush=True)
+                continue
             floor_bytes = 8 * world.num_admissible
             floor = bw / (floor_bytes * streamed["decisions_per_look"])
             rec = {
