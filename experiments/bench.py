@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode
+from jaxsearch import episode, parallel
 from jaxsearch.config import Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
@@ -110,10 +110,14 @@ def _record(res, batch: int, compile_s: float, run_s: float, peak: int) -> dict:
     }
 
 
-def bench_jax(world, config, params, batch: int, key) -> dict:
-    res, compile_s, run_s = _timed_twice(
-        lambda k: episode.run_episodes(k, world, config, params, batch), key
-    )
+def bench_jax(world, config, params, batch: int, key, devices: int = 1) -> dict:
+    if devices == 1:
+        run = lambda k: episode.run_episodes(k, world, config, params, batch)  # noqa: E731
+    else:  # the episodes split over local devices (jaxsearch.parallel)
+        run = lambda k: parallel.run_episodes_sharded(  # noqa: E731
+            k, world, config, params, batch, devices=devices
+        )
+    res, compile_s, run_s = _timed_twice(run, key)
     eps = jnp.arange(batch, dtype=jnp.int32)
     prm = episode.canonical_params(params)
     tables = episode.view_tables(world, config, prm)  # the function timed above
@@ -275,6 +279,9 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
     ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument(
+        "--devices", type=int, default=1, help="local devices to split episodes over (abstract)"
+    )
     ap.add_argument("--mode", choices=("abstract", "rendered", "attention"), default="abstract")
     ap.add_argument("--reference-frames", type=int, default=4, help="NumPy AIM frames (attention)")
     a = ap.parse_args(argv)
@@ -323,8 +330,8 @@ def main(argv=None) -> int:
             print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
             cfg = config.replace(episode_chunk=min(batch, a.chunk), score_tile=a.tile)
-            rec = bench_jax(world, cfg, params, batch, key)
-            records.append({**common, **rec})
+            rec = bench_jax(world, cfg, params, batch, key, a.devices)
+            records.append({**common, **rec, "devices": a.devices})
             print(
                 f"{name}: jaxsearch batch {batch}: {rec['episode_steps_per_s']:.0f} steps/s",
                 file=sys.stderr,

@@ -109,14 +109,24 @@ def cmd_table1(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_merge(a: argparse.Namespace) -> int:
+    from jaxsearch import parallel
+
+    cols = parallel.merge_parts(a.parts, a.out)
+    print(f"merged {len(a.parts)} parts, {len(cols['episode'])} episodes, into {a.out}")
+    return 0
+
+
 def cmd_run(a: argparse.Namespace) -> int:
-    from jaxsearch import results
+    from jaxsearch import parallel, results
     from jaxsearch.config import config_to_dict, params_to_dict
     from jaxsearch.montecarlo import run_monte_carlo
     from jaxsearch.world import load_world
 
     if a.episodes < 1:
         raise ConfigError(f"--episodes = {a.episodes} must be >= 1")
+    # before anything touches a JAX backend (jax.distributed requires it)
+    rank, procs = parallel.initialize_distributed(a.coordinator, a.num_processes, a.process_id)
     config, params = _config_and_params(a)
     out = Path(a.out)
     if out.suffix not in (".parquet", ".csv"):
@@ -143,19 +153,25 @@ def cmd_run(a: argparse.Namespace) -> int:
         f"{config.num_views} views",
         file=sys.stderr,
     )
+    first, count = parallel.process_slice(a.episodes, rank, procs)
+    if procs > 1:
+        out = parallel.part_path(out, rank, procs)
+    devices = 1 if search is not None else a.devices
     t0 = time.perf_counter()
     chunks = out.with_name(out.name + ".chunks")
     cols = run_monte_carlo(
         world,
         config,
         params,
-        a.episodes,
+        count,
         a.seed,
         chunk=a.chunk,
         checkpoint_dir=chunks,
         resume=a.resume,
         progress=not a.quiet,
         search=search,
+        first_episode=first,
+        devices=devices,
     )
     wall = time.perf_counter() - t0
     (results.write_csv if out.suffix == ".csv" else results.write_parquet)(cols, out)
@@ -167,6 +183,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         mode=a.mode,
         scene=a.scene,
         episodes=a.episodes,
+        process={"id": rank, "count": procs, "first_episode": first, "episodes": count},
         seed=a.seed,
         config=config_to_dict(config),
         params=params_to_dict(params),
@@ -236,6 +253,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="results/run.parquet", help="output .parquet or .csv")
     run.add_argument("--chunk", type=int, default=256, help="episodes per device call / checkpoint")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    par = run.add_argument_group("devices and processes (jaxsearch.parallel)")
+    par.add_argument(
+        "--devices", type=int, default=None, help="local devices to split episodes over (all)"
+    )
+    par.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process)")
+    par.add_argument("--num-processes", type=int, default=None)
+    par.add_argument("--process-id", type=int, default=None)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
         "--mode",
@@ -272,6 +296,15 @@ def build_parser() -> argparse.ArgumentParser:
     t1.add_argument("--resume", action="store_true", help="continue an interrupted run")
     t1.add_argument("--quiet", action="store_true", help="no progress bar")
     t1.set_defaults(func=cmd_table1)
+
+    mrg = sub.add_parser(
+        "merge",
+        help="join the per-process result files of a multi-process run",
+        description="Join *.part-K-of-N files of jaxsearch run (one per process) in episode order.",
+    )
+    mrg.add_argument("parts", nargs="+", help="part files (.parquet or .csv)")
+    mrg.add_argument("--out", required=True, help="merged .parquet or .csv")
+    mrg.set_defaults(func=cmd_merge)
 
     ren = sub.add_parser(
         "render",

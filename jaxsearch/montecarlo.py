@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 from jaxsearch import results
 from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.episode import run_episodes
+from jaxsearch.parallel import run_episodes_sharded
 from jaxsearch.world import World
 
 
@@ -53,30 +54,44 @@ def run_monte_carlo(
     resume: bool = False,
     progress: bool = True,
     search=None,
+    first_episode: int = 0,
+    devices: int | None = 1,
 ) -> dict[str, np.ndarray]:
-    """Run ``num_episodes`` episodes and return their result columns (episode order).
+    """Run episodes ``first_episode .. first_episode + num_episodes - 1`` and return their
+    result columns (episode order).
 
     ``search`` (a :class:`jaxsearch.rendered.RenderedSearch` of the same world and config) runs
-    rendered-mode episodes instead of abstract ones and adds a ``false_alarm`` column."""
+    rendered-mode episodes instead of abstract ones and adds a ``false_alarm`` column.
+    ``devices`` (abstract mode): local devices to split each chunk over
+    (:func:`jaxsearch.parallel.run_episodes_sharded`; None = all); results do not depend on it."""
     if num_episodes < 1:
         raise ValueError(f"num_episodes = {num_episodes} must be >= 1")
     chunk = max(1, min(int(chunk), int(num_episodes)))
     key = jax.random.PRNGKey(seed)
     mode = "abstract" if search is None else "rendered"
     fingerprint = run_fingerprint(world, config, params, seed, chunk, mode)
+    fingerprint["first_episode"] = int(first_episode)
+    if search is not None and devices not in (1, None):
+        raise ValueError(f"devices = {devices}: rendered mode runs on one device")
     if checkpoint_dir is not None:
         checkpoint_dir = results.open_checkpoints(Path(checkpoint_dir), fingerprint, resume)
+    if devices is None:
+        devices = len(jax.local_devices())
     parts = []
     starts = list(range(0, num_episodes, chunk))
     bar = tqdm(total=num_episodes, unit="ep", disable=not progress, desc=world.name)
-    for start in starts:
-        n = min(chunk, num_episodes - start)
+    for offset in starts:
+        n = min(chunk, num_episodes - offset)
+        start = first_episode + offset
         path = None if checkpoint_dir is None else checkpoint_dir / f"chunk-{start:09d}.parquet"
         if path is not None and path.exists():
             cols = results.read_table(path)
         else:
-            if search is None:
+            if search is None and devices == 1:
                 res = run_episodes(key, world, config, params, chunk, first_episode=start)
+                cols = results.episode_rows(res, world, seed)
+            elif search is None:
+                res = run_episodes_sharded(key, world, config, params, chunk, start, devices)
                 cols = results.episode_rows(res, world, seed)
             else:
                 res = search.run(key, params, chunk, first_episode=start)

@@ -105,7 +105,7 @@ class Searcher:
         def advance(state, found, sal, prm):
             scores = score_position(tables, state.position, state.p)
             return episode.step(
-                state, _NO_DRAWS, scores, world, tables, config, prm, found=found, saliency=sal
+                state, _no_draws(), scores, world, tables, config, prm, found=found, saliency=sal
             )
 
         self._decide = jax.jit(decide)
@@ -117,7 +117,7 @@ class Searcher:
             raise ValueError(
                 f"start position {start_position} not in [0, {self.world.num_positions - 1}]"
             )
-        draws = dataclasses.replace(_NO_DRAWS, start_position=jnp.int32(start_position))
+        draws = _no_draws(start_position)
         return episode.reset_from_draws(draws, self.world, self.config, self.params)
 
     def decide(self, state) -> tuple[bool, int]:
@@ -134,13 +134,15 @@ class Searcher:
         return jnp.zeros((self.world.num_admissible,), jnp.float32)
 
 
-_NO_DRAWS = episode.Draws(
-    start_position=jnp.int32(0),
-    target_index=jnp.int32(0),
-    target_yaw=jnp.float32(0.0),
-    findable=jnp.bool_(True),
-    detect_u=jnp.zeros((0,), jnp.float32),
-)
+def _no_draws(start_position: int = 0) -> episode.Draws:
+    """Draws for ``episode.step`` when the observation is given (they are then unused)."""
+    return episode.Draws(
+        start_position=np.int32(start_position),
+        target_index=np.int32(0),
+        target_yaw=np.float32(0.0),
+        findable=np.bool_(True),
+        detect_u=np.zeros((0,), np.float32),
+    )
 
 
 def camera_pose(
