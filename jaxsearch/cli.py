@@ -62,7 +62,7 @@ def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
         max_actions=a.max_actions,
         placement=a.placement,
         position_spacing_m=a.position_spacing,
-        episode_chunk=a.chunk,
+        episode_chunk=max(a.chunk, 1),
     )
     profile = DetectionProfile(d_min_m=a.d_min, d_max_m=a.d_max)
     params = Params(
@@ -125,6 +125,8 @@ def cmd_run(a: argparse.Namespace) -> int:
 
     if a.episodes < 1:
         raise ConfigError(f"--episodes = {a.episodes} must be >= 1")
+    if a.chunk < 0:
+        raise ConfigError(f"--chunk = {a.chunk} must be >= 1, or 0 to size it from memory")
     # before anything touches a JAX backend (jax.distributed requires it)
     rank, procs = parallel.initialize_distributed(a.coordinator, a.num_processes, a.process_id)
     config, params = _config_and_params(a)
@@ -157,6 +159,11 @@ def cmd_run(a: argparse.Namespace) -> int:
     if procs > 1:
         out = parallel.part_path(out, rank, procs)
     devices = 1 if search is not None else a.devices
+    if a.chunk == 0:  # sized from the device's memory and the per-episode footprint
+        slots = parallel.slots_for_memory(world, config, params)
+        a.chunk = min(slots, a.episodes)
+        config = config.replace(episode_chunk=a.chunk)
+        print(f"--chunk 0: {slots} episodes fit in half the device memory", file=sys.stderr)
     t0 = time.perf_counter()
     chunks = out.with_name(out.name + ".chunks")
     cols = run_monte_carlo(
@@ -251,7 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="base seed (episode i uses fold_in(seed, i))"
     )
     run.add_argument("--out", default="results/run.parquet", help="output .parquet or .csv")
-    run.add_argument("--chunk", type=int, default=256, help="episodes per device call / checkpoint")
+    run.add_argument(
+        "--chunk",
+        type=int,
+        default=256,
+        help="episodes per device call / checkpoint; 0: as many as fit in half the device memory",
+    )
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
     par = run.add_argument_group("devices and processes (jaxsearch.parallel)")
     par.add_argument(

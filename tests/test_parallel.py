@@ -141,3 +141,19 @@ def test_slots_for_memory_grows_with_the_budget():
     small = parallel.slots_for_memory(world, cfg, Params(), fraction=0.01)
     large = parallel.slots_for_memory(world, cfg, Params(), fraction=0.5)
     assert 1 <= small < large
+
+
+def test_cli_chunk_sized_from_memory(tmp_path):
+    out = tmp_path / "auto.parquet"
+    cmd = [sys.executable, "-m", "jaxsearch.cli", "run", "--scene", "room", "--voxel-mm", "100"]
+    proc = subprocess.run(
+        [*cmd, "--episodes", "12", "--chunk", "0", "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "fit in half the device memory" in proc.stderr
+    assert len(results.read_table(out)["episode"]) == 12
+    bad = subprocess.run([*cmd, "--chunk", "-3", "--out", str(out)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--chunk = -3" in bad.stderr
