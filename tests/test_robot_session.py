@@ -221,14 +221,21 @@ def test_console_run_on_recorded_frames_makes_the_same_decisions(recorded, tmp_p
             "--config",
             str(tmp_path / "robot.json"),
         ],
-        input="\n" * 200,
+        input="1.0 2.0 90\nabc\n" + "\n" * 200,  # a measured pose, a typo, then confirmations
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "POINT pan" in out.stdout and "MOVE to position" in out.stdout
+    assert "could not read 'abc'" in out.stdout
     console = SessionLog(tmp_path / "console").decisions()
+    assert console[0]["pose"] == pytest.approx([1.0, 2.0, np.pi / 2])
+    assert console[1]["pose"] == console[0]["pose"]  # no move in between: still the measured one
+    sim = SessionLog(folder).decisions()
+    first_move = next(i for i, d in enumerate(console) if d["kind"] == "move")
+    for mine, theirs in zip(console[first_move:], sim[first_move:], strict=True):
+        assert mine["pose"] == pytest.approx(theirs["pose"])  # confirmed: the commanded pose
     assert [(d["kind"], d["position"], d["view"], d["found"]) for d in console] == [
         (d.kind, d.position, d.view, d.found) for d in decisions
     ]

@@ -181,7 +181,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         intrinsics=[float(v) for v in intr], robot_config=cfg,
     )  # fmt: skip
     log = SessionLog(cfg.get("out", "sessions/run"), meta)
-    driver = ConsoleDriver(source, world, config)
+    driver = ConsoleDriver(source, world, config, start)
     decisions = run_session(searcher, driver, log, start, progress=_print_decision)
     print(f"{len(decisions)} decisions logged in {log.folder}")
     return 0

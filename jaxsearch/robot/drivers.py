@@ -5,7 +5,6 @@
 * :class:`ConsoleDriver`: prints each command, waits for the operator to confirm it (Enter) or
   to type the pose actually reached (``x y yaw_deg``), and takes frames from a camera source
   (``jaxsearch.robot.sources``).
-* :class:`ReplayDriver`: serves a recorded session's frames and checks every command.
 
 :func:`record_sim` records a session with the simulator driver; :func:`replay` re-runs a
 recorded session's decisions from its stored frames and reports whether each one matches.
@@ -49,6 +48,10 @@ class SimDriver:
     def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
         self.position = int(position)
 
+    def pose(self) -> tuple[float, float, float]:
+        xy = np.asarray(self.search.world.positions[self.position])
+        return float(xy[0]), float(xy[1]), float(self.search.world.position_yaw[self.position])
+
     def capture(self) -> Frame:
         return self._render(
             np.int32(self.position),
@@ -65,11 +68,19 @@ class ConsoleDriver:
     come from ``source`` (a camera source with ``read() -> (rgb uint8, depth m, intrinsics)``),
     posed from the commanded position and pan-tilt."""
 
-    def __init__(self, source, world, config, input_fn: Callable[[str], str] = input, out=None):
+    def __init__(
+        self,
+        source,
+        world,
+        config,
+        start_position: int = 0,
+        input_fn: Callable[[str], str] = input,
+        out=None,
+    ):
         self.source, self.world, self.config = source, world, config
         self.input, self.out = input_fn, out or sys.stdout
-        self.position, self.pan, self.tilt = 0, 0.0, 0.0
-        self.poses: list[tuple[float, float, float]] = []
+        self.position, self.pan, self.tilt = int(start_position), 0.0, 0.0
+        self.measured: tuple[float, float, float] | None = None  # the operator's last pose
 
     def _ask(self, command: str) -> None:
         print(command, file=self.out, flush=True)
@@ -82,15 +93,23 @@ class ConsoleDriver:
             except ValueError:
                 print(f"could not read {reply!r}: type three numbers or nothing", file=self.out)
                 continue
-            self.poses.append((x, y, np.radians(yaw)))
+            self.measured = (x, y, float(np.radians(yaw)))
             return
 
     def point(self, pan: float, tilt: float) -> None:
         self.pan, self.tilt = pan, tilt
         self._ask(f"POINT pan {np.degrees(pan):+.1f} deg, tilt {np.degrees(tilt):+.1f} deg")
 
+    def pose(self) -> tuple[float, float, float]:
+        """The pose the operator typed last, else the commanded position's."""
+        if self.measured is not None:
+            return self.measured
+        xy = np.asarray(self.world.positions[self.position])
+        return float(xy[0]), float(xy[1]), float(self.world.position_yaw[self.position])
+
     def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
         self.position = int(position)
+        self.measured = None
         self._ask(
             f"MOVE to position {position}: x {x:.2f} m, y {y:.2f} m, {np.degrees(yaw):.0f} deg"
         )
@@ -99,23 +118,6 @@ class ConsoleDriver:
         rgb, depth, intrinsics = self.source.read()
         pos, axes = camera_pose(self.world, self.config, self.position, self.pan, self.tilt)
         return Frame.from_arrays(rgb, depth, intrinsics, pos, axes)
-
-
-class ReplayDriver:
-    """Serves a recorded session's frames in order and records the commands it is given."""
-
-    def __init__(self, log: SessionLog, world, config):
-        self.log, self.world, self.config = log, world, config
-        self.position, self.pan, self.tilt = 0, 0.0, 0.0
-
-    def point(self, pan: float, tilt: float) -> None:
-        self.pan, self.tilt = pan, tilt
-
-    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
-        self.position = int(position)
-
-    def capture(self) -> Frame:
-        raise SessionError("replay takes frames from the log (replay() reads them)")
 
 
 def _searcher_for(scene: str, config: StaticConfig, params: Params):

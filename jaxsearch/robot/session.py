@@ -50,6 +50,9 @@ class Driver(Protocol):
     def capture(self) -> Frame:
         """A frame from the camera at the current pose (Frame.cam_pos / cam_axes set)."""
 
+    def pose(self) -> tuple[float, float, float]:
+        """The base's pose (x, y, yaw) as the robot reports it (logged with each decision)."""
+
 
 @dataclasses.dataclass
 class Decision:
@@ -300,7 +303,7 @@ def run_session(
             time_s=float(state.time_s),
         )
         log.store_belief(step, state)
-        log.append(decision)
+        log.append(decision, {"pose": [float(v) for v in driver.pose()]})
         out.append(decision)
         if progress is not None:
             progress(decision)
