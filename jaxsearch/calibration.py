@@ -20,6 +20,7 @@ Conditions (per sample): ``distance_m`` from the optical centre to the target's 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
@@ -133,6 +134,23 @@ def sample_conditions(
     return Conditions(**{k: np.asarray(v, np.float32) for k, v in out.items()})
 
 
+@functools.lru_cache(maxsize=4)
+def _measure_fn(recognizer_config: RecognizerConfig, width: int, height: int, fov_h: float):
+    """The jitted, vmapped render-and-recognize of the hall, one per setting: repeated
+    :func:`measure` calls reuse its compilation."""
+    from jaxsearch.render import Renderer
+    from jaxsearch.scenes import scene_from_xml
+
+    renderer = Renderer(scene_from_xml(HALL_MJCF, "calibration_hall"), width, height, fov_h)
+    recognizer = Recognizer(recognizer_config, renderer.intrinsics, width, height)
+
+    def one(x, y, yaw, tilt, tpos, tyaw):
+        frame = renderer.render(x, y, yaw, 0.0, tilt, tpos, tyaw)
+        return recognizer(frame.rgb, frame.depth)
+
+    return jax.jit(jax.vmap(one))
+
+
 def measure(
     conditions: Conditions,
     recognizer_config: RecognizerConfig | None = None,
@@ -144,19 +162,7 @@ def measure(
 ) -> dict[str, np.ndarray]:
     """Render every condition in the hall and recognize; a dict of columns (the conditions plus
     ``detected``, ``score`` and the recognizer's ``estimated_distance_m``)."""
-    from jaxsearch.render import Renderer
-    from jaxsearch.scenes import scene_from_xml
-
-    renderer = Renderer(scene_from_xml(HALL_MJCF, "calibration_hall"), width, height, fov_h)
-    recognizer = Recognizer(
-        recognizer_config or RecognizerConfig(), renderer.intrinsics, width, height
-    )
-
-    def one(x, y, yaw, tilt, tpos, tyaw):
-        frame = renderer.render(x, y, yaw, 0.0, tilt, tpos, tyaw)
-        return recognizer(frame.rgb, frame.depth)
-
-    run = jax.jit(jax.vmap(one))
+    run = _measure_fn(recognizer_config or RecognizerConfig(), width, height, float(fov_h))
     n = len(conditions.x)
     fields = ("x", "y", "yaw", "tilt", "target_pos", "target_yaw")
     parts = []

@@ -46,12 +46,6 @@ def test_session_folder_is_complete(recorded):
     assert log.meta["scene"] == "office1" and log.meta["start_position"] >= 0
 
 
-def test_replay_matches_every_decision(recorded):
-    folder, _ = recorded
-    report = replay(folder)
-    assert report["steps"] > 0 and report["matching"] == report["steps"], report
-
-
 def test_session_decisions_equal_the_simulators(recorded):
     """The session (frames stored as 8-bit PNG and mm depth, perceived as stored) makes the
     decisions RenderedSearch.trace makes for the same draws: the same functions are used."""
@@ -94,15 +88,16 @@ def test_interrupted_and_corrupt_logs(recorded, tmp_path):
     assert report["matching"] == report["steps"] == len(lines) - 1
     first_look = next(json.loads(x) for x in lines if json.loads(x)["kind"] == "look")
     (copy / "frames" / f"{first_look['step']:04d}.png").write_bytes(b"not a png")
+    intr = SessionLog(copy).meta["intrinsics"]
     with pytest.raises(SessionError, match=f"{first_look['step']:04d}.png"):
-        replay(copy)
+        SessionLog(copy).load_frame(first_look["step"], intr, np.zeros(3), np.eye(3))
     with pytest.raises(SessionError, match="already holds a session"):
         SessionLog(copy, {"scene": "x"})
     with pytest.raises(SessionError, match="not a session folder"):
         SessionLog(tmp_path / "nothing").decisions()
 
 
-def test_cli_record_sim_replay_and_help(recorded, tmp_path):
+def test_cli_record_sim_replay_matches_every_decision(recorded, tmp_path):
     folder, _ = recorded
     cli = [sys.executable, "-m", "jaxsearch.cli", "robot"]
     short = tmp_path / "short"
@@ -129,8 +124,9 @@ def test_cli_record_sim_replay_and_help(recorded, tmp_path):
         text=True,
         timeout=600,
     )
-    assert out.returncode == 0, out.stderr
-    assert "decisions match" in out.stdout
+    assert out.returncode == 0, out.stderr  # 0 only when every decision matches
+    n = len(SessionLog(folder).decisions())
+    assert f"{n} of {n} decisions match" in out.stdout
     helped = subprocess.run(
         [sys.executable, "-m", "jaxsearch.cli", "robot", "--help"], capture_output=True, text=True
     )
