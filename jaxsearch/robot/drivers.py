@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.config import Params, StaticConfig, config_from_dict, params_from_dict
@@ -197,8 +198,6 @@ def replay(folder: str | Path, progress=None) -> dict[str, Any]:
     _, searcher = _searcher_for(meta["scene"], config, params)
     state = searcher.reset(start)
     mismatches = []
-    import jax.numpy as jnp
-
     for rec in logged:
         move, view = searcher.decide(state)
         if move:

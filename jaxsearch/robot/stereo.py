@@ -128,8 +128,6 @@ class StereoCalibration:
     rectified: bool = False
     doffs_px: float = 0.0
 
-    FIELDS = ("image_size", "k_left", "k_right", "dist_left", "dist_right", "rotation")
-
     @property
     def baseline_m(self) -> float:
         return float(np.linalg.norm(self.translation))
