@@ -685,6 +685,24 @@ def canonical_params(params: Params) -> Params:
     return jax.tree.map(conv, params)
 
 
+def check_abstract_run(
+    world: World, config: StaticConfig, params: Params, num_episodes, first_episode
+) -> None:
+    """The checks of an abstract-mode run's arguments (ConfigError naming the field)."""
+    _check_inputs(world, config, params)
+    if not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
+        raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
+    if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
+        raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
+    enabled = params.attention.enabled
+    if not isinstance(enabled, jax.core.Tracer) and bool(np.any(enabled)):
+        raise ConfigError(
+            "Params.attention.enabled = True needs frames: abstract episodes have no images; "
+            "run rendered episodes (jaxsearch.rendered.RenderedSearch, or jaxsearch run "
+            "--mode rendered --attention)"
+        )
+
+
 def run_episodes(
     key: jax.Array,
     world: World,
@@ -701,18 +719,7 @@ def run_episodes(
 
     Returns an :class:`EpisodeResult` whose fields have a leading axis of length ``num_episodes``.
     """
-    _check_inputs(world, config, params)
-    if not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
-        raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
-    if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
-        raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
-    enabled = params.attention.enabled
-    if not isinstance(enabled, jax.core.Tracer) and bool(np.any(enabled)):
-        raise ConfigError(
-            "Params.attention.enabled = True needs frames: abstract episodes have no images; "
-            "run rendered episodes (jaxsearch.rendered.RenderedSearch, or jaxsearch run "
-            "--mode rendered --attention)"
-        )
+    check_abstract_run(world, config, params, num_episodes, first_episode)
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)
     tables = view_tables(world, config, params)

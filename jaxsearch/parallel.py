@@ -57,9 +57,7 @@ def run_episodes_sharded(
 ) -> episode.EpisodeResult:
     """:func:`jaxsearch.episode.run_episodes` with the episodes split over ``devices`` local
     devices (contiguous blocks; the last block padded with repeats, which are dropped)."""
-    episode._check_inputs(world, config, params)
-    if not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
-        raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
+    episode.check_abstract_run(world, config, params, num_episodes, first_episode)
     mesh = local_mesh(devices)
     n = mesh.size
     per = -(-num_episodes // n)

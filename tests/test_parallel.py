@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import episode, parallel, results
-from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, Params, StaticConfig
 from jaxsearch.world import load_world
 
 FOUR_DEVICES = textwrap.dedent(
@@ -66,6 +66,11 @@ def test_sharded_run_does_not_recompile():
     assert not np.array_equal(np.asarray(a.view_log), np.asarray(b.view_log))
     with pytest.raises(ConfigError, match="devices"):
         parallel.local_mesh(len(jax.local_devices()) + 1)
+    with pytest.raises(ConfigError, match="first_episode"):
+        parallel.run_episodes_sharded(jax.random.PRNGKey(0), world, cfg, Params(), 8, -1)
+    with pytest.raises(ConfigError, match="attention"):
+        on = Params().replace(attention=AttentionParams(enabled=True))
+        parallel.run_episodes_sharded(jax.random.PRNGKey(0), world, cfg, on, 8)
 
 
 def test_process_slices_cover_every_episode_once():
