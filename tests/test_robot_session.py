@@ -86,6 +86,13 @@ def test_interrupted_and_corrupt_logs(recorded, tmp_path):
     assert len(SessionLog(copy).decisions()) == len(lines) - 1  # the torn line is dropped
     report = replay(copy)
     assert report["matching"] == report["steps"] == len(lines) - 1
+    # a logged decision that the functions would not make is reported, and only that one
+    tampered = [json.loads(x) for x in lines[:-1]]
+    tampered[1]["view"] = (tampered[1]["view"] + 1) % 30 if tampered[1]["kind"] == "look" else 0
+    (copy / "decisions.jsonl").write_text("".join(json.dumps(d) + "\n" for d in tampered))
+    report = replay(copy)
+    assert report["matching"] == report["steps"] - 1
+    assert [m[0] for m in report["mismatches"]] == [1]
     first_look = next(json.loads(x) for x in lines if json.loads(x)["kind"] == "look")
     (copy / "frames" / f"{first_look['step']:04d}.png").write_bytes(b"not a png")
     intr = SessionLog(copy).meta["intrinsics"]

@@ -1,5 +1,6 @@
 """Robot drivers for sessions: the simulator, an operator at the console, and a replay.
 
+* :class:`ReplayDriver`: a recorded session's look frames, in order.
 * :class:`SimDriver`: a rendered scene (built-in or MJCF) with the target placed; frames are
   rendered by the simulator's renderer (``RenderedSearch.frame``).
 * :class:`ConsoleDriver`: prints each command, waits for the operator to confirm it (Enter) or
@@ -18,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.config import Params, StaticConfig, config_from_dict, params_from_dict
@@ -180,11 +180,39 @@ def record_sim(
     return log, decisions
 
 
+class ReplayDriver:
+    """A recorded session as a robot: its look frames, in order, posed from the commands."""
+
+    def __init__(self, log: SessionLog, world, config, start_position: int, intrinsics):
+        self.log, self.world, self.config = log, world, config
+        self.intrinsics = np.asarray(intrinsics, np.float32)
+        self.position, self.pan, self.tilt = int(start_position), 0.0, 0.0
+        self.looks = iter([d["step"] for d in log.decisions() if d["kind"] == "look"])
+
+    def point(self, pan: float, tilt: float) -> None:
+        self.pan, self.tilt = pan, tilt
+
+    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
+        self.position = int(position)
+
+    def pose(self) -> tuple[float, float, float]:
+        xy = np.asarray(self.world.positions[self.position])
+        return float(xy[0]), float(xy[1]), float(self.world.position_yaw[self.position])
+
+    def capture(self) -> Frame:
+        step = next(self.looks, None)
+        if step is None:
+            raise SessionError(f"{self.log.folder}: the replay asked for more looks than logged")
+        pos, axes = camera_pose(self.world, self.config, self.position, self.pan, self.tilt)
+        return self.log.load_frame(step, self.intrinsics, pos, axes)
+
+
 def replay(folder: str | Path, progress=None) -> dict[str, Any]:
-    """Re-run a recorded session from its stored frames: every decision is recomputed by the
-    same functions and compared with the log.  Returns {"steps", "matching", "mismatches":
-    [(step, logged, replayed), ...]}.  Frames missing or corrupt raise SessionError naming the
-    file."""
+    """Re-run a recorded session from its stored frames through :func:`run_session` (the
+    recording's own loop, with a :class:`ReplayDriver` and no log) and compare every decision
+    with the logged one.  Returns {"steps", "matching", "mismatches": [(step, logged,
+    replayed), ...]} (None for a decision one side lacks).  Frames missing or corrupt raise
+    SessionError naming the file."""
     log = SessionLog(folder)
     meta = log.meta
     logged = log.decisions()
@@ -192,38 +220,21 @@ def replay(folder: str | Path, progress=None) -> dict[str, Any]:
         config = config_from_dict(meta["config"])
         params = params_from_dict(meta["params"])
         start = int(meta["start_position"])
-        intrinsics = np.asarray(meta["intrinsics"], np.float32)
+        intrinsics = meta["intrinsics"]
     except (KeyError, TypeError, ValueError) as exc:
         raise SessionError(f"{log.folder / 'session.json'}: {exc!r}") from exc
     _, searcher = _searcher_for(meta["scene"], config, params)
-    state = searcher.reset(start)
+    driver = ReplayDriver(log, searcher.world, config, start, intrinsics)
+    mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
+    theirs = [(d["kind"], d["position"], d["view"], d["found"], d["actions"]) for d in logged]
     mismatches = []
-    for rec in logged:
-        move, view = searcher.decide(state)
-        if move:
-            state = searcher.advance(state, jnp.bool_(False), searcher.no_saliency())
-            found, view = False, -1
-        else:
-            pan, tilt = (float(a) for a in searcher.angles[view])
-            pos, axes = camera_pose(searcher.world, config, int(state.position), pan, tilt)
-            frame = log.load_frame(rec["step"], intrinsics, pos, axes)
-            found_a, sal = searcher.perceive(frame)
-            state = searcher.advance(state, found_a, sal)
-            found = bool(found_a)
-        mine = (
-            "move" if move else "look",
-            int(state.position),
-            int(view),
-            found,
-            int(state.actions),
-        )
-        theirs = (rec["kind"], rec["position"], rec["view"], rec["found"], rec["actions"])
-        if mine != theirs:
-            mismatches.append((rec["step"], theirs, mine))
-        if progress is not None:
-            progress(rec["step"])
+    for i in range(max(len(mine), len(theirs))):
+        a = theirs[i] if i < len(theirs) else None
+        b = mine[i].key() if i < len(mine) else None
+        if a != b:
+            mismatches.append((i, a, b))
     return {
         "steps": len(logged),
-        "matching": len(logged) - len(mismatches),
+        "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
         "mismatches": mismatches,
     }

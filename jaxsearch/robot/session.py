@@ -94,7 +94,7 @@ class Searcher:
         def decide(state, prm):
             scores = score_position(tables, state.position, state.p)
             move, view, _ = episode.plan(state, scores, config, prm)
-            return move, view
+            return move, view, scores
 
         def perceive(frame, prm):
             def one(fr):
@@ -105,8 +105,7 @@ class Searcher:
             found, sal = map_frames(one, jax.tree.map(lambda x: x[None], frame))
             return found[0], sal[0]
 
-        def advance(state, found, sal, prm):
-            scores = score_position(tables, state.position, state.p)
+        def advance(state, scores, found, sal, prm):
             return episode.step(
                 state, _no_draws(), scores, world, tables, config, prm, found=found, saliency=sal
             )
@@ -123,15 +122,16 @@ class Searcher:
         draws = _no_draws(start_position)
         return episode.reset_from_draws(draws, self.world, self.config, self.params)
 
-    def decide(self, state) -> tuple[bool, int]:
-        move, view = self._decide(state, self.params)
-        return bool(move), int(view)
+    def decide(self, state) -> tuple[bool, int, Any]:
+        """(move?, view index, the position's scores for :meth:`advance`)."""
+        move, view, scores = self._decide(state, self.params)
+        return bool(move), int(view), scores
 
     def perceive(self, frame: Frame) -> tuple[jax.Array, jax.Array]:
         return self._perceive(frame, self.params)
 
-    def advance(self, state, found, saliency) -> episode.EpisodeState:
-        return self._advance(state, found, saliency, self.params)
+    def advance(self, state, scores, found, saliency) -> episode.EpisodeState:
+        return self._advance(state, scores, found, saliency, self.params)
 
     def no_saliency(self) -> jax.Array:
         return jnp.zeros((self.world.num_admissible,), jnp.float32)
@@ -266,19 +266,20 @@ def session_meta(
 def run_session(
     searcher: Searcher,
     driver: Driver,
-    log: SessionLog,
+    log: SessionLog | None,
     start_position: int,
     max_steps: int | None = None,
     progress=None,
 ) -> list[Decision]:
-    """Search until found or the action budget is spent (or ``max_steps`` decisions)."""
+    """Search until found or the action budget is spent (or ``max_steps`` decisions).  Without
+    a log (a replay), frames are perceived as the driver gives them and nothing is written."""
     state = searcher.reset(start_position)
     out: list[Decision] = []
     step = 0
     while not bool(state.done) and (max_steps is None or step < max_steps):
-        move, view = searcher.decide(state)
+        move, view, scores = searcher.decide(state)
         if move:
-            state = searcher.advance(state, jnp.bool_(False), searcher.no_saliency())
+            state = searcher.advance(state, scores, jnp.bool_(False), searcher.no_saliency())
             pos = int(state.position)
             xy = np.asarray(searcher.world.positions[pos])
             driver.move_to(pos, float(xy[0]), float(xy[1]), float(searcher.world.position_yaw[pos]))
@@ -287,9 +288,11 @@ def run_session(
         else:
             pan, tilt = (float(a) for a in searcher.angles[view])
             driver.point(pan, tilt)
-            frame = log.store_frame(step, driver.capture())
+            frame = driver.capture()
+            if log is not None:
+                frame = log.store_frame(step, frame)
             found_a, sal = searcher.perceive(frame)
-            state = searcher.advance(state, found_a, sal)
+            state = searcher.advance(state, scores, found_a, sal)
             found = bool(found_a)
         decision = Decision(
             step=step,
@@ -302,8 +305,9 @@ def run_session(
             actions=int(state.actions),
             time_s=float(state.time_s),
         )
-        log.store_belief(step, state)
-        log.append(decision, {"pose": [float(v) for v in driver.pose()]})
+        if log is not None:
+            log.store_belief(step, state)
+            log.append(decision, {"pose": [float(v) for v in driver.pose()]})
         out.append(decision)
         if progress is not None:
             progress(decision)
