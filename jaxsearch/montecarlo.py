@@ -87,15 +87,14 @@ def run_monte_carlo(
         if path is not None and path.exists():
             cols = results.read_table(path)
         else:
-            if search is None and devices == 1:
-                res = run_episodes(key, world, config, params, chunk, first_episode=start)
-                cols = results.episode_rows(res, world, seed)
-            elif search is None:
-                res = run_episodes_sharded(key, world, config, params, chunk, start, devices)
-                cols = results.episode_rows(res, world, seed)
-            else:
+            if search is not None:
                 res = search.run(key, params, chunk, first_episode=start)
-                cols = results.episode_rows(res, world, seed)
+            elif devices == 1:
+                res = run_episodes(key, world, config, params, chunk, first_episode=start)
+            else:
+                res = run_episodes_sharded(key, world, config, params, chunk, start, devices)
+            cols = results.episode_rows(res, world, seed)
+            if search is not None:
                 cols["false_alarm"] = search.false_alarms(res)
             cols["attention"] = np.full(len(cols["episode"]), bool(params.attention.enabled))
             cols = {k: v[:n] for k, v in cols.items()}

@@ -140,15 +140,15 @@ def plot_distributions(cols: dict[str, np.ndarray], path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    conditions = (_condition(cols, False), _condition(cols, True))
+    found = [{k: v[c["found"].astype(bool)] for k, v in c.items()} for c in conditions]
     for ax, (metric, label, scale) in zip(axes, METRICS, strict=True):
-        data = [
-            _condition(cols, on)[metric][_condition(cols, on)["found"].astype(bool)] * scale
-            for on in (False, True)
-        ]
+        data = [c[metric] * scale for c in found]
         hi = max((float(d.max()) for d in data if len(d)), default=1.0)
         bins = np.linspace(0, hi, 30)
         for d, name in zip(data, ("without attention", "with attention"), strict=True):
-            ax.hist(d, bins=bins, alpha=0.55, label=f"{name} (mean {d.mean():.2f})")
+            mean = f"mean {d.mean():.2f}" if len(d) else "none found"
+            ax.hist(d, bins=bins, alpha=0.55, label=f"{name} ({mean})")
         ax.set_xlabel(label)
         ax.set_ylabel("found searches")
         ax.legend(fontsize=8)
@@ -173,11 +173,13 @@ def plot_paired(cols: dict[str, np.ndarray], path) -> None:
     ax.axvline(0, color="k", lw=1)
     ax.set_xlabel("actions with attention - actions without (per placement)")
     ax.set_ylabel("placements found in both")
-    ax.set_title(
-        f"fewer {np.mean(diff < 0):.0%}, same {np.mean(diff == 0):.0%}, "
-        f"more {np.mean(diff > 0):.0%}",
-        fontsize=10,
-    )
+    title = "no placement found in both conditions"
+    if len(diff):
+        title = (
+            f"fewer {np.mean(diff < 0):.0%}, same {np.mean(diff == 0):.0%}, "
+            f"more {np.mean(diff > 0):.0%}"
+        )
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
