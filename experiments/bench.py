@@ -232,7 +232,9 @@ def main_rendered(a, key, device) -> list[dict]:
     records = []
     for name in a.scenes:
         for batch in a.batches:
-            cfg = StaticConfig(episode_chunk=min(batch, a.chunk), score_tile=a.tile)
+            cfg = StaticConfig(
+                episode_chunk=min(batch, a.chunk), score_tile=a.tile, view_layout=a.layout
+            )
             search = RenderedSearch(load(name), cfg)
             w = search.world
             common = {
@@ -243,6 +245,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "attention": False,
                 "device": device,
                 "tile": a.tile,
+                "layout": a.layout,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
             }
@@ -278,6 +281,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
     ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
+    ap.add_argument(
+        "--layout", choices=("sparse", "dense"), default="sparse", help="StaticConfig.view_layout"
+    )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(
         "--devices", type=int, default=1, help="local devices to split episodes over (abstract)"
@@ -323,13 +329,16 @@ def main(argv=None) -> int:
             "attention": False,
             "device": device,
             "tile": a.tile,
+            "layout": a.layout,
         }
         if a.reference_episodes > 0:
             rec = bench_reference(world, config, params, a.reference_episodes, key)
             records.append({**common, **rec, "device": "numpy-cpu"})
             print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
-            cfg = config.replace(episode_chunk=min(batch, a.chunk), score_tile=a.tile)
+            cfg = config.replace(
+                episode_chunk=min(batch, a.chunk), score_tile=a.tile, view_layout=a.layout
+            )
             rec = bench_jax(world, cfg, params, batch, key, a.devices)
             records.append({**common, **rec, "devices": a.devices})
             print(

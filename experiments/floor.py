@@ -15,8 +15,9 @@ The floor (DESIGN.md section 4): a decision must at least read and write the epi
 * full runs: N = ``--rounds`` x S episodes streamed through S slots (``episode.run_stream``), and
   the same S episodes as one fixed batch (no refill, N = S), looks/s of each;
 * one loop iteration at full occupancy (S busy slots, random beliefs), split into scoring
-  (``planner.score_episodes``, the grouped products) and the whole iteration, with the bytes
-  the scoring must read (each tile reads its position's (2V + P) x A block);
+  (``planner.score_episodes``: the views' gathers at each position's stored voxels and the
+  union products) and the whole iteration, with the bytes the scoring must read
+  (each tile reads its position's compact table once, each belief is read once);
 
 and prints the fraction of the floor achieved.  ``--json`` writes the records.
 """
@@ -24,6 +25,7 @@ and prints the fraction of the floor achieved.  ``--json`` writes the records.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -87,11 +89,17 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)
     tiles = int(np.sum(-(-counts // tile)))
-    block_bytes = tables.blocks.shape[1] * tables.blocks.shape[2] * 4
+    if isinstance(tables, planner.SparseViewTables):  # stored (voxel, view) entries + unions
+        entries = tables.index.shape[1] * tables.index.shape[2] + tables.union_mask.size // 2
+    else:
+        entries = tables.blocks.shape[1] * tables.blocks.shape[2] // 2
     return {
         "score_s": best_time(score, state),
         "iteration_s": best_time(iterate, state, draws),
-        "score_bytes": tiles * block_bytes + slots * world.num_admissible * 4,
+        # each tile reads its position's tables once (8 bytes an entry: index + value, or two
+        # f32 rows); each belief is read once
+        "score_bytes": tiles * entries * 8 + slots * world.num_admissible * 4,
+        "layout": config.view_layout,
     }
 
 
@@ -100,6 +108,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="office")
     ap.add_argument("--slots", nargs="+", type=int, default=[1024, 4096])
     ap.add_argument("--tiles", nargs="+", type=int, default=[128])
+    ap.add_argument("--layouts", nargs="+", default=["sparse"], choices=["sparse", "dense"])
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
@@ -111,47 +120,46 @@ def main(argv=None) -> int:
     bw = bandwidth(a.bandwidth_mib << 20)
     print(f"machine: {machine()}\nmeasured bandwidth: {bw / 1e9:.0f} GB/s", flush=True)
     records = []
-    for tile in a.tiles:
-        for slots in a.slots:
-            config = StaticConfig(episode_chunk=slots, score_tile=tile)
-            world = load_world(a.scene, config)
-            params = Params()
-            try:
-                fixed = run_rate(world, config, params, slots, key)
-                streamed = run_rate(world, config, params, a.rounds * slots, key)
-                it = iteration_times(world, config, params, slots, key)
-            except jax.errors.JaxRuntimeError as exc:  # e.g. out of device memory: go on
-                print(f"slots {slots}, tile {tile}: {str(exc)[:200]}", flush=True)
-                continue
-            floor_bytes = 8 * world.num_admissible
-            floor = bw / (floor_bytes * streamed["decisions_per_look"])
-            rec = {
-                "scene": a.scene,
-                "admissible": world.num_admissible,
-                "slots": slots,
-                "tile": tile,
-                "bandwidth_Bps": bw,
-                "fixed_looks_per_s": fixed["looks_per_s"],
-                "streamed_looks_per_s": streamed["looks_per_s"],
-                "streamed_episodes": streamed["episodes"],
-                "decisions_per_look": streamed["decisions_per_look"],
-                "floor_looks_per_s": floor,
-                "fraction_of_floor": streamed["looks_per_s"] / floor,
-                **it,
-                "score_fraction_of_iteration": it["score_s"] / it["iteration_s"],
-                "score_bandwidth_Bps": it["score_bytes"] / it["score_s"],
-                "iteration_decisions_per_s": slots / it["iteration_s"],
-            }
-            records.append(rec)
-            print(json.dumps(rec), flush=True)
+    world = load_world(a.scene, StaticConfig())
+    for layout, tile, slots in itertools.product(a.layouts, a.tiles, a.slots):
+        config = StaticConfig(episode_chunk=slots, score_tile=tile, view_layout=layout)
+        params = Params()
+        try:
+            fixed = run_rate(world, config, params, slots, key)
+            streamed = run_rate(world, config, params, a.rounds * slots, key)
+            it = iteration_times(world, config, params, slots, key)
+        except jax.errors.JaxRuntimeError as exc:  # e.g. out of device memory: go on
+            print(f"{layout}, slots {slots}, tile {tile}: {str(exc)[:200]}", flush=True)
+            continue
+        floor_bytes = 8 * world.num_admissible
+        floor = bw / (floor_bytes * streamed["decisions_per_look"])
+        rec = {
+            "scene": a.scene,
+            "admissible": world.num_admissible,
+            "slots": slots,
+            "tile": tile,
+            "bandwidth_Bps": bw,
+            "fixed_looks_per_s": fixed["looks_per_s"],
+            "streamed_looks_per_s": streamed["looks_per_s"],
+            "streamed_episodes": streamed["episodes"],
+            "decisions_per_look": streamed["decisions_per_look"],
+            "floor_looks_per_s": floor,
+            "fraction_of_floor": streamed["looks_per_s"] / floor,
+            **it,
+            "score_fraction_of_iteration": it["score_s"] / it["iteration_s"],
+            "score_bandwidth_Bps": it["score_bytes"] / it["score_s"],
+            "iteration_decisions_per_s": slots / it["iteration_s"],
+        }
+        records.append(rec)
+        print(json.dumps(rec), flush=True)
     print(
-        "\n| slots | tile | fixed batch looks/s | streamed looks/s | floor looks/s | of floor "
-        "| iteration ms | scoring share | scoring GB/s |"
+        "\n| layout | slots | tile | fixed batch looks/s | streamed looks/s | floor looks/s "
+        "| of floor | iteration ms | scoring share | scoring GB/s |"
     )
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in records:
         print(
-            f"| {r['slots']} | {r['tile']} | {r['fixed_looks_per_s']:.0f} "
+            f"| {r['layout']} | {r['slots']} | {r['tile']} | {r['fixed_looks_per_s']:.0f} "
             f"| {r['streamed_looks_per_s']:.0f} | {r['floor_looks_per_s']:.3g} "
             f"| {r['fraction_of_floor']:.1%} | {1e3 * r['iteration_s']:.2f} "
             f"| {r['score_fraction_of_iteration']:.0%} | {r['score_bandwidth_Bps'] / 1e9:.0f} |"

@@ -42,6 +42,22 @@ def bayes_update(p: jax.Array, p_out: jax.Array, b: jax.Array) -> tuple[jax.Arra
     return miss / norm, p_out / norm
 
 
+def bayes_update_entries(
+    p: jax.Array, p_out: jax.Array, index: jax.Array, value: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Eq. (2) with b given by its non-zero entries: b[index] = value, zero elsewhere.
+
+    Args:
+        p: f32[A]; p_out: f32[]; index: i32[...] voxel of each entry (each voxel at most once;
+            entries with index outside [0, A) are ignored); value: f32[...] b there.
+    Returns:
+        (p', p'_out), as :func:`bayes_update` with the dense b.
+    """
+    miss = p.at[index].multiply(1.0 - value, mode="drop")
+    norm = p_out + jnp.sum(miss)
+    return miss / norm, p_out / norm
+
+
 def saliency_update(
     p: jax.Array, p_out: jax.Array, saliency: jax.Array, kappa: jax.Array
 ) -> tuple[jax.Array, jax.Array]:

@@ -234,7 +234,11 @@ class StaticConfig:
             some position and view (as a person placing the target for a study would);
             "uniform": any admissible voxel and yaw.
         placement_tries: draws tried per episode for "findable" placement.
-        score_tile: episodes per tile of the grouped scoring product (planner.score_episodes).
+        score_tile: episodes per tile of the grouped scoring (planner.score_views).
+        view_layout: how ``episode.view_tables`` stores the view geometry: "sparse" (default;
+            only the voxels each view can see, gathered per decision) or "dense" (P x (2V + P)
+            x A blocks, multiplied per decision; more memory).  Results agree to float32
+            rounding (BENCHMARKS.md compares their speed).
     """
 
     voxel_size_m: float = 0.05
@@ -256,6 +260,7 @@ class StaticConfig:
     placement: str = "findable"
     placement_tries: int = 32
     score_tile: int = 32
+    view_layout: str = "sparse"
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -287,6 +292,10 @@ class StaticConfig:
             )
         _check_range(o, "placement_tries", self.placement_tries, 1, 4096)
         _check_range(o, "score_tile", self.score_tile, 1, 4096)
+        if self.view_layout not in ("sparse", "dense"):
+            raise ConfigError(
+                f"{o}.view_layout = {self.view_layout!r}; allowed 'sparse' or 'dense'"
+            )
         for name in (
             "max_actions",
             "image_width",

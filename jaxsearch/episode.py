@@ -329,7 +329,7 @@ def step(
     draws: Draws,
     scores: planner.Scores,
     world: World,
-    tables: planner.ViewTables,
+    tables: planner.Tables,
     config: StaticConfig,
     params: Params,
     observe=None,
@@ -381,7 +381,11 @@ def step(
         look = observe or _abstract_hook(world, config)
         out = look(draws, here, pan, tilt, state.actions, params)
         found, saliency = out if isinstance(out, tuple) else (out, None)
-    p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
+    if isinstance(tables, planner.SparseViewTables):
+        idx, val = tables.view_entries(here, view)
+        p_new, p_out_new = belief.bayes_update_entries(state.p, state.p_out, idx, val)
+    else:
+        p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
     if saliency is not None:
         raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
         on = params.attention.enabled
@@ -411,7 +415,7 @@ def step(
 def run_batch(
     draws: Draws,
     world: World,
-    tables: planner.ViewTables,
+    tables: planner.Tables,
     config: StaticConfig,
     params: Params,
     prior: tuple[jax.Array, jax.Array] | None = None,
@@ -489,7 +493,7 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None):
 def run_stream(
     draws: Draws,
     world: World,
-    tables: planner.ViewTables,
+    tables: planner.Tables,
     config: StaticConfig,
     params: Params,
     slots: int,
@@ -560,7 +564,7 @@ def _bcast(mask: jax.Array, like: jax.Array) -> jax.Array:
 def run_episode(
     draws: Draws,
     world: World,
-    tables: planner.ViewTables,
+    tables: planner.Tables,
     config: StaticConfig,
     params: Params,
     prior: tuple[jax.Array, jax.Array] | None = None,
@@ -634,12 +638,14 @@ def _run(key, world, params, episodes, config):
     return _run_with_tables(key, world, tables, params, episodes, config)
 
 
-_build_tables = jax.jit(planner.build_view_tables, static_argnames=("config",))
+_build_dense = jax.jit(planner.build_view_tables, static_argnames=("config",))
 _TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
 
 
-def view_tables(world: World, config: StaticConfig, params: Params) -> planner.ViewTables:
-    """The view tables of (world, config, params.model), cached for the last few combinations.
+def view_tables(world: World, config: StaticConfig, params: Params) -> planner.Tables:
+    """The view tables of (world, config, params.model) in the layout ``config.view_layout``
+    (:func:`planner.build_sparse_view_tables` or :func:`planner.build_view_tables`), cached for
+    the last few combinations.
 
     The key is the world object's identity (the cache keeps it alive), the config and the model
     profile's values, so repeated small calls do not rebuild the tables.
@@ -651,7 +657,10 @@ def view_tables(world: World, config: StaticConfig, params: Params) -> planner.V
     if hit is not None and hit[0] is world:
         _TABLE_CACHE.move_to_end(key)
         return hit[1]
-    tables = _build_tables(world, config=config, profile=model)
+    if config.view_layout == "dense":
+        tables = _build_dense(world, config=config, profile=model)
+    else:
+        tables = planner.build_sparse_view_tables(world, config, model)
     _TABLE_CACHE[key] = (world, tables)
     while len(_TABLE_CACHE) > 4:
         _TABLE_CACHE.popitem(last=False)

@@ -1,66 +1,33 @@
 """Where to look, where to move, and travel distance along free space.
 
-Visibility from a position does not depend on the belief, so the per-position, per-view detection
-function over the admissible voxels is tabulated once per call (:func:`build_view_tables`); a step
-then scores every view at the current position with one (V x A) matrix-vector product, and
-where-to-move is one (P x A) matrix-vector product.
+Visibility from a position does not depend on the belief, so the detection function of every view
+at every position is tabulated once (:mod:`jaxsearch.viewtables`).  A decision then scores every
+view at the belief's position and every position's union of influence ranges
+(:func:`score_episodes`: a gather of the belief at the voxels each view can see, or one product
+with a dense block, plus one (P x A) product for the unions).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from jaxsearch import geometry, sensor
-from jaxsearch.config import DetectionProfile, Params, StaticConfig
-
-if TYPE_CHECKING:
-    from jaxsearch.world import World
-
-
-@dataclasses.dataclass(frozen=True)
-class ViewTables:
-    """Per-position view geometry over the admissible voxels, one block of rows per position.
-
-    Attributes:
-        blocks: f32[P, 2 V + P, A].  In block j, rows [v] hold b of view v at position j (zero
-            outside the influence range Psi), rows [V + v] the indicator of Psi for that view, and
-            rows [2 V + k] the indicator of the union of all influence ranges at position k (the
-            same in every block).  A belief at position j needs exactly block j: one product gives
-            its view scores, coverages and where-to-move scores.
-        num_positions, num_views: P and V (static).
-    """
-
-    blocks: jax.Array
-    num_positions: int
-    num_views: int
-
-    def b(self, position: jax.Array, view: jax.Array) -> jax.Array:
-        """Model detection function f32[A] of one view at one position."""
-        return self.blocks[position, view]
-
-    def b_position(self, position: jax.Array) -> jax.Array:
-        """f32[V, A] detection function of every view at one position."""
-        return self.blocks[position, : self.num_views]
-
-    def union(self) -> jax.Array:
-        """f32[P, A] indicator of the union of influence ranges at each position."""
-        return self.blocks[0, 2 * self.num_views :]
-
-
-jax.tree_util.register_dataclass(
-    ViewTables, data_fields=["blocks"], meta_fields=["num_positions", "num_views"]
+from jaxsearch.config import Params
+from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
+    SparseViewTables,
+    ViewTables,
+    build_sparse_view_tables,
+    build_view_tables,
+    camera_positions,
+    view_detection,
 )
 
-
-def camera_positions(world: World, config: StaticConfig) -> jax.Array:
-    """Optical centres f32[P, 3] of the camera at every candidate position."""
-    return geometry.camera_position(world.positions, config.camera_height_m)
+Tables = ViewTables | SparseViewTables
 
 
 @functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
@@ -85,47 +52,8 @@ def visibility_table(
     return jax.lax.map(one, cams)
 
 
-def view_detection(
-    world: World,
-    config: StaticConfig,
-    profile: DetectionProfile,
-    cam: jax.Array,
-    yaw: jax.Array,
-    visible: jax.Array,
-) -> jax.Array:
-    """b for every view of the grid at one camera, f32[V, A]."""
-    angles = jnp.asarray(config.view_angles())
-
-    def per_view(pt):
-        axes = geometry.camera_axes(yaw, pt[0], pt[1])
-        coords = geometry.camera_coordinates(world.admissible_centers, cam, axes)
-        return sensor.detection_probability(
-            coords, visible, profile, config.fov_h_rad, config.fov_v_rad
-        )
-
-    return jax.vmap(per_view)(angles)
-
-
-def build_view_tables(world: World, config: StaticConfig, profile: DetectionProfile) -> ViewTables:
-    """Tabulate b, the influence ranges and their unions for all positions and views.
-
-    Line of sight comes precomputed with the world (``World.visible``); this part depends on the
-    (traced) detection profile and is cheap: elementwise over P x V x A.
-    """
-    cams = camera_positions(world, config)
-    b = jax.lax.map(
-        lambda args: view_detection(world, config, profile, *args),
-        (cams, world.position_yaw, world.visible),
-    )  # P, V, A
-    inside = (b > 0.0).astype(jnp.float32)
-    union = jnp.max(inside, axis=1)  # P, A
-    num_p, num_v, num_a = b.shape
-    blocks = jnp.concatenate([b, inside, jnp.broadcast_to(union, (num_p, num_p, num_a))], axis=1)
-    return ViewTables(blocks=blocks, num_positions=num_p, num_views=num_v)
-
-
 class Scores(NamedTuple):
-    """Everything the planner reads off one product of a belief with its position's block.
+    """Everything the planner reads off a belief at its position.
 
     detect: f32[..., V] P_Psi(f) = sum_i p_i b_i (eq. 1) of each view at the current position;
     cover: f32[..., V] sum over Psi_f of p; union: f32[..., P] sum of p over the union of
@@ -137,36 +65,66 @@ class Scores(NamedTuple):
     union: jax.Array
 
 
-def _split(tables: ViewTables, rows: jax.Array) -> Scores:
+_HI = jax.lax.Precision.HIGHEST
+
+
+def _tile_scores(tables: Tables, p: jax.Array, rows: jax.Array, position: jax.Array) -> jax.Array:
+    """Scores of the beliefs p[rows] (p: f32[E, A]; rows: i32[T], clipped into range) at one
+    position i32[], as f32[T, 2 V + P]: detect, cover and union masses side by side.
+
+    Sparse tables gather each belief at the position's stored voxels and sum row by row (each
+    row belongs to one view); dense tables take one product with the position's block.  The
+    union masses are one product with the (P x A) union indicator either way.
+    """
+    v = tables.num_views
+    beliefs = p.at[rows].get(mode="clip")  # T, A
+    if not isinstance(tables, SparseViewTables):
+        block = jax.lax.dynamic_index_in_dim(tables.blocks, position, keepdims=False)
+        return jnp.matmul(beliefs, block.T, precision=_HI)
+    idx = jax.lax.dynamic_index_in_dim(tables.index, position, keepdims=False)  # R, W
+    val = jax.lax.dynamic_index_in_dim(tables.value, position, keepdims=False)
+    row_view = jax.lax.dynamic_index_in_dim(tables.row_view, position, keepdims=False)
+    # beliefs as columns (A, T): each stored voxel then gathers T contiguous floats
+    columns = beliefs.T
+    got = jnp.take(columns, idx.ravel(), axis=0, mode="clip").reshape(idx.shape + (-1,))
+    hot = (row_view[:, None] == jnp.arange(v)).astype(p.dtype)  # R, V
+    detect = jnp.matmul(jnp.einsum("rwt,rw->tr", got, val, precision=_HI), hot, precision=_HI)
+    inside = jnp.sum(jnp.where((val > 0)[..., None], got, 0.0), axis=1).T
+    cover = jnp.matmul(inside, hot, precision=_HI)
+    union = jnp.matmul(beliefs, tables.union_mask.T, precision=_HI)
+    return jnp.concatenate([detect, cover, union], axis=-1)
+
+
+def _split(tables: Tables, rows: jax.Array) -> Scores:
     v = tables.num_views
     return Scores(detect=rows[..., :v], cover=rows[..., v : 2 * v], union=rows[..., 2 * v :])
 
 
-def score_position(tables: ViewTables, position: jax.Array, p: jax.Array) -> Scores:
+def score_position(tables: Tables, position: jax.Array, p: jax.Array) -> Scores:
     """Scores of one belief p: f32[A] at one position (full f32 precision)."""
-    rows = jnp.matmul(tables.blocks[position], p, precision=jax.lax.Precision.HIGHEST)
-    return _split(tables, rows)
+    return _split(tables, _tile_scores(tables, p[None], jnp.zeros((1,), jnp.int32), position)[0])
 
 
 def score_episodes(
-    tables: ViewTables, position: jax.Array, p: jax.Array, active: jax.Array, tile: int
+    tables: Tables, position: jax.Array, p: jax.Array, active: jax.Array, tile: int
 ) -> Scores:
-    """Scores of a batch of beliefs, each against its own position's block (grouped product).
+    """Scores of a batch of beliefs, each at its own position (grouped).
 
-    Episodes are sorted by position and packed into tiles of ``tile`` episodes that share one
-    position; each tile costs one (tile x A) @ (A x (2V + P)) product with its position's block,
-    and empty tiles are skipped.  The work is that of the episodes' own blocks (plus padding of
-    at most ``tile - 1`` episodes per position), not P times more as a product with every block
-    would be.  Inactive (finished) episodes are not scored (their rows are zero).
+    Episodes are sorted by position and packed into tiles of ``tile`` (static) episodes that
+    share one position; each tile reads its position's tables once and costs one gather (sparse)
+    or one (tile x A) @ (A x (2V + P)) product (dense), and empty tiles are skipped by a
+    ``lax.cond``.  There are at most ``ceil(E / tile) + P`` tiles, so the work is that of the
+    episodes themselves plus at most ``tile - 1`` padding episodes per position.  Inactive
+    (finished) episodes are not scored (their rows are zero).
 
     Args:
-        position: i32[E]; p: f32[E, A]; active: bool[E]; tile: static tile size.
+        position: i32[E]; p: f32[E, A]; active: bool[E].
     Returns:
         Scores with leading axis E.
     """
-    num_e, num_a = p.shape
+    num_e = p.shape[0]
     num_p = tables.num_positions
-    rows_per = tables.blocks.shape[1]
+    width = 2 * tables.num_views + num_p
     num_tiles = -(-num_e // tile) + num_p
     group = jnp.where(active, position, num_p).astype(jnp.int32)
     order = jnp.argsort(group, stable=True)
@@ -180,34 +138,31 @@ def score_episodes(
     rank = jnp.arange(num_e) - first_rank[g]
     tile_idx = jnp.where(live, first_tile[g] + rank // tile, num_tiles)
     lane = rank % tile
-    tile_episode = (
+    tile_rows = (
         jnp.full((num_tiles, tile), num_e, jnp.int32).at[tile_idx, lane].set(order, mode="drop")
     )
     tile_position = jnp.full((num_tiles,), -1, jnp.int32).at[tile_idx].set(g, mode="drop")
-    p_ext = jnp.concatenate([p, jnp.zeros((1, num_a), p.dtype)], axis=0)
 
     def one(t):
-        pos, eps = tile_position[t], tile_episode[t]
-
-        def work():
-            block = jax.lax.dynamic_index_in_dim(tables.blocks, pos, keepdims=False)
-            return jnp.matmul(p_ext[eps], block.T, precision=jax.lax.Precision.HIGHEST)
-
-        return jax.lax.cond(pos >= 0, work, lambda: jnp.zeros((tile, rows_per), p.dtype))
+        pos, rows = tile_position[t], tile_rows[t]
+        return jax.lax.cond(
+            pos >= 0,
+            lambda: _tile_scores(tables, p, rows, pos),
+            lambda: jnp.zeros((tile, width), jnp.float32),
+        )
 
     out = jax.lax.map(one, jnp.arange(num_tiles))
     rows = (
-        jnp.zeros((num_e + 1, rows_per), p.dtype)
-        .at[tile_episode.ravel()]
-        .set(out.reshape(-1, rows_per))[:num_e]
+        jnp.zeros((num_e + 1, width), jnp.float32)
+        .at[tile_rows.ravel()]
+        .set(out.reshape(-1, width))[:num_e]
     )
     return _split(tables, rows)
 
 
-def score_all(tables: ViewTables, p: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+def score_all(tables: Tables, p: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(detect f32[P, V], cover f32[P, V], union f32[P]) of a belief p: f32[A] at every position."""
-    rows = jnp.einsum("pra,a->pr", tables.blocks, p, precision=jax.lax.Precision.HIGHEST)
-    s = _split(tables, rows)
+    s = jax.vmap(lambda j: score_position(tables, j, p))(jnp.arange(tables.num_positions))
     return s.detect, s.cover, s.union[0]
 
 

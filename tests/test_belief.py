@@ -4,7 +4,14 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from jaxsearch.belief import bayes_update, check_belief, to_grid, total_mass, uniform_prior
+from jaxsearch.belief import (
+    bayes_update,
+    bayes_update_entries,
+    check_belief,
+    to_grid,
+    total_mass,
+    uniform_prior,
+)
 
 
 def eq2_float64(p, p_out, b):
@@ -29,6 +36,28 @@ def test_eq2_matches_float64_formula_on_random_grids():
         got_p, got_out = bayes_update(jnp.asarray(p), jnp.float32(p_out), jnp.asarray(b))
         want_p, want_out = eq2_float64(p, p_out, b)
         assert got_p.shape == shape
+        np.testing.assert_allclose(np.asarray(got_p), want_p, rtol=2e-5, atol=1e-9)
+        np.testing.assert_allclose(float(got_out), want_out, rtol=2e-5)
+
+
+def test_eq2_from_nonzero_entries_matches_the_dense_formula():
+    """The sparse tables' update: b given as (index, value) entries, padding indices >= A."""
+    rng = np.random.default_rng()
+    for n in (1, 30, 5000):
+        p_out = float(rng.uniform(0, 0.5))
+        p = random_belief(rng, (n,), p_out)
+        k = int(rng.integers(0, n + 1))
+        index = np.sort(rng.choice(n, k, replace=False)).astype(np.int32)
+        value = rng.uniform(0.01, 1.0, k).astype(np.float32)
+        pad = int(rng.integers(0, 50))
+        index = np.concatenate([index, np.full(pad, n, np.int32)])  # dropped, as in the tables
+        value = np.concatenate([value, rng.random(pad).astype(np.float32)])
+        b = np.zeros(n, np.float32)
+        b[index[:k]] = value[:k]
+        got_p, got_out = jax.jit(bayes_update_entries)(
+            jnp.asarray(p), jnp.float32(p_out), jnp.asarray(index), jnp.asarray(value)
+        )
+        want_p, want_out = eq2_float64(p, p_out, b)
         np.testing.assert_allclose(np.asarray(got_p), want_p, rtol=2e-5, atol=1e-9)
         np.testing.assert_allclose(float(got_out), want_out, rtol=2e-5)
 

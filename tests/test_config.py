@@ -54,6 +54,7 @@ def test_defaults_follow_design():
         (lambda: StaticConfig(max_actions=0), r"StaticConfig\.max_actions"),
         (lambda: StaticConfig(max_actions=2.5), r"StaticConfig\.max_actions must be an int"),
         (lambda: StaticConfig(placement="best"), r"StaticConfig\.placement"),
+        (lambda: StaticConfig(view_layout="csr"), r"StaticConfig\.view_layout"),
         (lambda: StaticConfig(target_height_band_m=(1.0, 0.5)), r"target_height_band_m"),
     ],
 )

@@ -74,6 +74,18 @@ def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
         assert whole[k].tobytes() == small[k].tobytes(), k
 
 
+def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coarse_config, params):
+    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    sparse = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 48))
+    dense_cfg = coarse_config.replace(view_layout="dense")
+    dense = as_np(episode.run_episodes(key, coarse_room, dense_cfg, params, 48))
+    assert isinstance(episode.view_tables(coarse_room, dense_cfg, params), planner.ViewTables)
+    for k in ("found", "actions", "moves", "view_log", "position_log", "target_index"):
+        np.testing.assert_array_equal(sparse[k], dense[k], err_msg=k)
+    for k in ("time_s", "distance_m", "final_p_out"):
+        np.testing.assert_allclose(sparse[k], dense[k], rtol=1e-5, err_msg=k)
+
+
 def test_run_episodes_compiles_once(coarse_room, coarse_config):
     cfg = coarse_config.replace(max_actions=17)  # a config no other test uses
     episode._run_with_tables.clear_cache()

@@ -2,6 +2,7 @@ import math
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxsearch import planner, reference
 from jaxsearch.config import Params
@@ -32,8 +33,36 @@ def test_geodesic_goes_around_a_wall_not_through_it():
     assert np.isinf(d[30, 5]) and np.isinf(d[20, 5])
 
 
-def test_scores_match_brute_force(coarse_room, coarse_config, params):
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+def _tables(kind, world, config, params):
+    build = {"dense": planner.build_view_tables, "sparse": planner.build_sparse_view_tables}
+    return build[kind](world, config, params.model)
+
+
+def test_sparse_tables_hold_exactly_the_dense_entries(coarse_room, coarse_config, params):
+    dense = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    sparse = planner.build_sparse_view_tables(coarse_room, coarse_config, params.model)
+    a, v = coarse_room.num_admissible, dense.num_views
+    np.testing.assert_array_equal(np.asarray(sparse.union()), np.asarray(dense.union()))
+    for j in range(dense.num_positions):
+        np.testing.assert_array_equal(
+            np.asarray(sparse.b_position(j)), np.asarray(dense.b_position(j))
+        )
+        idx, val = np.asarray(sparse.index[j]), np.asarray(sparse.value[j])
+        row_view = np.asarray(sparse.row_view[j])
+        real = idx < a
+        assert np.all(val[real] > 0) and np.all(val[~real] == 0)  # only b > 0 is stored
+        assert set(np.unique(row_view)) <= set(range(v + 1))
+        for view in range(v):  # each view's voxels once, in its own rows
+            mine = idx[row_view == view]
+            mine = mine[mine < a]
+            assert len(np.unique(mine)) == len(mine)
+            want = np.flatnonzero(np.asarray(dense.b(j, view)) > 0)
+            np.testing.assert_array_equal(np.sort(mine), want)
+
+
+@pytest.mark.parametrize("kind", ["dense", "sparse"])
+def test_scores_match_brute_force(coarse_room, coarse_config, params, kind):
+    tables = _tables(kind, coarse_room, coarse_config, params)
     rng = np.random.default_rng()
     a = coarse_room.num_admissible
     p = rng.random(a).astype(np.float32)
@@ -55,9 +84,10 @@ def test_scores_match_brute_force(coarse_room, coarse_config, params):
         np.testing.assert_allclose(np.asarray(one.detect), np.asarray(detect[j]), rtol=1e-6)
 
 
-def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config, params):
-    """Tiles of episodes sharing a position give each episode its own block's product."""
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+@pytest.mark.parametrize("kind", ["dense", "sparse"])
+def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config, params, kind):
+    """Tiles of episodes sharing a position give each episode its own position's scores."""
+    tables = _tables(kind, coarse_room, coarse_config, params)
     rng = np.random.default_rng()
     num_e, a = 37, coarse_room.num_admissible
     p = rng.random((num_e, a)).astype(np.float32)
