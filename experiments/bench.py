@@ -233,7 +233,10 @@ def main_rendered(a, key, device) -> list[dict]:
     for name in a.scenes:
         for batch in a.batches:
             cfg = StaticConfig(
-                episode_chunk=min(batch, a.chunk), score_tile=a.tile, view_layout=a.layout
+                episode_chunk=min(batch, a.chunk),
+                score_tile=a.tile,
+                view_layout=a.layout,
+                score_tiles_at_once=a.at_once,
             )
             search = RenderedSearch(load(name), cfg)
             w = search.world
@@ -246,6 +249,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "device": device,
                 "tile": a.tile,
                 "layout": a.layout,
+                "tiles_at_once": a.at_once,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
             }
@@ -284,6 +288,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--layout", choices=("sparse", "dense"), default="sparse", help="StaticConfig.view_layout"
     )
+    ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(
         "--devices", type=int, default=1, help="local devices to split episodes over (abstract)"
@@ -330,6 +335,7 @@ def main(argv=None) -> int:
             "device": device,
             "tile": a.tile,
             "layout": a.layout,
+            "tiles_at_once": a.at_once,
         }
         if a.reference_episodes > 0:
             rec = bench_reference(world, config, params, a.reference_episodes, key)
@@ -337,7 +343,10 @@ def main(argv=None) -> int:
             print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
             cfg = config.replace(
-                episode_chunk=min(batch, a.chunk), score_tile=a.tile, view_layout=a.layout
+                episode_chunk=min(batch, a.chunk),
+                score_tile=a.tile,
+                view_layout=a.layout,
+                score_tiles_at_once=a.at_once,
             )
             rec = bench_jax(world, cfg, params, batch, key, a.devices)
             records.append({**common, **rec, "devices": a.devices})

@@ -81,7 +81,8 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     tables = episode.view_tables(world, config, prm)
     draws = episode.draw_episodes(key, world, config, prm, slots)
     state = jax.vmap(lambda d: episode.reset_from_draws(d, world, config, prm))(draws)
-    p = jax.random.dirichlet(key, jnp.ones(world.num_admissible), (slots,)).astype(jnp.float32)
+    p = -jnp.log(jax.random.uniform(key, (slots, world.num_admissible), minval=1e-12))
+    p = p / jnp.sum(p, axis=1, keepdims=True)  # Dirichlet(1, ..., 1), without gamma's temporaries
     state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
     tile = min(config.score_tile, slots)
     score = jax.jit(lambda s: planner.score_episodes(tables, s.position, s.p, ~s.done, tile))
@@ -100,6 +101,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         # f32 rows); each belief is read once
         "score_bytes": tiles * entries * 8 + slots * world.num_admissible * 4,
         "layout": config.view_layout,
+        "tiles_at_once": config.score_tiles_at_once,
     }
 
 
@@ -109,6 +111,7 @@ def main(argv=None) -> int:
     ap.add_argument("--slots", nargs="+", type=int, default=[1024, 4096])
     ap.add_argument("--tiles", nargs="+", type=int, default=[128])
     ap.add_argument("--layouts", nargs="+", default=["sparse"], choices=["sparse", "dense"])
+    ap.add_argument("--at-once", nargs="+", type=int, default=[1], help="score_tiles_at_once")
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
@@ -121,8 +124,10 @@ def main(argv=None) -> int:
     print(f"machine: {machine()}\nmeasured bandwidth: {bw / 1e9:.0f} GB/s", flush=True)
     records = []
     world = load_world(a.scene, StaticConfig())
-    for layout, tile, slots in itertools.product(a.layouts, a.tiles, a.slots):
-        config = StaticConfig(episode_chunk=slots, score_tile=tile, view_layout=layout)
+    for layout, at_once, tile, slots in itertools.product(a.layouts, a.at_once, a.tiles, a.slots):
+        config = StaticConfig(
+            episode_chunk=slots, score_tile=tile, view_layout=layout, score_tiles_at_once=at_once
+        )
         params = Params()
         try:
             fixed = run_rate(world, config, params, slots, key)
@@ -153,13 +158,14 @@ def main(argv=None) -> int:
         records.append(rec)
         print(json.dumps(rec), flush=True)
     print(
-        "\n| layout | slots | tile | fixed batch looks/s | streamed looks/s | floor looks/s "
-        "| of floor | iteration ms | scoring share | scoring GB/s |"
+        "\n| layout | at once | slots | tile | fixed batch looks/s | streamed looks/s "
+        "| floor looks/s | of floor | iteration ms | scoring share | scoring GB/s |"
     )
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in records:
         print(
-            f"| {r['layout']} | {r['slots']} | {r['tile']} | {r['fixed_looks_per_s']:.0f} "
+            f"| {r['layout']} | {r['tiles_at_once']} | {r['slots']} | {r['tile']} "
+            f"| {r['fixed_looks_per_s']:.0f} "
             f"| {r['streamed_looks_per_s']:.0f} | {r['floor_looks_per_s']:.3g} "
             f"| {r['fraction_of_floor']:.1%} | {1e3 * r['iteration_s']:.2f} "
             f"| {r['score_fraction_of_iteration']:.0%} | {r['score_bandwidth_Bps'] / 1e9:.0f} |"

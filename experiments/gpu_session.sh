@@ -1,11 +1,23 @@
 #!/usr/bin/env bash
-# One device call: the GPU floor (both layouts, two tiles) and the abstract suite.
-#   bash experiments/gpu_session.sh   (on the device machine; writes JSON to $OUT)
+# Device calls of issue 6 (on the device machine; JSON to $OUT):
+#   bash experiments/gpu_session.sh floor     the floor, layouts x tiles at once, office
+#   bash experiments/gpu_session.sh scenes    the abstract suite over room, office and floor
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-timeout 330 python experiments/floor.py --scene office --layouts sparse dense \
-    --slots 4096 16384 --tiles 128 512 --json "$out/floor-office.json"
-timeout 200 python experiments/bench.py --scenes room office floor --batches 1 1024 16384 \
-    --reference-episodes 20 --tile "${TILE:-128}" --chunk 16384 --json "$out/bench-abstract.json"
+case "${1:-floor}" in
+floor)
+    timeout 260 python experiments/floor.py --scene office --layouts dense sparse --at-once 0 \
+        --slots 4096 16384 --tiles 128 --json "$out/floor-office-at-once.json"
+    timeout 100 python experiments/floor.py --scene office --layouts dense --at-once 1 \
+        --slots 16384 --tiles 128 --json "$out/floor-office-loop-16384.json"
+    timeout 200 python experiments/bench.py --scenes floor --batches 4096 --reference-episodes 5 \
+        --tile 128 --chunk 4096 --layout dense --at-once 0 --json "$out/bench-floor-scene.json"
+    ;;
+scenes)
+    timeout 400 python experiments/bench.py --scenes room office --batches 1 1024 16384 \
+        --reference-episodes 20 --tile 128 --chunk 16384 --layout "${LAYOUT:-dense}" \
+        --at-once "${AT_ONCE:-0}" --json "$out/bench-abstract.json"
+    ;;
+esac

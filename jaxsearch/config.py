@@ -234,7 +234,9 @@ class StaticConfig:
             some position and view (as a person placing the target for a study would);
             "uniform": any admissible voxel and yaw.
         placement_tries: draws tried per episode for "findable" placement.
-        score_tile: episodes per tile of the grouped scoring (planner.score_views).
+        score_tile: episodes per tile of the grouped scoring (planner.score_episodes).
+        score_tiles_at_once: tiles scored together, vectorized (0 = all; 1 = a loop that skips
+            empty tiles, best on a CPU; planner.score_episodes).
         view_layout: how ``episode.view_tables`` stores the view geometry: "sparse" (default;
             only the voxels each view can see, gathered per decision) or "dense" (P x (2V + P)
             x A blocks, multiplied per decision; more memory).  Results agree to float32
@@ -260,6 +262,7 @@ class StaticConfig:
     placement: str = "findable"
     placement_tries: int = 32
     score_tile: int = 32
+    score_tiles_at_once: int = 1
     view_layout: str = "sparse"
 
     def __post_init__(self) -> None:
@@ -292,6 +295,7 @@ class StaticConfig:
             )
         _check_range(o, "placement_tries", self.placement_tries, 1, 4096)
         _check_range(o, "score_tile", self.score_tile, 1, 4096)
+        _check_range(o, "score_tiles_at_once", self.score_tiles_at_once, 0, 1 << 20)
         if self.view_layout not in ("sparse", "dense"):
             raise ConfigError(
                 f"{o}.view_layout = {self.view_layout!r}; allowed 'sparse' or 'dense'"
@@ -303,6 +307,7 @@ class StaticConfig:
             "episode_chunk",
             "placement_tries",
             "score_tile",
+            "score_tiles_at_once",
         ):
             if not isinstance(getattr(self, name), int):
                 raise ConfigError(f"{o}.{name} must be an int, got {getattr(self, name)!r}")

@@ -459,7 +459,9 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None):
 
     def iterate(s, draws):
         tile = min(config.score_tile, s.p.shape[0])
-        sc = planner.score_episodes(tables, s.position, s.p, ~s.done, tile)
+        sc = planner.score_episodes(
+            tables, s.position, s.p, ~s.done, tile, config.score_tiles_at_once
+        )
         if observe_slots is None or observe is None:
             return advance(s, draws, sc)
         k = min(observe_slots, s.p.shape[0])

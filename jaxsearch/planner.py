@@ -106,7 +106,12 @@ def score_position(tables: Tables, position: jax.Array, p: jax.Array) -> Scores:
 
 
 def score_episodes(
-    tables: Tables, position: jax.Array, p: jax.Array, active: jax.Array, tile: int
+    tables: Tables,
+    position: jax.Array,
+    p: jax.Array,
+    active: jax.Array,
+    tile: int,
+    tiles_at_once: int = 1,
 ) -> Scores:
     """Scores of a batch of beliefs, each at its own position (grouped).
 
@@ -116,6 +121,10 @@ def score_episodes(
     ``lax.cond``.  There are at most ``ceil(E / tile) + P`` tiles, so the work is that of the
     episodes themselves plus at most ``tile - 1`` padding episodes per position.  Inactive
     (finished) episodes are not scored (their rows are zero).
+
+    ``tiles_at_once`` (static) tiles are computed together, vectorized (``lax.map``'s batch
+    size; 0 = all): one large kernel instead of a loop of small ones, which suits a GPU, at the
+    price of also computing the empty tiles among them (the loop skips those).
 
     Args:
         position: i32[E]; p: f32[E, A]; active: bool[E].
@@ -151,7 +160,8 @@ def score_episodes(
             lambda: jnp.zeros((tile, width), jnp.float32),
         )
 
-    out = jax.lax.map(one, jnp.arange(num_tiles))
+    batch = num_tiles if tiles_at_once == 0 else min(tiles_at_once, num_tiles)
+    out = jax.lax.map(one, jnp.arange(num_tiles), batch_size=None if batch == 1 else batch)
     rows = (
         jnp.zeros((num_e + 1, width), jnp.float32)
         .at[tile_rows.ravel()]

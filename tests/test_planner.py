@@ -94,9 +94,9 @@ def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config
     pos = rng.integers(0, tables.num_positions, num_e).astype(np.int32)
     pos[:12] = 1  # one crowded position (spans several tiles)
     active = rng.random(num_e) < 0.8
-    for tile in (1, 4, 16):
+    for tile, at_once in ((1, 1), (4, 1), (16, 1), (4, 0), (4, 3)):
         s = planner.score_episodes(
-            tables, jnp.asarray(pos), jnp.asarray(p), jnp.asarray(active), tile
+            tables, jnp.asarray(pos), jnp.asarray(p), jnp.asarray(active), tile, at_once
         )
         for e in range(num_e):
             want = planner.score_position(tables, jnp.int32(pos[e]), jnp.asarray(p[e]))
