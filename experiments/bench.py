@@ -238,7 +238,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 view_layout=a.layout,
                 score_tiles_at_once=a.at_once,
             )
-            search = RenderedSearch(load(name), cfg)
+            search = RenderedSearch(load(name), cfg, frames_per_iteration=a.frames)
             w = search.world
             common = {
                 "scene": name,
@@ -250,6 +250,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "tile": a.tile,
                 "layout": a.layout,
                 "tiles_at_once": a.at_once,
+                "frames_per_iteration": search.frames_per_iteration,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
             }
@@ -289,6 +290,9 @@ def main(argv=None) -> int:
         "--layout", choices=("sparse", "dense"), default="sparse", help="StaticConfig.view_layout"
     )
     ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
+    ap.add_argument(
+        "--frames", type=int, default=None, help="rendered: frames per loop iteration (default E/4)"
+    )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(
         "--devices", type=int, default=1, help="local devices to split episodes over (abstract)"

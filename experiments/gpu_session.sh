@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Device calls of issue 6 (on the device machine; JSON to $OUT):
 #   bash experiments/gpu_session.sh floor     the floor, layouts x tiles at once, office
-#   bash experiments/gpu_session.sh scenes    the abstract suite over room, office and floor
+#   bash experiments/gpu_session.sh scenes    the abstract suite over room and office
+#   bash experiments/gpu_session.sh rendered  rendered office1, attention off and on
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
@@ -19,5 +20,10 @@ scenes)
     timeout 400 python experiments/bench.py --scenes room office --batches 1 1024 16384 \
         --reference-episodes 20 --tile 128 --chunk 16384 --layout "${LAYOUT:-dense}" \
         --at-once "${AT_ONCE:-0}" --json "$out/bench-abstract.json"
+    ;;
+rendered)
+    timeout 500 python experiments/bench.py --mode rendered --scenes office1 --batches 1024 \
+        --chunk 1024 --tile 128 --layout dense --at-once 0 --frames "${FRAMES:-1024}" \
+        --json "$out/bench-rendered.json"
     ;;
 esac
