@@ -240,6 +240,7 @@ def main_rendered(a, key, device) -> list[dict]:
             )
             search = RenderedSearch(load(name), cfg, frames_per_iteration=a.frames)
             w = search.world
+            layout = episode.table_layout(w, cfg)
             common = {
                 "scene": name,
                 "voxels": int(np.prod(w.shape)),
@@ -248,7 +249,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "attention": False,
                 "device": device,
                 "tile": a.tile,
-                "layout": a.layout,
+                "layout": layout,
                 "tiles_at_once": a.at_once,
                 "frames_per_iteration": search.frames_per_iteration,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
@@ -287,7 +288,10 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
     ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
     ap.add_argument(
-        "--layout", choices=("sparse", "dense"), default="sparse", help="StaticConfig.view_layout"
+        "--layout",
+        choices=("auto", "sparse", "dense"),
+        default="auto",
+        help="StaticConfig.view_layout",
     )
     ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
     ap.add_argument(
@@ -353,7 +357,8 @@ def main(argv=None) -> int:
                 score_tiles_at_once=a.at_once,
             )
             rec = bench_jax(world, cfg, params, batch, key, a.devices)
-            records.append({**common, **rec, "devices": a.devices})
+            layout = episode.table_layout(world, cfg)
+            records.append({**common, **rec, "devices": a.devices, "layout": layout})
             print(
                 f"{name}: jaxsearch batch {batch}: {rec['episode_steps_per_s']:.0f} steps/s",
                 file=sys.stderr,

@@ -100,7 +100,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         # each tile reads its position's tables once (8 bytes an entry: index + value, or two
         # f32 rows); each belief is read once
         "score_bytes": tiles * entries * 8 + slots * world.num_admissible * 4,
-        "layout": config.view_layout,
+        "layout": episode.table_layout(world, config),
         "tiles_at_once": config.score_tiles_at_once,
     }
 
@@ -110,7 +110,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="office")
     ap.add_argument("--slots", nargs="+", type=int, default=[1024, 4096])
     ap.add_argument("--tiles", nargs="+", type=int, default=[128])
-    ap.add_argument("--layouts", nargs="+", default=["sparse"], choices=["sparse", "dense"])
+    ap.add_argument("--layouts", nargs="+", default=["auto"], choices=["auto", "sparse", "dense"])
     ap.add_argument("--at-once", nargs="+", type=int, default=[1], help="score_tiles_at_once")
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)

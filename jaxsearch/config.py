@@ -237,10 +237,13 @@ class StaticConfig:
         score_tile: episodes per tile of the grouped scoring (planner.score_episodes).
         score_tiles_at_once: tiles scored together, vectorized (0 = all; 1 = a loop that skips
             empty tiles, best on a CPU; planner.score_episodes).
-        view_layout: how ``episode.view_tables`` stores the view geometry: "sparse" (default;
-            only the voxels each view can see, gathered per decision) or "dense" (P x (2V + P)
-            x A blocks, multiplied per decision; more memory).  Results agree to float32
-            rounding (BENCHMARKS.md compares their speed).
+        view_layout: how ``episode.view_tables`` stores the view geometry: "dense" (P x
+            (2V + P) x A f32 blocks, one product per decision), "sparse" (only the voxels each
+            view can see, 2-7% of them, gathered per decision: far less memory, about the same
+            speed on a CPU, slower on a GPU; BENCHMARKS.md) or "auto" (default: dense while
+            the blocks take at most ``dense_tables_max_bytes``, else sparse).  Decisions are the
+            same in every layout (tested).
+        dense_tables_max_bytes: the "auto" layout's limit (default 2 GiB).
     """
 
     voxel_size_m: float = 0.05
@@ -263,7 +266,8 @@ class StaticConfig:
     placement_tries: int = 32
     score_tile: int = 32
     score_tiles_at_once: int = 1
-    view_layout: str = "sparse"
+    view_layout: str = "auto"
+    dense_tables_max_bytes: int = 2 << 30
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -296,10 +300,11 @@ class StaticConfig:
         _check_range(o, "placement_tries", self.placement_tries, 1, 4096)
         _check_range(o, "score_tile", self.score_tile, 1, 4096)
         _check_range(o, "score_tiles_at_once", self.score_tiles_at_once, 0, 1 << 20)
-        if self.view_layout not in ("sparse", "dense"):
+        if self.view_layout not in ("auto", "sparse", "dense"):
             raise ConfigError(
-                f"{o}.view_layout = {self.view_layout!r}; allowed 'sparse' or 'dense'"
+                f"{o}.view_layout = {self.view_layout!r}; allowed 'auto', 'sparse' or 'dense'"
             )
+        _check_range(o, "dense_tables_max_bytes", self.dense_tables_max_bytes, 0, 1 << 50)
         for name in (
             "max_actions",
             "image_width",
@@ -308,6 +313,7 @@ class StaticConfig:
             "placement_tries",
             "score_tile",
             "score_tiles_at_once",
+            "dense_tables_max_bytes",
         ):
             if not isinstance(getattr(self, name), int):
                 raise ConfigError(f"{o}.{name} must be an int, got {getattr(self, name)!r}")

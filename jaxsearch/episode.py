@@ -644,6 +644,16 @@ _build_dense = jax.jit(planner.build_view_tables, static_argnames=("config",))
 _TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
 
 
+def table_layout(world: World, config: StaticConfig) -> str:
+    """The view-table layout ``config.view_layout`` resolves to for ``world``: "auto" is
+    "dense" while the dense blocks (P x (2V + P) x A f32) fit ``config.dense_tables_max_bytes``."""
+    if config.view_layout != "auto":
+        return config.view_layout
+    num_p, num_v = world.num_positions, int(config.view_angles().shape[0])
+    dense_bytes = 4 * num_p * (2 * num_v + num_p) * world.num_admissible
+    return "dense" if dense_bytes <= config.dense_tables_max_bytes else "sparse"
+
+
 def view_tables(world: World, config: StaticConfig, params: Params) -> planner.Tables:
     """The view tables of (world, config, params.model) in the layout ``config.view_layout``
     (:func:`planner.build_sparse_view_tables` or :func:`planner.build_view_tables`), cached for
@@ -659,7 +669,7 @@ def view_tables(world: World, config: StaticConfig, params: Params) -> planner.T
     if hit is not None and hit[0] is world:
         _TABLE_CACHE.move_to_end(key)
         return hit[1]
-    if config.view_layout == "dense":
+    if table_layout(world, config) == "dense":
         tables = _build_dense(world, config=config, profile=model)
     else:
         tables = planner.build_sparse_view_tables(world, config, model)

@@ -76,10 +76,20 @@ def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
 
 def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coarse_config, params):
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
-    sparse = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 48))
+    sparse_cfg = coarse_config.replace(view_layout="sparse")
+    sparse = as_np(episode.run_episodes(key, coarse_room, sparse_cfg, params, 48))
     dense_cfg = coarse_config.replace(view_layout="dense")
     dense = as_np(episode.run_episodes(key, coarse_room, dense_cfg, params, 48))
     assert isinstance(episode.view_tables(coarse_room, dense_cfg, params), planner.ViewTables)
+    tables = episode.view_tables(coarse_room, sparse_cfg, params)
+    assert isinstance(tables, planner.SparseViewTables)
+    # "auto" picks dense while the blocks fit the limit, sparse beyond it
+    a, num_p = coarse_room.num_admissible, coarse_room.num_positions
+    need = 4 * num_p * (2 * tables.num_views + num_p) * a
+    assert episode.table_layout(coarse_room, coarse_config) == "dense"
+    small = coarse_config.replace(dense_tables_max_bytes=need - 1)
+    assert episode.table_layout(coarse_room, small) == "sparse"
+    assert episode.table_layout(coarse_room, small.replace(dense_tables_max_bytes=need)) == "dense"
     for k in ("found", "actions", "moves", "view_log", "position_log", "target_index"):
         np.testing.assert_array_equal(sparse[k], dense[k], err_msg=k)
     for k in ("time_s", "distance_m", "final_p_out"):
