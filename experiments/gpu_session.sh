@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Device calls of issue 6 (on the device machine; JSON to $OUT):
 #   bash experiments/gpu_session.sh floor     the floor, layouts x tiles at once, office
+#   bash experiments/gpu_session.sh floor-short  the floor, dense tables only (one call's budget)
 #   bash experiments/gpu_session.sh scenes    the abstract suite over room and office
 #   bash experiments/gpu_session.sh rendered  rendered office1, attention off and on
 set -u
@@ -15,6 +16,12 @@ floor)
         --slots 16384 --tiles 128 --json "$out/floor-office-loop-16384.json"
     timeout 200 python experiments/bench.py --scenes floor --batches 4096 --reference-episodes 5 \
         --tile 128 --chunk 4096 --layout dense --at-once 0 --json "$out/bench-floor-scene.json"
+    ;;
+floor-short)
+    timeout 170 python experiments/floor.py --scene office --layouts dense --at-once 0 \
+        --slots 4096 16384 --tiles 128 --json "$out/floor-office-at-once.json"
+    timeout 80 python experiments/floor.py --scene office --layouts dense --at-once 1 \
+        --slots 16384 --tiles 128 --json "$out/floor-office-loop-16384.json"
     ;;
 scenes)
     timeout 400 python experiments/bench.py --scenes room office --batches 1 1024 16384 \
