@@ -5,8 +5,8 @@
 
 Left: episode-steps/s against the batch (episodes in one call), one line per scene and
 device, the NumPy reference as a dashed level.  Right: the cost of one episode-step (s,
-the inverse rate) at each device's largest batch against the scene's admissible voxels,
-beside the reference's.  Only abstract-mode records are used.
+the inverse rate) at the largest batch that every scene of a device was run at, against the
+scene's admissible voxels, beside the reference's.  Only abstract-mode records are used.
 """
 
 from __future__ import annotations
@@ -55,9 +55,15 @@ def plot(records: list[dict], out: Path) -> None:
     ax_e.set_title("throughput against batch (dashed: NumPy reference)")
     ax_e.legend(fontsize=7)
     by_impl: dict[str, list[tuple[int, float]]] = {}
+    shared: dict[str, set[int]] = {}  # per device: the batches every scene was run at
+    for (dev, _scene), rs in groups.items():
+        batches = {r["batch"] for r in rs if r["impl"] == "jaxsearch"}
+        shared[dev] = shared[dev] & batches if dev in shared else batches
     for (dev, _scene), rs in groups.items():
         for impl in ("jaxsearch", "reference"):
             sel = [r for r in rs if r["impl"] == impl]
+            if impl == "jaxsearch" and shared[dev]:
+                sel = [r for r in sel if r["batch"] == max(shared[dev])]
             if sel:
                 best = max(sel, key=lambda r: r["batch"])
                 label = (

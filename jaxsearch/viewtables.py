@@ -7,9 +7,12 @@ every view at every candidate position is computed once.  Two layouts hold it:
   jitted run can vmap or differentiate over the detection profile (``episode._run``).
 * :class:`SparseViewTables` (compact): only the voxels where b > 0, which are 2-7% of the
   admissible voxels for one view (office: 1880 of 44377 on average).  Built on the host from
-  concrete values and used by every call that has them (``episode.view_tables``).  Scoring a
-  belief then gathers its values at the stored voxels instead of multiplying mostly zeros, and
-  the tables take a few MB instead of P x (2 V + P) x A floats (184 MB in the office).
+  concrete values (``episode.view_tables`` with ``StaticConfig.view_layout`` "sparse", or
+  "auto" when the dense blocks would be too large).  Scoring a belief then gathers its values at
+  the stored voxels instead of multiplying mostly zeros, and the tables take tens of MB instead
+  of P x (2 V + P) x A floats (the 10 x 8 x 2.5 m floor scene: 76 MB instead of 2.7 GB).  The
+  gathers cost XLA more per element than the dense products' multiply-adds, so this saves
+  memory, not time (BENCHMARKS.md).
 
 Both expose the same reading methods (``b``, ``b_position``, ``union``) and are scored by the
 functions of :mod:`jaxsearch.planner`.
