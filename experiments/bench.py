@@ -29,7 +29,6 @@ the NumPy reference AIM (``jaxsearch.reference.aim``, one frame at a time) in th
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 import time
@@ -39,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, parallel
+from jaxsearch import episode, parallel, results
 from jaxsearch.config import Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
@@ -257,6 +256,7 @@ def main_rendered(a, key, device) -> list[dict]:
             }
             rec = bench_rendered(search, params, batch, key)
             records.append({**common, "mode": "rendered", **rec})
+            write_records(a.json, records)
             print(
                 f"{name}: rendered batch {batch}: {rec['episodes_per_s']:.2f} eps/s",
                 file=sys.stderr,
@@ -264,6 +264,7 @@ def main_rendered(a, key, device) -> list[dict]:
             on = params.replace(attention=AttentionParams(enabled=True))
             rec_on = bench_rendered(search, on, batch, key)
             records.append({**common, "mode": "rendered", **rec_on, "attention": True})
+            write_records(a.json, records)
             print(
                 f"{name}: rendered + attention batch {batch}: "
                 f"{rec_on['episodes_per_s']:.2f} eps/s, {rec_on['episode_steps_per_s']:.1f} "
@@ -273,6 +274,7 @@ def main_rendered(a, key, device) -> list[dict]:
             )
             abstract = bench_jax(w, cfg, params, batch, key)
             records.append({**common, "mode": "abstract", **abstract})
+            write_records(a.json, records)
             ratio = abstract["episode_steps_per_s"] / rec["episode_steps_per_s"]
             print(f"{name}: abstract/rendered steps/s = {ratio:.1f}", file=sys.stderr)
     return records
@@ -348,6 +350,7 @@ def main(argv=None) -> int:
         if a.reference_episodes > 0:
             rec = bench_reference(world, config, params, a.reference_episodes, key)
             records.append({**common, **rec, "device": "numpy-cpu"})
+            write_records(a.json, records)
             print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
             cfg = config.replace(
@@ -359,6 +362,7 @@ def main(argv=None) -> int:
             rec = bench_jax(world, cfg, params, batch, key, a.devices)
             layout = episode.table_layout(world, cfg)
             records.append({**common, **rec, "devices": a.devices, "layout": layout})
+            write_records(a.json, records)
             print(
                 f"{name}: jaxsearch batch {batch}: {rec['episode_steps_per_s']:.0f} steps/s",
                 file=sys.stderr,
@@ -369,11 +373,11 @@ def main(argv=None) -> int:
 
 
 def write_records(path: Path | None, records: list[dict]) -> None:
-    """The benchmark's JSON: {"machine": ..., "records": [...]} (nothing when path is None)."""
-    if path is None:
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"machine": machine(), "records": records}, indent=2) + "\n")
+    """The benchmark's JSON: {"machine": ..., "records": [...]} (nothing when path is None).
+
+    Written after every record, so a run that is cut off keeps what it measured."""
+    if path is not None:  # atomic: a run cut off mid-way leaves the last complete file
+        results.write_json({"machine": machine(), "records": records}, path)
 
 
 def print_table(records: list[dict]) -> None:

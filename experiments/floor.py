@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, planner
+from jaxsearch import episode, planner, results
 from jaxsearch.config import Params, StaticConfig
 from jaxsearch.world import load_world
 
@@ -157,6 +157,8 @@ def main(argv=None) -> int:
         }
         records.append(rec)
         print(json.dumps(rec), flush=True)
+        if a.json:  # after every record: a run cut off keeps what it measured
+            results.write_json({"machine": machine(), "records": records}, a.json)
     print(
         "\n| layout | at once | slots | tile | fixed batch looks/s | streamed looks/s "
         "| floor looks/s | of floor | iteration ms | scoring share | scoring GB/s |"
@@ -170,9 +172,6 @@ def main(argv=None) -> int:
             f"| {r['fraction_of_floor']:.1%} | {1e3 * r['iteration_s']:.2f} "
             f"| {r['score_fraction_of_iteration']:.0%} | {r['score_bandwidth_Bps'] / 1e9:.0f} |"
         )
-    if a.json:
-        a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps({"machine": machine(), "records": records}, indent=2) + "\n")
     return 0
 
 

@@ -1,0 +1,57 @@
+"""The benchmark scripts run end to end on small sizes and write the records issue 6 asks for."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMA = {"impl", "batch", "voxels", "mode", "attention", "device", "episode_steps_per_s",
+          "episodes_per_s", "compile_s", "peak_bytes"}  # fmt: skip
+
+
+def run(script: str, *args: str) -> str:
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / script), *args],
+        cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+def test_bench_records_reference_and_batches_and_the_plot_reads_them(tmp_path):
+    out = tmp_path / "bench.json"
+    args = "--scenes room --batches 1 16 --reference-episodes 2 --layout sparse --json"
+    table = run("bench.py", *args.split(), str(out))
+    doc = json.loads(out.read_text())
+    assert doc["machine"].startswith("cpu")
+    recs = doc["records"]
+    assert [r["impl"] for r in recs] == ["reference", "jaxsearch", "jaxsearch"]
+    for r in recs:
+        assert SCHEMA <= set(r), SCHEMA - set(r)
+        assert r["episode_steps_per_s"] > 0 and r["episodes_per_s"] > 0 and r["peak_bytes"] > 0
+        assert r["voxels"] == 80 * 60 * 40 and r["mode"] == "abstract" and not r["attention"]
+    assert [r["batch"] for r in recs[1:]] == [1, 16]
+    assert all(r["layout"] == "sparse" for r in recs[1:])
+    assert "| room |" in table and "vs reference" in table
+    png = tmp_path / "scaling.png"
+    run("scaling_plot.py", str(out), "--out", str(png))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
+    out = tmp_path / "floor.json"
+    args = "--scene room --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 --layouts sparse dense"
+    table = run("floor.py", *args.split(), "--json", str(out))
+    recs = json.loads(out.read_text())["records"]
+    assert [r["layout"] for r in recs] == ["sparse", "dense"]
+    for r in recs:
+        assert r["bandwidth_Bps"] > 1e8
+        assert 0 < r["fraction_of_floor"] < 1
+        assert r["floor_looks_per_s"] > r["streamed_looks_per_s"] > 0
+        assert 0 < r["score_fraction_of_iteration"] <= 1.5  # separately timed, so not exactly <= 1
+        assert r["decisions_per_look"] >= 1
+    # the same episodes in both layouts: the same decisions per look
+    assert recs[0]["decisions_per_look"] == recs[1]["decisions_per_look"]
+    assert "| sparse |" in table and "| dense |" in table
