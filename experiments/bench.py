@@ -344,7 +344,6 @@ def main(argv=None) -> int:
             "attention": False,
             "device": device,
             "tile": a.tile,
-            "layout": a.layout,
             "tiles_at_once": a.at_once,
         }
         if a.reference_episodes > 0:

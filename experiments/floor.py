@@ -90,16 +90,15 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)
     tiles = int(np.sum(-(-counts // tile)))
-    if isinstance(tables, planner.SparseViewTables):  # stored (voxel, view) entries + unions
-        entries = tables.index.shape[1] * tables.index.shape[2] + tables.union_mask.size // 2
-    else:
-        entries = tables.blocks.shape[1] * tables.blocks.shape[2] // 2
+    if isinstance(tables, planner.SparseViewTables):  # a position's entries + the unions
+        tile_bytes = tables.index[0].nbytes + tables.value[0].nbytes + tables.union_mask.nbytes
+    else:  # a position's block
+        tile_bytes = tables.blocks[0].nbytes
     return {
         "score_s": best_time(score, state),
         "iteration_s": best_time(iterate, state, draws),
-        # each tile reads its position's tables once (8 bytes an entry: index + value, or two
-        # f32 rows); each belief is read once
-        "score_bytes": tiles * entries * 8 + slots * world.num_admissible * 4,
+        # each tile reads its position's tables once; each belief is read once
+        "score_bytes": tiles * tile_bytes + slots * world.num_admissible * 4,
         "layout": episode.table_layout(world, config),
         "tiles_at_once": config.score_tiles_at_once,
     }

@@ -381,11 +381,7 @@ def step(
         look = observe or _abstract_hook(world, config)
         out = look(draws, here, pan, tilt, state.actions, params)
         found, saliency = out if isinstance(out, tuple) else (out, None)
-    if isinstance(tables, planner.SparseViewTables):
-        idx, val = tables.view_entries(here, view)
-        p_new, p_out_new = belief.bayes_update_entries(state.p, state.p_out, idx, val)
-    else:
-        p_new, p_out_new = belief.bayes_update(state.p, state.p_out, tables.b(here, view))
+    p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view)
     if saliency is not None:
         raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
         on = params.attention.enabled

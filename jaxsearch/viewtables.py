@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import geometry, sensor
+from jaxsearch import belief, geometry, sensor
 from jaxsearch.config import DetectionProfile, StaticConfig
 
 if TYPE_CHECKING:
@@ -64,6 +64,12 @@ class ViewTables:
     def union(self) -> jax.Array:
         """f32[P, A] indicator of the union of influence ranges at each position."""
         return self.blocks[0, 2 * self.num_views :]
+
+    def after_miss(
+        self, p: jax.Array, p_out: jax.Array, position: jax.Array, view: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """The belief (p f32[A], p_out f32[]) after an unsuccessful look: eq. (2)."""
+        return belief.bayes_update(p, p_out, self.b(position, view))
 
 
 jax.tree_util.register_dataclass(
@@ -123,6 +129,13 @@ class SparseViewTables:
     def union(self) -> jax.Array:
         """f32[P, A] indicator of the union of influence ranges at each position."""
         return self.union_mask
+
+    def after_miss(
+        self, p: jax.Array, p_out: jax.Array, position: jax.Array, view: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """The belief (p f32[A], p_out f32[]) after an unsuccessful look: eq. (2), touching only
+        the view's stored entries before the normalization."""
+        return belief.bayes_update_entries(p, p_out, *self.view_entries(position, view))
 
 
 jax.tree_util.register_dataclass(
@@ -204,14 +217,14 @@ def build_sparse_view_tables(
             idx = np.full(rows * row_width, num_a, np.int32)
             val = np.zeros(rows * row_width, np.float32)
             idx[: nz.size], val[: nz.size] = nz, bv[nz]
-            first.append(sum(len(r) for r in rows_idx))
+            first.append(sum(len(r) for r in rows_view))
             rows_idx.append(idx.reshape(rows, row_width))
             rows_val.append(val.reshape(rows, row_width))
             rows_view.append(np.full(rows, v, np.int32))
         per_position.append((rows_idx, rows_val, rows_view, first, (b > 0).any(0)))
     num_v = int(config.view_angles().shape[0])
-    per_view = max(max(len(r) for r in pp[0]) for pp in per_position)
-    num_rows = max(sum(len(r) for r in pp[0]) for pp in per_position) + max(per_view, 1)
+    per_view = max(1, max(len(r) for pp in per_position for r in pp[2]))
+    num_rows = max(sum(len(r) for r in pp[2]) for pp in per_position) + per_view
     index = np.full((num_p, num_rows, row_width), num_a, np.int32)
     value = np.zeros((num_p, num_rows, row_width), np.float32)
     row_view = np.full((num_p, num_rows), num_v, np.int32)
@@ -233,5 +246,5 @@ def build_sparse_view_tables(
         num_positions=num_p,
         num_views=num_v,
         num_admissible=num_a,
-        rows_per_view=max(per_view, 1),
+        rows_per_view=per_view,
     )

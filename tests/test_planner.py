@@ -58,6 +58,14 @@ def test_sparse_tables_hold_exactly_the_dense_entries(coarse_room, coarse_config
             assert len(np.unique(mine)) == len(mine)
             want = np.flatnonzero(np.asarray(dense.b(j, view)) > 0)
             np.testing.assert_array_equal(np.sort(mine), want)
+    rng = np.random.default_rng()
+    p = rng.random(a).astype(np.float32)
+    p *= 0.9 / p.sum()
+    for j, view in zip(rng.integers(0, dense.num_positions, 5), rng.integers(0, v, 5), strict=True):
+        got = sparse.after_miss(jnp.asarray(p), jnp.float32(0.1), j, view)
+        want = dense.after_miss(jnp.asarray(p), jnp.float32(0.1), j, view)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-6, atol=1e-12)
 
 
 @pytest.mark.parametrize("kind", ["dense", "sparse"])
