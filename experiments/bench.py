@@ -288,7 +288,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reference-episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
-    ap.add_argument("--tile", type=int, default=32, help="StaticConfig.score_tile")
+    ap.add_argument("--tile", type=int, default=128, help="StaticConfig.score_tile")
     ap.add_argument(
         "--layout",
         choices=("auto", "sparse", "dense"),

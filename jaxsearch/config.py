@@ -264,7 +264,7 @@ class StaticConfig:
     episode_chunk: int = 256
     placement: str = "findable"
     placement_tries: int = 32
-    score_tile: int = 32
+    score_tile: int = 128
     score_tiles_at_once: int = 1
     view_layout: str = "auto"
     dense_tables_max_bytes: int = 2 << 30
