@@ -82,7 +82,7 @@ def bench_reference(world, config, params, episodes: int, key) -> dict:
     }
 
 
-def _timed_twice(run, key):
+def timed_twice(run, key):
     """(result, compile_s, run_s) of ``run(key)``: the first call compiles, the second runs
     (with a new key)."""
     t0 = time.perf_counter()
@@ -116,7 +116,7 @@ def bench_jax(world, config, params, batch: int, key, devices: int = 1) -> dict:
         run = lambda k: parallel.run_episodes_sharded(  # noqa: E731
             k, world, config, params, batch, devices=devices
         )
-    res, compile_s, run_s = _timed_twice(run, key)
+    res, compile_s, run_s = timed_twice(run, key)
     eps = jnp.arange(batch, dtype=jnp.int32)
     prm = episode.canonical_params(params)
     tables = episode.view_tables(world, config, prm)  # the function timed above
@@ -213,7 +213,7 @@ def print_attention_table(records: list[dict]) -> None:
 
 
 def bench_rendered(search, params, batch: int, key) -> dict:
-    res, compile_s, run_s = _timed_twice(lambda k: search.run(k, params, batch), key)
+    res, compile_s, run_s = timed_twice(lambda k: search.run(k, params, batch), key)
     return {
         **_record(res, batch, compile_s, run_s, 0),
         "found_rate": float(np.asarray(res.found).mean()),

@@ -40,6 +40,7 @@ from jaxsearch.config import Params, StaticConfig
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
+from bench import timed_twice  # noqa: E402
 from bench import machine  # noqa: E402
 
 
@@ -65,11 +66,9 @@ def run_rate(world, config, params, num: int, key) -> dict:
     prm = episode.canonical_params(params)
     tables = episode.view_tables(world, config, prm)
     ids = jnp.arange(num, dtype=jnp.int32)
-    fn = lambda k: episode._run_with_tables(k, world, tables, prm, ids, config)  # noqa: E731
-    jax.block_until_ready(fn(key))
-    t0 = time.perf_counter()
-    res = jax.block_until_ready(fn(jax.random.fold_in(key, 1)))
-    run_s = time.perf_counter() - t0
+    res, _, run_s = timed_twice(
+        lambda k: episode._run_with_tables(k, world, tables, prm, ids, config), key
+    )
     looks = int(np.asarray(res.actions).sum())
     decisions = looks + int(np.asarray(res.moves).sum())
     return {"episodes": num, "looks_per_s": looks / run_s, "decisions_per_look": decisions / looks}
