@@ -40,8 +40,10 @@ from jaxsearch.config import Params, StaticConfig
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import timed_twice  # noqa: E402
-from bench import machine  # noqa: E402
+from bench import (
+    machine,  # noqa: E402
+    timed_twice,  # noqa: E402
+)
 
 
 def best_time(fn, *args, repeats: int = 5) -> float:
