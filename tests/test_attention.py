@@ -16,6 +16,7 @@ from jaxsearch.attention import (
     aim_saliency,
     backproject,
     fuse,
+    fusion,
     search_arrays,
     voxel_saliency,
 )
@@ -392,3 +393,32 @@ def test_the_pipeline_runs_jitted_and_vmapped_on_frames(open_floor):
         )
     )
     np.testing.assert_allclose(out[1], single, atol=1e-3)
+
+
+@given(
+    st.integers(1, 300),
+    st.floats(0.0, 0.999),
+    st.integers(0, 2**31 - 1),
+    st.sampled_from(["normal", "ties", "signs"]),
+)
+def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
+    rng = np.random.default_rng(seed)
+    if kind == "normal":
+        x = rng.normal(size=(3, n))
+    elif kind == "ties":
+        x = rng.integers(0, 4, (3, n)) / 4.0
+    else:
+        x = rng.choice([-0.0, 0.0, -2.5, 1e-30, -1e30, 3.0], (3, n))
+    x = x.astype(np.float32)
+    k = rng.integers(0, n, 3)
+    got = np.asarray(fusion.order_statistic(jnp.asarray(x), jnp.asarray(k)))
+    np.testing.assert_array_equal(got, np.sort(x, axis=-1)[np.arange(3), k])
+    thr, low = (np.asarray(v) for v in fusion.quantile(jnp.asarray(x), jnp.float32(q)))
+    pos = np.float32(q) * np.float32(n - 1)  # where jnp.quantile interpolates, in float32
+    s = np.sort(x, axis=-1).astype(np.float64)
+    w = float(pos - np.floor(pos))
+    want = s[:, int(np.floor(pos))] * (1 - w) + s[:, int(np.ceil(pos))] * w
+    scale = np.maximum(np.abs(x).max(axis=-1), 1e-30)
+    assert np.all(np.abs(thr - want) <= 1e-6 * scale)
+    for i in range(3):  # above the quantile = above the lower order statistic
+        np.testing.assert_array_equal(x[i] > low[i], x[i].astype(np.float64) > want[i])

@@ -4,7 +4,9 @@ For one frame, with AIM's map a (nats) and the backprojection h (in [0, 1]):
 
 * a_n = (a - min a) / (max a - min a), AIM normalized to [0, 1] over the frame;
 * the salient mask M = [a_n > q-quantile of a_n] (paper: q = 0.8), or the smooth
-  sigmoid(sharpness (a_n - threshold)) when ``mask_sharpness`` > 0;
+  sigmoid(sharpness (a_n - threshold)) when ``mask_sharpness`` > 0.  The quantile is found by
+  bisection on the values' bit patterns (:func:`order_statistic`), not by sorting: exact, and
+  on the 2-core CPU 8x faster than ``jnp.quantile``'s sort of a 160 x 120 frame;
 * the masked image's backprojection is h M (the backprojection of a black, masked-out pixel is 0,
   and chromaticity is blind to the mask's scale, so masking the image or the map is the same);
 * conspicuity C = aim_weight a_n + hb_weight h M (paper 0.4 / 0.6), in [0, 1] when the weights
@@ -35,13 +37,58 @@ def normalize(maps: jax.Array) -> jax.Array:
     return (maps - lo) / jnp.maximum(hi - lo, 1e-12)
 
 
+def _sortable(x: jax.Array) -> jax.Array:
+    """u32 keys of f32 values in the same order (the sign bit flipped for x >= 0, all bits for
+    x < 0)."""
+    bits = jax.lax.bitcast_convert_type(x, jnp.uint32)
+    return jnp.where((bits >> 31) == 1, ~bits, bits | jnp.uint32(0x80000000))
+
+
+def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
+    """The k-th smallest (0-based) value of finite f32[..., N] along the last axis, f32[...];
+    ``k`` i32 broadcastable to x.shape[:-1], clipped to [0, N - 1].
+
+    Bisection on the order-preserving u32 keys of the values: 32 rounds of counting the keys
+    at or below the midpoint, so exact, and O(32 N) with no sort.  The value is then gathered
+    from x, so gradients flow to the element selected (as through a sort)."""
+    n = x.shape[-1]
+    k = jnp.clip(jnp.asarray(k, jnp.int32), 0, n - 1)
+    keys = _sortable(x)
+
+    def halve(_, bounds):
+        lo, hi = bounds
+        mid = lo + (hi - lo) // 2
+        enough = jnp.sum(keys <= mid[..., None], axis=-1) >= k + 1
+        return jnp.where(enough, lo, mid + 1), jnp.where(enough, mid, hi)
+
+    found, _ = jax.lax.fori_loop(0, 32, halve, (keys.min(-1), keys.max(-1)))
+    at = jnp.argmax(keys == found[..., None], axis=-1)
+    return jnp.take_along_axis(x, at[..., None], axis=-1)[..., 0]
+
+
+def quantile(x: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(q-quantile, its lower order statistic) of finite f32[..., N] along the last axis.
+
+    The quantile is ``jnp.quantile``'s default (linear interpolation between the order
+    statistics at floor and ceil of q (N - 1)), equal to it up to float32 rounding.  In exact
+    arithmetic the values above the quantile are exactly those above the lower order
+    statistic; the hard mask compares with the latter, so it does not depend on rounding."""
+    n = x.shape[-1]
+    pos = jnp.asarray(q, jnp.float32) * jnp.float32(n - 1)
+    low, high = jnp.floor(pos), jnp.ceil(pos)
+    w_high = pos - low
+    lo_v = order_statistic(x, low.astype(jnp.int32))
+    hi_v = order_statistic(x, high.astype(jnp.int32))
+    return lo_v * (1.0 - w_high) + hi_v * w_high, lo_v
+
+
 def salient_mask(aim_n: jax.Array, params: AttentionParams) -> jax.Array:
     """The mask f32[..., H, W] in [0, 1] of normalized AIM maps: 1 above their
     ``mask_quantile`` (hard), or the sigmoid mask when ``mask_sharpness`` > 0."""
     flat = aim_n.reshape(aim_n.shape[:-2] + (-1,))
-    thr = jnp.quantile(flat, params.mask_quantile, axis=-1)[..., None, None]
-    hard = (aim_n > thr).astype(aim_n.dtype)
-    soft = jax.nn.sigmoid(params.mask_sharpness * (aim_n - thr))
+    thr, low = quantile(flat, params.mask_quantile)
+    hard = (aim_n > low[..., None, None]).astype(aim_n.dtype)
+    soft = jax.nn.sigmoid(params.mask_sharpness * (aim_n - thr[..., None, None]))
     return jnp.where(params.mask_sharpness > 0, soft, hard)
 
 

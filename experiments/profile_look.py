@@ -1,0 +1,186 @@
+"""Where a rendered look's time goes: each stage timed alone on a batch of frames.
+
+    python experiments/profile_look.py --frames 1024 --json profile.json
+
+Renders ``--frames`` looks of office1 from random positions and views (the target placed at a
+random admissible voxel), then times, each as its own jitted call on the whole batch: the render,
+the recognizer, and the attention pipeline's stages (AIM's filter responses, its histogram
+self-information, its blur, backprojection, fusion, pixels to voxels), and the whole pipeline.
+Each call is compiled first and then timed as the median of ``--reps`` runs.  The stages are
+separate kernels here, so their sum can exceed the fused pipeline's time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import episode, results
+from jaxsearch.attention import aim, backprojection, fusion, projection
+from jaxsearch.calibration import rendered_params
+from jaxsearch.config import AttentionParams, StaticConfig
+from jaxsearch.rendered import RenderedSearch
+from jaxsearch.scenes import load
+
+
+def timed(fn, *args, reps: int) -> tuple[float, float]:
+    """(compile s, median run s) of the jitted ``fn(*args)``."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        runs.append(time.perf_counter() - t0)
+    run = float(np.median(runs))
+    return max(first - run, 0.0), run
+
+
+def self_information_onehot(resp: jax.Array, bins: int) -> jax.Array:
+    """Candidate: aim.self_information with the histogram as a compare-and-sum (no scatter)."""
+    h, w, k = resp.shape
+    flat = resp.reshape(h * w, k)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    span = jnp.maximum(hi - lo, 1e-12)
+    idx = jnp.clip(jnp.floor((flat - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+    counts = jnp.sum(idx[:, :, None] == jnp.arange(bins), axis=0, dtype=jnp.int32)  # K, bins
+    got = jnp.take_along_axis(counts.T, idx, axis=0)  # N, K
+    p = got.astype(jnp.float32) / (h * w)
+    return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
+
+
+def responses_conv(images: jax.Array, filters: jax.Array) -> jax.Array:
+    """Candidate: aim.responses by lax.conv (cuDNN on a GPU) instead of FFT."""
+    p = filters.shape[1]
+    pad = p // 2
+    padded = jnp.pad(images, ((0, 0), (pad, p - 1 - pad), (pad, p - 1 - pad), (0, 0)), "reflect")
+    kernel = jnp.transpose(filters, (1, 2, 3, 0))  # P, P, 3, K (HWIO)
+    return jax.lax.conv_general_dilated(
+        padded,
+        kernel,
+        (1, 1),
+        "VALID",
+        dimension_numbers=("NHWC", "HWIO", "NHWC"),
+        precision=jax.lax.Precision.HIGHEST,
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="office1")
+    ap.add_argument("--frames", type=int, default=256)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+
+    search = RenderedSearch(load(a.scene), StaticConfig())
+    w, att = search.world, search.attention
+    prm = episode.canonical_params(
+        rendered_params().replace(attention=AttentionParams(enabled=True))
+    )
+    angles = np.asarray(search.config.view_angles())
+    rng = np.random.default_rng(a.seed)
+    n = a.frames
+    pos = jnp.asarray(rng.integers(0, w.num_positions, n), jnp.int32)
+    view = rng.integers(0, len(angles), n)
+    pan, tilt = jnp.asarray(angles[view, 0]), jnp.asarray(angles[view, 1])
+    tgt = jnp.asarray(rng.choice(np.asarray(search.candidates), n), jnp.int32)
+    yaw = jnp.asarray(rng.uniform(-np.pi, np.pi, n), jnp.float32)
+
+    render = jax.jit(jax.vmap(search.frame))
+    frames = jax.block_until_ready(render(pos, pan, tilt, tgt, yaw))
+    rgb = frames.rgb
+    c = att.config
+    bins, sigma = c.aim_bins, c.blur_sigma_px
+    resp = jax.jit(aim.responses)(rgb, att.filters)
+    info = jax.jit(jax.vmap(lambda r: aim.self_information(r, bins)))(resp)
+    aim_map = jax.jit(lambda x: aim.gaussian_blur(x, sigma))(info)
+    hb = jax.jit(jax.vmap(lambda im: backprojection.backproject_histogram(im, att.histogram)))(rgb)
+    salient = jax.jit(lambda m, h: fusion.fuse(m, h, prm.attention)[2])(aim_map, hb)
+
+    stages = {
+        "render": (render, (pos, pan, tilt, tgt, yaw)),
+        "recognizer": (jax.jit(jax.vmap(search.recognize)), (frames,)),
+        "aim responses (FFT)": (jax.jit(aim.responses), (rgb, att.filters)),
+        "aim self-information": (
+            jax.jit(jax.vmap(lambda r: aim.self_information(r, bins))),
+            (resp,),
+        ),
+        "aim self-information (one-hot)": (
+            jax.jit(jax.vmap(lambda r: self_information_onehot(r, bins))),
+            (resp,),
+        ),
+        "aim responses (conv)": (jax.jit(responses_conv), (rgb, att.filters)),
+        "quantile (sort)": (
+            jax.jit(lambda m: jnp.quantile(m.reshape(n, -1), prm.attention.mask_quantile, axis=-1)),
+            (aim_map,),
+        ),
+        "quantile (bisection)": (
+            jax.jit(lambda m: fusion.quantile(m.reshape(n, -1), prm.attention.mask_quantile)[0]),
+            (aim_map,),
+        ),
+        "aim blur": (jax.jit(lambda x: aim.gaussian_blur(x, sigma)), (info,)),
+        "backprojection": (
+            jax.jit(jax.vmap(lambda im: backprojection.backproject_histogram(im, att.histogram))),
+            (rgb,),
+        ),
+        "fusion": (jax.jit(lambda m, h: fusion.fuse(m, h, prm.attention)), (aim_map, hb)),
+        "fusion: normalize only": (jax.jit(fusion.normalize), (aim_map,)),
+        "pixels to voxels": (
+            jax.jit(
+                jax.vmap(lambda f, s: projection.voxel_saliency(f, s, w, prm.model.d_max_m, 5.0))
+            ),
+            (frames, salient),
+        ),
+        "whole pipeline": (
+            jax.jit(
+                jax.vmap(lambda f: att.frame_saliency(f, w, prm.attention, prm.model.d_max_m, 5.0))
+            ),
+            (frames,),
+        ),
+    }
+    # the candidates must agree with what they replace
+    want_q = jnp.quantile(aim_map.reshape(n, -1), prm.attention.mask_quantile, axis=-1)
+    got_q = fusion.quantile(aim_map.reshape(n, -1), prm.attention.mask_quantile)[0]
+    checks = {
+        "quantile bisection - jnp.quantile, max abs": float(jnp.max(jnp.abs(want_q - got_q))),
+        "one-hot self-information == segment_sum": bool(
+            jnp.all(info == jax.vmap(lambda r: self_information_onehot(r, bins))(resp))
+        ),
+        "conv responses max abs diff": float(
+            jnp.max(jnp.abs(resp - responses_conv(rgb, att.filters)))
+        ),
+        "responses max abs": float(jnp.max(jnp.abs(resp))),
+    }
+    print(checks, file=sys.stderr)
+    device = str(jax.devices()[0].device_kind)
+    records = []
+    for name, (fn, args) in stages.items():
+        compile_s, run_s = timed(fn, *args, reps=a.reps)
+        rec = {
+            "stage": name,
+            "frames": n,
+            "run_s": run_s,
+            "us_per_frame": 1e6 * run_s / n,
+            "compile_s": compile_s,
+            "device": device,
+        }
+        records.append(rec)
+        print(f"{name:28s} {rec['us_per_frame']:9.1f} us/frame  compile {compile_s:5.1f} s",
+              file=sys.stderr)  # fmt: skip
+        if a.json:
+            results.write_json({"scene": a.scene, "checks": checks, "records": records}, a.json)
+    print(json.dumps(records, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
