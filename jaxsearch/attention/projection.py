@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxsearch.frame import Frame, frame_points
 from jaxsearch.world import World
@@ -35,10 +36,14 @@ def pixel_voxels(frame: Frame, world: World, max_range_m: float | jax.Array) -> 
     shape = jnp.asarray(world.shape, jnp.int32)
     inside = jnp.all((ijk >= 0) & (ijk < shape), axis=-1)
     flat = (ijk[..., 0] * shape[1] + ijk[..., 1]) * shape[2] + ijk[..., 2]
-    pos = jnp.searchsorted(world.admissible_index, flat)
-    pos = jnp.minimum(pos, world.num_admissible - 1)
-    hit = ok & inside & (world.admissible_index[pos] == flat)
-    return jnp.where(hit, pos, -1)
+    # voxel -> admissible index (-1 elsewhere): one gather per pixel instead of a binary search
+    lookup = (
+        jnp.full((int(np.prod(world.shape)),), -1, jnp.int32)
+        .at[world.admissible_index]
+        .set(jnp.arange(world.num_admissible, dtype=jnp.int32))
+    )
+    pos = lookup[jnp.where(inside, flat, 0)]
+    return jnp.where(ok & inside & (pos >= 0), pos, -1)
 
 
 def voxel_saliency(
