@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -238,6 +239,65 @@ def ncc_map(
     return jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
 
 
+class _TemplateGroup(NamedTuple):
+    """The bank's templates of one height (static), with their per-template values as arrays
+    (one loop body scores them all: :meth:`Recognizer._better`)."""
+
+    height: int
+    row_edges: tuple[int, ...]
+    count: int
+    width: np.ndarray  # i32[n]
+    col_edges: np.ndarray  # i32[n, 5]
+    t_mean: np.ndarray  # f32[n] mean of the +-1 template
+    t_energy: np.ndarray  # f32[n] sum of its squared deviations
+    floor: np.ndarray  # f32[n] the smallest window energy that counts (min_contrast)
+
+
+def _height_groups(bank: tuple[Template, ...], config: RecognizerConfig) -> list[_TemplateGroup]:
+    """The bank split into runs of equal height, in bank order (so ties break as in a loop
+    over the bank)."""
+    groups: list[list[Template]] = []
+    for t in bank:
+        if groups and groups[-1][0].height == t.height:
+            groups[-1].append(t)
+        else:
+            groups.append([t])
+    out = []
+    for ts in groups:
+        images = [t.image() for t in ts]
+        n = np.array([t.height * t.width for t in ts], np.float64)
+        out.append(
+            _TemplateGroup(
+                height=ts[0].height,
+                row_edges=ts[0].row_edges,
+                count=len(ts),
+                width=np.array([t.width for t in ts], np.int32),
+                col_edges=np.array([t.col_edges for t in ts], np.int32),
+                t_mean=np.array([float(i.mean()) for i in images], np.float32),
+                t_energy=np.array([float(((i - i.mean()) ** 2).sum()) for i in images], np.float32),
+                floor=np.maximum(config.min_contrast**2 * n, 1e-12 * n).astype(np.float32),
+            )
+        )
+    return out
+
+
+class _FrameSums(NamedTuple):
+    """What every template reads off one frame, columns zero-padded to 2 W (+ 1) so that a
+    window of W columns starting at any template column edge stays in range.
+
+    s, s2: integral images f32[H + 1, 2 W + 1] of the gray image minus its mean (offset) and of
+    its square; sz, sz2: the same of the clipped depth minus its mean; expected: f32[H, 2 W]
+    upright face size at each pixel's depth; in_range: bool[H, 2 W]; offset: f32[]."""
+
+    s: jax.Array
+    s2: jax.Array
+    sz: jax.Array
+    sz2: jax.Array
+    expected: jax.Array
+    in_range: jax.Array
+    offset: jax.Array
+
+
 @pytree_dataclass
 class Recognition:
     """The recognizer's output for one frame (leading axes when batched).
@@ -276,6 +336,7 @@ class Recognizer:
         self.intrinsics = np.asarray(intrinsics, np.float32)
         self.width, self.height = int(width), int(height)
         self.bank = template_bank(config, float(self.intrinsics[0]), self.width, self.height)
+        self._groups = _height_groups(self.bank, config)
         fx, fy, cx, cy = self.intrinsics
         u, v = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
         self._ray_norm = np.sqrt(1.0 + ((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2).astype(
@@ -305,31 +366,26 @@ class Recognizer:
         best = jnp.float32(-1.0)
         best_pix = jnp.int32(0)
         best_size = jnp.zeros(2, jnp.int32)
-        for t in self.bank:
-            ncc = ncc_map(image, t, c.min_contrast, c.min_relative_contrast)
-            ny, nx = ncc.shape
-            r0, c0 = t.height // 2, t.width // 2  # centre pixel of each window
-            e = expected[r0 : r0 + ny, c0 : c0 + nx]
-            mid = (t.row_edges[1], t.row_edges[3], t.col_edges[1], t.col_edges[3])
-            m_n = float((mid[1] - mid[0]) * (mid[3] - mid[2]))
-            m_sum = _box(sz, *mid, ny, nx)
-            m_var = _box(sz2, *mid, ny, nx) / m_n - (m_sum / m_n) ** 2
-            counts = (
-                in_range[r0 : r0 + ny, c0 : c0 + nx]
-                & (m_var <= c.max_depth_spread_m**2)
-                & (t.width >= c.min_width_ratio * e)
-                & (t.height >= c.min_height_ratio * e)
-                & (t.width <= c.max_size_ratio * e)
-                & (t.height <= c.max_size_ratio * e)
+        offset = jnp.mean(image)
+        centred = image - offset  # smaller sums, less cancellation in float32
+        w = self.width
+        pad = lambda a: jnp.pad(a, ((0, 0), (0, w)))  # noqa: E731
+        maps = _FrameSums(
+            s=pad(_integral(centred)),
+            s2=pad(_integral(centred * centred)),
+            sz=pad(sz),
+            sz2=pad(sz2),
+            expected=pad(expected),
+            in_range=pad(in_range),
+            offset=offset,
+        )
+        for group in self._groups:  # templates of one height: one loop body each
+            best, best_pix, best_size = jax.lax.fori_loop(
+                0,
+                group.count,
+                lambda i, carry, g=group: self._better(maps, g, i, carry),
+                (best, best_pix, best_size),
             )
-            masked = jnp.where(counts, ncc, -1.0)
-            flat = jnp.argmax(masked)
-            score = masked.reshape(-1)[flat]
-            pix = (flat // nx + r0) * self.width + (flat % nx + c0)
-            better = score > best
-            best = jnp.where(better, score, best)
-            best_pix = jnp.where(better, pix, best_pix)
-            best_size = jnp.where(better, jnp.asarray([t.width, t.height], jnp.int32), best_size)
         row, col = best_pix // self.width, best_pix % self.width
         found_any = best > -1.0
         return Recognition(
@@ -340,6 +396,64 @@ class Recognizer:
             col=col,
             width=jnp.where(found_any, best_size[0], 0),
             height=jnp.where(found_any, best_size[1], 0),
+        )
+
+    def _better(self, maps: _FrameSums, g: _TemplateGroup, i: jax.Array, carry):
+        """Template i of group g against the best so far (score, centre pixel, size): its
+        best counting placement, taken when strictly better.  The same arithmetic as
+        :func:`ncc_map` on windows of all W columns, those past the frame's edge masked."""
+        c = self.config
+        h, big_w = g.height, self.width
+        ny = self.height - h + 1
+        w = jnp.asarray(g.width)[i]
+        cols = jnp.asarray(g.col_edges)[i]
+        rows = g.row_edges
+
+        def read(a, r, col):  # a[r + y, col + x] for y < ny, x < W
+            return jax.lax.dynamic_slice_in_dim(a[r : r + ny], col, big_w, axis=1)
+
+        def box(a, r0, r1, c0, c1):
+            return read(a, r1, c1) - read(a, r0, c1) - (read(a, r1, c0) - read(a, r0, c0))
+
+        cross = jnp.zeros((ny, big_w), jnp.float32)
+        for (m, k), weight in np.ndenumerate(_corner_weights()):
+            if weight != 0.0:
+                cross = cross + float(weight) * read(maps.s, rows[m], cols[k])
+        n = jnp.float32(h) * w.astype(jnp.float32)
+        total = box(maps.s, 0, h, 0, w)
+        energy = box(maps.s2, 0, h, 0, w) - total * total / n
+        numerator = cross - jnp.asarray(g.t_mean)[i] * total
+        floor = jnp.asarray(g.floor)[i]
+        mean = total / n + maps.offset
+        ok = (energy > floor) & (energy >= n * (c.min_relative_contrast * mean) ** 2)
+        score = numerator / jnp.sqrt(jnp.maximum(energy, floor) * jnp.asarray(g.t_energy)[i])
+        ncc = jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
+
+        r0, c0 = h // 2, w // 2  # centre pixel of each window
+        e = read(maps.expected, r0, c0)
+        m_n = float(rows[3] - rows[1]) * (cols[3] - cols[1]).astype(jnp.float32)
+        m_sum = box(maps.sz, rows[1], rows[3], cols[1], cols[3])
+        m_var = box(maps.sz2, rows[1], rows[3], cols[1], cols[3]) / m_n - (m_sum / m_n) ** 2
+        wf = w.astype(jnp.float32)
+        counts = (
+            read(maps.in_range, r0, c0)
+            & (m_var <= c.max_depth_spread_m**2)
+            & (wf >= c.min_width_ratio * e)
+            & (h >= c.min_height_ratio * e)
+            & (wf <= c.max_size_ratio * e)
+            & (h <= c.max_size_ratio * e)
+            & (jnp.arange(big_w) <= big_w - w)[None, :]  # the window inside the frame
+        )
+        masked = jnp.where(counts, ncc, -1.0)
+        flat = jnp.argmax(masked)
+        top = masked.reshape(-1)[flat]
+        pix = (flat // big_w + r0) * big_w + (flat % big_w + c0)
+        best, best_pix, best_size = carry
+        better = top > best
+        return (
+            jnp.where(better, top, best),
+            jnp.where(better, pix, best_pix),
+            jnp.where(better, jnp.stack([w, jnp.int32(h)]), best_size),
         )
 
 

@@ -13,6 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from jaxsearch import calibration as cal
+from jaxsearch import reference
 from jaxsearch.config import ConfigError, StaticConfig
 from jaxsearch.recognizer import (
     CODE,
@@ -170,6 +171,30 @@ def test_recognizer_jit_vmap_per_frame_and_compile_once(hall):
     assert bool(batched.detected[3]) and float(batched.score[3]) > 0.8
     assert float(flipped.score[0]) < 0.8 < float(flipped.score[3])
     assert gray(frames.rgb).shape == (4, 120, 160)
+
+
+def test_recognizer_matches_the_numpy_reference_on_rendered_frames(hall):
+    renderer, rec = hall
+    seed = int(np.random.default_rng().integers(1 << 30))
+    cond = cal.sample_conditions(seed, 10, distance_range_m=(0.4, 3.4), max_facing_rad=1.2)
+    frames = jax.jit(jax.vmap(lambda *a: renderer.render(*a)))(
+        *(jnp.asarray(getattr(cond, f)) for f in ("x", "y", "yaw")),
+        jnp.zeros(10), jnp.asarray(cond.tilt), jnp.asarray(cond.target_pos),
+        jnp.asarray(cond.target_yaw),
+    )  # fmt: skip
+    ours = jax.jit(jax.vmap(rec.__call__))(frames.rgb, frames.depth)
+    thr = rec.config.threshold
+    for i in range(10):
+        want = reference.recognize(
+            np.asarray(gray(frames.rgb[i])), np.asarray(frames.depth[i]), rec.bank,
+            rec.config, float(rec.intrinsics[0]), rec._ray_norm.astype(np.float64),
+        )  # fmt: skip
+        score = float(ours.score[i])
+        assert abs(score - want[0]) <= 2e-3, (seed, i, score, want)
+        if abs(want[0] - thr) > 2e-3:
+            assert bool(ours.detected[i]) == (want[0] >= thr), (seed, i)
+        if want[0] > 0.5:  # a real match: the same place (neighbouring windows may tie)
+            assert abs(int(ours.row[i]) - want[1]) <= 2 and abs(int(ours.col[i]) - want[2]) <= 2
 
 
 def test_fit_recovers_a_known_profile_from_bernoulli_draws():
