@@ -56,6 +56,36 @@ def self_information_onehot(resp: jax.Array, bins: int) -> jax.Array:
     return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
 
 
+def _bins(resp: jax.Array, bins: int) -> jax.Array:
+    h, w, k = resp.shape
+    flat = resp.reshape(h * w, k)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    span = jnp.maximum(hi - lo, 1e-12)
+    return jnp.clip(jnp.floor((flat - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+
+
+def self_information_rows(resp: jax.Array, bins: int) -> jax.Array:
+    """Candidate: the compare-and-sum histogram reduced along the minor (pixel) axis."""
+    h, w, k = resp.shape
+    idx = _bins(resp, bins).T  # K, N
+    counts = jnp.sum(idx[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
+    got = jnp.take_along_axis(counts, idx, axis=1)  # K, N
+    return -jnp.sum(jnp.log(got.astype(jnp.float32) / (h * w)), axis=0).reshape(h, w)
+
+
+def self_information_copies(resp: jax.Array, bins: int, copies: int = 16) -> jax.Array:
+    """Candidate: the scatter histogram into ``copies`` private copies (pixel mod copies)."""
+    h, w, k = resp.shape
+    idx = _bins(resp, bins)  # N, K
+    n = h * w
+    copy = (jnp.arange(n, dtype=jnp.int32) % copies)[:, None]
+    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :] + (bins * k) * copy
+    counts = jax.ops.segment_sum(jnp.ones(n * k), seg.ravel(), num_segments=copies * k * bins)
+    counts = counts.reshape(copies, k * bins).sum(0)
+    p = counts[idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :]] / n
+    return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
+
+
 def responses_conv(images: jax.Array, filters: jax.Array) -> jax.Array:
     """Candidate: aim.responses by lax.conv (cuDNN on a GPU) instead of FFT."""
     p = filters.shape[1]
@@ -118,6 +148,18 @@ def main(argv=None) -> int:
             jax.jit(jax.vmap(lambda r: self_information_onehot(r, bins))),
             (resp,),
         ),
+        "aim self-information (one-hot, row reduce)": (
+            jax.jit(jax.vmap(lambda r: self_information_rows(r, bins))),
+            (resp,),
+        ),
+        "aim self-information (16 copies)": (
+            jax.jit(jax.vmap(lambda r: self_information_copies(r, bins, 16))),
+            (resp,),
+        ),
+        "aim self-information (64 copies)": (
+            jax.jit(jax.vmap(lambda r: self_information_copies(r, bins, 64))),
+            (resp,),
+        ),
         "aim responses (conv)": (jax.jit(responses_conv), (rgb, att.filters)),
         "quantile (sort)": (
             jax.jit(lambda m: jnp.quantile(m.reshape(n, -1), prm.attention.mask_quantile, axis=-1)),
@@ -155,6 +197,10 @@ def main(argv=None) -> int:
         "one-hot self-information == segment_sum": bool(
             jnp.all(info == jax.vmap(lambda r: self_information_onehot(r, bins))(resp))
         ),
+        "self-information variants, max abs diff": [
+            float(jnp.max(jnp.abs(info - jax.vmap(lambda r, f=f: f(r, bins))(resp))))
+            for f in (self_information_onehot, self_information_rows, self_information_copies)
+        ],
         "conv responses max abs diff": float(
             jnp.max(jnp.abs(resp - responses_conv(rgb, att.filters)))
         ),

@@ -411,8 +411,14 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
         x = rng.choice([-0.0, 0.0, -2.5, 1e-30, -1e30, 3.0], (3, n))
     x = x.astype(np.float32)
     k = rng.integers(0, n, 3)
-    got = np.asarray(fusion.order_statistic(jnp.asarray(x), jnp.asarray(k)))
-    np.testing.assert_array_equal(got, np.sort(x, axis=-1)[np.arange(3), k])
+    want_k = np.sort(x, axis=-1)[np.arange(3), k]
+    for method in (  # the public one, and both of its platforms' ways
+        fusion.order_statistic,
+        fusion._order_statistic_by_bisection,
+        fusion._order_statistic_by_sort,
+    ):
+        got = np.asarray(method(jnp.asarray(x), jnp.asarray(k, jnp.int32)))
+        np.testing.assert_array_equal(got, want_k)
     thr, low = (np.asarray(v) for v in fusion.quantile(jnp.asarray(x), jnp.float32(q)))
     pos = np.float32(q) * np.float32(n - 1)  # where jnp.quantile interpolates, in float32
     s = np.sort(x, axis=-1).astype(np.float64)

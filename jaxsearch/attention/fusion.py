@@ -4,9 +4,8 @@ For one frame, with AIM's map a (nats) and the backprojection h (in [0, 1]):
 
 * a_n = (a - min a) / (max a - min a), AIM normalized to [0, 1] over the frame;
 * the salient mask M = [a_n > q-quantile of a_n] (paper: q = 0.8), or the smooth
-  sigmoid(sharpness (a_n - threshold)) when ``mask_sharpness`` > 0.  The quantile is found by
-  bisection on the values' bit patterns (:func:`order_statistic`), not by sorting: exact, and
-  on the 2-core CPU 8x faster than ``jnp.quantile``'s sort of a 160 x 120 frame;
+  sigmoid(sharpness (a_n - threshold)) when ``mask_sharpness`` > 0.  The quantile comes from
+  two order statistics (:func:`order_statistic`; on a CPU by bisection instead of a sort);
 * the masked image's backprojection is h M (the backprojection of a black, masked-out pixel is 0,
   and chromaticity is blind to the mask's scale, so masking the image or the map is the same);
 * conspicuity C = aim_weight a_n + hb_weight h M (paper 0.4 / 0.6), in [0, 1] when the weights
@@ -44,15 +43,7 @@ def _sortable(x: jax.Array) -> jax.Array:
     return jnp.where((bits >> 31) == 1, ~bits, bits | jnp.uint32(0x80000000))
 
 
-def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
-    """The k-th smallest (0-based) value of finite f32[..., N] along the last axis, f32[...];
-    ``k`` i32 broadcastable to x.shape[:-1], clipped to [0, N - 1].
-
-    Bisection on the order-preserving u32 keys of the values: 32 rounds of counting the keys
-    at or below the midpoint, so exact, and O(32 N) with no sort.  The value is then gathered
-    from x, so gradients flow to the element selected (as through a sort)."""
-    n = x.shape[-1]
-    k = jnp.clip(jnp.asarray(k, jnp.int32), 0, n - 1)
+def _order_statistic_by_bisection(x: jax.Array, k: jax.Array) -> jax.Array:
     keys = _sortable(x)
 
     def halve(_, bounds):
@@ -64,6 +55,26 @@ def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
     found, _ = jax.lax.fori_loop(0, 32, halve, (keys.min(-1), keys.max(-1)))
     at = jnp.argmax(keys == found[..., None], axis=-1)
     return jnp.take_along_axis(x, at[..., None], axis=-1)[..., 0]
+
+
+def _order_statistic_by_sort(x: jax.Array, k: jax.Array) -> jax.Array:
+    return jnp.take_along_axis(jnp.sort(x, axis=-1), k[..., None], axis=-1)[..., 0]
+
+
+def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
+    """The k-th smallest (0-based) value of finite f32[..., N] along the last axis, f32[...];
+    ``k`` i32 broadcastable to x.shape[:-1], clipped to [0, N - 1].  Gradients flow to the
+    element selected.
+
+    On a CPU by bisection on the order-preserving u32 keys of the values: 32 rounds of counting
+    the keys at or below the midpoint, exact, O(32 N), 8x faster than XLA's sort of a 160 x 120
+    frame on the 2-core VM.  Elsewhere by sorting, which was faster on the H200 (1.6 against
+    2.8 us per frame, ``experiments/profile_look.py``).  Both give the same value."""
+    n = x.shape[-1]
+    k = jnp.broadcast_to(jnp.clip(jnp.asarray(k, jnp.int32), 0, n - 1), x.shape[:-1])
+    return jax.lax.platform_dependent(
+        x, k, cpu=_order_statistic_by_bisection, default=_order_statistic_by_sort
+    )
 
 
 def quantile(x: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
