@@ -222,6 +222,7 @@ def bench_rendered(search, params, batch: int, key) -> dict:
 
 
 def main_rendered(a, key, device) -> list[dict]:
+    from jaxsearch.attention import AttentionConfig
     from jaxsearch.calibration import rendered_params
     from jaxsearch.config import AttentionParams
     from jaxsearch.rendered import RenderedSearch
@@ -237,7 +238,12 @@ def main_rendered(a, key, device) -> list[dict]:
                 view_layout=a.layout,
                 score_tiles_at_once=a.at_once,
             )
-            search = RenderedSearch(load(name), cfg, frames_per_iteration=a.frames)
+            search = RenderedSearch(
+                load(name),
+                cfg,
+                frames_per_iteration=a.frames,
+                attention_config=AttentionConfig(aim_histogram=a.aim_histogram),
+            )
             w = search.world
             layout = episode.table_layout(w, cfg)
             common = {
@@ -253,6 +259,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "frames_per_iteration": search.frames_per_iteration,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
+                "aim_histogram": a.aim_histogram,
             }
             rec = bench_rendered(search, params, batch, key)
             records.append({**common, "mode": "rendered", **rec})
@@ -298,6 +305,11 @@ def main(argv=None) -> int:
     ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
     ap.add_argument(
         "--frames", type=int, default=None, help="rendered: frames per loop iteration (default E/4)"
+    )
+    ap.add_argument(
+        "--aim-histogram",
+        default="auto",
+        help="rendered: AttentionConfig.aim_histogram (auto, scatter, compare, copies)",
     )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(

@@ -43,49 +43,6 @@ def timed(fn, *args, reps: int) -> tuple[float, float]:
     return max(first - run, 0.0), run
 
 
-def self_information_onehot(resp: jax.Array, bins: int) -> jax.Array:
-    """Candidate: aim.self_information with the histogram as a compare-and-sum (no scatter)."""
-    h, w, k = resp.shape
-    flat = resp.reshape(h * w, k)
-    lo, hi = flat.min(axis=0), flat.max(axis=0)
-    span = jnp.maximum(hi - lo, 1e-12)
-    idx = jnp.clip(jnp.floor((flat - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
-    counts = jnp.sum(idx[:, :, None] == jnp.arange(bins), axis=0, dtype=jnp.int32)  # K, bins
-    got = jnp.take_along_axis(counts.T, idx, axis=0)  # N, K
-    p = got.astype(jnp.float32) / (h * w)
-    return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
-
-
-def _bins(resp: jax.Array, bins: int) -> jax.Array:
-    h, w, k = resp.shape
-    flat = resp.reshape(h * w, k)
-    lo, hi = flat.min(axis=0), flat.max(axis=0)
-    span = jnp.maximum(hi - lo, 1e-12)
-    return jnp.clip(jnp.floor((flat - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
-
-
-def self_information_rows(resp: jax.Array, bins: int) -> jax.Array:
-    """Candidate: the compare-and-sum histogram reduced along the minor (pixel) axis."""
-    h, w, k = resp.shape
-    idx = _bins(resp, bins).T  # K, N
-    counts = jnp.sum(idx[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
-    got = jnp.take_along_axis(counts, idx, axis=1)  # K, N
-    return -jnp.sum(jnp.log(got.astype(jnp.float32) / (h * w)), axis=0).reshape(h, w)
-
-
-def self_information_copies(resp: jax.Array, bins: int, copies: int = 16) -> jax.Array:
-    """Candidate: the scatter histogram into ``copies`` private copies (pixel mod copies)."""
-    h, w, k = resp.shape
-    idx = _bins(resp, bins)  # N, K
-    n = h * w
-    copy = (jnp.arange(n, dtype=jnp.int32) % copies)[:, None]
-    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :] + (bins * k) * copy
-    counts = jax.ops.segment_sum(jnp.ones(n * k), seg.ravel(), num_segments=copies * k * bins)
-    counts = counts.reshape(copies, k * bins).sum(0)
-    p = counts[idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :]] / n
-    return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
-
-
 def responses_conv(images: jax.Array, filters: jax.Array) -> jax.Array:
     """Candidate: aim.responses by lax.conv (cuDNN on a GPU) instead of FFT."""
     p = filters.shape[1]
@@ -131,7 +88,7 @@ def main(argv=None) -> int:
     c = att.config
     bins, sigma = c.aim_bins, c.blur_sigma_px
     resp = jax.jit(aim.responses)(rgb, att.filters)
-    info = jax.jit(jax.vmap(lambda r: aim.self_information(r, bins)))(resp)
+    info = jax.jit(jax.vmap(lambda r: aim.self_information(r, bins, "scatter")))(resp)
     aim_map = jax.jit(lambda x: aim.gaussian_blur(x, sigma))(info)
     hb = jax.jit(jax.vmap(lambda im: backprojection.backproject_histogram(im, att.histogram)))(rgb)
     salient = jax.jit(lambda m, h: fusion.fuse(m, h, prm.attention)[2])(aim_map, hb)
@@ -140,32 +97,19 @@ def main(argv=None) -> int:
         "render": (render, (pos, pan, tilt, tgt, yaw)),
         "recognizer": (jax.jit(jax.vmap(search.recognize)), (frames,)),
         "aim responses (FFT)": (jax.jit(aim.responses), (rgb, att.filters)),
-        "aim self-information": (
-            jax.jit(jax.vmap(lambda r: aim.self_information(r, bins))),
-            (resp,),
-        ),
-        "aim self-information (one-hot)": (
-            jax.jit(jax.vmap(lambda r: self_information_onehot(r, bins))),
-            (resp,),
-        ),
-        "aim self-information (one-hot, row reduce)": (
-            jax.jit(jax.vmap(lambda r: self_information_rows(r, bins))),
-            (resp,),
-        ),
-        "aim self-information (16 copies)": (
-            jax.jit(jax.vmap(lambda r: self_information_copies(r, bins, 16))),
-            (resp,),
-        ),
-        "aim self-information (64 copies)": (
-            jax.jit(jax.vmap(lambda r: self_information_copies(r, bins, 64))),
-            (resp,),
-        ),
+        **{
+            f"aim self-information ({way})": (
+                jax.jit(jax.vmap(lambda r, way=way: aim.self_information(r, bins, way))),
+                (resp,),
+            )
+            for way in aim.HISTOGRAMS
+        },
         "aim responses (conv)": (jax.jit(responses_conv), (rgb, att.filters)),
         "quantile (sort)": (
             jax.jit(lambda m: jnp.quantile(m.reshape(n, -1), prm.attention.mask_quantile, axis=-1)),
             (aim_map,),
         ),
-        "quantile (bisection)": (
+        "quantile (fusion.quantile)": (
             jax.jit(lambda m: fusion.quantile(m.reshape(n, -1), prm.attention.mask_quantile)[0]),
             (aim_map,),
         ),
@@ -194,13 +138,16 @@ def main(argv=None) -> int:
     got_q = fusion.quantile(aim_map.reshape(n, -1), prm.attention.mask_quantile)[0]
     checks = {
         "quantile bisection - jnp.quantile, max abs": float(jnp.max(jnp.abs(want_q - got_q))),
-        "one-hot self-information == segment_sum": bool(
-            jnp.all(info == jax.vmap(lambda r: self_information_onehot(r, bins))(resp))
-        ),
-        "self-information variants, max abs diff": [
-            float(jnp.max(jnp.abs(info - jax.vmap(lambda r, f=f: f(r, bins))(resp))))
-            for f in (self_information_onehot, self_information_rows, self_information_copies)
-        ],
+        "self-information ways, max abs diff from scatter": {
+            way: float(
+                jnp.max(
+                    jnp.abs(
+                        info - jax.vmap(lambda r, w=way: aim.self_information(r, bins, w))(resp)
+                    )
+                )
+            )
+            for way in aim.HISTOGRAMS
+        },
         "conv responses max abs diff": float(
             jnp.max(jnp.abs(resp - responses_conv(rgb, att.filters)))
         ),

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from jaxsearch import belief, reference
 from jaxsearch.attention import (
     Attention,
+    AttentionConfig,
     aim_saliency,
     backproject,
     fuse,
@@ -428,3 +429,29 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
     assert np.all(np.abs(thr - want) <= 1e-6 * scale)
     for i in range(3):  # above the quantile = above the lower order statistic
         np.testing.assert_array_equal(x[i] > low[i], x[i].astype(np.float64) > want[i])
+
+
+@given(st.integers(1, 400), st.integers(1, 6), st.integers(2, 70), st.integers(0, 2**31 - 1))
+def test_every_histogram_way_gives_numpys_bin_counts(n, k, bins, seed):
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, bins, (n, k)).astype(np.int32)
+    want = np.stack([np.bincount(idx[:, j], minlength=bins) for j in range(k)])
+    for way in aim_mod.HISTOGRAMS:
+        got = np.asarray(aim_mod.bin_counts(jnp.asarray(idx), bins, way))
+        np.testing.assert_array_equal(got, want, err_msg=way)
+
+
+def test_aim_is_the_same_with_every_histogram_way():
+    rng = fresh_rng()
+    img = rng.uniform(0, 1, (2, 30, 40, 3)).astype(np.float32)
+    filters = jnp.asarray(load_basis()[0])
+    maps = [
+        np.asarray(aim_mod.aim_batch(jnp.asarray(img), filters, 64, 3.0, way))
+        for way in aim_mod.HISTOGRAMS
+    ]
+    for m in maps[1:]:
+        np.testing.assert_allclose(m, maps[0], rtol=1e-6)
+    with pytest.raises(ValueError, match="aim_histogram"):
+        AttentionConfig(aim_histogram="sort")
+    with pytest.raises(ValueError, match="histogram"):
+        aim_mod.bin_counts(jnp.zeros((4, 2), jnp.int32), 8, "sort")

@@ -41,12 +41,15 @@ class AttentionConfig:
         hb_bins: backprojection bins per chromaticity channel.
         ratio_histogram: backproject Swain & Ballard's ratio histogram min(M / I, 1) with I the
             frame's own histogram, instead of the model histogram M.
+        aim_histogram: how AIM counts its histograms (:data:`jaxsearch.attention.aim.HISTOGRAMS`;
+            the same counts every way, only the speed differs).
     """
 
     aim_bins: int = _aim.DEFAULT_BINS
     blur_sigma_px: float = _aim.DEFAULT_BLUR_SIGMA_PX
     hb_bins: int = _bp.DEFAULT_BINS
     ratio_histogram: bool = False
+    aim_histogram: str = "auto"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.aim_bins, int) and 2 <= self.aim_bins <= 4096):
@@ -57,6 +60,10 @@ class AttentionConfig:
             )
         if not (isinstance(self.hb_bins, int) and 2 <= self.hb_bins <= 64):
             raise ValueError(f"AttentionConfig.hb_bins = {self.hb_bins!r}; allowed [2, 64]")
+        if self.aim_histogram not in _aim.HISTOGRAMS:
+            raise ValueError(
+                f"AttentionConfig.aim_histogram = {self.aim_histogram!r}; allowed {_aim.HISTOGRAMS}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,7 +110,7 @@ class Attention:
     def maps(self, rgb: jax.Array, params: AttentionParams) -> Maps:
         """The maps of frames f32[B, H, W, 3] (leading batch axis); traceable."""
         c = self.config
-        aim = _aim.aim_batch(rgb, self.filters, c.aim_bins, c.blur_sigma_px)
+        aim = _aim.aim_batch(rgb, self.filters, c.aim_bins, c.blur_sigma_px, c.aim_histogram)
 
         def hb_one(img):
             hist = _bp.ratio_histogram(self.histogram, img) if c.ratio_histogram else self.histogram

@@ -59,17 +59,72 @@ def responses(images: jax.Array, filters: jax.Array) -> jax.Array:
     return full[:, p - 1 : p - 1 + h, p - 1 : p - 1 + w, :].astype(jnp.float32)
 
 
-def self_information(resp: jax.Array, bins: int) -> jax.Array:
-    """sum_k -log p_k(r_k(x)), f32[H, W], for one image's responses f32[H, W, K]; p_k is the
-    histogram density of response k over the image (``bins`` equal bins, min to max)."""
-    h, w, k = resp.shape
-    flat = resp.reshape(h * w, k)
-    lo, hi = flat.min(axis=0), flat.max(axis=0)
+HISTOGRAMS = ("auto", "scatter", "compare", "copies")
+"""Ways to count the histogram of :func:`self_information` (all give the same counts):
+"scatter" adds each response to its bin (``segment_sum``); "compare" sums, for every bin, the
+responses that fall in it (compare-and-sum along the pixels: B x more operations, no scatter);
+"copies" scatters into 16 private copies (pixel mod 16) and adds them, so that fewer adds hit
+one address at a time; "auto" is "scatter" on a CPU and ``GPU_HISTOGRAM`` elsewhere."""
+
+GPU_HISTOGRAM = "compare"
+"""The histogram "auto" uses off the CPU (measured: ``experiments/profile_look.py``)."""
+
+
+def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
+    """i32[N, K]: the bin of each response f32[N, K] in its filter's ``bins`` equal bins from
+    the minimum to the maximum."""
+    lo, hi = resp.min(axis=0), resp.max(axis=0)
     span = jnp.maximum(hi - lo, 1e-12)
-    idx = jnp.clip(jnp.floor((flat - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+    return jnp.clip(jnp.floor((resp - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+
+
+def _counts_scatter(idx: jax.Array, bins: int) -> jax.Array:
+    n, k = idx.shape
     seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :]
-    counts = jax.ops.segment_sum(jnp.ones(h * w * k), seg.ravel(), num_segments=k * bins)
-    p = counts[seg] / (h * w)
+    counts = jax.ops.segment_sum(jnp.ones(n * k, jnp.int32), seg.ravel(), num_segments=k * bins)
+    return counts.reshape(k, bins)
+
+
+def _counts_compare(idx: jax.Array, bins: int) -> jax.Array:
+    t = idx.T  # K, N: the sum runs along the minor axis
+    return jnp.sum(t[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
+
+
+def _counts_copies(idx: jax.Array, bins: int, copies: int = 16) -> jax.Array:
+    n, k = idx.shape
+    copy = (jnp.arange(n, dtype=jnp.int32) % copies)[:, None]
+    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :] + (bins * k) * copy
+    total = copies * k * bins
+    counts = jax.ops.segment_sum(jnp.ones(n * k, jnp.int32), seg.ravel(), num_segments=total)
+    return counts.reshape(copies, k, bins).sum(0)
+
+
+_COUNTS = {"scatter": _counts_scatter, "compare": _counts_compare, "copies": _counts_copies}
+
+
+def bin_counts(idx: jax.Array, bins: int, histogram: str = "auto") -> jax.Array:
+    """i32[K, bins]: how many of the N bin indices i32[N, K] of each filter fall in each bin,
+    counted the ``histogram`` way (:data:`HISTOGRAMS`)."""
+    if histogram not in HISTOGRAMS:
+        raise ValueError(f"histogram = {histogram!r}; allowed {HISTOGRAMS}")
+    if histogram != "auto":
+        return _COUNTS[histogram](idx, bins)
+    return jax.lax.platform_dependent(
+        idx,
+        cpu=lambda i: _counts_scatter(i, bins),
+        default=lambda i: _COUNTS[GPU_HISTOGRAM](i, bins),
+    )
+
+
+def self_information(resp: jax.Array, bins: int, histogram: str = "auto") -> jax.Array:
+    """sum_k -log p_k(r_k(x)), f32[H, W], for one image's responses f32[H, W, K]; p_k is the
+    histogram density of response k over the image (``bins`` equal bins, min to max), counted
+    the ``histogram`` way (:data:`HISTOGRAMS`)."""
+    h, w, k = resp.shape
+    idx = _bin_index(resp.reshape(h * w, k), bins)
+    counts = bin_counts(idx, bins, histogram)  # K, bins
+    got = jnp.take_along_axis(counts.T, idx, axis=0)  # N, K: each response's bin count
+    p = got.astype(jnp.float32) / (h * w)
     return -jnp.sum(jnp.log(p), axis=-1).reshape(h, w)
 
 
@@ -87,11 +142,17 @@ def gaussian_blur(maps: jax.Array, sigma_px: float) -> jax.Array:
     return sum(g[i] * rows[:, i : i + hp - 2 * r, :] for i in range(2 * r + 1))
 
 
-@functools.partial(jax.jit, static_argnames=("bins", "blur_sigma_px"))
-def aim_batch(images: jax.Array, filters: jax.Array, bins: int, blur_sigma_px: float) -> jax.Array:
+@functools.partial(jax.jit, static_argnames=("bins", "blur_sigma_px", "histogram"))
+def aim_batch(
+    images: jax.Array,
+    filters: jax.Array,
+    bins: int,
+    blur_sigma_px: float,
+    histogram: str = "auto",
+) -> jax.Array:
     """AIM maps f32[B, H, W] (nats) of images f32[B, H, W, 3]; jitted, no input checks."""
     resp = responses(images.astype(jnp.float32), filters.astype(jnp.float32))
-    info = jax.vmap(lambda r: self_information(r, bins))(resp)
+    info = jax.vmap(lambda r: self_information(r, bins, histogram))(resp)
     return gaussian_blur(info, blur_sigma_px)
 
 
