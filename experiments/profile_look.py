@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, results
+from jaxsearch import episode, recognizer, results
 from jaxsearch.attention import aim, backprojection, fusion, projection
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import AttentionParams, StaticConfig
@@ -66,6 +66,11 @@ def main(argv=None) -> int:
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
+    ap.add_argument(
+        "--old-tree",
+        default=None,
+        help="a checkout of an earlier jaxsearch: also time its recognizer on the same frames",
+    )
     a = ap.parse_args(argv)
 
     search = RenderedSearch(load(a.scene), StaticConfig())
@@ -93,9 +98,23 @@ def main(argv=None) -> int:
     hb = jax.jit(jax.vmap(lambda im: backprojection.backproject_histogram(im, att.histogram)))(rgb)
     salient = jax.jit(lambda m, h: fusion.fuse(m, h, prm.attention)[2])(aim_map, hb)
 
+    def unrolled(k):  # the recognizer traced with TEMPLATE_UNROLL = k
+        fn = jax.jit(jax.vmap(search.recognize))
+
+        def call(f):
+            before, recognizer.TEMPLATE_UNROLL = recognizer.TEMPLATE_UNROLL, k
+            try:
+                return fn(f)
+            finally:
+                recognizer.TEMPLATE_UNROLL = before
+
+        return call
+
     stages = {
         "render": (render, (pos, pan, tilt, tgt, yaw)),
         "recognizer": (jax.jit(jax.vmap(search.recognize)), (frames,)),
+        "recognizer (unroll 2)": (unrolled(2), (frames,)),
+        "recognizer (unroll 4)": (unrolled(4), (frames,)),
         "aim responses (FFT)": (jax.jit(aim.responses), (rgb, att.filters)),
         **{
             f"aim self-information ({way})": (
@@ -133,23 +152,37 @@ def main(argv=None) -> int:
             (frames,),
         ),
     }
-    # the candidates must agree with what they replace
-    want_q = jnp.quantile(aim_map.reshape(n, -1), prm.attention.mask_quantile, axis=-1)
-    got_q = fusion.quantile(aim_map.reshape(n, -1), prm.attention.mask_quantile)[0]
+    if a.old_tree:
+        import importlib.util
+        from pathlib import Path
+
+        path = Path(a.old_tree) / "jaxsearch" / "recognizer.py"
+        spec = importlib.util.spec_from_file_location("old_recognizer", path)
+        old = importlib.util.module_from_spec(spec)
+        sys.modules["old_recognizer"] = old
+        spec.loader.exec_module(old)
+        old_rec = old.Recognizer(old.RecognizerConfig(), search.renderer.intrinsics, 160, 120)
+        old_fn = jax.jit(jax.vmap(lambda f: old_rec(f.rgb, f.depth)))
+        stages["recognizer (old tree)"] = (old_fn, (frames,))
+    # the candidates must agree with what they replace (on a few frames: eager and small)
+    few = min(n, 16)
+    want_q = jnp.quantile(aim_map[:few].reshape(few, -1), prm.attention.mask_quantile, axis=-1)
+    got_q = fusion.quantile(aim_map[:few].reshape(few, -1), prm.attention.mask_quantile)[0]
     checks = {
-        "quantile bisection - jnp.quantile, max abs": float(jnp.max(jnp.abs(want_q - got_q))),
+        "quantile - jnp.quantile, max abs": float(jnp.max(jnp.abs(want_q - got_q))),
         "self-information ways, max abs diff from scatter": {
             way: float(
                 jnp.max(
                     jnp.abs(
-                        info - jax.vmap(lambda r, w=way: aim.self_information(r, bins, w))(resp)
+                        info[:few]
+                        - jax.vmap(lambda r, w=way: aim.self_information(r, bins, w))(resp[:few])
                     )
                 )
             )
             for way in aim.HISTOGRAMS
         },
         "conv responses max abs diff": float(
-            jnp.max(jnp.abs(resp - responses_conv(rgb, att.filters)))
+            jnp.max(jnp.abs(resp[:few] - responses_conv(rgb[:few], att.filters)))
         ),
         "responses max abs": float(jnp.max(jnp.abs(resp))),
     }
@@ -157,7 +190,12 @@ def main(argv=None) -> int:
     device = str(jax.devices()[0].device_kind)
     records = []
     for name, (fn, args) in stages.items():
-        compile_s, run_s = timed(fn, *args, reps=a.reps)
+        try:
+            compile_s, run_s = timed(fn, *args, reps=a.reps)
+        except Exception as err:  # one failing stage (out of memory) must not lose the rest
+            print(f"{name}: failed: {type(err).__name__}: {str(err)[:300]}", file=sys.stderr)
+            records.append({"stage": name, "frames": n, "error": repr(err)[:500]})
+            continue
         rec = {
             "stage": name,
             "frames": n,

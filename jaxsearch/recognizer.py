@@ -56,6 +56,9 @@ CODE = (
     (-1, 1, 1, -1),
 )
 LUMA = (0.299, 0.587, 0.114)
+TEMPLATE_UNROLL = 1
+"""Templates of one height per traced loop step (``fori_loop``'s unroll; read at trace time).
+More compiles longer and lets XLA fuse neighbouring templates' reads."""
 
 
 def face_code(u: jax.Array, v: jax.Array) -> jax.Array:
@@ -241,11 +244,12 @@ def ncc_map(
 
 class _TemplateGroup(NamedTuple):
     """The bank's templates of one height (static), with their per-template values as arrays
-    (one loop body scores them all: :meth:`Recognizer._better`)."""
+    (one traced body scores them all: :meth:`Recognizer._group_best`)."""
 
     height: int
     row_edges: tuple[int, ...]
     count: int
+    columns: int  # window columns scored: W - (narrowest width) + 1
     width: np.ndarray  # i32[n]
     col_edges: np.ndarray  # i32[n, 5]
     t_mean: np.ndarray  # f32[n] mean of the +-1 template
@@ -253,7 +257,9 @@ class _TemplateGroup(NamedTuple):
     floor: np.ndarray  # f32[n] the smallest window energy that counts (min_contrast)
 
 
-def _height_groups(bank: tuple[Template, ...], config: RecognizerConfig) -> list[_TemplateGroup]:
+def _height_groups(
+    bank: tuple[Template, ...], config: RecognizerConfig, frame_width: int
+) -> list[_TemplateGroup]:
     """The bank split into runs of equal height, in bank order (so ties break as in a loop
     over the bank)."""
     groups: list[list[Template]] = []
@@ -271,6 +277,7 @@ def _height_groups(bank: tuple[Template, ...], config: RecognizerConfig) -> list
                 height=ts[0].height,
                 row_edges=ts[0].row_edges,
                 count=len(ts),
+                columns=frame_width - min(t.width for t in ts) + 1,
                 width=np.array([t.width for t in ts], np.int32),
                 col_edges=np.array([t.col_edges for t in ts], np.int32),
                 t_mean=np.array([float(i.mean()) for i in images], np.float32),
@@ -336,7 +343,7 @@ class Recognizer:
         self.intrinsics = np.asarray(intrinsics, np.float32)
         self.width, self.height = int(width), int(height)
         self.bank = template_bank(config, float(self.intrinsics[0]), self.width, self.height)
-        self._groups = _height_groups(self.bank, config)
+        self._groups = _height_groups(self.bank, config, self.width)
         fx, fy, cx, cy = self.intrinsics
         u, v = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
         self._ray_norm = np.sqrt(1.0 + ((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2).astype(
@@ -379,13 +386,10 @@ class Recognizer:
             in_range=pad(in_range),
             offset=offset,
         )
-        for group in self._groups:  # templates of one height: one loop body each
-            best, best_pix, best_size = jax.lax.fori_loop(
-                0,
-                group.count,
-                lambda i, carry, g=group: self._better(maps, g, i, carry),
-                (best, best_pix, best_size),
-            )
+        carry = (best, best_pix, best_size)
+        for group in self._groups:  # templates of one height: one traced body each
+            carry = self._group_best(maps, group, carry)
+        best, best_pix, best_size = carry
         row, col = best_pix // self.width, best_pix % self.width
         found_any = best > -1.0
         return Recognition(
@@ -398,24 +402,24 @@ class Recognizer:
             height=jnp.where(found_any, best_size[1], 0),
         )
 
-    def _better(self, maps: _FrameSums, g: _TemplateGroup, i: jax.Array, carry):
-        """Template i of group g against the best so far (score, centre pixel, size): its
-        best counting placement, taken when strictly better.  The same arithmetic as
-        :func:`ncc_map` on windows of all W columns, those past the frame's edge masked."""
+    def _template_best(self, maps: _FrameSums, g: _TemplateGroup, i: jax.Array):
+        """(best counting score or -1, its centre pixel, [w, h]) of template i of group g:
+        the same arithmetic as :func:`ncc_map`, on windows of the group's ``columns`` columns
+        (those past the frame's edge for a wider template masked)."""
         c = self.config
-        h, big_w = g.height, self.width
+        h, big_w, nx = g.height, self.width, g.columns
         ny = self.height - h + 1
         w = jnp.asarray(g.width)[i]
         cols = jnp.asarray(g.col_edges)[i]
         rows = g.row_edges
 
-        def read(a, r, col):  # a[r + y, col + x] for y < ny, x < W
-            return jax.lax.dynamic_slice_in_dim(a[r : r + ny], col, big_w, axis=1)
+        def read(a, r, col):  # a[r + y, col + x] for y < ny, x < nx
+            return jax.lax.dynamic_slice_in_dim(a[r : r + ny], col, nx, axis=1)
 
         def box(a, r0, r1, c0, c1):
             return read(a, r1, c1) - read(a, r0, c1) - (read(a, r1, c0) - read(a, r0, c0))
 
-        cross = jnp.zeros((ny, big_w), jnp.float32)
+        cross = jnp.zeros((ny, nx), jnp.float32)
         for (m, k), weight in np.ndenumerate(_corner_weights()):
             if weight != 0.0:
                 cross = cross + float(weight) * read(maps.s, rows[m], cols[k])
@@ -442,19 +446,28 @@ class Recognizer:
             & (h >= c.min_height_ratio * e)
             & (wf <= c.max_size_ratio * e)
             & (h <= c.max_size_ratio * e)
-            & (jnp.arange(big_w) <= big_w - w)[None, :]  # the window inside the frame
+            & (jnp.arange(nx) <= big_w - w)[None, :]  # the window inside the frame
         )
         masked = jnp.where(counts, ncc, -1.0)
         flat = jnp.argmax(masked)
-        top = masked.reshape(-1)[flat]
-        pix = (flat // big_w + r0) * big_w + (flat % big_w + c0)
-        best, best_pix, best_size = carry
-        better = top > best
-        return (
-            jnp.where(better, top, best),
-            jnp.where(better, pix, best_pix),
-            jnp.where(better, jnp.stack([w, jnp.int32(h)]), best_size),
-        )
+        pix = (flat // nx + r0) * big_w + (flat % nx + c0)
+        return masked.reshape(-1)[flat], pix, jnp.stack([w, jnp.int32(h)])
+
+    def _group_best(self, maps: _FrameSums, g: _TemplateGroup, carry):
+        """The best so far (score, centre pixel, size) after group g's templates, each taken
+        when strictly better than all before it (bank order)."""
+
+        def one(i, carry):
+            top, pix, size = self._template_best(maps, g, i)
+            best, best_pix, best_size = carry
+            better = top > best
+            return (
+                jnp.where(better, top, best),
+                jnp.where(better, pix, best_pix),
+                jnp.where(better, size, best_size),
+            )
+
+        return jax.lax.fori_loop(0, g.count, one, carry, unroll=min(TEMPLATE_UNROLL, g.count))
 
 
 def map_frames(fn, xs):
