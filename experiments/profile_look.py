@@ -1,11 +1,14 @@
 """Where a rendered look's time goes: each stage timed alone on a batch of frames.
 
     python experiments/profile_look.py --frames 1024 --json profile.json
+    python experiments/profile_look.py --frames 16 --unroll 2 4 --old-tree build/old
 
 Renders ``--frames`` looks of office1 from random positions and views (the target placed at a
 random admissible voxel), then times, each as its own jitted call on the whole batch: the render,
 the recognizer, and the attention pipeline's stages (AIM's filter responses, its histogram
 self-information, its blur, backprojection, fusion, pixels to voxels), and the whole pipeline.
+``--unroll`` adds the recognizer traced with more templates per loop step, ``--old-tree DIR``
+the recognizer of another checkout (e.g. ``git archive REV jaxsearch | tar -x -C DIR``).
 Each call is compiled first and then timed as the median of ``--reps`` runs.  The stages are
 separate kernels here, so their sum can exceed the fused pipeline's time.
 """
@@ -65,6 +68,13 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=256)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--unroll",
+        type=int,
+        nargs="*",
+        default=[],
+        help="also time the recognizer with recognizer.TEMPLATE_UNROLL = each of these",
+    )
     ap.add_argument("--json", default=None)
     ap.add_argument(
         "--old-tree",
@@ -113,8 +123,7 @@ def main(argv=None) -> int:
     stages = {
         "render": (render, (pos, pan, tilt, tgt, yaw)),
         "recognizer": (jax.jit(jax.vmap(search.recognize)), (frames,)),
-        "recognizer (unroll 2)": (unrolled(2), (frames,)),
-        "recognizer (unroll 4)": (unrolled(4), (frames,)),
+        **{f"recognizer (unroll {k})": (unrolled(k), (frames,)) for k in a.unroll},
         "aim responses (FFT)": (jax.jit(aim.responses), (rgb, att.filters)),
         **{
             f"aim self-information ({way})": (

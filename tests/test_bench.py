@@ -56,3 +56,16 @@ def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
     # the same episodes in both layouts: the same decisions per look
     assert recs[0]["decisions_per_look"] == recs[1]["decisions_per_look"]
     assert "| sparse |" in table and "| dense |" in table
+
+
+def test_look_profile_times_every_stage_and_its_checks_hold(tmp_path):
+    out = tmp_path / "profile.json"
+    run("profile_look.py", "--frames", "2", "--reps", "1", "--json", str(out))
+    doc = json.loads(out.read_text())
+    stages = {r["stage"]: r for r in doc["records"]}
+    for name in ("render", "recognizer", "whole pipeline", "aim self-information (compare)"):
+        assert stages[name]["us_per_frame"] > 0, name
+    assert not any("error" in r for r in doc["records"])
+    checks = doc["checks"]  # the candidates equal what they replace, to rounding
+    assert checks["quantile - jnp.quantile, max abs"] <= 1e-4  # AIM nats of order 100
+    assert max(checks["self-information ways, max abs diff from scatter"].values()) < 1e-3
