@@ -290,7 +290,7 @@ def _height_groups(
 
 class _FrameSums(NamedTuple):
     """What every template reads off one frame, columns zero-padded to 2 W (+ 1) so that a
-    window of W columns starting at any template column edge stays in range.
+    group's window columns (at most W) read from any template column edge stay in range.
 
     s, s2: integral images f32[H + 1, 2 W + 1] of the gray image minus its mean (offset) and of
     its square; sz, sz2: the same of the clipped depth minus its mean; expected: f32[H, 2 W]
