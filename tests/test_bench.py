@@ -69,3 +69,13 @@ def test_look_profile_times_every_stage_and_its_checks_hold(tmp_path):
     checks = doc["checks"]  # the candidates equal what they replace, to rounding
     assert checks["quantile - jnp.quantile, max abs"] <= 1e-4  # AIM nats of order 100
     assert max(checks["self-information ways, max abs diff from scatter"].values()) < 1e-3
+
+
+def test_footprints_bound_an_incremental_scoring(tmp_path):
+    out = tmp_path / "fp.json"
+    run("footprints.py", "--scenes", "room", "--episodes", "16", "--json", str(out))
+    (rec,) = json.loads(out.read_text())["records"]
+    assert 0 < rec["footprint_mean"] <= rec["footprint_max"] <= rec["admissible"]
+    assert 0 < rec["rows_mean"] <= rec["rows_max"]
+    assert 0 < rec["delta_over_full_mean"] <= rec["delta_over_full_static"] <= 1
+    assert rec["looks"] >= 16 and rec["moves"] >= 0
