@@ -191,12 +191,18 @@ def _integral(image: jax.Array) -> jax.Array:
     return jnp.pad(s, ((1, 0), (1, 0)))
 
 
-def _box(s: jax.Array, r0: int, r1: int, c0: int, c1: int, ny: int, nx: int) -> jax.Array:
-    """Sums of the window rows [y + r0, y + r1) x cols [x + c0, x + c1) for all ny x nx (y, x)."""
+def _read(a: jax.Array, r: int, c, ny: int, nx: int) -> jax.Array:
+    """a[r + y, c + x] for y < ny, x < nx; ``r`` a static int, ``c`` an int or a traced i32."""
+    return jax.lax.dynamic_slice_in_dim(a[r : r + ny], c, nx, axis=1)
+
+
+def _box(s: jax.Array, r0: int, r1: int, c0, c1, ny: int, nx: int) -> jax.Array:
+    """Sums of the window rows [y + r0, y + r1) x cols [x + c0, x + c1) for all ny x nx (y, x),
+    from an integral image ``s``; the column bounds may be traced."""
     return (
-        s[r1 : r1 + ny, c1 : c1 + nx]
-        - s[r0 : r0 + ny, c1 : c1 + nx]
-        - (s[r1 : r1 + ny, c0 : c0 + nx] - s[r0 : r0 + ny, c0 : c0 + nx])
+        _read(s, r1, c1, ny, nx)
+        - _read(s, r0, c1, ny, nx)
+        - (_read(s, r1, c0, ny, nx) - _read(s, r0, c0, ny, nx))
     )
 
 
@@ -205,6 +211,41 @@ def _corner_weights() -> np.ndarray:
     c[m-1, n-1] - c[m-1, n] - c[m, n-1] + c[m, n] (c = 0 outside the code)."""
     c = np.pad(np.asarray(CODE, np.float64), 1)
     return c[:-1, :-1] - c[:-1, 1:] - c[1:, :-1] + c[1:, 1:]
+
+
+def _ncc(
+    s, s2, offset, rows, cols, h: int, w, ny: int, nx: int, t_mean, t_energy, floor, min_relative
+):
+    """Zero-mean NCC f32[ny, nx] of a +-1 code template (cell edges ``rows``: 5 static ints,
+    ``cols``: 5 ints or i32[5]; height ``h`` static, width ``w`` int or traced) at the windows
+    whose top-left pixel is (y, x), from the integral images ``s``, ``s2`` of the gray image minus
+    ``offset`` and of its square.  ``t_mean``, ``t_energy``: the template's mean and sum of
+    squared deviations; windows with energy at most ``floor`` or below ``min_relative`` times
+    their mean gray level (as a standard deviation) score 0."""
+    # sum(T * I) as a weighted sum of integral-image reads at the cell corners
+    cross = jnp.zeros((ny, nx), jnp.float32)
+    for (m, k), weight in np.ndenumerate(_corner_weights()):
+        if weight != 0.0:
+            cross = cross + float(weight) * _read(s, rows[m], cols[k], ny, nx)
+    n = jnp.float32(h) * jnp.asarray(w, jnp.float32)
+    total = _box(s, 0, h, 0, w, ny, nx)
+    energy = _box(s2, 0, h, 0, w, ny, nx) - total * total / n
+    numerator = cross - t_mean * total
+    mean = total / n + offset
+    ok = (energy > floor) & (energy >= n * (min_relative * mean) ** 2)
+    score = numerator / jnp.sqrt(jnp.maximum(energy, floor) * t_energy)
+    return jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
+
+
+def _template_stats(template: Template, min_contrast: float) -> tuple[np.float32, ...]:
+    """(mean, sum of squared deviations, smallest counting window energy) of a template."""
+    t_img = template.image()
+    n = template.height * template.width
+    return (
+        np.float32(t_img.mean()),
+        np.float32(((t_img - t_img.mean()) ** 2).sum()),
+        np.float32(max(min_contrast**2 * n, 1e-12 * n)),
+    )
 
 
 def ncc_map(
@@ -217,29 +258,14 @@ def ncc_map(
     their mean gray level score 0."""
     h, w = template.height, template.width
     big_h, big_w = image.shape
-    ny, nx = big_h - h + 1, big_w - w + 1
     offset = jnp.mean(image)
     centred = image - offset  # smaller sums, less cancellation in float32
-    s = _integral(centred)
-    s2 = _integral(centred * centred)
-    n = float(h * w)
-    # sum(T * I) as a weighted sum of integral-image reads at the cell corners
-    cross = jnp.zeros((ny, nx), jnp.float32)
-    for (m, k), weight in np.ndenumerate(_corner_weights()):
-        if weight != 0.0:
-            r, c = template.row_edges[m], template.col_edges[k]
-            cross = cross + float(weight) * s[r : r + ny, c : c + nx]
-    t_img = template.image()
-    t_mean = float(t_img.mean())
-    t_energy = float(((t_img - t_mean) ** 2).sum())
-    total = _box(s, 0, h, 0, w, ny, nx)
-    energy = _box(s2, 0, h, 0, w, ny, nx) - total * total / n
-    numerator = cross - t_mean * total
-    floor = max(min_contrast**2 * n, 1e-12 * n)
-    mean = total / n + offset
-    ok = (energy > floor) & (energy >= n * (min_relative * mean) ** 2)
-    score = numerator / jnp.sqrt(jnp.maximum(energy, floor) * t_energy)
-    return jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
+    t_mean, t_energy, floor = _template_stats(template, min_contrast)
+    return _ncc(
+        _integral(centred), _integral(centred * centred), offset, template.row_edges,
+        template.col_edges, h, w, big_h - h + 1, big_w - w + 1, t_mean, t_energy, floor,
+        min_relative,
+    )  # fmt: skip
 
 
 class _TemplateGroup(NamedTuple):
@@ -270,8 +296,7 @@ def _height_groups(
             groups.append([t])
     out = []
     for ts in groups:
-        images = [t.image() for t in ts]
-        n = np.array([t.height * t.width for t in ts], np.float64)
+        stats = np.array([_template_stats(t, config.min_contrast) for t in ts], np.float32)
         out.append(
             _TemplateGroup(
                 height=ts[0].height,
@@ -280,9 +305,9 @@ def _height_groups(
                 columns=frame_width - min(t.width for t in ts) + 1,
                 width=np.array([t.width for t in ts], np.int32),
                 col_edges=np.array([t.col_edges for t in ts], np.int32),
-                t_mean=np.array([float(i.mean()) for i in images], np.float32),
-                t_energy=np.array([float(((i - i.mean()) ** 2).sum()) for i in images], np.float32),
-                floor=np.maximum(config.min_contrast**2 * n, 1e-12 * n).astype(np.float32),
+                t_mean=stats[:, 0],
+                t_energy=stats[:, 1],
+                floor=stats[:, 2],
             )
         )
     return out
@@ -412,35 +437,21 @@ class Recognizer:
         w = jnp.asarray(g.width)[i]
         cols = jnp.asarray(g.col_edges)[i]
         rows = g.row_edges
-
-        def read(a, r, col):  # a[r + y, col + x] for y < ny, x < nx
-            return jax.lax.dynamic_slice_in_dim(a[r : r + ny], col, nx, axis=1)
-
-        def box(a, r0, r1, c0, c1):
-            return read(a, r1, c1) - read(a, r0, c1) - (read(a, r1, c0) - read(a, r0, c0))
-
-        cross = jnp.zeros((ny, nx), jnp.float32)
-        for (m, k), weight in np.ndenumerate(_corner_weights()):
-            if weight != 0.0:
-                cross = cross + float(weight) * read(maps.s, rows[m], cols[k])
-        n = jnp.float32(h) * w.astype(jnp.float32)
-        total = box(maps.s, 0, h, 0, w)
-        energy = box(maps.s2, 0, h, 0, w) - total * total / n
-        numerator = cross - jnp.asarray(g.t_mean)[i] * total
-        floor = jnp.asarray(g.floor)[i]
-        mean = total / n + maps.offset
-        ok = (energy > floor) & (energy >= n * (c.min_relative_contrast * mean) ** 2)
-        score = numerator / jnp.sqrt(jnp.maximum(energy, floor) * jnp.asarray(g.t_energy)[i])
-        ncc = jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
+        ncc = _ncc(
+            maps.s, maps.s2, maps.offset, rows, cols, h, w, ny, nx, jnp.asarray(g.t_mean)[i],
+            jnp.asarray(g.t_energy)[i], jnp.asarray(g.floor)[i], c.min_relative_contrast,
+        )  # fmt: skip
 
         r0, c0 = h // 2, w // 2  # centre pixel of each window
-        e = read(maps.expected, r0, c0)
+        e = _read(maps.expected, r0, c0, ny, nx)
         m_n = float(rows[3] - rows[1]) * (cols[3] - cols[1]).astype(jnp.float32)
-        m_sum = box(maps.sz, rows[1], rows[3], cols[1], cols[3])
-        m_var = box(maps.sz2, rows[1], rows[3], cols[1], cols[3]) / m_n - (m_sum / m_n) ** 2
+        m_sum = _box(maps.sz, rows[1], rows[3], cols[1], cols[3], ny, nx)
+        m_var = (
+            _box(maps.sz2, rows[1], rows[3], cols[1], cols[3], ny, nx) / m_n - (m_sum / m_n) ** 2
+        )
         wf = w.astype(jnp.float32)
         counts = (
-            read(maps.in_range, r0, c0)
+            _read(maps.in_range, r0, c0, ny, nx)
             & (m_var <= c.max_depth_spread_m**2)
             & (wf >= c.min_width_ratio * e)
             & (h >= c.min_height_ratio * e)
