@@ -455,3 +455,13 @@ def test_aim_is_the_same_with_every_histogram_way():
         AttentionConfig(aim_histogram="sort")
     with pytest.raises(ValueError, match="histogram"):
         aim_mod.bin_counts(jnp.zeros((4, 2), jnp.int32), 8, "sort")
+
+
+def test_order_statistic_gradient_goes_to_the_element_selected():
+    x = jnp.asarray(fresh_rng().permutation(50).astype(np.float32))
+    k = jnp.int32(37)
+    for method in (fusion._order_statistic_by_bisection, fusion._order_statistic_by_sort):
+        g = np.asarray(jax.grad(lambda v, m=method: m(v, k))(x))
+        want = np.zeros(50)
+        want[int(np.argsort(np.asarray(x))[37])] = 1.0
+        np.testing.assert_array_equal(g, want)
