@@ -415,8 +415,8 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
     want_k = np.sort(x, axis=-1)[np.arange(3), k]
     for method in (  # the public one, and both of its platforms' ways
         fusion.order_statistic,
-        fusion._order_statistic_by_bisection,
-        fusion._order_statistic_by_sort,
+        lambda v, k: fusion._order_statistics_by_bisection(v, k[..., None])[..., 0],
+        lambda v, k: fusion._order_statistics_by_sort(v, k[..., None])[..., 0],
     ):
         got = np.asarray(method(jnp.asarray(x), jnp.asarray(k, jnp.int32)))
         np.testing.assert_array_equal(got, want_k)
@@ -460,8 +460,8 @@ def test_aim_is_the_same_with_every_histogram_way():
 def test_order_statistic_gradient_goes_to_the_element_selected():
     x = jnp.asarray(fresh_rng().permutation(50).astype(np.float32))
     k = jnp.int32(37)
-    for method in (fusion._order_statistic_by_bisection, fusion._order_statistic_by_sort):
-        g = np.asarray(jax.grad(lambda v, m=method: m(v, k))(x))
+    for method in (fusion._order_statistics_by_bisection, fusion._order_statistics_by_sort):
+        g = np.asarray(jax.grad(lambda v, m=method: m(v, k[None])[0])(x))
         want = np.zeros(50)
         want[int(np.argsort(np.asarray(x))[37])] = 1.0
         np.testing.assert_array_equal(g, want)

@@ -67,7 +67,10 @@ responses that fall in it (compare-and-sum along the pixels: B x more operations
 one address at a time; "auto" is "scatter" on a CPU and ``GPU_HISTOGRAM`` elsewhere."""
 
 GPU_HISTOGRAM = "compare"
-"""The histogram "auto" uses off the CPU (measured: ``experiments/profile_look.py``)."""
+"""The histogram "auto" uses off the CPU.  Chosen from an H200 profile in which a compare-and-sum
+(along the filter axis) beat the scatter, 25 against 39 us per frame, and from two H100
+end-to-end runs (BENCHMARKS.md); this pixel-axis version was not yet timed alone on a GPU
+(``bash experiments/gpu_session.sh look`` does)."""
 
 
 def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
@@ -78,19 +81,8 @@ def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
     return jnp.clip(jnp.floor((resp - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
 
 
-def _counts_scatter(idx: jax.Array, bins: int) -> jax.Array:
-    n, k = idx.shape
-    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :]
-    counts = jax.ops.segment_sum(jnp.ones(n * k, jnp.int32), seg.ravel(), num_segments=k * bins)
-    return counts.reshape(k, bins)
-
-
-def _counts_compare(idx: jax.Array, bins: int) -> jax.Array:
-    t = idx.T  # K, N: the sum runs along the minor axis
-    return jnp.sum(t[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
-
-
-def _counts_copies(idx: jax.Array, bins: int, copies: int = 16) -> jax.Array:
+def _counts_scatter(idx: jax.Array, bins: int, copies: int = 1) -> jax.Array:
+    """Scatter-add counts into ``copies`` private histograms (pixel mod copies), then add them."""
     n, k = idx.shape
     copy = (jnp.arange(n, dtype=jnp.int32) % copies)[:, None]
     seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :] + (bins * k) * copy
@@ -99,7 +91,16 @@ def _counts_copies(idx: jax.Array, bins: int, copies: int = 16) -> jax.Array:
     return counts.reshape(copies, k, bins).sum(0)
 
 
-_COUNTS = {"scatter": _counts_scatter, "compare": _counts_compare, "copies": _counts_copies}
+def _counts_compare(idx: jax.Array, bins: int) -> jax.Array:
+    t = idx.T  # K, N: the sum runs along the minor axis
+    return jnp.sum(t[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
+
+
+_COUNTS = {
+    "scatter": _counts_scatter,
+    "compare": _counts_compare,
+    "copies": lambda idx, bins: _counts_scatter(idx, bins, copies=16),
+}
 
 
 def bin_counts(idx: jax.Array, bins: int, histogram: str = "auto") -> jax.Array:

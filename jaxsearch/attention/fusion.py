@@ -43,22 +43,31 @@ def _sortable(x: jax.Array) -> jax.Array:
     return jnp.where((bits >> 31) == 1, ~bits, bits | jnp.uint32(0x80000000))
 
 
-def _order_statistic_by_bisection(x: jax.Array, k: jax.Array) -> jax.Array:
-    keys = _sortable(x)
+def _order_statistics_by_bisection(x: jax.Array, ks: jax.Array) -> jax.Array:
+    keys = _sortable(x)[..., None, :]  # ..., 1, N
 
     def halve(_, bounds):
-        lo, hi = bounds
+        lo, hi = bounds  # ..., M
         mid = lo + (hi - lo) // 2
-        enough = jnp.sum(keys <= mid[..., None], axis=-1) >= k + 1
+        enough = jnp.sum(keys <= mid[..., None], axis=-1) >= ks + 1
         return jnp.where(enough, lo, mid + 1), jnp.where(enough, mid, hi)
 
-    found, _ = jax.lax.fori_loop(0, 32, halve, (keys.min(-1), keys.max(-1)))
+    start = jnp.broadcast_to(keys.min(-1), ks.shape), jnp.broadcast_to(keys.max(-1), ks.shape)
+    found, _ = jax.lax.fori_loop(0, 32, halve, start)
     at = jnp.argmax(keys == found[..., None], axis=-1)
-    return jnp.take_along_axis(x, at[..., None], axis=-1)[..., 0]
+    return jnp.take_along_axis(x, at, axis=-1)
 
 
-def _order_statistic_by_sort(x: jax.Array, k: jax.Array) -> jax.Array:
-    return jnp.take_along_axis(jnp.sort(x, axis=-1), k[..., None], axis=-1)[..., 0]
+def _order_statistics_by_sort(x: jax.Array, ks: jax.Array) -> jax.Array:
+    return jnp.take_along_axis(jnp.sort(x, axis=-1), ks, axis=-1)
+
+
+def _order_statistics(x: jax.Array, ks: jax.Array) -> jax.Array:
+    """The ks-th smallest values f32[..., M] of finite f32[..., N] along the last axis, for
+    ks i32[..., M] (already in [0, N - 1]): bisection on a CPU, one sort elsewhere."""
+    return jax.lax.platform_dependent(
+        x, ks, cpu=_order_statistics_by_bisection, default=_order_statistics_by_sort
+    )
 
 
 def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
@@ -72,9 +81,7 @@ def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
     2.8 us per frame, ``experiments/profile_look.py``).  Both give the same value."""
     n = x.shape[-1]
     k = jnp.broadcast_to(jnp.clip(jnp.asarray(k, jnp.int32), 0, n - 1), x.shape[:-1])
-    return jax.lax.platform_dependent(
-        x, k, cpu=_order_statistic_by_bisection, default=_order_statistic_by_sort
-    )
+    return _order_statistics(x, k[..., None])[..., 0]
 
 
 def quantile(x: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -88,8 +95,9 @@ def quantile(x: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     pos = jnp.asarray(q, jnp.float32) * jnp.float32(n - 1)
     low, high = jnp.floor(pos), jnp.ceil(pos)
     w_high = pos - low
-    lo_v = order_statistic(x, low.astype(jnp.int32))
-    hi_v = order_statistic(x, high.astype(jnp.int32))
+    ks = jnp.clip(jnp.stack([low, high]).astype(jnp.int32), 0, n - 1)  # one pass for both
+    both = _order_statistics(x, jnp.broadcast_to(ks, x.shape[:-1] + (2,)))
+    lo_v, hi_v = both[..., 0], both[..., 1]
     return lo_v * (1.0 - w_high) + hi_v * w_high, lo_v
 
 
