@@ -242,6 +242,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 load(name),
                 cfg,
                 frames_per_iteration=a.frames,
+                frames_per_batch=a.frames_per_batch,
                 attention_config=AttentionConfig(aim_histogram=a.aim_histogram),
             )
             w = search.world
@@ -257,6 +258,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "layout": layout,
                 "tiles_at_once": a.at_once,
                 "frames_per_iteration": search.frames_per_iteration,
+                "frames_per_batch": search.frames_per_batch,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
                 "aim_histogram": a.aim_histogram,
@@ -304,12 +306,21 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
     ap.add_argument(
-        "--frames", type=int, default=None, help="rendered: frames per loop iteration (default E/4)"
+        "--frames",
+        type=int,
+        default=None,
+        help="rendered: most frames per loop iteration (default E)",
+    )
+    ap.add_argument(
+        "--frames-per-batch",
+        type=int,
+        default=None,
+        help="rendered: frames rendered together (default rendered.default_frames_per_batch())",
     )
     ap.add_argument(
         "--aim-histogram",
         default="auto",
-        help="rendered: AttentionConfig.aim_histogram (auto, scatter, compare, copies)",
+        help="rendered: AttentionConfig.aim_histogram (aim.HISTOGRAMS)",
     )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(

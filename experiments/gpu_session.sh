@@ -4,9 +4,10 @@
 #   bash experiments/gpu_session.sh floor-short  the floor, dense tables only (one call's budget)
 #   bash experiments/gpu_session.sh scenes    the abstract suite over room and office
 #   bash experiments/gpu_session.sh rendered  rendered office1, attention off and on
-#   bash experiments/gpu_session.sh look      the stage profile of a look, then rendered office1
-#                                             at 4096 slots with the fastest AIM histogram
-#                                             (OLD=dir: also the tree in dir, same settings)
+#   bash experiments/gpu_session.sh look      the stage profile of a look (FRAMES frames, default
+#                                             128; UNROLL="2 4": recognizer unrolls), then
+#                                             rendered office1 at 4096 slots with the fastest AIM
+#                                             histogram (OLD=dir: also the tree in dir)
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
@@ -37,17 +38,18 @@ rendered)
         --json "$out/bench-rendered.json"
     ;;
 look)
-    timeout 150 python experiments/profile_look.py --frames 1024 --reps 5 \
-        --json "$out/profile-look.json" 2>&1 | grep "us/frame\|{'"
+    timeout "${PROFILE_S:-200}" python experiments/profile_look.py --frames "${FRAMES:-128}" \
+        --reps 5 --unroll ${UNROLL:-} --json "$out/profile-look.json" 2>&1 | grep -v "^Failed to"
     best=$(python -c "import json, sys; r = json.load(open(sys.argv[1]))['records']
-c = {x['stage']: x['us_per_frame'] for x in r}
-print(min(('scatter', 'compare', 'copies'), key=lambda w: c[f'aim self-information ({w})']))" \
+c = {x['stage']: x['us_per_frame'] for x in r if x.get('us_per_frame') is not None}
+w = [k[len('aim self-information ('):-1] for k in c if k.startswith('aim self-information (')]
+print(min((x for x in w if x != 'auto'), key=lambda x: c[f'aim self-information ({x})']))" \
         "$out/profile-look.json" || echo auto)
     echo "fastest AIM histogram: $best"
-    timeout 200 python experiments/bench.py --mode rendered --scenes office1 --batches 4096 \
+    timeout 220 python experiments/bench.py --mode rendered --scenes office1 --batches 4096 \
         --chunk 4096 --aim-histogram "$best" --json "$out/rendered-4096.json" 2>&1 | tail -4
     if [ -n "${OLD:-}" ]; then
-        (cd "$OLD" && PYTHONPATH="$PWD:${PYTHONPATH:-}" timeout 200 python experiments/bench.py \
+        (cd "$OLD" && PYTHONPATH="$PWD:${PYTHONPATH:-}" timeout 220 python experiments/bench.py \
             --mode rendered --scenes office1 --batches 4096 --chunk 4096 \
             --json "$out/rendered-4096-old.json" 2>&1 | tail -4)
     fi

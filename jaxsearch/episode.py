@@ -418,6 +418,7 @@ def run_batch(
     live: jax.Array | None = None,
     observe=None,
     observe_slots: int | None = None,
+    observe_chunk: int | None = None,
 ) -> EpisodeState:
     """Run a batch of episodes (leading axis E on every ``draws`` field) to the end, on device.
 
@@ -432,19 +433,23 @@ def run_batch(
     state, so it will be the same).  Results are identical for every K; an expensive
     ``observe`` (a rendered frame) then runs K times per iteration instead of E times, which
     saves the frames that finished or moving episodes would otherwise render.
+
+    ``observe_chunk`` (c, static, default K) observes the served episodes c at a time, in a
+    loop of ceil(served / c) trips, so that an iteration in which few episodes look (the end of
+    a batch) costs a few chunks, not K observations.  Results are identical for every c.
     """
     reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr))
     state = reset(draws, prior)
     if live is not None:
         state = EpisodeState(**{**vars(state), "done": state.done | ~live})
-    iterate = _iteration(world, tables, config, params, observe, observe_slots)
+    iterate = _iteration(world, tables, config, params, observe, observe_slots, observe_chunk)
     return jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
 
 
-def _iteration(world, tables, config, params, observe=None, observe_slots=None):
+def _iteration(world, tables, config, params, observe=None, observe_slots=None, observe_chunk=None):
     """One loop iteration of a batch, ``(state, draws) -> state`` (leading axis E on both):
     score every unfinished episode at its position and advance it by one decision (at most
-    ``observe_slots`` observations, see :func:`run_batch`)."""
+    ``observe_slots`` observations, ``observe_chunk`` at a time, see :func:`run_batch`)."""
     advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params, observe))
     angles = jnp.asarray(config.view_angles())
     stepped = jax.vmap(
@@ -460,27 +465,48 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None):
         )
         if observe_slots is None or observe is None:
             return advance(s, draws, sc)
-        k = min(observe_slots, s.p.shape[0])
-        move, view, _ = jax.vmap(lambda st, c: plan(st, c, config, params))(s, sc)
+        num_e = s.p.shape[0]
+        k = min(observe_slots, num_e)
+        c = min(observe_chunk or k, k)
+        move, view, _ = jax.vmap(lambda st, cs: plan(st, cs, config, params))(s, sc)
         looking = ~s.done & ~move
         served = looking & (jnp.cumsum(looking) <= k)
-        slots = jnp.nonzero(served, size=k, fill_value=0)[0]
-        pick = lambda x: x[slots]  # noqa: E731
-        out = jax.vmap(observe, in_axes=(0, 0, 0, 0, 0, None))(
-            jax.tree.map(pick, draws),
-            s.position[slots],
-            angles[view[slots], 0],
-            angles[view[slots], 1],
-            s.actions[slots],
-            params,
+        num_chunks = -(-k // c)
+        slots = jnp.nonzero(served, size=num_chunks * c, fill_value=0)[0]
+        valid = jnp.arange(num_chunks * c) < jnp.sum(served)
+
+        def look(idx):
+            return jax.vmap(observe, in_axes=(0, 0, 0, 0, 0, None))(
+                jax.tree.map(lambda x: x[idx], draws),
+                s.position[idx],
+                angles[view[idx], 0],
+                angles[view[idx], 1],
+                s.actions[idx],
+                params,
+            )
+
+        with_saliency = isinstance(jax.eval_shape(look, slots[:c]), tuple)
+
+        def observe_chunk_j(j, acc):
+            """Observe the j-th c served episodes; padding repeats episode 0 and is dropped."""
+            idx = jax.lax.dynamic_slice_in_dim(slots, j * c, c)
+            ok = jax.lax.dynamic_slice_in_dim(valid, j * c, c)
+            out = look(idx)
+            seen, sal_c = out if with_saliency else (out, None)
+            found_acc = acc[0].at[idx].max((seen & ok).astype(jnp.int32))
+            if sal_c is None:
+                return found_acc, acc[1]
+            # saliency is >= 0, so a max keeps the served value over the padding's zeros
+            return found_acc, acc[1].at[idx].max(jnp.where(ok[:, None], sal_c, 0.0))
+
+        acc0 = (
+            jnp.zeros(num_e, jnp.int32),
+            jnp.zeros(s.p.shape if with_saliency else (0,), jnp.float32),
         )
-        seen, sal_k = out if isinstance(out, tuple) else (out, None)
-        hit = (seen & served[slots]).astype(jnp.int32)
-        found = jnp.zeros(looking.shape, jnp.int32).at[slots].max(hit) > 0
-        sal = None
-        if sal_k is not None:  # slots repeat index 0 as padding; max keeps the served value
-            kept = jnp.where(served[slots][:, None], sal_k, 0.0)
-            sal = jnp.zeros(s.p.shape, jnp.float32).at[slots].max(kept)
+        todo = -(-jnp.sum(served) // c)  # the chunks that hold a served episode
+        found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk_j, acc0)
+        found = found_i > 0
+        sal = sal_acc if with_saliency else None
         new = stepped(s, draws, sc, found, sal)
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(_bcast(wait, old), old, nw), s, new)
@@ -497,6 +523,7 @@ def run_stream(
     slots: int,
     observe=None,
     observe_slots: int | None = None,
+    observe_chunk: int | None = None,
 ) -> EpisodeState:
     """Run N episodes (leading axis N on every ``draws`` field) through ``slots`` (S, static)
     concurrent slots, refilling each slot with the next episode as soon as its episode ends.
@@ -514,7 +541,7 @@ def run_stream(
     num = draws.start_position.shape[0]
     s_num = min(slots, num)
     reset = jax.vmap(lambda d: reset_from_draws(d, world, config, params))
-    iterate = _iteration(world, tables, config, params, observe, observe_slots)
+    iterate = _iteration(world, tables, config, params, observe, observe_slots, observe_chunk)
     take = lambda tree, idx: jax.tree.map(lambda x: x[idx], tree)  # noqa: E731
     src = jnp.arange(s_num, dtype=jnp.int32)
     slot_draws = take(draws, src)
@@ -593,7 +620,7 @@ def _result(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeRes
     )
 
 
-@functools.partial(jax.jit, static_argnames=("config", "observe", "observe_slots"))
+@functools.partial(jax.jit, static_argnames=("config", "observe", "observe_slots", "observe_chunk"))
 def _run_with_tables(
     key,
     world,
@@ -604,6 +631,7 @@ def _run_with_tables(
     candidates=None,
     observe=None,
     observe_slots=None,
+    observe_chunk=None,
 ):
     """Episodes ``episodes`` (i32[N]) streamed through ``config.episode_chunk`` slots
     (:func:`run_stream`)."""
@@ -625,6 +653,7 @@ def _run_with_tables(
         config.episode_chunk,
         observe=observe,
         observe_slots=observe_slots,
+        observe_chunk=observe_chunk,
     )
     return jax.vmap(_result)(episodes, draws, final)
 

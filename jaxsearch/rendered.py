@@ -19,9 +19,10 @@ beyond the recognizer's range.  The target's template is a rendered close-up of 
 (:func:`target_template`), so the colour model is learned from pixels like the ones searched.
 With attention off the pipeline is skipped (``lax.cond``), so it costs nothing.
 
-The loop stays on device.  Each iteration renders at most ``frames_per_iteration`` frames, for
-the episodes that look in it (lowest index first; the others wait an iteration, which changes
-no result), so finished and moving episodes cost no frames.
+The loop stays on device.  Each iteration renders the frames of the episodes that look in it,
+at most ``frames_per_iteration`` of them (lowest index first; the others wait an iteration,
+which changes no result), ``frames_per_batch`` at a time, so finished and moving episodes cost
+no frames and an iteration with few lookers (a batch's end) renders a batch or two, not K.
 """
 
 from __future__ import annotations
@@ -62,6 +63,18 @@ from jaxsearch.world import World, target_clearance
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
 
+FRAMES_PER_BATCH = {"cpu": 16, "default": 128}
+"""Default frames rendered together, by JAX backend.  An iteration in which few episodes look
+renders one batch, not every slot's frame: in office1 at 4096 slots a fixed 1024 frames per
+iteration were looks for 45% of the frames, batches of 128 for 91%
+(``experiments/frame_use.py``, BENCHMARKS.md).  128 frames are 2.5 M rays, enough to fill a
+GPU; a CPU renders as fast per frame in batches of 16 and wastes fewer at a batch's end."""
+
+
+def default_frames_per_batch() -> int:
+    """:data:`FRAMES_PER_BATCH` for the default JAX backend."""
+    return FRAMES_PER_BATCH.get(jax.default_backend(), FRAMES_PER_BATCH["default"])
+
 
 class RenderedSearch:
     """Rendered-mode search in one scene.
@@ -71,9 +84,13 @@ class RenderedSearch:
         config: static config (image size and field of view come from it).
         recognizer_config: the recognizer's settings.
         world: the scene's World at ``config`` (built by voxelizing the scene when None).
-        frames_per_iteration: frames rendered per loop iteration (K of
-            :func:`jaxsearch.episode.run_batch`'s ``observe_slots``); default a quarter of
-            ``config.episode_chunk``.  Results do not depend on it, only the speed does.
+        frames_per_iteration: the most frames rendered per loop iteration (K of
+            :func:`jaxsearch.episode.run_batch`'s ``observe_slots``); default
+            ``config.episode_chunk`` (every episode that looks is served).
+        frames_per_batch: frames rendered together (c, ``observe_chunk``), in a loop of
+            ceil(lookers / c) batches per iteration; default min(K,
+            :func:`default_frames_per_batch`).
+            Results depend on neither, only the speed does.
         attention_config: static settings of the attention pipeline.
         template: the target's template image f32[h, w, 3] for backprojection (default the
             shipped :func:`target_template` render, ``jaxsearch/data/target_template.npy``).
@@ -86,6 +103,7 @@ class RenderedSearch:
         recognizer_config: RecognizerConfig | None = None,
         world: World | None = None,
         frames_per_iteration: int | None = None,
+        frames_per_batch: int | None = None,
         attention_config: AttentionConfig | None = None,
         template=None,
     ):
@@ -107,10 +125,18 @@ class RenderedSearch:
                 f"{TARGET_EDGE_M} m target cube"
             )
         self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
-        k = frames_per_iteration or max(1, -(-c.episode_chunk // 4))
+        k = c.episode_chunk if frames_per_iteration is None else frames_per_iteration
         if not isinstance(k, (int, np.integer)) or k < 1:
             raise ConfigError(f"frames_per_iteration = {k!r} must be an int >= 1")
+        b = (
+            min(int(k), default_frames_per_batch())
+            if frames_per_batch is None
+            else frames_per_batch
+        )
+        if not isinstance(b, (int, np.integer)) or not 1 <= b <= k:
+            raise ConfigError(f"frames_per_batch = {b!r} must be an int in [1, {k}]")
         self.frames_per_iteration = int(k)
+        self.frames_per_batch = int(b)
         if template is None:
             template = np.load(TEMPLATE_PATH, allow_pickle=False)
         self.attention = Attention(template, attention_config)
@@ -177,6 +203,7 @@ class RenderedSearch:
             self.candidates,
             observe=self.observe,
             observe_slots=self.frames_per_iteration,
+            observe_chunk=self.frames_per_batch,
         )
 
     def run_draws(self, draws: Draws, params: Params) -> EpisodeResult:
@@ -199,6 +226,7 @@ class RenderedSearch:
             params,
             observe=self.observe,
             observe_slots=min(self.frames_per_iteration, num),
+            observe_chunk=min(self.frames_per_batch, num),
         )
         return jax.vmap(_result)(jnp.arange(num, dtype=jnp.int32), draws, final)
 

@@ -431,14 +431,37 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
         np.testing.assert_array_equal(x[i] > low[i], x[i].astype(np.float64) > want[i])
 
 
-@given(st.integers(1, 400), st.integers(1, 6), st.integers(2, 70), st.integers(0, 2**31 - 1))
-def test_every_histogram_way_gives_numpys_bin_counts(n, k, bins, seed):
+@given(
+    st.integers(1, 600),
+    st.integers(1, 6),
+    st.integers(2, 70),
+    st.integers(0, 2**31 - 1),
+    st.booleans(),
+)
+def test_every_histogram_way_gives_numpys_bin_counts(n, k, bins, seed, crowded):
+    """Fresh indices, or (crowded) most of them in one or two bins, so that the packed way's
+    8-bit counters reach a full run."""
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, bins, (n, k)).astype(np.int32)
+    hi = 2 if crowded else bins
+    idx = rng.integers(0, min(hi, bins), (n, k)).astype(np.int32)
     want = np.stack([np.bincount(idx[:, j], minlength=bins) for j in range(k)])
     for way in aim_mod.HISTOGRAMS:
         got = np.asarray(aim_mod.bin_counts(jnp.asarray(idx), bins, way))
         np.testing.assert_array_equal(got, want, err_msg=way)
+
+
+def test_histogram_ways_count_a_whole_frame_in_one_bin():
+    """160 x 120 responses all in one bin (80 full packed runs) and a frame split in two."""
+    n, bins = 19200, 64
+    rng = fresh_rng()
+    for idx in (
+        np.full((n, 3), rng.integers(0, bins), np.int32),
+        np.where(rng.uniform(size=(n, 3)) < 0.5, 0, bins - 1).astype(np.int32),
+    ):
+        want = np.stack([np.bincount(idx[:, j], minlength=bins) for j in range(3)])
+        for way in aim_mod.HISTOGRAMS:
+            got = np.asarray(aim_mod.bin_counts(jnp.asarray(idx), bins, way))
+            np.testing.assert_array_equal(got, want, err_msg=way)
 
 
 def test_aim_is_the_same_with_every_histogram_way():

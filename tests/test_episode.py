@@ -243,8 +243,8 @@ def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params
 
 
 def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config, params):
-    """run_batch with at most K observations per iteration (others wait) equals the plain loop,
-    with and without a saliency returned by the observation."""
+    """run_batch with at most K observations per iteration (others wait), c at a time, equals
+    the plain loop, with and without a saliency returned by the observation."""
     world, config = coarse_room, coarse_config.replace(episode_chunk=12)
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
     prm = episode.canonical_params(params)
@@ -266,9 +266,10 @@ def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config
         if ref is None:  # the lockstep loop (observe in every episode's step) is the reference
             ref = episode._run_with_tables(key, world, tables, prm_k, ids, config, observe=hook)
             assert not np.array_equal(ref.view_log, plain.view_log)  # saliency changed looks
-        for k in (1, 5):
+        for k, c in ((1, None), (5, None), (5, 2), (12, 5), (12, 1)):
             slotted = episode._run_with_tables(
-                key, world, tables, prm_k, ids, config, observe=hook, observe_slots=k
-            )
+                key, world, tables, prm_k, ids, config,
+                observe=hook, observe_slots=k, observe_chunk=c,
+            )  # fmt: skip
             for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(slotted), strict=True):
                 np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

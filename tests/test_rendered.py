@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import episode
+from jaxsearch import episode, rendered
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import ConfigError, StaticConfig
 from jaxsearch.recognizer import TARGET_EDGE_M
@@ -92,3 +92,16 @@ def test_rendered_run_rejects_bad_input(search):
             params.replace(model=dataclasses.replace(params.model, d_max_m=9.0)),
             4,
         )
+
+
+def test_frame_counts_are_checked(search):
+    scene, config = search.scene, search.config
+    for kwargs, field in (
+        ({"frames_per_iteration": 0}, "frames_per_iteration"),
+        ({"frames_per_iteration": 4, "frames_per_batch": 5}, "frames_per_batch"),
+        ({"frames_per_batch": 2.5}, "frames_per_batch"),
+    ):
+        with pytest.raises(ConfigError, match=field):
+            RenderedSearch(scene, config, world=search.world, **kwargs)
+    made = RenderedSearch(scene, config, world=search.world, frames_per_iteration=6)
+    assert made.frames_per_batch == min(6, rendered.default_frames_per_batch())

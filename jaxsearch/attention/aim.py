@@ -59,12 +59,19 @@ def responses(images: jax.Array, filters: jax.Array) -> jax.Array:
     return full[:, p - 1 : p - 1 + h, p - 1 : p - 1 + w, :].astype(jnp.float32)
 
 
-HISTOGRAMS = ("auto", "scatter", "compare", "copies")
+HISTOGRAMS = ("auto", "scatter", "compare", "copies", "packed", "matmul")
 """Ways to count the histogram of :func:`self_information` (all give the same counts):
 "scatter" adds each response to its bin (``segment_sum``); "compare" sums, for every bin, the
 responses that fall in it (compare-and-sum along the pixels: B x more operations, no scatter);
 "copies" scatters into 16 private copies (pixel mod 16) and adds them, so that fewer adds hit
-one address at a time; "auto" is "scatter" on a CPU and ``GPU_HISTOGRAM`` elsewhere."""
+one address at a time; "packed" is the compare-and-sum with four bins per 32-bit word, an
+8-bit counter each, over runs of :data:`PACKED_RUN` pixels (a quarter of the compares);
+"matmul" counts on matrix units: the bin b = 8 hi + lo, and count[hi, lo] = sum over pixels of
+onehot(hi) x onehot(lo), a product of 0/1 bf16 matrices summed exactly in f32; "auto" is
+"scatter" on a CPU and ``GPU_HISTOGRAM`` elsewhere."""
+
+PACKED_RUN = 240
+"""Pixels per run of the "packed" histogram: a run's count of one bin must fit 8 bits."""
 
 GPU_HISTOGRAM = "compare"
 """The histogram "auto" uses off the CPU.  Chosen from an H200 profile in which a compare-and-sum
@@ -96,10 +103,44 @@ def _counts_compare(idx: jax.Array, bins: int) -> jax.Array:
     return jnp.sum(t[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
 
 
+def _counts_packed(idx: jax.Array, bins: int) -> jax.Array:
+    """Compare-and-sum with four 8-bit counters per uint32 word (bins 4g .. 4g + 3 in word g),
+    summed over runs of PACKED_RUN pixels (no counter passes 255), then unpacked and added."""
+    n, k = idx.shape
+    groups = -(-bins // 4)
+    runs = -(-n // PACKED_RUN)
+    t = jnp.pad(idx.T, ((0, 0), (0, runs * PACKED_RUN - n)), constant_values=4 * groups)
+    t = t.reshape(k, runs, PACKED_RUN)  # the padding's group matches no word
+    word = jnp.left_shift(jnp.uint32(1), (8 * (t & 3)).astype(jnp.uint32))
+    hit = (t >> 2)[:, :, None, :] == jnp.arange(groups, dtype=jnp.int32)[:, None]
+    packed = jnp.sum(jnp.where(hit, word[:, :, None, :], jnp.uint32(0)), axis=-1)  # K, runs, G
+    lanes = (packed[..., None] >> (8 * jnp.arange(4, dtype=jnp.uint32))) & jnp.uint32(255)
+    return lanes.sum(axis=1, dtype=jnp.int32).reshape(k, 4 * groups)[:, :bins]
+
+
+def _counts_matmul(idx: jax.Array, bins: int) -> jax.Array:
+    """count[k, 8 hi + lo] = sum_n [hi(n, k) = hi] [lo(n, k) = lo]: a batched product of 0/1
+    bf16 one-hot matrices (exact) with f32 sums (exact below 2^24 pixels)."""
+    n, k = idx.shape
+    groups = -(-bins // 8)
+    t = idx.T  # K, N
+    hi = (t[:, None, :] >> 3) == jnp.arange(groups, dtype=jnp.int32)[:, None]
+    lo = (t[:, None, :] & 7) == jnp.arange(8, dtype=jnp.int32)[:, None]
+    counts = jnp.einsum(
+        "khn,kln->khl",
+        hi.astype(jnp.bfloat16),
+        lo.astype(jnp.bfloat16),
+        preferred_element_type=jnp.float32,
+    )
+    return counts.reshape(k, 8 * groups)[:, :bins].astype(jnp.int32)
+
+
 _COUNTS = {
     "scatter": _counts_scatter,
     "compare": _counts_compare,
     "copies": lambda idx, bins: _counts_scatter(idx, bins, copies=16),
+    "packed": _counts_packed,
+    "matmul": _counts_matmul,
 }
 
 
