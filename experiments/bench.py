@@ -222,6 +222,7 @@ def bench_rendered(search, params, batch: int, key) -> dict:
 
 
 def main_rendered(a, key, device) -> list[dict]:
+    from jaxsearch import recognizer
     from jaxsearch.attention import AttentionConfig
     from jaxsearch.calibration import rendered_params
     from jaxsearch.config import AttentionParams
@@ -229,6 +230,8 @@ def main_rendered(a, key, device) -> list[dict]:
     from jaxsearch.scenes import load
 
     params = rendered_params()
+    if a.template_unroll is not None:
+        recognizer.TEMPLATE_UNROLL = a.template_unroll
     records = []
     for name in a.scenes:
         for batch in a.batches:
@@ -262,6 +265,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
                 "aim_histogram": a.aim_histogram,
+                "template_unroll": recognizer.TEMPLATE_UNROLL,
             }
             rec = bench_rendered(search, params, batch, key)
             records.append({**common, "mode": "rendered", **rec})
@@ -321,6 +325,12 @@ def main(argv=None) -> int:
         "--aim-histogram",
         default="auto",
         help="rendered: AttentionConfig.aim_histogram (aim.HISTOGRAMS)",
+    )
+    ap.add_argument(
+        "--template-unroll",
+        type=int,
+        default=None,
+        help="rendered: recognizer.TEMPLATE_UNROLL (templates per traced loop step)",
     )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(

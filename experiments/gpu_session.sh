@@ -8,6 +8,9 @@
 #                                             128; UNROLL="2 4": recognizer unrolls), then
 #                                             rendered office1 at 4096 slots with the fastest AIM
 #                                             histogram (OLD=dir: also the tree in dir)
+#   bash experiments/gpu_session.sh batches   recognizer unrolls at 256 frames; rendered office1
+#                                             with 256-frame batches, with unroll 2, and with the
+#                                             previous loop's shapes (1024 frames, compare)
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
@@ -53,5 +56,15 @@ print(min((x for x in w if x != 'auto'), key=lambda x: c[f'aim self-information 
             --mode rendered --scenes office1 --batches 4096 --chunk 4096 \
             --json "$out/rendered-4096-old.json" 2>&1 | tail -4)
     fi
+    ;;
+batches)
+    timeout 150 python experiments/profile_look.py --frames 256 --reps 5 --unroll 2 4 \
+        --json "$out/profile-look-256.json" 2>&1 | grep "us/frame"
+    bench="python experiments/bench.py --mode rendered --scenes office1 --batches 4096 --chunk 4096"
+    timeout 200 $bench --frames-per-batch 256 --json "$out/rendered-4096-batch256.json" 2>&1 | tail -3
+    timeout 200 $bench --template-unroll 2 --json "$out/rendered-4096-unroll2.json" 2>&1 | tail -3
+    # the previous tree's loop (K = 1024 frames at once, compare histogram): the same looks?
+    timeout 200 $bench --frames 1024 --frames-per-batch 1024 --aim-histogram compare \
+        --json "$out/rendered-4096-fixed1024-compare.json" 2>&1 | tail -3
     ;;
 esac

@@ -73,11 +73,10 @@ onehot(hi) x onehot(lo), a product of 0/1 bf16 matrices summed exactly in f32; "
 PACKED_RUN = 240
 """Pixels per run of the "packed" histogram: a run's count of one bin must fit 8 bits."""
 
-GPU_HISTOGRAM = "compare"
-"""The histogram "auto" uses off the CPU.  Chosen from an H200 profile in which a compare-and-sum
-(along the filter axis) beat the scatter, 25 against 39 us per frame, and from two H100
-end-to-end runs (BENCHMARKS.md); this pixel-axis version was not yet timed alone on a GPU
-(``bash experiments/gpu_session.sh look`` does)."""
+GPU_HISTOGRAM = "packed"
+"""The histogram "auto" uses off the CPU.  On the H100 at 128 frames
+(``experiments/profile_look.py --frames 128``, BENCHMARKS.md) the self-information took, in us
+per frame: packed 11.7, copies 13.9, matmul 34.3, scatter 34.5, compare 66.2."""
 
 
 def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
