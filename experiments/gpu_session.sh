@@ -8,9 +8,10 @@
 #                                             128; UNROLL="2 4": recognizer unrolls), then
 #                                             rendered office1 at 4096 slots with the fastest AIM
 #                                             histogram (OLD=dir: also the tree in dir)
-#   bash experiments/gpu_session.sh batches   recognizer unrolls at 256 frames; rendered office1
-#                                             with 256-frame batches, with unroll 2, and with the
-#                                             previous loop's shapes (1024 frames, compare)
+#   bash experiments/gpu_session.sh batches   rendered office1 at 4096 slots (OLD=dir: also the
+#                                             tree in dir), recognizer unrolls at 256 frames, then
+#                                             rendered with 256-frame batches, with unroll 2, and
+#                                             with the previous loop's shapes (1024, compare)
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
@@ -58,9 +59,14 @@ print(min((x for x in w if x != 'auto'), key=lambda x: c[f'aim self-information 
     fi
     ;;
 batches)
+    bench="python experiments/bench.py --mode rendered --scenes office1 --batches 4096 --chunk 4096"
+    timeout 200 $bench --json "$out/rendered-4096.json" 2>&1 | tail -3
+    if [ -n "${OLD:-}" ]; then
+        (cd "$OLD" && PYTHONPATH="$PWD:${PYTHONPATH:-}" timeout 200 $bench \
+            --json "$out/rendered-4096-old.json" 2>&1 | tail -3)
+    fi
     timeout 150 python experiments/profile_look.py --frames 256 --reps 5 --unroll 2 4 \
         --json "$out/profile-look-256.json" 2>&1 | grep "us/frame"
-    bench="python experiments/bench.py --mode rendered --scenes office1 --batches 4096 --chunk 4096"
     timeout 200 $bench --frames-per-batch 256 --json "$out/rendered-4096-batch256.json" 2>&1 | tail -3
     timeout 200 $bench --template-unroll 2 --json "$out/rendered-4096-unroll2.json" 2>&1 | tail -3
     # the previous tree's loop (K = 1024 frames at once, compare histogram): the same looks?

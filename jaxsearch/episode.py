@@ -485,28 +485,26 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
                 params,
             )
 
-        with_saliency = isinstance(jax.eval_shape(look, slots[:c]), tuple)
+        gave_saliency = []  # set while the loop body is traced (once): no second trace
 
         def observe_chunk_j(j, acc):
             """Observe the j-th c served episodes; padding repeats episode 0 and is dropped."""
             idx = jax.lax.dynamic_slice_in_dim(slots, j * c, c)
             ok = jax.lax.dynamic_slice_in_dim(valid, j * c, c)
             out = look(idx)
-            seen, sal_c = out if with_saliency else (out, None)
+            gave_saliency.append(isinstance(out, tuple))
+            seen, sal_c = out if gave_saliency[-1] else (out, None)
             found_acc = acc[0].at[idx].max((seen & ok).astype(jnp.int32))
             if sal_c is None:
                 return found_acc, acc[1]
             # saliency is >= 0, so a max keeps the served value over the padding's zeros
             return found_acc, acc[1].at[idx].max(jnp.where(ok[:, None], sal_c, 0.0))
 
-        acc0 = (
-            jnp.zeros(num_e, jnp.int32),
-            jnp.zeros(s.p.shape if with_saliency else (0,), jnp.float32),
-        )
+        acc0 = (jnp.zeros(num_e, jnp.int32), jnp.zeros(s.p.shape, jnp.float32))
         todo = -(-jnp.sum(served) // c)  # the chunks that hold a served episode
         found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk_j, acc0)
         found = found_i > 0
-        sal = sal_acc if with_saliency else None
+        sal = sal_acc if gave_saliency[-1] else None
         new = stepped(s, draws, sc, found, sal)
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(_bcast(wait, old), old, nw), s, new)
