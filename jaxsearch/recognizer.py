@@ -57,8 +57,14 @@ CODE = (
 )
 LUMA = (0.299, 0.587, 0.114)
 TEMPLATE_UNROLL = 1
-"""Templates of one height per traced loop step (``fori_loop``'s unroll; read at trace time).
-More compiles longer and lets XLA fuse neighbouring templates' reads."""
+"""Templates per traced loop step (``fori_loop``'s unroll; read at trace time).  More compiles
+longer and lets XLA fuse neighbouring templates' reads."""
+
+ROW_BAND_RATIO = 0.8
+"""Templates of neighbouring heights share one traced loop body (a band) while their window
+rows (H - h + 1) stay within this fraction of the band's first.  The band scores its first
+template's rows for all of them (invalid rows masked): on the default 160 x 120 bank 6 bodies
+instead of 16 (one per height), for 12% more windows."""
 
 
 def face_code(u: jax.Array, v: jax.Array) -> jax.Array:
@@ -191,14 +197,15 @@ def _integral(image: jax.Array) -> jax.Array:
     return jnp.pad(s, ((1, 0), (1, 0)))
 
 
-def _read(a: jax.Array, r: int, c, ny: int, nx: int) -> jax.Array:
-    """a[r + y, c + x] for y < ny, x < nx; ``r`` a static int, ``c`` an int or a traced i32."""
-    return jax.lax.dynamic_slice_in_dim(a[r : r + ny], c, nx, axis=1)
+def _read(a: jax.Array, r, c, ny: int, nx: int) -> jax.Array:
+    """a[r + y, c + x] for y < ny, x < nx; ``r``, ``c`` ints or traced i32 (the block must lie
+    inside ``a``: a dynamic slice past the edge would be moved back in)."""
+    return jax.lax.dynamic_slice(a, (r, c), (ny, nx))
 
 
-def _box(s: jax.Array, r0: int, r1: int, c0, c1, ny: int, nx: int) -> jax.Array:
+def _box(s: jax.Array, r0, r1, c0, c1, ny: int, nx: int) -> jax.Array:
     """Sums of the window rows [y + r0, y + r1) x cols [x + c0, x + c1) for all ny x nx (y, x),
-    from an integral image ``s``; the column bounds may be traced."""
+    from an integral image ``s``; the bounds may be traced."""
     return (
         _read(s, r1, c1, ny, nx)
         - _read(s, r0, c1, ny, nx)
@@ -213,11 +220,9 @@ def _corner_weights() -> np.ndarray:
     return c[:-1, :-1] - c[:-1, 1:] - c[1:, :-1] + c[1:, 1:]
 
 
-def _ncc(
-    s, s2, offset, rows, cols, h: int, w, ny: int, nx: int, t_mean, t_energy, floor, min_relative
-):
-    """Zero-mean NCC f32[ny, nx] of a +-1 code template (cell edges ``rows``: 5 static ints,
-    ``cols``: 5 ints or i32[5]; height ``h`` static, width ``w`` int or traced) at the windows
+def _ncc(s, s2, offset, rows, cols, h, w, ny: int, nx: int, t_mean, t_energy, floor, min_relative):
+    """Zero-mean NCC f32[ny, nx] of a +-1 code template (cell edges ``rows``, ``cols``: 5 ints
+    or i32[5]; height ``h`` and width ``w`` ints or traced) at the windows
     whose top-left pixel is (y, x), from the integral images ``s``, ``s2`` of the gray image minus
     ``offset`` and of its square.  ``t_mean``, ``t_energy``: the template's mean and sum of
     squared deviations; windows with energy at most ``floor`` or below ``min_relative`` times
@@ -227,7 +232,7 @@ def _ncc(
     for (m, k), weight in np.ndenumerate(_corner_weights()):
         if weight != 0.0:
             cross = cross + float(weight) * _read(s, rows[m], cols[k], ny, nx)
-    n = jnp.float32(h) * jnp.asarray(w, jnp.float32)
+    n = jnp.asarray(h, jnp.float32) * jnp.asarray(w, jnp.float32)
     total = _box(s, 0, h, 0, w, ny, nx)
     energy = _box(s2, 0, h, 0, w, ny, nx) - total * total / n
     numerator = cross - t_mean * total
@@ -269,13 +274,14 @@ def ncc_map(
 
 
 class _TemplateGroup(NamedTuple):
-    """The bank's templates of one height (static), with their per-template values as arrays
-    (one traced body scores them all: :meth:`Recognizer._group_best`)."""
+    """A run of the bank's templates (a band of neighbouring heights), with their per-template
+    values as arrays (one traced body scores them all: :meth:`Recognizer._group_best`)."""
 
-    height: int
-    row_edges: tuple[int, ...]
     count: int
+    rows: int  # window rows scored: H - (lowest height) + 1
     columns: int  # window columns scored: W - (narrowest width) + 1
+    height: np.ndarray  # i32[n]
+    row_edges: np.ndarray  # i32[n, 5]
     width: np.ndarray  # i32[n]
     col_edges: np.ndarray  # i32[n, 5]
     t_mean: np.ndarray  # f32[n] mean of the +-1 template
@@ -284,13 +290,15 @@ class _TemplateGroup(NamedTuple):
 
 
 def _height_groups(
-    bank: tuple[Template, ...], config: RecognizerConfig, frame_width: int
+    bank: tuple[Template, ...], config: RecognizerConfig, frame_width: int, frame_height: int
 ) -> list[_TemplateGroup]:
-    """The bank split into runs of equal height, in bank order (so ties break as in a loop
-    over the bank)."""
+    """The bank split into runs (bands) in bank order, so that ties break as in a loop over the
+    bank: a template joins the current band while its window rows are at least
+    :data:`ROW_BAND_RATIO` times the band's most rows."""
     groups: list[list[Template]] = []
     for t in bank:
-        if groups and groups[-1][0].height == t.height:
+        most = frame_height - min(x.height for x in groups[-1]) + 1 if groups else 0
+        if groups and frame_height - t.height + 1 >= ROW_BAND_RATIO * most:
             groups[-1].append(t)
         else:
             groups.append([t])
@@ -299,10 +307,11 @@ def _height_groups(
         stats = np.array([_template_stats(t, config.min_contrast) for t in ts], np.float32)
         out.append(
             _TemplateGroup(
-                height=ts[0].height,
-                row_edges=ts[0].row_edges,
                 count=len(ts),
+                rows=frame_height - min(t.height for t in ts) + 1,
                 columns=frame_width - min(t.width for t in ts) + 1,
+                height=np.array([t.height for t in ts], np.int32),
+                row_edges=np.array([t.row_edges for t in ts], np.int32),
                 width=np.array([t.width for t in ts], np.int32),
                 col_edges=np.array([t.col_edges for t in ts], np.int32),
                 t_mean=stats[:, 0],
@@ -314,12 +323,14 @@ def _height_groups(
 
 
 class _FrameSums(NamedTuple):
-    """What every template reads off one frame, columns zero-padded to 2 W (+ 1) so that a
-    group's window columns (at most W) read from any template column edge stay in range.
+    """What every template reads off one frame, zero-padded to 2 H (+ 1) rows and 2 W (+ 1)
+    columns so that a band's window rows and columns (at most H and W) read from any template
+    cell edge stay in range.
 
-    s, s2: integral images f32[H + 1, 2 W + 1] of the gray image minus its mean (offset) and of
-    its square; sz, sz2: the same of the clipped depth minus its mean; expected: f32[H, 2 W]
-    upright face size at each pixel's depth; in_range: bool[H, 2 W]; offset: f32[]."""
+    s, s2: integral images f32[2 H + 1, 2 W + 1] of the gray image minus its mean (offset) and
+    of its square; sz, sz2: the same of the clipped depth minus its mean; expected:
+    f32[2 H, 2 W] upright face size at each pixel's depth; in_range: bool[2 H, 2 W];
+    offset: f32[]."""
 
     s: jax.Array
     s2: jax.Array
@@ -368,7 +379,7 @@ class Recognizer:
         self.intrinsics = np.asarray(intrinsics, np.float32)
         self.width, self.height = int(width), int(height)
         self.bank = template_bank(config, float(self.intrinsics[0]), self.width, self.height)
-        self._groups = _height_groups(self.bank, config, self.width)
+        self._groups = _height_groups(self.bank, config, self.width, self.height)
         fx, fy, cx, cy = self.intrinsics
         u, v = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
         self._ray_norm = np.sqrt(1.0 + ((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2).astype(
@@ -400,8 +411,8 @@ class Recognizer:
         best_size = jnp.zeros(2, jnp.int32)
         offset = jnp.mean(image)
         centred = image - offset  # smaller sums, less cancellation in float32
-        w = self.width
-        pad = lambda a: jnp.pad(a, ((0, 0), (0, w)))  # noqa: E731
+        h, w = self.height, self.width
+        pad = lambda a: jnp.pad(a, ((0, h), (0, w)))  # noqa: E731
         maps = _FrameSums(
             s=pad(_integral(centred)),
             s2=pad(_integral(centred * centred)),
@@ -412,7 +423,7 @@ class Recognizer:
             offset=offset,
         )
         carry = (best, best_pix, best_size)
-        for group in self._groups:  # templates of one height: one traced body each
+        for group in self._groups:  # one traced body per band of heights
             carry = self._group_best(maps, group, carry)
         best, best_pix, best_size = carry
         row, col = best_pix // self.width, best_pix % self.width
@@ -429,14 +440,14 @@ class Recognizer:
 
     def _template_best(self, maps: _FrameSums, g: _TemplateGroup, i: jax.Array):
         """(best counting score or -1, its centre pixel, [w, h]) of template i of group g:
-        the same arithmetic as :func:`ncc_map`, on windows of the group's ``columns`` columns
-        (those past the frame's edge for a wider template masked)."""
+        the same arithmetic as :func:`ncc_map`, on the group's ``rows`` x ``columns`` windows
+        (those past the frame's edge for a taller or wider template masked)."""
         c = self.config
-        h, big_w, nx = g.height, self.width, g.columns
-        ny = self.height - h + 1
+        big_h, big_w, ny, nx = self.height, self.width, g.rows, g.columns
+        h = jnp.asarray(g.height)[i]
         w = jnp.asarray(g.width)[i]
+        rows = jnp.asarray(g.row_edges)[i]
         cols = jnp.asarray(g.col_edges)[i]
-        rows = g.row_edges
         ncc = _ncc(
             maps.s, maps.s2, maps.offset, rows, cols, h, w, ny, nx, jnp.asarray(g.t_mean)[i],
             jnp.asarray(g.t_energy)[i], jnp.asarray(g.floor)[i], c.min_relative_contrast,
@@ -444,25 +455,26 @@ class Recognizer:
 
         r0, c0 = h // 2, w // 2  # centre pixel of each window
         e = _read(maps.expected, r0, c0, ny, nx)
-        m_n = float(rows[3] - rows[1]) * (cols[3] - cols[1]).astype(jnp.float32)
+        m_n = (rows[3] - rows[1]).astype(jnp.float32) * (cols[3] - cols[1]).astype(jnp.float32)
         m_sum = _box(maps.sz, rows[1], rows[3], cols[1], cols[3], ny, nx)
         m_var = (
             _box(maps.sz2, rows[1], rows[3], cols[1], cols[3], ny, nx) / m_n - (m_sum / m_n) ** 2
         )
-        wf = w.astype(jnp.float32)
+        wf, hf = w.astype(jnp.float32), h.astype(jnp.float32)
         counts = (
             _read(maps.in_range, r0, c0, ny, nx)
             & (m_var <= c.max_depth_spread_m**2)
             & (wf >= c.min_width_ratio * e)
-            & (h >= c.min_height_ratio * e)
+            & (hf >= c.min_height_ratio * e)
             & (wf <= c.max_size_ratio * e)
-            & (h <= c.max_size_ratio * e)
-            & (jnp.arange(nx) <= big_w - w)[None, :]  # the window inside the frame
+            & (hf <= c.max_size_ratio * e)
+            & (jnp.arange(ny) <= big_h - h)[:, None]  # the window inside the frame
+            & (jnp.arange(nx) <= big_w - w)[None, :]
         )
         masked = jnp.where(counts, ncc, -1.0)
         flat = jnp.argmax(masked)
         pix = (flat // nx + r0) * big_w + (flat % nx + c0)
-        return masked.reshape(-1)[flat], pix, jnp.stack([w, jnp.int32(h)])
+        return masked.reshape(-1)[flat], pix, jnp.stack([w, h])
 
     def _group_best(self, maps: _FrameSums, g: _TemplateGroup, carry):
         """The best so far (score, centre pixel, size) after group g's templates, each taken
