@@ -7,9 +7,9 @@ Runs office1's episodes (rendered mode's world, targets and calibrated params) w
 abstract observation, which makes the same kind of decisions as rendered mode without
 rendering, one loop iteration at a time (``episode._iteration`` jitted, ``observe_slots`` =
 ``--frames``).  Each iteration records how many unfinished episodes look and how many of them
-are served.  A loop that renders a fixed K frames per iteration renders iterations x K frames;
-one that renders them in chunks of c renders ceil(served / c) x c.  The report is looks per
-rendered frame for each, the "utilization" of the frame work.
+are served.  A loop that renders a fixed K frames per iteration (the loop before batches)
+renders iterations x K frames; one that renders them in batches of c renders ceil(served / c)
+x c.  The report is looks per rendered frame for each, the "utilization" of the frame work.
 """
 
 from __future__ import annotations
@@ -83,11 +83,14 @@ def main(argv=None) -> int:
     served = np.asarray(got["served"])
     looks = int(served.sum())
     assert looks == got["looks"], (looks, got["looks"])
-    rows = []
+    fixed = len(served) * a.frames  # the previous loop: K frames every iteration
+    rows = [{"chunk": None, "frames_rendered": fixed, "utilization": looks / fixed}]
+    print(f"fixed {a.frames} per iteration: {fixed} frames for {looks} looks, "
+          f"utilization {looks / fixed:.3f}")  # fmt: skip
     for c in a.chunks:
         if a.frames % c:
             raise SystemExit(f"--chunks {c} must divide --frames {a.frames}")
-        rendered = int((np.ceil(served / c) * c).sum())
+        rendered = int((np.ceil(served / c) * c).sum())  # no chunk when nobody looks
         rows.append({"chunk": c, "frames_rendered": rendered, "utilization": looks / rendered})
         print(f"chunk {c}: {rendered} frames for {looks} looks, utilization {looks / rendered:.3f}")
     print(f"{len(served)} iterations, {int((served == a.frames).sum())} with every frame a look")

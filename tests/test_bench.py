@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = {"impl", "batch", "voxels", "mode", "attention", "device", "episode_steps_per_s",
           "episodes_per_s", "compile_s", "peak_bytes"}  # fmt: skip
@@ -79,3 +81,17 @@ def test_footprints_bound_an_incremental_scoring(tmp_path):
     assert 0 < rec["rows_mean"] <= rec["rows_max"]
     assert 0 < rec["delta_over_full_mean"] <= rec["delta_over_full_static"] <= 1
     assert rec["looks"] >= 16 and rec["moves"] >= 0
+
+
+def test_frame_use_counts_the_frames_a_loop_renders(tmp_path):
+    out = tmp_path / "fu.json"
+    run("frame_use.py", "--slots", "12", "--frames", "4", "--chunks", "4", "2", "1",
+        "--json", str(out))  # fmt: skip
+    rec = json.loads(out.read_text())
+    served = np.asarray(rec["served"])
+    assert served.sum() == rec["looks"] > 0 and np.all(served <= 4)
+    assert np.all(served <= np.asarray(rec["looking"]))
+    use = {r["chunk"]: r for r in rec["rows"]}
+    assert use[None]["frames_rendered"] == 4 * rec["iterations"]  # a fixed 4 per iteration
+    assert use[1]["frames_rendered"] == rec["looks"] and use[1]["utilization"] == 1.0
+    assert use[None]["utilization"] <= use[4]["utilization"] <= use[2]["utilization"] <= 1.0
