@@ -68,7 +68,8 @@ FRAMES_PER_BATCH = {"cpu": 16, "default": 128}
 renders one batch, not every slot's frame: in office1 at 4096 slots a fixed 1024 frames per
 iteration were looks for 45% of the frames, batches of 128 for 91%
 (``experiments/frame_use.py``, BENCHMARKS.md).  128 frames are 2.5 M rays, enough to fill a
-GPU; a CPU renders as fast per frame in batches of 16 and wastes fewer at a batch's end."""
+GPU (256 were no faster with attention on the H100).  On a CPU the attention pipeline ran as
+fast per frame in batches of 16 as of 64, and a smaller batch wastes fewer frames."""
 
 
 def default_frames_per_batch() -> int:

@@ -95,3 +95,11 @@ def test_frame_use_counts_the_frames_a_loop_renders(tmp_path):
     assert use[None]["frames_rendered"] == 4 * rec["iterations"]  # a fixed 4 per iteration
     assert use[1]["frames_rendered"] == rec["looks"] and use[1]["utilization"] == 1.0
     assert use[None]["utilization"] <= use[4]["utilization"] <= use[2]["utilization"] <= 1.0
+
+
+def test_compile_time_splits_trace_and_compile(tmp_path):
+    out = tmp_path / "ct.json"
+    run("compile_time.py", "--slots", "4", "--json", str(out))
+    (rec,) = json.loads(out.read_text())["records"]
+    assert rec["trace_s"] > 0 and rec["compile_s"] > 0
+    assert rec["frames_per_iteration"] == 4 and 1 <= rec["frames_per_batch"] <= 4
