@@ -198,8 +198,10 @@ def test_recognizer_matches_the_numpy_reference_on_rendered_frames(hall):
 
 
 def test_fit_recovers_a_known_profile_from_bernoulli_draws():
+    """b_max within 0.06: over 30 seeds at 6000 draws its error had sd 0.028 (a 3% chance of
+    failing the bound); at 24000 draws it had sd 0.017 over 12 seeds (the bound 3.5 sd)."""
     rng = np.random.default_rng()
-    n = 6000
+    n = 24000
     truth = {
         "b_max": 0.85,
         "d_plateau_m": 1.2,

@@ -148,6 +148,10 @@ def bin_counts(idx: jax.Array, bins: int, histogram: str = "auto") -> jax.Array:
     counted the ``histogram`` way (:data:`HISTOGRAMS`)."""
     if histogram not in HISTOGRAMS:
         raise ValueError(f"histogram = {histogram!r}; allowed {HISTOGRAMS}")
+    if histogram == "matmul" and idx.shape[0] >= 1 << 24:
+        raise ValueError(
+            f"histogram = 'matmul' counts exactly below 2^24 pixels; the image has {idx.shape[0]}"
+        )
     if histogram != "auto":
         return _COUNTS[histogram](idx, bins)
     return jax.lax.platform_dependent(
