@@ -436,7 +436,9 @@ def run_batch(
 
     ``observe_chunk`` (c, static, default K) observes the served episodes c at a time, in a
     loop of ceil(served / c) trips, so that an iteration in which few episodes look (the end of
-    a batch) costs a few chunks, not K observations.  Results are identical for every c.
+    a batch) costs a few chunks, not K observations.  Results are identical for every c, given
+    the same observations (a GPU's float rounding in a rendered observation can differ with the
+    batch shape, which flipped 2-3 of about 97 000 looks on the H100: BENCHMARKS.md).
     """
     reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr))
     state = reset(draws, prior)

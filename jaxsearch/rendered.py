@@ -91,7 +91,8 @@ class RenderedSearch:
         frames_per_batch: frames rendered together (c, ``observe_chunk``), in a loop of
             ceil(lookers / c) batches per iteration; default min(K,
             :func:`default_frames_per_batch`).
-            Results depend on neither, only the speed does.
+            Results depend on neither, only the speed does (on a GPU up to float rounding,
+            which can differ with the batch shape).
         attention_config: static settings of the attention pipeline.
         template: the target's template image f32[h, w, 3] for backprojection (default the
             shipped :func:`target_template` render, ``jaxsearch/data/target_template.npy``).
