@@ -429,6 +429,12 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
     assert np.all(np.abs(thr - want) <= 1e-6 * scale)
     for i in range(3):  # above the quantile = above the lower order statistic
         np.testing.assert_array_equal(x[i] > low[i], x[i].astype(np.float64) > want[i])
+    qs = jnp.asarray(rng.uniform(0, 1, 3), jnp.float32)  # one q per row = each row alone
+    rows = fusion.quantile(jnp.asarray(x), qs)
+    for i in range(3):
+        alone = fusion.quantile(jnp.asarray(x[i]), qs[i])
+        for got, one in zip(rows, alone, strict=True):
+            np.testing.assert_array_equal(np.asarray(got)[i], np.asarray(one))
 
 
 @given(

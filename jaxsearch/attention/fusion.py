@@ -85,7 +85,8 @@ def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
 
 
 def quantile(x: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(q-quantile, its lower order statistic) of finite f32[..., N] along the last axis.
+    """(q-quantile, its lower order statistic) of finite f32[..., N] along the last axis; ``q``
+    a scalar or one per row (broadcastable to x.shape[:-1]).
 
     The quantile is ``jnp.quantile``'s default (linear interpolation between the order
     statistics at floor and ceil of q (N - 1)), equal to it up to float32 rounding.  In exact
@@ -95,7 +96,7 @@ def quantile(x: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     pos = jnp.asarray(q, jnp.float32) * jnp.float32(n - 1)
     low, high = jnp.floor(pos), jnp.ceil(pos)
     w_high = pos - low
-    ks = jnp.clip(jnp.stack([low, high]).astype(jnp.int32), 0, n - 1)  # one pass for both
+    ks = jnp.clip(jnp.stack([low, high], axis=-1).astype(jnp.int32), 0, n - 1)  # both at once
     both = _order_statistics(x, jnp.broadcast_to(ks, x.shape[:-1] + (2,)))
     lo_v, hi_v = both[..., 0], both[..., 1]
     return lo_v * (1.0 - w_high) + hi_v * w_high, lo_v
