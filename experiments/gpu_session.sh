@@ -12,6 +12,8 @@
 #                                             tree in dir), recognizer unrolls at 256 frames, then
 #                                             rendered with 256-frame batches, with unroll 2, and
 #                                             with the previous loop's shapes (1024, compare)
+#   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
+#                                             slots, then rendered office1 at 4096 slots
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
@@ -72,5 +74,10 @@ batches)
     # the previous tree's loop (K = 1024 frames at once, compare histogram): the same looks?
     timeout 200 $bench --frames 1024 --frames-per-batch 1024 --aim-histogram compare \
         --json "$out/rendered-4096-fixed1024-compare.json" 2>&1 | tail -3
+    ;;
+confirm)
+    timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"
+    timeout 200 python experiments/bench.py --mode rendered --scenes office1 --batches 4096 \
+        --chunk 4096 --json "$out/rendered-4096.json" 2>&1 | tail -3
     ;;
 esac
