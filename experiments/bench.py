@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode, parallel, results
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch.config import SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
@@ -240,6 +240,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 score_tile=a.tile,
                 view_layout=a.layout,
                 score_tiles_at_once=a.at_once,
+                score_precision=a.score_precision,
             )
             search = RenderedSearch(
                 load(name),
@@ -310,6 +311,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
     ap.add_argument(
+        "--score-precision",
+        default="highest",
+        choices=SCORE_PRECISIONS,
+        help="StaticConfig.score_precision (the splits need a GPU)",
+    )
+    ap.add_argument(
         "--frames",
         type=int,
         default=None,
@@ -378,6 +385,7 @@ def main(argv=None) -> int:
             "device": device,
             "tile": a.tile,
             "tiles_at_once": a.at_once,
+            "score_precision": a.score_precision,
         }
         if a.reference_episodes > 0:
             rec = bench_reference(world, config, params, a.reference_episodes, key)
@@ -390,6 +398,7 @@ def main(argv=None) -> int:
                 score_tile=a.tile,
                 view_layout=a.layout,
                 score_tiles_at_once=a.at_once,
+                score_precision=a.score_precision,
             )
             rec = bench_jax(world, cfg, params, batch, key, a.devices)
             layout = episode.table_layout(world, cfg)

@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode, planner, results
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch.config import SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -86,7 +86,17 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     p = p / jnp.sum(p, axis=1, keepdims=True)  # Dirichlet(1, ..., 1), without gamma's temporaries
     state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
     tile = min(config.score_tile, slots)
-    score = jax.jit(lambda s: planner.score_episodes(tables, s.position, s.p, ~s.done, tile))
+    score = jax.jit(
+        lambda s: planner.score_episodes(
+            tables,
+            s.position,
+            s.p,
+            ~s.done,
+            tile,
+            config.score_tiles_at_once,
+            config.score_precision,
+        )
+    )
     iterate = jax.jit(episode._iteration(world, tables, config, prm))
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)
@@ -102,6 +112,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         "score_bytes": tiles * tile_bytes + slots * world.num_admissible * 4,
         "layout": episode.table_layout(world, config),
         "tiles_at_once": config.score_tiles_at_once,
+        "score_precision": config.score_precision,
     }
 
 
@@ -112,6 +123,13 @@ def main(argv=None) -> int:
     ap.add_argument("--tiles", nargs="+", type=int, default=[128])
     ap.add_argument("--layouts", nargs="+", default=["auto"], choices=["auto", "sparse", "dense"])
     ap.add_argument("--at-once", nargs="+", type=int, default=[1], help="score_tiles_at_once")
+    ap.add_argument(
+        "--precisions",
+        nargs="+",
+        default=["highest"],
+        choices=SCORE_PRECISIONS,
+        help="StaticConfig.score_precision (the splits need a GPU)",
+    )
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
@@ -124,9 +142,14 @@ def main(argv=None) -> int:
     print(f"machine: {machine()}\nmeasured bandwidth: {bw / 1e9:.0f} GB/s", flush=True)
     records = []
     world = load_world(a.scene, StaticConfig())
-    for layout, at_once, tile, slots in itertools.product(a.layouts, a.at_once, a.tiles, a.slots):
+    grid = itertools.product(a.layouts, a.at_once, a.tiles, a.slots, a.precisions)
+    for layout, at_once, tile, slots, precision in grid:
         config = StaticConfig(
-            episode_chunk=slots, score_tile=tile, view_layout=layout, score_tiles_at_once=at_once
+            episode_chunk=slots,
+            score_tile=tile,
+            view_layout=layout,
+            score_tiles_at_once=at_once,
+            score_precision=precision,
         )
         params = Params()
         try:
@@ -160,13 +183,14 @@ def main(argv=None) -> int:
         if a.json:  # after every record: a run cut off keeps what it measured
             results.write_json({"machine": machine(), "records": records}, a.json)
     print(
-        "\n| layout | at once | slots | tile | fixed batch looks/s | streamed looks/s "
+        "\n| layout | at once | precision | slots | tile | fixed batch looks/s | streamed looks/s "
         "| floor looks/s | of floor | iteration ms | scoring share | scoring GB/s |"
     )
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in records:
         print(
-            f"| {r['layout']} | {r['tiles_at_once']} | {r['slots']} | {r['tile']} "
+            f"| {r['layout']} | {r['tiles_at_once']} | {r['score_precision']} | {r['slots']} "
+            f"| {r['tile']} "
             f"| {r['fixed_looks_per_s']:.0f} "
             f"| {r['streamed_looks_per_s']:.0f} | {r['floor_looks_per_s']:.3g} "
             f"| {r['fraction_of_floor']:.1%} | {1e3 * r['iteration_s']:.2f} "

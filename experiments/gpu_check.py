@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from jaxsearch import episode
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch.config import SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
@@ -79,10 +79,13 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--attention", action="store_true", help="check the attention pipeline")
+    ap.add_argument(
+        "--score-precision", default="highest", choices=SCORE_PRECISIONS, help="of the scoring"
+    )
     a = ap.parse_args(argv)
     if a.attention:
         return check_attention(a.seed)
-    config, params = StaticConfig(max_actions=40), Params()
+    config, params = StaticConfig(max_actions=40, score_precision=a.score_precision), Params()
     world = load_world(a.scene, config)
     key = jax.random.PRNGKey(a.seed)
     res = {
@@ -102,7 +105,8 @@ def main(argv=None) -> int:
         )
     finite = all(np.isfinite(res[k]).all() for k in ("time_s", "distance_m", "final_p_out"))
     print(
-        f"device {jax.devices()[0]}: {same}/{a.episodes} episodes identical to the reference; "
+        f"device {jax.devices()[0]}, score_precision {a.score_precision}: "
+        f"{same}/{a.episodes} episodes identical to the reference; "
         f"finite={finite}"
     )
     return 0 if same == a.episodes and finite else 1

@@ -12,6 +12,9 @@
 #                                             tree in dir), recognizer unrolls at 256 frames, then
 #                                             rendered with 256-frame batches, with unroll 2, and
 #                                             with the previous loop's shapes (1024, compare)
+#   bash experiments/gpu_session.sh precision the scoring products' tensor-core splits: the
+#                                             floor at 16384 slots per StaticConfig.score_precision,
+#                                             and the reference check of room and office with each
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -74,6 +77,17 @@ batches)
     # the previous tree's loop (K = 1024 frames at once, compare histogram): the same looks?
     timeout 200 $bench --frames 1024 --frames-per-batch 1024 --aim-histogram compare \
         --json "$out/rendered-4096-fixed1024-compare.json" 2>&1 | tail -3
+    ;;
+precision)
+    for prec in ${PRECISIONS:-tf32x3 bf16x3 bf16x6}; do
+        for scene in room office; do
+            timeout 90 python experiments/gpu_check.py --scene "$scene" --episodes 200 \
+                --score-precision "$prec" 2>&1 | tail -1
+        done
+    done
+    timeout 330 python experiments/floor.py --scene office --layouts dense --slots 16384 \
+        --tiles 128 --rounds 2 --precisions highest ${PRECISIONS:-tf32x3 bf16x3 bf16x6} \
+        --json "$out/floor-precision.json" 2>&1 | grep "^|"
     ;;
 confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"

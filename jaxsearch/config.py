@@ -210,6 +210,9 @@ def _inclusive_range_deg(lo: float, hi: float, step: float) -> tuple[float, ...]
     return tuple(math.radians(lo + i * step) for i in range(n))
 
 
+SCORE_PRECISIONS = ("highest", "tf32x3", "bf16x3", "bf16x6", "bf16x9")
+
+
 @dataclasses.dataclass(frozen=True)
 class StaticConfig:
     """Shape-setting configuration (a static argument of every jitted entry point).
@@ -244,6 +247,10 @@ class StaticConfig:
             the blocks take at most ``dense_tables_max_bytes``, else sparse).  Decisions are the
             same in every layout (tested).
         dense_tables_max_bytes: the "auto" layout's limit (default 2 GiB).
+        score_precision: the arithmetic of the scoring products (``SCORE_PRECISIONS``):
+            "highest" (default; float32, every device), or a GPU tensor-core split that keeps
+            near-float32 accuracy: "tf32x3" (three TF32 products), "bf16x3", "bf16x6" or
+            "bf16x9" (three, six or nine bfloat16 products).  The splits exist only on a GPU.
     """
 
     voxel_size_m: float = 0.05
@@ -268,6 +275,7 @@ class StaticConfig:
     score_tiles_at_once: int = 1
     view_layout: str = "auto"
     dense_tables_max_bytes: int = 2 << 30
+    score_precision: str = "highest"
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -305,6 +313,9 @@ class StaticConfig:
                 f"{o}.view_layout = {self.view_layout!r}; allowed 'auto', 'sparse' or 'dense'"
             )
         _check_range(o, "dense_tables_max_bytes", self.dense_tables_max_bytes, 0, 1 << 50)
+        if self.score_precision not in SCORE_PRECISIONS:
+            allowed = ", ".join(repr(x) for x in SCORE_PRECISIONS)
+            raise ConfigError(f"{o}.score_precision = {self.score_precision!r}; allowed {allowed}")
         for name in (
             "max_actions",
             "image_width",

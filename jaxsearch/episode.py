@@ -463,7 +463,13 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
     def iterate(s, draws):
         tile = min(config.score_tile, s.p.shape[0])
         sc = planner.score_episodes(
-            tables, s.position, s.p, ~s.done, tile, config.score_tiles_at_once
+            tables,
+            s.position,
+            s.p,
+            ~s.done,
+            tile,
+            config.score_tiles_at_once,
+            config.score_precision,
         )
         if observe_slots is None or observe is None:
             return advance(s, draws, sc)
@@ -717,6 +723,7 @@ def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:
                 f"{now!r}; build the world with the same config"
             )
     check_compatible(config, params)
+    planner.check_score_precision(config.score_precision)
 
 
 def canonical_params(params: Params) -> Params:

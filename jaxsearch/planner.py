@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import geometry, sensor
-from jaxsearch.config import Params
+from jaxsearch.config import ConfigError, Params
 from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
     SparseViewTables,
     ViewTables,
@@ -66,21 +66,43 @@ class Scores(NamedTuple):
 
 
 _HI = jax.lax.Precision.HIGHEST
+_ALGORITHMS = {
+    "highest": _HI,
+    "tf32x3": jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3,
+    "bf16x3": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X3,
+    "bf16x6": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X6,
+    "bf16x9": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X9,
+}
 
 
-def _tile_scores(tables: Tables, p: jax.Array, rows: jax.Array, position: jax.Array) -> jax.Array:
+def check_score_precision(precision: str) -> None:
+    """Raise ConfigError unless StaticConfig.score_precision ``precision`` runs on the default
+    backend (the tensor-core splits exist only on a GPU)."""
+    backend = jax.default_backend()
+    if precision != "highest" and backend != "gpu":
+        raise ConfigError(
+            f"StaticConfig.score_precision = {precision!r} needs a GPU (the default backend is "
+            f"{backend!r}); allowed here: 'highest'"
+        )
+
+
+def _tile_scores(
+    tables: Tables, p: jax.Array, rows: jax.Array, position: jax.Array, precision: str = "highest"
+) -> jax.Array:
     """Scores of the beliefs p[rows] (p: f32[E, A]; rows: i32[T], clipped into range) at one
     position i32[], as f32[T, 2 V + P]: detect, cover and union masses side by side.
 
     Sparse tables gather each belief at the position's stored voxels and sum row by row (each
     row belongs to one view); dense tables take one product with the position's block.  The
-    union masses are one product with the (P x A) union indicator either way.
+    union masses are one product with the (P x A) union indicator either way.  The products
+    with the tables run in ``precision`` (a StaticConfig.score_precision).
     """
+    alg = _ALGORITHMS[precision]
     v = tables.num_views
     beliefs = p.at[rows].get(mode="clip")  # T, A
     if not isinstance(tables, SparseViewTables):
         block = jax.lax.dynamic_index_in_dim(tables.blocks, position, keepdims=False)
-        return jnp.matmul(beliefs, block.T, precision=_HI)
+        return jnp.matmul(beliefs, block.T, precision=alg)
     idx = jax.lax.dynamic_index_in_dim(tables.index, position, keepdims=False)  # R, W
     val = jax.lax.dynamic_index_in_dim(tables.value, position, keepdims=False)
     row_view = jax.lax.dynamic_index_in_dim(tables.row_view, position, keepdims=False)
@@ -91,7 +113,7 @@ def _tile_scores(tables: Tables, p: jax.Array, rows: jax.Array, position: jax.Ar
     detect = jnp.matmul(jnp.einsum("rwt,rw->tr", got, val, precision=_HI), hot, precision=_HI)
     inside = jnp.sum(jnp.where((val > 0)[..., None], got, 0.0), axis=1).T
     cover = jnp.matmul(inside, hot, precision=_HI)
-    union = jnp.matmul(beliefs, tables.union_mask.T, precision=_HI)
+    union = jnp.matmul(beliefs, tables.union_mask.T, precision=alg)
     return jnp.concatenate([detect, cover, union], axis=-1)
 
 
@@ -112,6 +134,7 @@ def score_episodes(
     active: jax.Array,
     tile: int,
     tiles_at_once: int = 1,
+    precision: str = "highest",
 ) -> Scores:
     """Scores of a batch of beliefs, each at its own position (grouped).
 
@@ -124,7 +147,8 @@ def score_episodes(
 
     ``tiles_at_once`` (static) tiles are computed together, vectorized (``lax.map``'s batch
     size; 0 = all): one large kernel instead of a loop of small ones, which suits a GPU, at the
-    price of also computing the empty tiles among them (the loop skips those).
+    price of also computing the empty tiles among them (the loop skips those).  ``precision``
+    (static) is the products' StaticConfig.score_precision.
 
     Args:
         position: i32[E]; p: f32[E, A]; active: bool[E].
@@ -156,7 +180,7 @@ def score_episodes(
         pos, rows = tile_position[t], tile_rows[t]
         return jax.lax.cond(
             pos >= 0,
-            lambda: _tile_scores(tables, p, rows, pos),
+            lambda: _tile_scores(tables, p, rows, pos, precision),
             lambda: jnp.zeros((tile, width), jnp.float32),
         )
 
