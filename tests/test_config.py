@@ -55,6 +55,7 @@ def test_defaults_follow_design():
         (lambda: StaticConfig(max_actions=2.5), r"StaticConfig\.max_actions must be an int"),
         (lambda: StaticConfig(placement="best"), r"StaticConfig\.placement"),
         (lambda: StaticConfig(view_layout="csr"), r"StaticConfig\.view_layout"),
+        (lambda: StaticConfig(score_precision="fp8"), r"StaticConfig\.score_precision .*'tf32x3'"),
         (lambda: StaticConfig(target_height_band_m=(1.0, 0.5)), r"target_height_band_m"),
     ],
 )

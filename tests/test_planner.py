@@ -1,11 +1,12 @@
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import planner, reference
-from jaxsearch.config import Params
+from jaxsearch import episode, planner, reference
+from jaxsearch.config import ConfigError, Params
 
 
 def test_geodesic_distance_matches_dijkstra_on_random_maps():
@@ -115,6 +116,30 @@ def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config
                     )
                 else:
                     assert not np.asarray(got[e]).any()
+
+
+@pytest.mark.skipif(jax.default_backend() == "gpu", reason="checks the refusal off a GPU")
+def test_split_score_precision_is_refused_off_a_gpu(coarse_room, coarse_config, params):
+    config = coarse_config.replace(score_precision="tf32x3")
+    with pytest.raises(ConfigError, match=r"StaticConfig\.score_precision = 'tf32x3' needs a GPU"):
+        episode.run_episodes(jax.random.key(0), coarse_room, config, params, 2)
+
+
+@pytest.mark.skipif(jax.default_backend() != "gpu", reason="the tensor-core splits need a GPU")
+@pytest.mark.parametrize("precision", ["tf32x3", "bf16x6", "bf16x9"])
+def test_split_score_precisions_match_float32_on_a_gpu(
+    coarse_room, coarse_config, params, precision
+):
+    tables = _tables("dense", coarse_room, coarse_config, params)
+    rng = np.random.default_rng()
+    num_e, a = 64, coarse_room.num_admissible
+    p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
+    pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
+    on = jnp.ones(num_e, bool)
+    want = planner.score_episodes(tables, pos, p, on, 16)
+    got = planner.score_episodes(tables, pos, p, on, 16, 1, precision)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=2e-6, atol=1e-9)
 
 
 def test_view_tables_match_reference(coarse_room, coarse_config, params):
