@@ -79,6 +79,7 @@ batches)
         --json "$out/rendered-4096-fixed1024-compare.json" 2>&1 | tail -3
     ;;
 precision)
+    timeout 120 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k precision 2>&1 | tail -2
     for prec in ${PRECISIONS:-tf32x3 bf16x3 bf16x6}; do
         for scene in room office; do
             timeout 90 python experiments/gpu_check.py --scene "$scene" --episodes 200 \
