@@ -15,6 +15,9 @@
 #   bash experiments/gpu_session.sh precision the scoring products' tensor-core splits: the
 #                                             floor at 16384 slots per StaticConfig.score_precision,
 #                                             and the reference check of room and office with each
+#   bash experiments/gpu_session.sh splits    the GPU precision tests, then office at 16384
+#                                             slots: the loop in float32 against all tiles at
+#                                             once in float32, tf32x3 and bf16x3
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -89,6 +92,15 @@ precision)
     timeout 330 python experiments/floor.py --scene office --layouts dense --slots 16384 \
         --tiles 128 --rounds 2 --precisions highest ${PRECISIONS:-tf32x3 bf16x3 bf16x6} \
         --json "$out/floor-precision.json" 2>&1 | grep "^|"
+    ;;
+splits)
+    timeout 120 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k precision 2>&1 | tail -2
+    for args in "--at-once 1" "--at-once 0 --score-precision tf32x3" \
+        "--at-once 0 --score-precision bf16x3" "--at-once 0"; do
+        name=$(echo "$args" | tr -d ' -')
+        timeout 150 python experiments/bench.py --scenes office --batches 16384 --chunk 16384 \
+            --reference-episodes 0 $args --json "$out/office-16384-$name.json" 2>&1 | grep "^| office"
+    done
     ;;
 confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"

@@ -210,7 +210,7 @@ def _inclusive_range_deg(lo: float, hi: float, step: float) -> tuple[float, ...]
     return tuple(math.radians(lo + i * step) for i in range(n))
 
 
-SCORE_PRECISIONS = ("highest", "tf32x3", "bf16x3", "bf16x6", "bf16x9")
+SCORE_PRECISIONS = ("highest", "tf32x3", "bf16x3", "bf16x6")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,8 +249,10 @@ class StaticConfig:
         dense_tables_max_bytes: the "auto" layout's limit (default 2 GiB).
         score_precision: the arithmetic of the scoring products (``SCORE_PRECISIONS``):
             "highest" (default; float32, every device), or a GPU tensor-core split that keeps
-            near-float32 accuracy: "tf32x3" (three TF32 products), "bf16x3", "bf16x6" or
-            "bf16x9" (three, six or nine bfloat16 products).  The splits exist only on a GPU.
+            near-float32 accuracy: "tf32x3" (three TF32 products; scores within 2e-6 of
+            float32), "bf16x6" (six bfloat16 products; the same) or "bf16x3" (three; within
+            5e-5).  The splits exist only on a GPU, and pay only with ``score_tiles_at_once=0``
+            (BENCHMARKS.md).
     """
 
     voxel_size_m: float = 0.05

@@ -71,7 +71,6 @@ _ALGORITHMS = {
     "tf32x3": jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3,
     "bf16x3": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X3,
     "bf16x6": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X6,
-    "bf16x9": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X9,
 }
 
 

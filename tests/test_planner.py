@@ -126,9 +126,9 @@ def test_split_score_precision_is_refused_off_a_gpu(coarse_room, coarse_config, 
 
 
 @pytest.mark.skipif(jax.default_backend() != "gpu", reason="the tensor-core splits need a GPU")
-@pytest.mark.parametrize("precision", ["tf32x3", "bf16x6", "bf16x9"])
+@pytest.mark.parametrize("precision, rtol", [("tf32x3", 2e-6), ("bf16x6", 2e-6), ("bf16x3", 5e-5)])
 def test_split_score_precisions_match_float32_on_a_gpu(
-    coarse_room, coarse_config, params, precision
+    coarse_room, coarse_config, params, precision, rtol
 ):
     tables = _tables("dense", coarse_room, coarse_config, params)
     rng = np.random.default_rng()
@@ -139,7 +139,7 @@ def test_split_score_precisions_match_float32_on_a_gpu(
     want = planner.score_episodes(tables, pos, p, on, 16)
     got = planner.score_episodes(tables, pos, p, on, 16, 1, precision)
     for g, w in zip(got, want, strict=True):
-        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=2e-6, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=1e-9)
 
 
 def test_view_tables_match_reference(coarse_room, coarse_config, params):
