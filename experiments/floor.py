@@ -41,6 +41,7 @@ from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import (
+    bench_reference,  # noqa: E402
     machine,  # noqa: E402
     timed_twice,  # noqa: E402
 )
@@ -57,10 +58,17 @@ def best_time(fn, *args, repeats: int = 5) -> float:
     return min(times)
 
 
-def bandwidth(nbytes: int) -> float:
-    """Measured device memory bandwidth (bytes/s) of an elementwise f32 copy (read + write)."""
+def bandwidth(nbytes: int, passes: int = 10) -> float:
+    """Measured device memory bandwidth (bytes/s) of an elementwise f32 pass (read + write),
+    ``passes`` times over the same buffer inside one jitted loop, as the search loop's body
+    sees it.
+
+    A single ``x * 2`` into a fresh output measured 3.5x less on the 2-core CPU (7.9 against
+    27.4 GB/s): a new host buffer pays a page fault per 4 KiB on first write, which a loop's
+    reused buffers do not (BENCHMARKS.md)."""
     x = jnp.ones((nbytes // 4,), jnp.float32)
-    return 2 * nbytes / best_time(jax.jit(lambda v: v * 2.0), x)
+    loop = jax.jit(lambda v: jax.lax.fori_loop(0, passes, lambda i, y: y * 1.0001, v))
+    return passes * 2 * nbytes / best_time(loop, x)
 
 
 def run_rate(world, config, params, num: int, key) -> dict:
@@ -132,6 +140,13 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
+    ap.add_argument(
+        "--reference-episodes",
+        type=int,
+        default=0,
+        help="also time the NumPy reference on this many episodes: the floor and the measured "
+        "rate as multiples of it (in the same run)",
+    )
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
@@ -142,6 +157,10 @@ def main(argv=None) -> int:
     print(f"machine: {machine()}\nmeasured bandwidth: {bw / 1e9:.0f} GB/s", flush=True)
     records = []
     world = load_world(a.scene, StaticConfig())
+    reference = None
+    if a.reference_episodes > 0:
+        reference = bench_reference(world, StaticConfig(), Params(), a.reference_episodes, key)
+        print(f"reference: {reference['episode_steps_per_s']:.0f} looks/s", flush=True)
     grid = itertools.product(a.layouts, a.at_once, a.tiles, a.slots, a.precisions)
     for layout, at_once, tile, slots, precision in grid:
         config = StaticConfig(
@@ -178,6 +197,11 @@ def main(argv=None) -> int:
             "score_bandwidth_Bps": it["score_bytes"] / it["score_s"],
             "iteration_decisions_per_s": slots / it["iteration_s"],
         }
+        if reference is not None:
+            ref_rate = reference["episode_steps_per_s"]
+            rec["reference_looks_per_s"] = ref_rate
+            rec["floor_vs_reference"] = floor / ref_rate
+            rec["streamed_vs_reference"] = streamed["looks_per_s"] / ref_rate
         records.append(rec)
         print(json.dumps(rec), flush=True)
         if a.json:  # after every record: a run cut off keeps what it measured
@@ -196,6 +220,13 @@ def main(argv=None) -> int:
             f"| {r['fraction_of_floor']:.1%} | {1e3 * r['iteration_s']:.2f} "
             f"| {r['score_fraction_of_iteration']:.0%} | {r['score_bandwidth_Bps'] / 1e9:.0f} |"
         )
+    if reference is not None:
+        for r in records:
+            print(
+                f"reference {r['reference_looks_per_s']:.0f} looks/s (same run): the floor is "
+                f"{r['floor_vs_reference']:.1f}x it, the streamed run "
+                f"{r['streamed_vs_reference']:.1f}x ({r['layout']}, {r['slots']} slots)"
+            )
     return 0
 
 
