@@ -4,8 +4,9 @@
     python experiments/floor.py --quick                        # CPU-sized
 
 The floor (DESIGN.md section 4): a decision must at least read and write the episode's belief,
-8 bytes per admissible voxel (f32).  Over the device's measured bandwidth BW (a large
-``x * 2`` copy, read + write) that gives the fastest possible rate,
+8 bytes per admissible voxel (f32).  Over the device's measured bandwidth BW (ten read + write
+passes over one large buffer in a jitted loop, :func:`bandwidth`) that gives the fastest
+possible rate,
 
     floor looks/s = BW / (8 A x decisions per look)
 
