@@ -29,12 +29,12 @@ from jaxsearch.world import load_world
 
 
 def footprint_stats(blocks: np.ndarray, num_views: int) -> dict:
-    """Footprint statistics of dense view blocks f32[P, 2 V + P, A] (``planner.ViewTables``)."""
+    """Footprint statistics of dense view blocks f32[P, 2 V + P + 1, A] (``planner.ViewTables``)."""
     num_p, width, num_a = blocks.shape
     v = num_views
     detect = blocks[:, :v].reshape(num_p * v, num_a)
     rows = np.concatenate(
-        [detect, blocks[:, v : 2 * v].reshape(num_p * v, num_a), blocks[0, 2 * v :]]
+        [detect, blocks[:, v : 2 * v].reshape(num_p * v, num_a), blocks[0, 2 * v : 2 * v + num_p]]
     )
     nonzero = rows > 0
     sizes, touched = [], []

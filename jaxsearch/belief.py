@@ -24,7 +24,9 @@ def uniform_prior(num_voxels: int, p_out: jax.Array) -> tuple[jax.Array, jax.Arr
     return p, p_out
 
 
-def bayes_update(p: jax.Array, p_out: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
+def bayes_update(
+    p: jax.Array, p_out: jax.Array, b: jax.Array, norm: jax.Array | None = None
+) -> tuple[jax.Array, jax.Array]:
     """Eq. (2) of the paper: the belief after an unsuccessful look.
 
         p'(c_i) = p(c_i) (1 - b_i) / (p_out + sum_j p(c_j) (1 - b_j)),
@@ -34,28 +36,48 @@ def bayes_update(p: jax.Array, p_out: jax.Array, b: jax.Array) -> tuple[jax.Arra
         p: f32[...] probability of each voxel (any shape).
         p_out: f32[] probability that the target is outside the region.
         b: f32[...] (same shape as p) detection probability of the look at each voxel.
+        norm: f32[] the normalizer p_out + sum_j p(c_j) (1 - b_j), when the caller has it
+            (the episode loop takes it from the scores, saving a pass over p); else summed here.
     Returns:
         (p', p'_out) with the shapes of the inputs.
     """
     miss = p * (1.0 - b)
-    norm = p_out + jnp.sum(miss)
+    norm = p_out + jnp.sum(miss) if norm is None else norm
     return miss / norm, p_out / norm
 
 
+def miss_normalizer(p: jax.Array, p_out: jax.Array, b: jax.Array) -> jax.Array:
+    """Eq. (2)'s normalizer f32[], p_out + sum_j p(c_j) (1 - b_j) (arguments as
+    :func:`bayes_update`)."""
+    return p_out + jnp.sum(p * (1.0 - b))
+
+
 def bayes_update_entries(
-    p: jax.Array, p_out: jax.Array, index: jax.Array, value: jax.Array
+    p: jax.Array,
+    p_out: jax.Array,
+    index: jax.Array,
+    value: jax.Array,
+    norm: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """Eq. (2) with b given by its non-zero entries: b[index] = value, zero elsewhere.
 
     Args:
         p: f32[A]; p_out: f32[]; index: i32[...] voxel of each entry (each voxel at most once;
-            entries with index outside [0, A) are ignored); value: f32[...] b there.
+            entries with index outside [0, A) are ignored); value: f32[...] b there;
+            norm: as in :func:`bayes_update`.
     Returns:
         (p', p'_out), as :func:`bayes_update` with the dense b.
     """
     miss = p.at[index].multiply(1.0 - value, mode="drop")
-    norm = p_out + jnp.sum(miss)
+    norm = p_out + jnp.sum(miss) if norm is None else norm
     return miss / norm, p_out / norm
+
+
+def miss_normalizer_entries(
+    p: jax.Array, p_out: jax.Array, index: jax.Array, value: jax.Array
+) -> jax.Array:
+    """:func:`miss_normalizer` with b given by its entries (as :func:`bayes_update_entries`)."""
+    return p_out + jnp.sum(p.at[index].multiply(1.0 - value, mode="drop"))
 
 
 def saliency_update(

@@ -241,7 +241,7 @@ class StaticConfig:
         score_tiles_at_once: tiles scored together, vectorized (0 = all; 1 = a loop that skips
             empty tiles, best on a CPU; planner.score_episodes).
         view_layout: how ``episode.view_tables`` stores the view geometry: "dense" (P x
-            (2V + P) x A f32 blocks, one product per decision), "sparse" (only the voxels each
+            (2V + P + 1) x A f32 blocks, one product per decision), "sparse" (only the voxels each
             view can see, 2-7% of them, gathered per decision: far less memory, about the same
             speed on a CPU, slower on a GPU; BENCHMARKS.md) or "auto" (default: dense while
             the blocks take at most ``dense_tables_max_bytes``, else sparse).  Decisions are the

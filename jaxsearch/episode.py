@@ -335,6 +335,7 @@ def step(
     observe=None,
     found: jax.Array | None = None,
     saliency: jax.Array | None = None,
+    norm: jax.Array | None = None,
 ) -> EpisodeState:
     """Advance one episode by one decision, given its scores at the current position.
 
@@ -347,6 +348,8 @@ def step(
 
     After an unsuccessful look the belief takes eq. (2) and, when ``params.attention.enabled``
     and a saliency is given, the saliency update (:func:`jaxsearch.belief.saliency_update`).
+    ``norm`` (f32[]), when given, is eq. (2)'s normalizer for the look this step takes
+    (:func:`miss_normalizers`); otherwise it is summed over the belief.
 
     The decision is a move when the best view here covers less than ``theta_move`` (and the robot
     did not just arrive); otherwise it is a look.  A move is always followed by a look from the
@@ -381,7 +384,7 @@ def step(
         look = observe or _abstract_hook(world, config)
         out = look(draws, here, pan, tilt, state.actions, params)
         found, saliency = out if isinstance(out, tuple) else (out, None)
-    p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view)
+    p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view, norm)
     if saliency is not None:
         raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
         on = params.attention.enabled
@@ -448,16 +451,49 @@ def run_batch(
     return jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
 
 
+MIN_MISS_FRACTION = 0.05
+
+
+def miss_normalizers(
+    tables: planner.Tables, state: EpisodeState, scores: planner.Scores, view: jax.Array
+) -> jax.Array:
+    """Eq. (2)'s normalizer p_out + sum_i p_i (1 - b_i) for each episode's look, f32[E].
+
+    It is p_out + (sum_i p_i - P_Psi(f)), and both sums are columns of the scores already
+    computed (``Scores.mass``, ``Scores.detect``), so the update then needs no pass of its own
+    over the belief (on the 2-core CPU the office ran 1.2x faster; BENCHMARKS.md).  The
+    difference loses digits only when the normalizer is small against sum p, so it is used
+    while the normalizer is at least ``MIN_MISS_FRACTION`` of sum p (always, with the default
+    p_out = 0.05).  Where some unfinished episode's is smaller, the whole batch sums its
+    normalizers directly: one more pass over the beliefs in that iteration.
+
+    Args:
+        state: leading axis E; scores: the scores of those beliefs; view: i32[E] each look.
+    """
+    detect = jnp.take_along_axis(scores.detect, view[:, None], axis=1)[:, 0]
+    miss = scores.mass - detect
+    from_scores = state.p_out + miss
+    unsure = ~(from_scores >= MIN_MISS_FRACTION * scores.mass) & ~state.done
+
+    def direct():
+        summed = jax.vmap(tables.miss_normalizer)(state.p, state.p_out, state.position, view)
+        return jnp.where(unsure, summed, from_scores)
+
+    return jax.lax.cond(jnp.any(unsure), direct, lambda: from_scores)
+
+
 def _iteration(world, tables, config, params, observe=None, observe_slots=None, observe_chunk=None):
     """One loop iteration of a batch, ``(state, draws) -> state`` (leading axis E on both):
     score every unfinished episode at its position and advance it by one decision (at most
     ``observe_slots`` observations, ``observe_chunk`` at a time, see :func:`run_batch`)."""
-    advance = jax.vmap(lambda s, d, sc: step(s, d, sc, world, tables, config, params, observe))
     angles = jnp.asarray(config.view_angles())
     stepped = jax.vmap(
-        lambda s, d, sc, f, sal: step(
-            s, d, sc, world, tables, config, params, observe, found=f, saliency=sal
+        lambda s, d, sc, f, sal, n: step(
+            s, d, sc, world, tables, config, params, observe, found=f, saliency=sal, norm=n
         )
+    )
+    advance = jax.vmap(
+        lambda s, d, sc, n: step(s, d, sc, world, tables, config, params, observe, norm=n)
     )
 
     def iterate(s, draws):
@@ -471,12 +507,13 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
             config.score_tiles_at_once,
             config.score_precision,
         )
+        move, view, _ = jax.vmap(lambda st, cs: plan(st, cs, config, params))(s, sc)
+        norm = miss_normalizers(tables, s, sc, view)
         if observe_slots is None or observe is None:
-            return advance(s, draws, sc)
+            return advance(s, draws, sc, norm)
         num_e = s.p.shape[0]
         k = min(observe_slots, num_e)
         c = min(observe_chunk or k, k)
-        move, view, _ = jax.vmap(lambda st, cs: plan(st, cs, config, params))(s, sc)
         looking = ~s.done & ~move
         served = looking & (jnp.cumsum(looking) <= k)
         num_chunks = -(-k // c)
@@ -513,7 +550,7 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
         found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk_j, acc0)
         found = found_i > 0
         sal = sal_acc if gave_saliency[-1] else None
-        new = stepped(s, draws, sc, found, sal)
+        new = stepped(s, draws, sc, found, sal, norm)
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(_bcast(wait, old), old, nw), s, new)
 
@@ -677,11 +714,12 @@ _TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
 
 def table_layout(world: World, config: StaticConfig) -> str:
     """The view-table layout ``config.view_layout`` resolves to for ``world``: "auto" is
-    "dense" while the dense blocks (P x (2V + P) x A f32) fit ``config.dense_tables_max_bytes``."""
+    "dense" while the dense blocks (P x (2V + P + 1) x A f32) fit
+    ``config.dense_tables_max_bytes``."""
     if config.view_layout != "auto":
         return config.view_layout
     num_p, num_v = world.num_positions, int(config.view_angles().shape[0])
-    dense_bytes = 4 * num_p * (2 * num_v + num_p) * world.num_admissible
+    dense_bytes = 4 * num_p * (2 * num_v + num_p + 1) * world.num_admissible
     return "dense" if dense_bytes <= config.dense_tables_max_bytes else "sparse"
 
 

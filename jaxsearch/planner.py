@@ -57,12 +57,14 @@ class Scores(NamedTuple):
 
     detect: f32[..., V] P_Psi(f) = sum_i p_i b_i (eq. 1) of each view at the current position;
     cover: f32[..., V] sum over Psi_f of p; union: f32[..., P] sum of p over the union of
-    influence ranges at each position.
+    influence ranges at each position; mass: f32[...] sum_i p_i (all voxels; 1 - p_out up to
+    rounding).  A miss of view f then normalizes by p_out + mass - detect[f] (eq. 2).
     """
 
     detect: jax.Array
     cover: jax.Array
     union: jax.Array
+    mass: jax.Array
 
 
 _HI = jax.lax.Precision.HIGHEST
@@ -89,11 +91,13 @@ def _tile_scores(
     tables: Tables, p: jax.Array, rows: jax.Array, position: jax.Array, precision: str = "highest"
 ) -> jax.Array:
     """Scores of the beliefs p[rows] (p: f32[E, A]; rows: i32[T], clipped into range) at one
-    position i32[], as f32[T, 2 V + P]: detect, cover and union masses side by side.
+    position i32[], as f32[T, 2 V + P + 1]: detect, cover and union masses and sum(p) side by
+    side.
 
     Sparse tables gather each belief at the position's stored voxels and sum row by row (each
-    row belongs to one view); dense tables take one product with the position's block.  The
-    union masses are one product with the (P x A) union indicator either way.  The products
+    row belongs to one view); dense tables take one product with the position's block (whose
+    last row of ones gives sum(p)).  Sparse tables take the union masses as one product with the
+    (P x A) union indicator, and sum(p) as a sum.  The products
     with the tables run in ``precision`` (a StaticConfig.score_precision).
     """
     alg = _ALGORITHMS[precision]
@@ -101,7 +105,7 @@ def _tile_scores(
     beliefs = p.at[rows].get(mode="clip")  # T, A
     if not isinstance(tables, SparseViewTables):
         block = jax.lax.dynamic_index_in_dim(tables.blocks, position, keepdims=False)
-        return jnp.matmul(beliefs, block.T, precision=alg)
+        return jnp.matmul(beliefs, block.T, precision=alg)  # the last row of ones gives sum(p)
     idx = jax.lax.dynamic_index_in_dim(tables.index, position, keepdims=False)  # R, W
     val = jax.lax.dynamic_index_in_dim(tables.value, position, keepdims=False)
     row_view = jax.lax.dynamic_index_in_dim(tables.row_view, position, keepdims=False)
@@ -113,12 +117,18 @@ def _tile_scores(
     inside = jnp.sum(jnp.where((val > 0)[..., None], got, 0.0), axis=1).T
     cover = jnp.matmul(inside, hot, precision=_HI)
     union = jnp.matmul(beliefs, tables.union_mask.T, precision=alg)
-    return jnp.concatenate([detect, cover, union], axis=-1)
+    mass = jnp.sum(beliefs, axis=-1, keepdims=True)
+    return jnp.concatenate([detect, cover, union, mass], axis=-1)
 
 
 def _split(tables: Tables, rows: jax.Array) -> Scores:
-    v = tables.num_views
-    return Scores(detect=rows[..., :v], cover=rows[..., v : 2 * v], union=rows[..., 2 * v :])
+    v, u = tables.num_views, 2 * tables.num_views + tables.num_positions
+    return Scores(
+        detect=rows[..., :v],
+        cover=rows[..., v : 2 * v],
+        union=rows[..., 2 * v : u],
+        mass=rows[..., u],
+    )
 
 
 def score_position(tables: Tables, position: jax.Array, p: jax.Array) -> Scores:
@@ -139,7 +149,7 @@ def score_episodes(
 
     Episodes are sorted by position and packed into tiles of ``tile`` (static) episodes that
     share one position; each tile reads its position's tables once and costs one gather (sparse)
-    or one (tile x A) @ (A x (2V + P)) product (dense), and empty tiles are skipped by a
+    or one (tile x A) @ (A x (2V + P + 1)) product (dense), and empty tiles are skipped by a
     ``lax.cond``.  There are at most ``ceil(E / tile) + P`` tiles, so the work is that of the
     episodes themselves plus at most ``tile - 1`` padding episodes per position.  Inactive
     (finished) episodes are not scored (their rows are zero).
@@ -156,7 +166,7 @@ def score_episodes(
     """
     num_e = p.shape[0]
     num_p = tables.num_positions
-    width = 2 * tables.num_views + num_p
+    width = 2 * tables.num_views + num_p + 1
     num_tiles = -(-num_e // tile) + num_p
     group = jnp.where(active, position, num_p).astype(jnp.int32)
     order = jnp.argsort(group, stable=True)

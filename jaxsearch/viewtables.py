@@ -3,14 +3,14 @@
 Visibility from a position does not depend on the belief, so the model's detection function b of
 every view at every candidate position is computed once.  Two layouts hold it:
 
-* :class:`ViewTables` (dense): f32[P, 2 V + P, A] blocks.  Built by a traceable function, so a
+* :class:`ViewTables` (dense): f32[P, 2 V + P + 1, A] blocks.  Built by a traceable function, so a
   jitted run can vmap or differentiate over the detection profile (``episode._run``).
 * :class:`SparseViewTables` (compact): only the voxels where b > 0, which are 2-7% of the
   admissible voxels for one view (office: 1880 of 44377 on average).  Built on the host from
   concrete values (``episode.view_tables`` with ``StaticConfig.view_layout`` "sparse", or
   "auto" when the dense blocks would be too large).  Scoring a belief then gathers its values at
   the stored voxels instead of multiplying mostly zeros, and the tables take tens of MB instead
-  of P x (2 V + P) x A floats (the 10 x 8 x 2.5 m floor scene: 76 MB instead of 2.7 GB).  The
+  of P x (2 V + P + 1) x A floats (the 10 x 8 x 2.5 m floor scene: 76 MB instead of 2.7 GB).  The
   gathers cost XLA more per element than the dense products' multiply-adds, so this saves
   memory, not time (BENCHMARKS.md).
 
@@ -42,10 +42,10 @@ class ViewTables:
     """Dense per-position view geometry over the admissible voxels, one block per position.
 
     Attributes:
-        blocks: f32[P, 2 V + P, A].  In block j, rows [v] hold b of view v at position j (zero
-            outside the influence range Psi), rows [V + v] the indicator of Psi for that view, and
-            rows [2 V + k] the indicator of the union of all influence ranges at position k (the
-            same in every block).
+        blocks: f32[P, 2 V + P + 1, A].  In block j, rows [v] hold b of view v at position j
+            (zero outside the influence range Psi), rows [V + v] the indicator of Psi for that
+            view, rows [2 V + k] the indicator of the union of all influence ranges at position k
+            (the same in every block), and the last row ones (its product is sum(p)).
         num_positions, num_views: P and V (static).
     """
 
@@ -63,13 +63,25 @@ class ViewTables:
 
     def union(self) -> jax.Array:
         """f32[P, A] indicator of the union of influence ranges at each position."""
-        return self.blocks[0, 2 * self.num_views :]
+        return self.blocks[0, 2 * self.num_views : 2 * self.num_views + self.num_positions]
 
     def after_miss(
-        self, p: jax.Array, p_out: jax.Array, position: jax.Array, view: jax.Array
+        self,
+        p: jax.Array,
+        p_out: jax.Array,
+        position: jax.Array,
+        view: jax.Array,
+        norm: jax.Array | None = None,
     ) -> tuple[jax.Array, jax.Array]:
-        """The belief (p f32[A], p_out f32[]) after an unsuccessful look: eq. (2)."""
-        return belief.bayes_update(p, p_out, self.b(position, view))
+        """The belief (p f32[A], p_out f32[]) after an unsuccessful look: eq. (2) (``norm``: its
+        normalizer, when known; :func:`jaxsearch.belief.bayes_update`)."""
+        return belief.bayes_update(p, p_out, self.b(position, view), norm)
+
+    def miss_normalizer(
+        self, p: jax.Array, p_out: jax.Array, position: jax.Array, view: jax.Array
+    ) -> jax.Array:
+        """Eq. (2)'s normalizer f32[] of a miss of one view, summed over the belief."""
+        return belief.miss_normalizer(p, p_out, self.b(position, view))
 
 
 jax.tree_util.register_dataclass(
@@ -131,11 +143,23 @@ class SparseViewTables:
         return self.union_mask
 
     def after_miss(
-        self, p: jax.Array, p_out: jax.Array, position: jax.Array, view: jax.Array
+        self,
+        p: jax.Array,
+        p_out: jax.Array,
+        position: jax.Array,
+        view: jax.Array,
+        norm: jax.Array | None = None,
     ) -> tuple[jax.Array, jax.Array]:
         """The belief (p f32[A], p_out f32[]) after an unsuccessful look: eq. (2), touching only
-        the view's stored entries before the normalization."""
-        return belief.bayes_update_entries(p, p_out, *self.view_entries(position, view))
+        the view's stored entries before the normalization (``norm``: its normalizer, when
+        known)."""
+        return belief.bayes_update_entries(p, p_out, *self.view_entries(position, view), norm)
+
+    def miss_normalizer(
+        self, p: jax.Array, p_out: jax.Array, position: jax.Array, view: jax.Array
+    ) -> jax.Array:
+        """Eq. (2)'s normalizer f32[] of a miss of one view, summed over the belief."""
+        return belief.miss_normalizer_entries(p, p_out, *self.view_entries(position, view))
 
 
 jax.tree_util.register_dataclass(
@@ -186,7 +210,9 @@ def build_view_tables(world: World, config: StaticConfig, profile: DetectionProf
     inside = (b > 0.0).astype(jnp.float32)
     union = jnp.max(inside, axis=1)  # P, A
     num_p, num_v, num_a = b.shape
-    blocks = jnp.concatenate([b, inside, jnp.broadcast_to(union, (num_p, num_p, num_a))], axis=1)
+    unions = jnp.broadcast_to(union, (num_p, num_p, num_a))
+    ones = jnp.ones((num_p, 1, num_a), jnp.float32)
+    blocks = jnp.concatenate([b, inside, unions, ones], axis=1)
     return ViewTables(blocks=blocks, num_positions=num_p, num_views=num_v)
 
 

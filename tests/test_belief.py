@@ -1,9 +1,10 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from jaxsearch import belief
 from jaxsearch.belief import (
     bayes_update,
     bayes_update_entries,
@@ -118,3 +119,20 @@ def test_check_belief_rejects_broken_beliefs():
         check_belief(jnp.array([-0.1, 1.0]), 0.1)
     with pytest.raises(ValueError, match="sum"):
         check_belief(jnp.array([0.5, 0.2]), 0.1)
+
+
+@given(st.integers(1, 60), st.floats(0.0, 0.9), st.integers(0, 2**31 - 1))
+@settings(max_examples=40, deadline=None)
+def test_update_with_a_given_normalizer_equals_the_summed_one(n, p_out, seed):
+    rng = np.random.default_rng(seed)
+    p = jnp.asarray(rng.dirichlet(np.ones(n)) * (1 - p_out), jnp.float32)
+    b = jnp.asarray(rng.random(n) * 0.95, jnp.float32)
+    norm = belief.miss_normalizer(p, jnp.float32(p_out), b)
+    want = float(p_out) + np.sum(np.asarray(p, np.float64) * (1 - np.asarray(b, np.float64)))
+    np.testing.assert_allclose(float(norm), want, rtol=1e-5)
+    for got, ref in zip(
+        belief.bayes_update(p, jnp.float32(p_out), b, norm),
+        belief.bayes_update(p, jnp.float32(p_out), b),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(ref))

@@ -84,8 +84,7 @@ def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coar
     tables = episode.view_tables(coarse_room, sparse_cfg, params)
     assert isinstance(tables, planner.SparseViewTables)
     # "auto" picks dense while the blocks fit the limit, sparse beyond it
-    a, num_p = coarse_room.num_admissible, coarse_room.num_positions
-    need = 4 * num_p * (2 * tables.num_views + num_p) * a
+    need = episode.view_tables(coarse_room, dense_cfg, params).blocks.nbytes
     assert episode.table_layout(coarse_room, coarse_config) == "dense"
     small = coarse_config.replace(dense_tables_max_bytes=need - 1)
     assert episode.table_layout(coarse_room, small) == "sparse"
@@ -273,3 +272,53 @@ def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config
             )  # fmt: skip
             for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(slotted), strict=True):
                 np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, layout):
+    """Eq. (2)'s normalizer from the scores (p_out + sum p - P_Psi(f)) against the direct sum in
+    float64; with p_out = 0 and beliefs on the voxels a view sees with b = 1, the normalizer is
+    tiny against sum p and the batch falls back to the direct sums."""
+    params = Params(model=DetectionProfile(b_max=1.0))
+    config = coarse_config.replace(view_layout=layout)
+    tables = episode.view_tables(coarse_room, config, params)
+    rng = np.random.default_rng()
+    num_e, a = 24, coarse_room.num_admissible
+    every_b = np.asarray(jax.vmap(tables.b_position)(jnp.arange(tables.num_positions)))
+    pos = rng.integers(0, tables.num_positions, num_e).astype(np.int32)
+    view = rng.integers(0, tables.num_views, num_e).astype(np.int32)
+    sharp = np.argwhere(every_b.max(axis=2) >= 0.999)  # (position, view) pairs that see b = 1
+    half = num_e // 2
+    pos[half:], view[half:] = sharp[rng.integers(0, len(sharp), num_e - half)].T
+    b = every_b[pos, view].astype(np.float64)
+    p = rng.dirichlet(np.ones(a), num_e) * 0.95
+    p_out = np.full(num_e, 0.05)
+    for e in range(half, num_e):  # the second half: all mass where b = 1, none outside
+        p[e] = np.where(b[e] >= 0.999, rng.random(a), 0.0)
+        p[e] /= p[e].sum()
+        p_out[e] = 0.0
+    draws = episode.draw_episodes(jax.random.key(0), coarse_room, config, params, num_e)
+    state = jax.vmap(lambda d: episode.reset_from_draws(d, coarse_room, config, params))(draws)
+    state = episode.EpisodeState(
+        **{
+            **vars(state),
+            "p": jnp.asarray(p, jnp.float32),
+            "p_out": jnp.asarray(p_out, jnp.float32),
+            "position": jnp.asarray(pos),
+        }
+    )
+    scores = planner.score_episodes(tables, state.position, state.p, ~state.done, 8)
+    p32 = np.asarray(state.p, np.float64)  # the float32 beliefs the run holds
+    want = np.asarray(state.p_out, np.float64) + np.sum(p32 * (1 - b), axis=1)
+    got = np.asarray(episode.miss_normalizers(tables, state, scores, jnp.asarray(view)))
+    sure = p_out > 0
+    np.testing.assert_allclose(got[sure], want[sure], rtol=2e-6)
+    # tiny normalizers (sum p (1 - b) with b near 1) come from the direct float32 sums
+    tiny = ~sure & (want > 1e-7)  # (b = 1 exactly on all the mass: eq. 2 is 0 / 0)
+    assert tiny.sum() >= num_e // 4
+    np.testing.assert_allclose(got[tiny], want[tiny], rtol=1e-3, atol=1e-9)
+    # and every run's normalizer is that of the update it feeds: p' sums to 1 with p_out'
+    for e in range(num_e):
+        if want[e] > 1e-6:
+            p_new, po_new = tables.after_miss(state.p[e], state.p_out[e], pos[e], view[e], got[e])
+            assert abs(float(jnp.sum(p_new)) + float(po_new) - 1.0) < 1e-4
