@@ -461,7 +461,8 @@ def miss_normalizers(
 
     It is p_out + (sum_i p_i - P_Psi(f)), and both sums are columns of the scores already
     computed (``Scores.mass``, ``Scores.detect``), so the update then needs no pass of its own
-    over the belief (on the 2-core CPU the office ran 1.2x faster; BENCHMARKS.md).  The
+    over the belief (on the 2-core CPU the office ran 1.3x and the room 1.7x faster, with the
+    same looks; BENCHMARKS.md).  The
     difference loses digits only when the normalizer is small against sum p, so it is used
     while the normalizer is at least ``MIN_MISS_FRACTION`` of sum p (always, with the default
     p_out = 0.05).  Where some unfinished episode's is smaller, the whole batch sums its

@@ -97,8 +97,8 @@ def _tile_scores(
     Sparse tables gather each belief at the position's stored voxels and sum row by row (each
     row belongs to one view); dense tables take one product with the position's block (whose
     last row of ones gives sum(p)).  Sparse tables take the union masses as one product with the
-    (P x A) union indicator, and sum(p) as a sum.  The products
-    with the tables run in ``precision`` (a StaticConfig.score_precision).
+    (P x A) union indicator, and sum(p) as a sum.  The products with the tables run in
+    ``precision`` (a StaticConfig.score_precision).
     """
     alg = _ALGORITHMS[precision]
     v = tables.num_views
