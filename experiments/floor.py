@@ -95,17 +95,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     p = p / jnp.sum(p, axis=1, keepdims=True)  # Dirichlet(1, ..., 1), without gamma's temporaries
     state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
     tile = min(config.score_tile, slots)
-    score = jax.jit(
-        lambda s: planner.score_episodes(
-            tables,
-            s.position,
-            s.p,
-            ~s.done,
-            tile,
-            config.score_tiles_at_once,
-            config.score_precision,
-        )
-    )
+    score = jax.jit(lambda s: episode.score_states(tables, s, config))
     iterate = jax.jit(episode._iteration(world, tables, config, prm))
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)

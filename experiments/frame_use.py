@@ -47,14 +47,7 @@ def served_per_iteration(scene: str, slots: int, frames: int, seed: int) -> dict
 
     @jax.jit
     def lookers(s, params):
-        sc = episode.planner.score_episodes(
-            tables,
-            s.position,
-            s.p,
-            ~s.done,
-            min(config.score_tile, slots),
-            config.score_tiles_at_once,
-        )
+        sc = episode.score_states(tables, s, config)
         move, _, _ = jax.vmap(lambda st, c: episode.plan(st, c, config, params))(s, sc)
         return jnp.sum(~s.done & ~move)
 

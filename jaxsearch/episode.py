@@ -451,6 +451,23 @@ def run_batch(
     return jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
 
 
+def score_states(
+    tables: planner.Tables, state: EpisodeState, config: StaticConfig
+) -> planner.Scores:
+    """The scores of every unfinished episode of a batch (leading axis E) at its position, as
+    the loop takes them: :func:`jaxsearch.planner.score_episodes` with ``config``'s tile, tiles
+    at once and precision."""
+    return planner.score_episodes(
+        tables,
+        state.position,
+        state.p,
+        ~state.done,
+        min(config.score_tile, state.p.shape[0]),
+        config.score_tiles_at_once,
+        config.score_precision,
+    )
+
+
 MIN_MISS_FRACTION = 0.05
 
 
@@ -498,16 +515,7 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
     )
 
     def iterate(s, draws):
-        tile = min(config.score_tile, s.p.shape[0])
-        sc = planner.score_episodes(
-            tables,
-            s.position,
-            s.p,
-            ~s.done,
-            tile,
-            config.score_tiles_at_once,
-            config.score_precision,
-        )
+        sc = score_states(tables, s, config)
         move, view, _ = jax.vmap(lambda st, cs: plan(st, cs, config, params))(s, sc)
         norm = miss_normalizers(tables, s, sc, view)
         if observe_slots is None or observe is None:

@@ -103,3 +103,13 @@ def test_compile_time_splits_trace_and_compile(tmp_path):
     (rec,) = json.loads(out.read_text())["records"]
     assert rec["trace_s"] > 0 and rec["compile_s"] > 0
     assert rec["frames_per_iteration"] == 4 and 1 <= rec["frames_per_batch"] <= 4
+
+
+def test_loop_profile_reads_kernel_times_back(tmp_path):
+    out = tmp_path / "pl.json"
+    run("profile_loop.py", "--scene", "room", "--slots", "8", "--rounds", "2", "--json", str(out))
+    (rec,) = json.loads(out.read_text())["records"]
+    assert rec["looks"] > 0 and rec["looks_per_s"] > 0
+    kernels = rec["kernels"]
+    assert kernels and all(k["thread_s"] >= 0 and k["calls"] >= 1 for k in kernels.values())
+    assert not any(name.startswith(("ThunkExecutor", "while")) for name in kernels)
