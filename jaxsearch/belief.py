@@ -42,7 +42,7 @@ def bayes_update(
         (p', p'_out) with the shapes of the inputs.
     """
     miss = p * (1.0 - b)
-    norm = p_out + jnp.sum(miss) if norm is None else norm
+    norm = miss_normalizer(p, p_out, b) if norm is None else norm
     return miss / norm, p_out / norm
 
 
@@ -69,7 +69,7 @@ def bayes_update_entries(
         (p', p'_out), as :func:`bayes_update` with the dense b.
     """
     miss = p.at[index].multiply(1.0 - value, mode="drop")
-    norm = p_out + jnp.sum(miss) if norm is None else norm
+    norm = miss_normalizer_entries(p, p_out, index, value) if norm is None else norm
     return miss / norm, p_out / norm
 
 

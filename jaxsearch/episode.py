@@ -479,11 +479,11 @@ def miss_normalizers(
     It is p_out + (sum_i p_i - P_Psi(f)), and both sums are columns of the scores already
     computed (``Scores.mass``, ``Scores.detect``), so the update then needs no pass of its own
     over the belief (on the 2-core CPU the office ran 1.3x and the room 1.7x faster, with the
-    same looks; BENCHMARKS.md).  The
-    difference loses digits only when the normalizer is small against sum p, so it is used
-    while the normalizer is at least ``MIN_MISS_FRACTION`` of sum p (always, with the default
-    p_out = 0.05).  Where some unfinished episode's is smaller, the whole batch sums its
-    normalizers directly: one more pass over the beliefs in that iteration.
+    same looks; BENCHMARKS.md).  The difference loses digits only when the normalizer is small
+    against sum p, so it is used while the normalizer is at least ``MIN_MISS_FRACTION`` of sum p
+    (always, with the default p_out = 0.05).  Where some unfinished episode's is smaller, the
+    whole batch sums its normalizers directly: one more pass over the beliefs in that
+    iteration.
 
     Args:
         state: leading axis E; scores: the scores of those beliefs; view: i32[E] each look.
