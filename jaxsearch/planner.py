@@ -136,6 +136,42 @@ def score_position(tables: Tables, position: jax.Array, p: jax.Array) -> Scores:
     return _split(tables, _tile_scores(tables, p[None], jnp.zeros((1,), jnp.int32), position)[0])
 
 
+def tile_layout(
+    position: jax.Array, active: jax.Array, num_positions: int, tile: int
+) -> tuple[jax.Array, jax.Array]:
+    """Pack the active episodes into tiles of ``tile`` (static) episodes that share a position.
+
+    Episodes are sorted by position (stably); each position's episodes fill ``ceil(n / tile)``
+    consecutive tiles.  There are ``ceil(E / tile) + P`` tiles, enough for any assignment.
+
+    Args:
+        position: i32[E] each episode's position; active: bool[E].
+    Returns:
+        (tile_rows i32[N_t, tile]: the episode index in each lane, E in unused lanes;
+        tile_position i32[N_t]: each tile's position, -1 for an empty tile).
+    """
+    num_e = position.shape[0]
+    num_p = num_positions
+    num_tiles = -(-num_e // tile) + num_p
+    group = jnp.where(active, position, num_p).astype(jnp.int32)
+    order = jnp.argsort(group, stable=True)
+    sorted_group = group[order]
+    counts = jnp.zeros(num_p + 1, jnp.int32).at[group].add(1)[:num_p]
+    tiles_per = (counts + tile - 1) // tile
+    first_tile = jnp.cumsum(tiles_per) - tiles_per
+    first_rank = jnp.cumsum(counts) - counts
+    live = sorted_group < num_p
+    g = jnp.minimum(sorted_group, num_p - 1)
+    rank = jnp.arange(num_e) - first_rank[g]
+    tile_idx = jnp.where(live, first_tile[g] + rank // tile, num_tiles)
+    lane = rank % tile
+    tile_rows = (
+        jnp.full((num_tiles, tile), num_e, jnp.int32).at[tile_idx, lane].set(order, mode="drop")
+    )
+    tile_position = jnp.full((num_tiles,), -1, jnp.int32).at[tile_idx].set(g, mode="drop")
+    return tile_rows, tile_position
+
+
 def score_episodes(
     tables: Tables,
     position: jax.Array,
@@ -167,23 +203,8 @@ def score_episodes(
     num_e = p.shape[0]
     num_p = tables.num_positions
     width = 2 * tables.num_views + num_p + 1
-    num_tiles = -(-num_e // tile) + num_p
-    group = jnp.where(active, position, num_p).astype(jnp.int32)
-    order = jnp.argsort(group, stable=True)
-    sorted_group = group[order]
-    counts = jnp.zeros(num_p + 1, jnp.int32).at[group].add(1)[:num_p]
-    tiles_per = (counts + tile - 1) // tile
-    first_tile = jnp.cumsum(tiles_per) - tiles_per
-    first_rank = jnp.cumsum(counts) - counts
-    live = sorted_group < num_p
-    g = jnp.minimum(sorted_group, num_p - 1)
-    rank = jnp.arange(num_e) - first_rank[g]
-    tile_idx = jnp.where(live, first_tile[g] + rank // tile, num_tiles)
-    lane = rank % tile
-    tile_rows = (
-        jnp.full((num_tiles, tile), num_e, jnp.int32).at[tile_idx, lane].set(order, mode="drop")
-    )
-    tile_position = jnp.full((num_tiles,), -1, jnp.int32).at[tile_idx].set(g, mode="drop")
+    tile_rows, tile_position = tile_layout(position, active, num_p, tile)
+    num_tiles = tile_position.shape[0]
 
     def one(t):
         pos, rows = tile_position[t], tile_rows[t]

@@ -113,3 +113,17 @@ def test_loop_profile_reads_kernel_times_back(tmp_path):
     kernels = rec["kernels"]
     assert kernels and all(k["thread_s"] >= 0 and k["calls"] >= 1 for k in kernels.values())
     assert not any(name.startswith(("ThunkExecutor", "while")) for name in kernels)
+
+
+def test_tile_kernel_bench_times_xla_and_the_kernel(tmp_path):
+    out = tmp_path / "kernel.json"
+    args = "--scene room --slots 16 --tile 8 --bandwidth-mib 16 --interpret --precisions highest"
+    args += " --xla-precisions --settings 8,64,4,3 --pad-to 0 64"
+    run("tile_kernel_bench.py", *args.split(), "--json", str(out))
+    recs = {r["name"]: r for r in json.loads(out.read_text())["records"]}
+    xla = {f"xla score_episodes, tiles at once {k}" for k in (0, 1)}
+    assert xla <= set(recs)
+    kernel = [r for name, r in recs.items() if name.startswith("kernel highest")]
+    assert len(kernel) == 2 and "padded to" in [r["name"] for r in kernel][1]
+    for r in kernel:  # the same scores as XLA's float32, padded or not
+        assert r["ms"] > 0 and r["max_abs_diff"] < 1e-5

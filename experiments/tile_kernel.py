@@ -1,0 +1,162 @@
+"""The dense scoring's gathered tile products as one Pallas (Triton) kernel, for the GPU (an
+experiment, not used by the package).
+
+:func:`jaxsearch.planner.score_episodes` packs the beliefs into tiles of episodes that share a
+position and multiplies each tile by its position's block.  In XLA that gathers each tile's
+beliefs into a new array (one more read and write of every belief) before the product; this
+kernel reads each belief row straight from the batch (the gather is its load) and multiplies
+it in chunks of voxels, accumulating the tile's scores on chip.
+
+Measured (``tile_kernel_bench.py``, BENCHMARKS.md): with the office's 44 377 voxels per belief
+(rows not 16-byte aligned, so its loads cannot be vectorized) it is slower than XLA's best;
+with the rows padded to a multiple of 64 voxels and bf16x3 products it scores a batch 3.0x
+faster than the default XLA loop and 1.4x faster than XLA's bf16x3 on an H200.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax.experimental import pallas as pl
+from jax.experimental.pallas import triton as pltriton
+
+KERNEL_PRECISIONS = ("highest", "tf32x3", "bf16x3")
+
+
+def row_pieces(num_rows: int) -> tuple[tuple[int, int], ...]:
+    """Split ``num_rows`` block rows into (first row, rows) pieces of powers of two, at least 16
+    each (Triton's smallest product), covering them with the least padding: 74 -> 64 + 16."""
+    pieces, start = [], 0
+    while start < num_rows:
+        left = num_rows - start
+        size = max(16, 1 << (left.bit_length() - 1))
+        if size < left and 2 * size - left < 16:  # one piece of the next power covers it
+            size *= 2
+        pieces.append((start, size))
+        start += size
+    return tuple(pieces)
+
+
+def _product(x: jax.Array, w: jax.Array, precision: str) -> jax.Array:
+    """x f32[T, K] @ w f32[R, K].T in ``precision``, f32[T, R]."""
+    if precision == "bf16x3":  # x w = xh wh + xh wl + xl wh, each split exact in bf16
+        bf = jnp.bfloat16
+        xh, wh = x.astype(bf), w.astype(bf)
+        xl = (x - xh.astype(jnp.float32)).astype(bf)
+        wl = (w - wh.astype(jnp.float32)).astype(bf)
+        dot = functools.partial(
+            pltriton.dot, trans_b=True, precision=jax.lax.DotAlgorithmPreset.BF16_BF16_F32
+        )
+        return dot(xl, wh) + dot(xh, wl) + dot(xh, wh)
+    alg = {
+        "highest": jax.lax.Precision.HIGHEST,
+        "tf32x3": jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3,
+    }[precision]
+    return pltriton.dot(x, w, trans_b=True, precision=alg)
+
+
+@functools.partial(
+    jax.jit,
+    static_argnames=(
+        "rows_per_program",
+        "chunk",
+        "precision",
+        "interpret",
+        "num_warps",
+        "num_stages",
+    ),
+)
+def gathered_tile_products(
+    p: jax.Array,
+    blocks: jax.Array,
+    tile_rows: jax.Array,
+    tile_position: jax.Array,
+    rows_per_program: int = 64,
+    chunk: int = 64,
+    precision: str = "highest",
+    interpret: bool = False,
+    num_warps: int = 4,
+    num_stages: int = 3,
+) -> jax.Array:
+    """Each tile's beliefs times its position's block, f32[N_t, T, R] (zero rows for a tile at
+    position -1).
+
+    Args:
+        p: f32[E, A] beliefs; blocks: f32[P, R, A]; tile_rows: i32[N_t, T] episode of each lane
+            (E or more: an unused lane, whose row is garbage); tile_position: i32[N_t] (-1: an
+            empty tile).
+        rows_per_program: lanes per kernel program (a power of two dividing T); chunk: voxels
+            per step of a program's loop (a power of two); precision: one of KERNEL_PRECISIONS
+            ("highest": float32 on the CUDA cores); interpret: run in Pallas's interpreter (any
+            backend, for tests); num_warps, num_stages: Triton's.
+    """
+    num_e, num_a = p.shape
+    _, num_r, _ = blocks.shape
+    num_tiles, tile = tile_rows.shape
+    lanes = min(rows_per_program, tile)
+    if tile % lanes:
+        raise ValueError(f"rows_per_program = {rows_per_program} must divide the tile ({tile})")
+    pieces = row_pieces(num_r)
+    steps = -(-num_a // chunk)
+
+    def kernel(position_ref, rows_ref, p_ref, blocks_ref, *out_refs):
+        pos = position_ref[pl.program_id(0)]
+
+        @pl.when(pos < 0)
+        def _():
+            for (_, size), out_ref in zip(pieces, out_refs, strict=True):
+                out_ref[...] = jnp.zeros((lanes, size), jnp.float32)
+
+        @pl.when(pos >= 0)
+        def _():
+            rows = rows_ref[...]
+            if interpret:  # the compiled loads are masked; the interpreter's gathers clip
+                rows = jnp.minimum(rows, num_e - 1)
+
+            def step(i, accs):
+                cols = pl.multiple_of(i * chunk, chunk) + jnp.arange(chunk)
+                col_ok = cols < num_a if num_a % chunk else jnp.ones(chunk, bool)
+                x = pltriton.load(
+                    p_ref.at[rows[:, None], cols[None, :]],
+                    mask=(rows < num_e)[:, None] & col_ok[None, :],
+                    other=0.0,
+                )
+                out = []
+                for (first, size), acc in zip(pieces, accs, strict=True):
+                    block_rows = first + jnp.arange(size)
+                    w = pltriton.load(
+                        blocks_ref.at[pos, block_rows[:, None], cols[None, :]],
+                        mask=(block_rows < num_r)[:, None] & col_ok[None, :],
+                        other=0.0,
+                    )
+                    out.append(acc + _product(x, w, precision))
+                return tuple(out)
+
+            zeros = tuple(jnp.zeros((lanes, size), jnp.float32) for _, size in pieces)
+            accs = jax.lax.fori_loop(0, steps, step, zeros)
+            for acc, out_ref in zip(accs, out_refs, strict=True):
+                out_ref[...] = acc
+
+    whole = lambda a: pl.BlockSpec(a.shape, lambda t, s: (0,) * a.ndim)  # noqa: E731
+    params = (
+        None if interpret else pltriton.CompilerParams(num_warps=num_warps, num_stages=num_stages)
+    )
+    outs = pl.pallas_call(
+        kernel,
+        out_shape=[
+            jax.ShapeDtypeStruct((num_tiles, tile, size), jnp.float32) for _, size in pieces
+        ],
+        grid=(num_tiles, tile // lanes),
+        in_specs=[
+            whole(tile_position),
+            pl.BlockSpec((None, lanes), lambda t, s: (t, s)),
+            whole(p),
+            whole(blocks),
+        ],
+        out_specs=[pl.BlockSpec((None, lanes, size), lambda t, s: (t, s, 0)) for _, size in pieces],
+        interpret=interpret,
+        compiler_params=params,
+    )(tile_position, tile_rows, p, blocks)
+    return jnp.concatenate(outs, axis=-1)[..., :num_r]

@@ -1,0 +1,164 @@
+"""The dense scoring of a full batch, XLA against the Pallas tile kernel (GPU).
+
+    python experiments/tile_kernel_bench.py --scene office --slots 16384 --pad-to 0 64 --json F
+
+Times one scoring of ``--slots`` random beliefs at random positions (each episode's own
+position, as the loop scores them): :func:`jaxsearch.planner.score_episodes` in XLA (the loop
+of tiles, all tiles at once, and all at once in ``--xla-precisions``), then the same scores
+through :func:`tile_kernel.gathered_tile_products` (the Pallas kernel beside this script) for
+each precision and kernel setting, with each result's largest difference from XLA's float32
+scores.  ``--pad-to 64`` also runs the kernel on copies of the beliefs and blocks padded to a
+multiple of 64 voxels (aligned rows).  Also times the two pieces the kernel fuses (the tiles'
+belief gather and one block's product over the whole batch) and the device's bandwidth.
+``--interpret`` runs the kernel in Pallas's interpreter (any backend; for tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import episode, planner
+from jaxsearch.config import Params, StaticConfig
+from jaxsearch.world import load_world
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench import machine  # noqa: E402
+from floor import bandwidth, best_time  # noqa: E402
+from tile_kernel import KERNEL_PRECISIONS, gathered_tile_products  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scene", default="office")
+    ap.add_argument("--slots", type=int, default=16384)
+    ap.add_argument("--tile", type=int, default=128)
+    ap.add_argument("--precisions", nargs="+", default=list(KERNEL_PRECISIONS))
+    ap.add_argument(
+        "--settings",
+        nargs="+",
+        default=["64,64,4,3", "32,64,4,3", "64,32,4,4", "64,64,8,3", "32,32,4,4", "128,64,8,3"],
+        help="kernel settings rows_per_program,chunk,num_warps,num_stages",
+    )
+    ap.add_argument("--xla-precisions", nargs="*", default=["tf32x3", "bf16x3"])
+    ap.add_argument(
+        "--pad-to",
+        nargs="+",
+        type=int,
+        default=[0],
+        help="also pad each belief row (and the blocks) to a multiple of N voxels (0: none)",
+    )
+    ap.add_argument("--bandwidth-mib", type=int, default=2048)
+    ap.add_argument("--interpret", action="store_true", help="run the kernel interpreted (CPU)")
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args(argv)
+
+    config = StaticConfig(view_layout="dense")
+    world = load_world(a.scene, config)
+    prm = episode.canonical_params(Params())
+    tables = episode.view_tables(world, config, prm)
+    key = jax.random.key(0)
+    e, num_a = a.slots, world.num_admissible
+    p = -jnp.log(jax.random.uniform(key, (e, num_a), minval=1e-12))
+    p = 0.95 * p / jnp.sum(p, axis=1, keepdims=True)
+    position = jax.random.randint(jax.random.key(1), (e,), 0, tables.num_positions)
+    active = jnp.ones(e, bool)
+    tile = min(a.tile, e)
+    records = []
+
+    def record(name, seconds, err=None, **kw):
+        r = {"name": name, "slots": e, "tile": tile, "ms": 1e3 * seconds, "max_abs_diff": err, **kw}
+        records.append(r)
+        print(json.dumps(r), flush=True)
+
+    bw = bandwidth(a.bandwidth_mib << 20)
+    print(json.dumps({"machine": machine(), "jax": jax.__version__, "bandwidth_GBps": bw / 1e9}))
+    floor_s = 8 * e * num_a / bw
+    record("floor: one read + write of every belief", floor_s)
+
+    ref = None
+    for at_once in (1, 0):
+        fn = jax.jit(
+            lambda q, pos, k=at_once: planner.score_episodes(tables, pos, q, active, tile, k)
+        )
+        out = fn(p, position)
+        ref = (
+            np.concatenate(
+                [
+                    np.asarray(out.detect),
+                    np.asarray(out.cover),
+                    np.asarray(out.union),
+                    np.asarray(out.mass)[:, None],
+                ],
+                axis=1,
+            )
+            if ref is None
+            else ref
+        )
+        record(f"xla score_episodes, tiles at once {at_once}", best_time(fn, p, position))
+    for prec in a.xla_precisions:
+        fn = jax.jit(
+            lambda q, pos, prec=prec: planner.score_episodes(tables, pos, q, active, tile, 0, prec)
+        )
+        out = fn(p, position)
+        err = float(np.max(np.abs(np.asarray(out.detect) - ref[:, : tables.num_views])))
+        record(f"xla score_episodes, tiles at once 0, {prec}", best_time(fn, p, position), err)
+
+    rows, tpos = jax.jit(lambda pos: planner.tile_layout(pos, active, tables.num_positions, tile))(
+        position
+    )
+    gather = jax.jit(lambda q, r: q.at[r].get(mode="clip"))
+    record("xla gather of the tiles' beliefs", best_time(gather, p, rows))
+    one = jax.jit(lambda q: jnp.matmul(q, tables.blocks[0].T, precision="highest"))
+    record("xla one block's product over the batch", best_time(one, p))
+    width = tables.blocks.shape[1]
+    for pad in a.pad_to:
+        cols = -(-num_a // pad) * pad if pad else num_a
+        q_in = jnp.pad(p, ((0, 0), (0, cols - num_a)))
+        blocks = jnp.pad(tables.blocks, ((0, 0), (0, 0), (0, cols - num_a)))
+        for prec in a.precisions:
+            for s in a.settings:
+                lanes, chunk, warps, stages = (int(x) for x in s.split(","))
+
+                def fn(q, b, pos, lanes=lanes, chunk=chunk, warps=warps, stages=stages, prec=prec):
+                    r, tp = planner.tile_layout(pos, active, tables.num_positions, tile)
+                    out = gathered_tile_products(
+                        q,
+                        b,
+                        r,
+                        tp,
+                        rows_per_program=lanes,
+                        chunk=chunk,
+                        precision=prec,
+                        interpret=a.interpret,
+                        num_warps=warps,
+                        num_stages=stages,
+                    )
+                    return (
+                        jnp.zeros((e + 1, width), jnp.float32)
+                        .at[r.ravel()]
+                        .set(out.reshape(-1, width))[:e]
+                    )
+
+                fn = jax.jit(fn)
+                name = f"kernel {prec}" + (f", voxels padded to {cols}" if cols != num_a else "")
+                try:
+                    got = np.asarray(fn(q_in, blocks, position))
+                    err = float(np.max(np.abs(got - ref)))
+                    seconds = best_time(fn, q_in, blocks, position)
+                    record(name, seconds, err, setting=s)
+                except Exception as ex:  # a setting Triton cannot compile: say so, go on
+                    print(json.dumps({"name": name, "setting": s, "error": repr(ex)[:400]}))
+    if a.json:
+        a.json.write_text(json.dumps({"machine": machine(), "records": records}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
