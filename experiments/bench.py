@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode, parallel, results
-from jaxsearch.config import SCORE_PRECISIONS, Params, StaticConfig
+from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
@@ -241,6 +241,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 view_layout=a.layout,
                 score_tiles_at_once=a.at_once,
                 score_precision=a.score_precision,
+                score_kernel=a.score_kernel,
             )
             search = RenderedSearch(
                 load(name),
@@ -317,6 +318,12 @@ def main(argv=None) -> int:
         help="StaticConfig.score_precision (the splits need a GPU)",
     )
     ap.add_argument(
+        "--score-kernel",
+        default="xla",
+        choices=SCORE_KERNELS,
+        help="StaticConfig.score_kernel ('pallas' needs a GPU)",
+    )
+    ap.add_argument(
         "--frames",
         type=int,
         default=None,
@@ -386,6 +393,7 @@ def main(argv=None) -> int:
             "tile": a.tile,
             "tiles_at_once": a.at_once,
             "score_precision": a.score_precision,
+            "score_kernel": a.score_kernel,
         }
         if a.reference_episodes > 0:
             rec = bench_reference(world, config, params, a.reference_episodes, key)
@@ -399,6 +407,7 @@ def main(argv=None) -> int:
                 view_layout=a.layout,
                 score_tiles_at_once=a.at_once,
                 score_precision=a.score_precision,
+                score_kernel=a.score_kernel,
             )
             rec = bench_jax(world, cfg, params, batch, key, a.devices)
             layout = episode.table_layout(world, cfg)

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode, planner, results
-from jaxsearch.config import SCORE_PRECISIONS, Params, StaticConfig
+from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -94,6 +94,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     p = -jnp.log(jax.random.uniform(key, (slots, world.num_admissible), minval=1e-12))
     p = p / jnp.sum(p, axis=1, keepdims=True)  # Dirichlet(1, ..., 1), without gamma's temporaries
     state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
+    tables, state = episode.loop_inputs(tables, state, config)  # as the loop runs them
     tile = min(config.score_tile, slots)
     score = jax.jit(lambda s: episode.score_states(tables, s, config))
     iterate = jax.jit(episode._iteration(world, tables, config, prm))
@@ -112,6 +113,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         "layout": episode.table_layout(world, config),
         "tiles_at_once": config.score_tiles_at_once,
         "score_precision": config.score_precision,
+        "score_kernel": config.score_kernel,
     }
 
 
@@ -128,6 +130,13 @@ def main(argv=None) -> int:
         default=["highest"],
         choices=SCORE_PRECISIONS,
         help="StaticConfig.score_precision (the splits need a GPU)",
+    )
+    ap.add_argument(
+        "--kernels",
+        nargs="+",
+        default=["xla"],
+        choices=SCORE_KERNELS,
+        help="StaticConfig.score_kernel ('pallas' needs a GPU)",
     )
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
@@ -152,14 +161,15 @@ def main(argv=None) -> int:
     if a.reference_episodes > 0:
         reference = bench_reference(world, StaticConfig(), Params(), a.reference_episodes, key)
         print(f"reference: {reference['episode_steps_per_s']:.0f} looks/s", flush=True)
-    grid = itertools.product(a.layouts, a.at_once, a.tiles, a.slots, a.precisions)
-    for layout, at_once, tile, slots, precision in grid:
+    grid = itertools.product(a.layouts, a.at_once, a.tiles, a.slots, a.precisions, a.kernels)
+    for layout, at_once, tile, slots, precision, kernel in grid:
         config = StaticConfig(
             episode_chunk=slots,
             score_tile=tile,
             view_layout=layout,
             score_tiles_at_once=at_once,
             score_precision=precision,
+            score_kernel=kernel,
         )
         params = Params()
         try:
@@ -198,13 +208,17 @@ def main(argv=None) -> int:
         if a.json:  # after every record: a run cut off keeps what it measured
             results.write_json({"machine": machine(), "records": records}, a.json)
     print(
-        "\n| layout | at once | precision | slots | tile | fixed batch looks/s | streamed looks/s "
-        "| floor looks/s | of floor | iteration ms | scoring share | scoring GB/s |"
+        "\n| layout | at once | precision | kernel | slots | tile | fixed batch looks/s "
+        "| streamed looks/s | floor looks/s | of floor | iteration ms | scoring share "
+        "| scoring GB/s |"
     )
-    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print(
+        "| --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    )
     for r in records:
         print(
-            f"| {r['layout']} | {r['tiles_at_once']} | {r['score_precision']} | {r['slots']} "
+            f"| {r['layout']} | {r['tiles_at_once']} | {r['score_precision']} "
+            f"| {r['score_kernel']} | {r['slots']} "
             f"| {r['tile']} "
             f"| {r['fixed_looks_per_s']:.0f} "
             f"| {r['streamed_looks_per_s']:.0f} | {r['floor_looks_per_s']:.3g} "

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from jaxsearch import episode
-from jaxsearch.config import SCORE_PRECISIONS, Params, StaticConfig
+from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
@@ -82,10 +82,16 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--score-precision", default="highest", choices=SCORE_PRECISIONS, help="of the scoring"
     )
+    ap.add_argument("--score-kernel", default="xla", choices=SCORE_KERNELS, help="of the scoring")
     a = ap.parse_args(argv)
     if a.attention:
         return check_attention(a.seed)
-    config, params = StaticConfig(max_actions=40, score_precision=a.score_precision), Params()
+    config, params = (
+        StaticConfig(
+            max_actions=40, score_precision=a.score_precision, score_kernel=a.score_kernel
+        ),
+        Params(),
+    )
     world = load_world(a.scene, config)
     key = jax.random.PRNGKey(a.seed)
     res = {
@@ -105,7 +111,8 @@ def main(argv=None) -> int:
         )
     finite = all(np.isfinite(res[k]).all() for k in ("time_s", "distance_m", "final_p_out"))
     print(
-        f"device {jax.devices()[0]}, score_precision {a.score_precision}: "
+        f"device {jax.devices()[0]}, score_precision {a.score_precision}, "
+        f"score_kernel {a.score_kernel}: "
         f"{same}/{a.episodes} episodes identical to the reference; "
         f"finite={finite}"
     )

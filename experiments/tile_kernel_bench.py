@@ -5,7 +5,7 @@
 Times one scoring of ``--slots`` random beliefs at random positions (each episode's own
 position, as the loop scores them): :func:`jaxsearch.planner.score_episodes` in XLA (the loop
 of tiles, all tiles at once, and all at once in ``--xla-precisions``), then the same scores
-through :func:`tile_kernel.gathered_tile_products` (the Pallas kernel beside this script) for
+through :func:`jaxsearch.tile_kernel.gathered_tile_products` (the Pallas kernel) for
 each precision and kernel setting, with each result's largest difference from XLA's float32
 scores.  ``--pad-to 64`` also runs the kernel on copies of the beliefs and blocks padded to a
 multiple of 64 voxels (aligned rows).  Also times the two pieces the kernel fuses (the tiles'
@@ -26,12 +26,12 @@ import numpy as np
 
 from jaxsearch import episode, planner
 from jaxsearch.config import Params, StaticConfig
+from jaxsearch.tile_kernel import KERNEL_PRECISIONS, gathered_tile_products
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import machine  # noqa: E402
 from floor import bandwidth, best_time  # noqa: E402
-from tile_kernel import KERNEL_PRECISIONS, gathered_tile_products  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -211,6 +211,8 @@ def _inclusive_range_deg(lo: float, hi: float, step: float) -> tuple[float, ...]
 
 
 SCORE_PRECISIONS = ("highest", "tf32x3", "bf16x3", "bf16x6")
+SCORE_KERNELS = ("xla", "pallas", "pallas_interpret")
+KERNEL_PRECISIONS = ("highest", "tf32x3", "bf16x3")  # the precisions the Pallas kernel has
 
 
 @dataclasses.dataclass(frozen=True)
@@ -253,6 +255,12 @@ class StaticConfig:
             float32), "bf16x6" (six bfloat16 products; the same) or "bf16x3" (three; within
             5e-5).  The splits exist only on a GPU, and pay only with ``score_tiles_at_once=0``
             (BENCHMARKS.md).
+        score_kernel: what computes the dense scoring products (``SCORE_KERNELS``): "xla"
+            (default) or "pallas", a GPU kernel that reads each tile's beliefs straight from the
+            batch (:mod:`jaxsearch.tile_kernel`; dense tables; precision "highest", "tf32x3" or
+            "bf16x3"; inside the loop the beliefs and tables are padded to a multiple of 64
+            voxels, invisibly to the caller).  "pallas_interpret" runs the same kernel in
+            Pallas's interpreter on any backend, slowly: for tests.
     """
 
     voxel_size_m: float = 0.05
@@ -278,6 +286,7 @@ class StaticConfig:
     view_layout: str = "auto"
     dense_tables_max_bytes: int = 2 << 30
     score_precision: str = "highest"
+    score_kernel: str = "xla"
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -318,6 +327,21 @@ class StaticConfig:
         if self.score_precision not in SCORE_PRECISIONS:
             allowed = ", ".join(repr(x) for x in SCORE_PRECISIONS)
             raise ConfigError(f"{o}.score_precision = {self.score_precision!r}; allowed {allowed}")
+        if self.score_kernel not in SCORE_KERNELS:
+            allowed = ", ".join(repr(x) for x in SCORE_KERNELS)
+            raise ConfigError(f"{o}.score_kernel = {self.score_kernel!r}; allowed {allowed}")
+        if self.score_kernel != "xla":
+            if self.view_layout == "sparse":
+                raise ConfigError(
+                    f"{o}.score_kernel = {self.score_kernel!r} needs dense tables; "
+                    f"{o}.view_layout = 'sparse' (allowed with it: 'auto' or 'dense')"
+                )
+            if self.score_precision not in KERNEL_PRECISIONS:
+                allowed = ", ".join(repr(x) for x in KERNEL_PRECISIONS)
+                raise ConfigError(
+                    f"{o}.score_precision = {self.score_precision!r} with "
+                    f"score_kernel = {self.score_kernel!r}; allowed {allowed}"
+                )
         for name in (
             "max_actions",
             "image_width",

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import belief, geometry, planner, sensor
+from jaxsearch import belief, geometry, planner, sensor, tile_kernel
 from jaxsearch.config import ConfigError, Params, StaticConfig, check_compatible, pytree_dataclass
 from jaxsearch.world import World
 
@@ -386,6 +386,7 @@ def step(
         found, saliency = out if isinstance(out, tuple) else (out, None)
     p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view, norm)
     if saliency is not None:
+        saliency = widen(saliency, p_new.shape[-1])  # the loop's beliefs may be padded
         raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
         on = params.attention.enabled
         p_new = jnp.where(on, raised[0], p_new)
@@ -447,8 +448,11 @@ def run_batch(
     state = reset(draws, prior)
     if live is not None:
         state = EpisodeState(**{**vars(state), "done": state.done | ~live})
+    num_a = state.p.shape[-1]
+    tables, state = loop_inputs(tables, state, config)
     iterate = _iteration(world, tables, config, params, observe, observe_slots, observe_chunk)
-    return jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
+    final = jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
+    return EpisodeState(**{**vars(final), "p": final.p[:, :num_a]})
 
 
 def score_states(
@@ -456,7 +460,8 @@ def score_states(
 ) -> planner.Scores:
     """The scores of every unfinished episode of a batch (leading axis E) at its position, as
     the loop takes them: :func:`jaxsearch.planner.score_episodes` with ``config``'s tile, tiles
-    at once and precision."""
+    at once, precision and kernel (for a Pallas kernel, ``tables`` and ``state`` as
+    :func:`loop_inputs` gives them)."""
     return planner.score_episodes(
         tables,
         state.position,
@@ -465,7 +470,47 @@ def score_states(
         min(config.score_tile, state.p.shape[0]),
         config.score_tiles_at_once,
         config.score_precision,
+        config.score_kernel,
     )
+
+
+def loop_width(num_admissible: int, config: StaticConfig) -> int:
+    """Voxels per belief inside the search loop: A, or with a Pallas scoring kernel A rounded up
+    to a multiple of ``tile_kernel.VOXEL_MULTIPLE`` (aligned rows; the padding voxels hold no
+    probability and are in no table)."""
+    if config.score_kernel == "xla":
+        return num_admissible
+    m = tile_kernel.VOXEL_MULTIPLE
+    return -(-num_admissible // m) * m
+
+
+def widen(x: jax.Array, width: int) -> jax.Array:
+    """``x`` (..., A) padded with zeros along its last axis to ``width`` voxels."""
+    extra = width - x.shape[-1]
+    return x if extra == 0 else jnp.pad(x, [(0, 0)] * (x.ndim - 1) + [(0, extra)])
+
+
+def loop_tables(
+    tables: planner.Tables, num_admissible: int, config: StaticConfig
+) -> planner.Tables:
+    """The tables the search loop scores with: unchanged with XLA's scoring; with a Pallas
+    kernel, padded to :func:`loop_width` voxels."""
+    width = loop_width(num_admissible, config)
+    return tables if width == num_admissible else planner.pad_voxels(tables, width)
+
+
+def loop_state(state: EpisodeState, config: StaticConfig) -> EpisodeState:
+    """The state the search loop runs on: its beliefs widened to :func:`loop_width` voxels."""
+    width = loop_width(state.p.shape[-1], config)
+    return EpisodeState(**{**vars(state), "p": widen(state.p, width)})
+
+
+def loop_inputs(
+    tables: planner.Tables, state: EpisodeState, config: StaticConfig
+) -> tuple[planner.Tables, EpisodeState]:
+    """(:func:`loop_tables`, :func:`loop_state`): the loop's results are the same either way;
+    :func:`run_batch` returns the beliefs cut back to A."""
+    return loop_tables(tables, state.p.shape[-1], config), loop_state(state, config)
 
 
 MIN_MISS_FRACTION = 0.05
@@ -592,7 +637,8 @@ def run_stream(
     """
     num = draws.start_position.shape[0]
     s_num = min(slots, num)
-    reset = jax.vmap(lambda d: reset_from_draws(d, world, config, params))
+    reset = jax.vmap(lambda d: loop_state(reset_from_draws(d, world, config, params), config))
+    tables = loop_tables(tables, world.num_admissible, config)
     iterate = _iteration(world, tables, config, params, observe, observe_slots, observe_chunk)
     take = lambda tree, idx: jax.tree.map(lambda x: x[idx], tree)  # noqa: E731
     src = jnp.arange(s_num, dtype=jnp.int32)
@@ -724,7 +770,9 @@ _TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
 def table_layout(world: World, config: StaticConfig) -> str:
     """The view-table layout ``config.view_layout`` resolves to for ``world``: "auto" is
     "dense" while the dense blocks (P x (2V + P + 1) x A f32) fit
-    ``config.dense_tables_max_bytes``."""
+    ``config.dense_tables_max_bytes``, and always "dense" for a Pallas scoring kernel."""
+    if config.score_kernel != "xla":  # the config refuses "sparse" with it
+        return "dense"
     if config.view_layout != "auto":
         return config.view_layout
     num_p, num_v = world.num_positions, int(config.view_angles().shape[0])
@@ -771,6 +819,7 @@ def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:
             )
     check_compatible(config, params)
     planner.check_score_precision(config.score_precision)
+    planner.check_score_kernel(config.score_kernel)
 
 
 def canonical_params(params: Params) -> Params:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxsearch import geometry, sensor
+from jaxsearch import geometry, sensor, tile_kernel
 from jaxsearch.config import ConfigError, Params
 from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
     SparseViewTables,
@@ -85,6 +85,27 @@ def check_score_precision(precision: str) -> None:
             f"StaticConfig.score_precision = {precision!r} needs a GPU (the default backend is "
             f"{backend!r}); allowed here: 'highest'"
         )
+
+
+def check_score_kernel(kernel: str) -> None:
+    """Raise ConfigError unless StaticConfig.score_kernel ``kernel`` runs on the default backend
+    (the compiled Pallas kernel is Triton's, GPU only; its interpreter runs anywhere)."""
+    backend = jax.default_backend()
+    if kernel == "pallas" and backend != "gpu":
+        raise ConfigError(
+            f"StaticConfig.score_kernel = 'pallas' needs a GPU (the default backend is "
+            f"{backend!r}); allowed here: 'xla' or 'pallas_interpret' (slow, for tests)"
+        )
+
+
+def pad_voxels(tables: ViewTables, width: int) -> ViewTables:
+    """Dense tables with the voxel axis padded with zeros to ``width`` >= A voxels (a padding
+    voxel is in no view, no influence range and no union, and holds no probability)."""
+    extra = width - tables.blocks.shape[-1]
+    if extra < 0:
+        raise ValueError(f"width {width} is below the tables' {tables.blocks.shape[-1]} voxels")
+    blocks = jnp.pad(tables.blocks, ((0, 0), (0, 0), (0, extra)))
+    return ViewTables(blocks=blocks, num_positions=tables.num_positions, num_views=tables.num_views)
 
 
 def _tile_scores(
@@ -180,6 +201,7 @@ def score_episodes(
     tile: int,
     tiles_at_once: int = 1,
     precision: str = "highest",
+    kernel: str = "xla",
 ) -> Scores:
     """Scores of a batch of beliefs, each at its own position (grouped).
 
@@ -193,7 +215,10 @@ def score_episodes(
     ``tiles_at_once`` (static) tiles are computed together, vectorized (``lax.map``'s batch
     size; 0 = all): one large kernel instead of a loop of small ones, which suits a GPU, at the
     price of also computing the empty tiles among them (the loop skips those).  ``precision``
-    (static) is the products' StaticConfig.score_precision.
+    (static) is the products' StaticConfig.score_precision, ``kernel`` (static) their
+    StaticConfig.score_kernel: "pallas" (or "pallas_interpret") computes all tiles of dense
+    tables in one Pallas kernel (:func:`jaxsearch.tile_kernel.gathered_tile_products`), which
+    skips empty tiles (``tiles_at_once`` is then unused).
 
     Args:
         position: i32[E]; p: f32[E, A]; active: bool[E].
@@ -205,6 +230,18 @@ def score_episodes(
     width = 2 * tables.num_views + num_p + 1
     tile_rows, tile_position = tile_layout(position, active, num_p, tile)
     num_tiles = tile_position.shape[0]
+    if kernel != "xla":
+        if isinstance(tables, SparseViewTables):
+            raise ValueError(f"score_kernel {kernel!r} needs dense tables")
+        out = tile_kernel.gathered_tile_products(
+            p,
+            tables.blocks,
+            tile_rows,
+            tile_position,
+            precision=precision,
+            interpret=kernel == "pallas_interpret",
+        )
+        return _split(tables, _untile(out, tile_rows, num_e))
 
     def one(t):
         pos, rows = tile_position[t], tile_rows[t]
@@ -216,12 +253,15 @@ def score_episodes(
 
     batch = num_tiles if tiles_at_once == 0 else min(tiles_at_once, num_tiles)
     out = jax.lax.map(one, jnp.arange(num_tiles), batch_size=None if batch == 1 else batch)
-    rows = (
-        jnp.zeros((num_e + 1, width), jnp.float32)
-        .at[tile_rows.ravel()]
-        .set(out.reshape(-1, width))[:num_e]
-    )
-    return _split(tables, rows)
+    return _split(tables, _untile(out, tile_rows, num_e))
+
+
+def _untile(out: jax.Array, tile_rows: jax.Array, num_e: int) -> jax.Array:
+    """Tiles' scores f32[N_t, T, W] back to one row per episode, f32[E, W] (episodes in no
+    tile, the finished ones, get zeros)."""
+    width = out.shape[-1]
+    flat = out.reshape(-1, width)
+    return jnp.zeros((num_e + 1, width), jnp.float32).at[tile_rows.ravel()].set(flat)[:num_e]
 
 
 def score_all(tables: Tables, p: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:

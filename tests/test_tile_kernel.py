@@ -1,9 +1,7 @@
-"""The Pallas tile kernel (experiments/tile_kernel.py), run in Pallas's interpreter on the CPU,
+"""The Pallas tile kernel (jaxsearch.tile_kernel), run in Pallas's interpreter on the CPU,
 against NumPy's products and against planner.score_episodes."""
 
 import dataclasses
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -13,9 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxsearch import episode, planner
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
-from tile_kernel import gathered_tile_products, row_pieces  # noqa: E402
+from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
+from jaxsearch.tile_kernel import VOXEL_MULTIPLE, gathered_tile_products, row_pieces
 
 
 @given(st.integers(1, 300))
@@ -78,3 +75,110 @@ def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
     np.testing.assert_allclose(got[:, : tables.num_views], want.detect, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(got[:, -1], want.mass, rtol=1e-5)
     assert not np.asarray(got)[~np.asarray(active)].any()  # finished episodes are not scored
+
+
+@pytest.mark.parametrize(
+    "fields, match",
+    [
+        ({"score_kernel": "cuda"}, r"StaticConfig\.score_kernel = 'cuda'; allowed 'xla'"),
+        ({"score_kernel": "pallas", "view_layout": "sparse"}, r"needs dense tables"),
+        (
+            {"score_kernel": "pallas_interpret", "score_precision": "bf16x6"},
+            r"score_precision = 'bf16x6' with score_kernel = 'pallas_interpret'; allowed",
+        ),
+    ],
+)
+def test_score_kernel_settings_are_checked(fields, match):
+    with pytest.raises(ConfigError, match=match):
+        StaticConfig(**fields)
+
+
+@pytest.mark.skipif(jax.default_backend() == "gpu", reason="checks the refusal off a GPU")
+def test_compiled_kernel_is_refused_off_a_gpu(coarse_room, coarse_config, params):
+    config = coarse_config.replace(score_kernel="pallas")
+    with pytest.raises(ConfigError, match=r"StaticConfig\.score_kernel = 'pallas' needs a GPU"):
+        episode.run_episodes(jax.random.key(0), coarse_room, config, params, 2)
+
+
+def test_loop_width_pads_to_aligned_rows(coarse_config):
+    assert episode.loop_width(3092, coarse_config) == 3092  # XLA: unpadded
+    kernel = coarse_config.replace(score_kernel="pallas_interpret")
+    for a in (1, 63, 64, 65, 3092, 44377):
+        w = episode.loop_width(a, kernel)
+        assert w % VOXEL_MULTIPLE == 0 and a <= w < a + VOXEL_MULTIPLE
+
+
+def _kernel_config(config):
+    return config.replace(score_kernel="pallas_interpret", score_tile=8)
+
+
+def test_episodes_with_the_kernel_equal_xla_episodes(coarse_room, coarse_config, params):
+    """The interpreted kernel in the whole loop (padded beliefs and tables) takes the same
+    decisions as XLA's scoring, episode by episode."""
+    key = jax.random.key(np.random.default_rng().integers(2**31))
+    want = episode.run_episodes(key, coarse_room, coarse_config, params, 16)
+    got = episode.run_episodes(key, coarse_room, _kernel_config(coarse_config), params, 16)
+    for field in ("found", "actions", "moves", "view_log", "position_log"):
+        np.testing.assert_array_equal(
+            np.asarray(getattr(got, field)), np.asarray(getattr(want, field))
+        )
+    np.testing.assert_allclose(np.asarray(got.final_p_out), np.asarray(want.final_p_out), rtol=1e-4)
+
+
+def test_run_batch_with_the_kernel_returns_unpadded_beliefs(coarse_room, coarse_config, params):
+    prm = episode.canonical_params(params)
+    draws = episode.draw_episodes(jax.random.key(5), coarse_room, coarse_config, prm, 6)
+    a = coarse_room.num_admissible
+    rng = np.random.default_rng()
+    p = rng.dirichlet(np.ones(a), 6).astype(np.float32) * 0.9
+    prior = (jnp.asarray(p), jnp.full((6,), 0.1, jnp.float32))
+    finals = []
+    for config in (coarse_config, _kernel_config(coarse_config)):
+        tables = episode.view_tables(coarse_room, config, prm)
+        assert tables.blocks.shape[-1] == a  # the padding lives inside the loop only
+        finals.append(episode.run_batch(draws, coarse_room, tables, config, prm, prior))
+    want, got = finals
+    assert got.p.shape == want.p.shape == (6, a)
+    np.testing.assert_array_equal(np.asarray(got.actions), np.asarray(want.actions))
+    np.testing.assert_allclose(np.asarray(got.p), np.asarray(want.p), rtol=1e-4, atol=1e-9)
+
+
+def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, params):
+    """Rendered looks give a saliency over the A voxels; the loop's padded beliefs take it."""
+    config = _kernel_config(coarse_config)
+    prm = episode.canonical_params(params.replace(attention=AttentionParams(enabled=True)))
+    draws = episode.draw_episodes(jax.random.key(2), coarse_room, config, prm, 1)
+    d = jax.tree.map(lambda x: x[0], draws)
+    state = episode.reset_from_draws(d, coarse_room, config, prm)
+    tables = episode.view_tables(coarse_room, config, prm)
+    saliency = jnp.asarray(np.random.default_rng().random(coarse_room.num_admissible), jnp.float32)
+    found = jnp.bool_(False)
+    plain = episode.step(
+        state, d, planner.score_position(tables, state.position, state.p), coarse_room, tables,
+        config.replace(score_kernel="xla"), prm, found=found, saliency=saliency,
+    )  # fmt: skip
+    wide_tables, wide = episode.loop_inputs(tables, state, config)
+    scores = planner.score_position(wide_tables, wide.position, wide.p)
+    padded = episode.step(
+        wide, d, scores, coarse_room, wide_tables, config, prm, found=found, saliency=saliency
+    )
+    a = coarse_room.num_admissible
+    assert padded.p.shape[-1] > a and not np.asarray(padded.p[a:]).any()
+    np.testing.assert_allclose(np.asarray(padded.p[:a]), np.asarray(plain.p), rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled kernel needs a GPU")
+@pytest.mark.parametrize("precision, rtol", [("highest", 1e-5), ("tf32x3", 2e-6), ("bf16x3", 5e-5)])
+def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params, precision, rtol):
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    rng = np.random.default_rng()
+    num_e, a = 64, coarse_room.num_admissible
+    p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
+    pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
+    on = jnp.asarray(rng.random(num_e) < 0.9)
+    want = planner.score_episodes(tables, pos, p, on, 16)
+    width = episode.loop_width(a, coarse_config.replace(score_kernel="pallas"))
+    wide = planner.pad_voxels(tables, width)
+    got = planner.score_episodes(wide, pos, episode.widen(p, width), on, 16, 1, precision, "pallas")
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=1e-8)

@@ -1,5 +1,5 @@
-"""The dense scoring's gathered tile products as one Pallas (Triton) kernel, for the GPU (an
-experiment, not used by the package).
+"""The dense scoring's gathered tile products as one Pallas (Triton) kernel, for the GPU
+(``StaticConfig.score_kernel = "pallas"``).
 
 :func:`jaxsearch.planner.score_episodes` packs the beliefs into tiles of episodes that share a
 position and multiplies each tile by its position's block.  In XLA that gathers each tile's
@@ -7,10 +7,12 @@ beliefs into a new array (one more read and write of every belief) before the pr
 kernel reads each belief row straight from the batch (the gather is its load) and multiplies
 it in chunks of voxels, accumulating the tile's scores on chip.
 
-Measured (``tile_kernel_bench.py``, BENCHMARKS.md): with the office's 44 377 voxels per belief
-(rows not 16-byte aligned, so its loads cannot be vectorized) it is slower than XLA's best;
-with the rows padded to a multiple of 64 voxels and bf16x3 products it scores a batch 3.0x
-faster than the default XLA loop and 1.4x faster than XLA's bf16x3 on an H200.
+Its loads vectorize only when every belief row starts on a 16-byte boundary, so the search
+loop pads the beliefs and tables to a multiple of ``VOXEL_MULTIPLE`` voxels when it uses the
+kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured on an H200 (office, 16384 beliefs,
+``experiments/tile_kernel_bench.py``; BENCHMARKS.md): with padded rows and bf16x3 products it
+scores a batch 3.0x faster than XLA's default loop and 1.4x faster than XLA's bf16x3; unpadded,
+or in float32, it is slower than XLA's best.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ import jax.numpy as jnp
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as pltriton
 
-KERNEL_PRECISIONS = ("highest", "tf32x3", "bf16x3")
+from jaxsearch.config import KERNEL_PRECISIONS  # noqa: F401  (re-exported)
+
+VOXEL_MULTIPLE = 64
 
 
 def row_pieces(num_rows: int) -> tuple[tuple[int, int], ...]:
