@@ -18,6 +18,10 @@
 #   bash experiments/gpu_session.sh splits    the GPU precision tests, then office at 16384
 #                                             slots: the loop in float32 against all tiles at
 #                                             once in float32, tf32x3 and bf16x3
+#   bash experiments/gpu_session.sh kernel    the Pallas scoring kernel: the GPU tests, the floor
+#                                             at 16384 slots (XLA's loop, XLA all at once in
+#                                             bf16x3, the kernel in bf16x3 and float32), then
+#                                             the reference check of room and office with it
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -100,6 +104,20 @@ splits)
         name=$(echo "$args" | tr -d ' -')
         timeout 150 python experiments/bench.py --scenes office --batches 16384 --chunk 16384 \
             --reference-episodes 0 $args --json "$out/office-16384-$name.json" 2>&1 | grep "^| office"
+    done
+    ;;
+kernel)
+    timeout 150 python -m pytest -q -p no:cacheprovider tests/test_planner.py \
+        -k "precision or kernel" 2>&1 | tail -2
+    floor="python experiments/floor.py --scene office --layouts dense --slots 16384 --tiles 128"
+    timeout 100 $floor --rounds 2 --json "$out/floor-xla-loop.json" 2>&1 | grep "^| dense"
+    timeout 200 $floor --rounds 2 --at-once 0 --precisions bf16x3 --kernels xla pallas \
+        --json "$out/floor-bf16x3.json" 2>&1 | grep "^| dense"
+    timeout 100 $floor --rounds 2 --kernels pallas --json "$out/floor-pallas-highest.json" \
+        2>&1 | grep "^| dense"
+    for scene in room office; do
+        timeout 100 python experiments/gpu_check.py --scene "$scene" --episodes 200 \
+            --score-precision bf16x3 --score-kernel pallas 2>&1 | tail -1
     done
     ;;
 confirm)

@@ -165,20 +165,3 @@ def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, pa
     a = coarse_room.num_admissible
     assert padded.p.shape[-1] > a and not np.asarray(padded.p[a:]).any()
     np.testing.assert_allclose(np.asarray(padded.p[:a]), np.asarray(plain.p), rtol=1e-5, atol=1e-9)
-
-
-@pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled kernel needs a GPU")
-@pytest.mark.parametrize("precision, rtol", [("highest", 1e-5), ("tf32x3", 2e-6), ("bf16x3", 5e-5)])
-def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params, precision, rtol):
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
-    rng = np.random.default_rng()
-    num_e, a = 64, coarse_room.num_admissible
-    p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
-    pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
-    on = jnp.asarray(rng.random(num_e) < 0.9)
-    want = planner.score_episodes(tables, pos, p, on, 16)
-    width = episode.loop_width(a, coarse_config.replace(score_kernel="pallas"))
-    wide = planner.pad_voxels(tables, width)
-    got = planner.score_episodes(wide, pos, episode.widen(p, width), on, 16, 1, precision, "pallas")
-    for g, w in zip(got, want, strict=True):
-        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=1e-8)
