@@ -110,3 +110,26 @@ def test_the_shipped_template_splits_into_the_red_cube_and_the_hall():
     fg = np.asarray(em_foreground(jnp.asarray(t))) > 0.5
     red = (t[..., 0] > 2 * t[..., 1]) & (t[..., 0] > 2 * t[..., 2])
     assert (fg == red).mean() > 0.95 and 0.2 < fg.mean() < 0.6
+
+
+def test_rendered_attention_episodes_with_the_kernel_equal_xla_episodes(hall):
+    """The Pallas scoring kernel (interpreted) in a rendered loop with attention on: the loop's
+    padded beliefs take each frame's saliency over the A voxels, and the episodes are the same
+    as with XLA's scoring."""
+    seed = int(np.random.default_rng().integers(1 << 30))
+    print("seed", seed)
+    params = rendered_params().replace(attention=AttentionParams(enabled=True))
+    start, target, yaw = hall_far_placements(
+        hall.world, hall.candidates, np.random.default_rng(seed), 3
+    )
+    draws = episode.placement_draws(
+        jax.random.key(seed), hall.world, hall.config, params, start, target, yaw
+    )
+    config = hall.config.replace(score_kernel="pallas_interpret", score_tile=8)
+    kernel = RenderedSearch(hall.scene, config, world=hall.world)
+    want, got = hall.run_draws(draws, params), kernel.run_draws(draws, params)
+    for field in ("found", "actions", "view_log", "position_log"):
+        np.testing.assert_array_equal(
+            np.asarray(getattr(got, field)), np.asarray(getattr(want, field))
+        )
+    np.testing.assert_allclose(np.asarray(got.final_p_out), np.asarray(want.final_p_out), rtol=1e-4)
