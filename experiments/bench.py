@@ -262,6 +262,8 @@ def main_rendered(a, key, device) -> list[dict]:
                 "tile": a.tile,
                 "layout": layout,
                 "tiles_at_once": a.at_once,
+                "score_precision": a.score_precision,
+                "score_kernel": a.score_kernel,
                 "frames_per_iteration": search.frames_per_iteration,
                 "frames_per_batch": search.frames_per_batch,
                 "image": f"{cfg.image_width}x{cfg.image_height}",

@@ -259,8 +259,10 @@ class StaticConfig:
             (default) or "pallas", a GPU kernel that reads each tile's beliefs straight from the
             batch (:mod:`jaxsearch.tile_kernel`; dense tables; precision "highest", "tf32x3" or
             "bf16x3"; inside the loop the beliefs and tables are padded to a multiple of 64
-            voxels, invisibly to the caller).  "pallas_interpret" runs the same kernel in
-            Pallas's interpreter on any backend, slowly: for tests.
+            voxels, invisibly to the caller).  With "bf16x3" it streamed 1.96x the default's
+            looks/s on an H100 (office; in float32 it is slower than XLA: BENCHMARKS.md).
+            "pallas_interpret" runs the same kernel in Pallas's interpreter on any backend,
+            slowly: for tests.
     """
 
     voxel_size_m: float = 0.05

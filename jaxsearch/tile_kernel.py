@@ -9,10 +9,11 @@ it in chunks of voxels, accumulating the tile's scores on chip.
 
 Its loads vectorize only when every belief row starts on a 16-byte boundary, so the search
 loop pads the beliefs and tables to a multiple of ``VOXEL_MULTIPLE`` voxels when it uses the
-kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured on an H200 (office, 16384 beliefs,
-``experiments/tile_kernel_bench.py``; BENCHMARKS.md): with padded rows and bf16x3 products it
-scores a batch 3.0x faster than XLA's default loop and 1.4x faster than XLA's bf16x3; unpadded,
-or in float32, it is slower than XLA's best.
+kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured (office, 16384 beliefs; BENCHMARKS.md):
+with padded rows and bf16x3 products it scores a batch 3.0x faster than XLA's default loop on
+an H200 (``experiments/tile_kernel_bench.py``), and the whole search streamed 1.96x the default
+looks/s on an H100 (``experiments/floor.py --kernels``).  Unpadded, or in float32 (the CUDA
+cores), it is slower than XLA's best.
 """
 
 from __future__ import annotations
