@@ -218,7 +218,8 @@ def score_episodes(
     (static) is the products' StaticConfig.score_precision, ``kernel`` (static) their
     StaticConfig.score_kernel: "pallas" (or "pallas_interpret") computes all tiles of dense
     tables in one Pallas kernel (:func:`jaxsearch.tile_kernel.gathered_tile_products`), which
-    skips empty tiles (``tiles_at_once`` is then unused).
+    skips empty tiles (``tiles_at_once`` is then unused; its tiles are ``tile`` rounded up to
+    :func:`jaxsearch.tile_kernel.kernel_tile`).
 
     Args:
         position: i32[E]; p: f32[E, A]; active: bool[E].
@@ -228,11 +229,12 @@ def score_episodes(
     num_e = p.shape[0]
     num_p = tables.num_positions
     width = 2 * tables.num_views + num_p + 1
-    tile_rows, tile_position = tile_layout(position, active, num_p, tile)
-    num_tiles = tile_position.shape[0]
     if kernel != "xla":
         if isinstance(tables, SparseViewTables):
             raise ValueError(f"score_kernel {kernel!r} needs dense tables")
+        tile_rows, tile_position = tile_layout(
+            position, active, num_p, tile_kernel.kernel_tile(tile)
+        )
         out = tile_kernel.gathered_tile_products(
             p,
             tables.blocks,
@@ -242,6 +244,9 @@ def score_episodes(
             interpret=kernel == "pallas_interpret",
         )
         return _split(tables, _untile(out, tile_rows, num_e))
+
+    tile_rows, tile_position = tile_layout(position, active, num_p, tile)
+    num_tiles = tile_position.shape[0]
 
     def one(t):
         pos, rows = tile_position[t], tile_rows[t]

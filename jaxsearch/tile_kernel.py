@@ -28,6 +28,13 @@ from jax.experimental.pallas import triton as pltriton
 from jaxsearch.config import KERNEL_PRECISIONS  # noqa: F401  (re-exported)
 
 VOXEL_MULTIPLE = 64
+LANES = 64  # belief rows per kernel program (the best of the settings measured)
+
+
+def kernel_tile(tile: int) -> int:
+    """The kernel's tile for a requested ``tile`` episodes: the next power of two, at least 16
+    (Triton's smallest product), so that its programs of ``min(LANES, tile)`` rows divide it."""
+    return max(16, 1 << (tile - 1).bit_length())
 
 
 def row_pieces(num_rows: int) -> tuple[tuple[int, int], ...]:
@@ -78,7 +85,7 @@ def gathered_tile_products(
     blocks: jax.Array,
     tile_rows: jax.Array,
     tile_position: jax.Array,
-    rows_per_program: int = 64,
+    rows_per_program: int = LANES,
     chunk: int = 64,
     precision: str = "highest",
     interpret: bool = False,

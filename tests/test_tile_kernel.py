@@ -12,7 +12,13 @@ from hypothesis import strategies as st
 
 from jaxsearch import episode, planner
 from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
-from jaxsearch.tile_kernel import VOXEL_MULTIPLE, gathered_tile_products, row_pieces
+from jaxsearch.tile_kernel import (
+    LANES,
+    VOXEL_MULTIPLE,
+    gathered_tile_products,
+    kernel_tile,
+    row_pieces,
+)
 
 
 @given(st.integers(1, 300))
@@ -165,3 +171,10 @@ def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, pa
     a = coarse_room.num_admissible
     assert padded.p.shape[-1] > a and not np.asarray(padded.p[a:]).any()
     np.testing.assert_allclose(np.asarray(padded.p[:a]), np.asarray(plain.p), rtol=1e-5, atol=1e-9)
+
+
+@given(st.integers(1, 4096))
+def test_kernel_tiles_are_powers_of_two_of_at_least_16(tile):
+    k = kernel_tile(tile)
+    assert k >= max(tile, 16) and k & (k - 1) == 0 and (k == 16 or k < 2 * tile)
+    assert k % min(LANES, k) == 0  # the programs of a tile divide it
