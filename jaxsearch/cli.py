@@ -14,7 +14,15 @@ import sys
 import time
 from pathlib import Path
 
-from jaxsearch.config import AttentionParams, ConfigError, DetectionProfile, Params, StaticConfig
+from jaxsearch.config import (
+    SCORE_KERNELS,
+    SCORE_PRECISIONS,
+    AttentionParams,
+    ConfigError,
+    DetectionProfile,
+    Params,
+    StaticConfig,
+)
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
@@ -63,6 +71,8 @@ def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
         placement=a.placement,
         position_spacing_m=a.position_spacing,
         episode_chunk=max(a.chunk, 1),
+        score_precision=getattr(a, "score_precision", "highest"),
+        score_kernel=getattr(a, "score_kernel", "xla"),
     )
     profile = DetectionProfile(d_min_m=a.d_min, d_max_m=a.d_max)
     params = Params(
@@ -272,6 +282,19 @@ def build_parser() -> argparse.ArgumentParser:
     par.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process)")
     par.add_argument("--num-processes", type=int, default=None)
     par.add_argument("--process-id", type=int, default=None)
+    speed = run.add_argument_group("scoring (speed; the same decisions up to rounding)")
+    speed.add_argument(
+        "--score-precision",
+        choices=SCORE_PRECISIONS,
+        default="highest",
+        help="the scoring products: float32 (default) or a GPU tensor-core split",
+    )
+    speed.add_argument(
+        "--score-kernel",
+        choices=SCORE_KERNELS,
+        default="xla",
+        help="XLA (default) or the Pallas kernel (GPU; fastest with --score-precision bf16x3)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
         "--mode",

@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 
@@ -111,3 +112,24 @@ def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
     from jaxsearch.calibration import load_profile
 
     assert meta["params"]["model"]["b_max"] == pytest.approx(load_profile()["fit"]["b_max"])
+
+
+def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
+    small = (
+        "run --scene room --voxel-mm 100 --episodes 8 --chunk 8 --seed 2 --max-actions 20 --quiet"
+    )
+    assert main(small.split() + ["--out", str(tmp_path / "xla.parquet")]) == 0
+    kernel = ["--score-kernel", "pallas_interpret", "--out", str(tmp_path / "kernel.parquet")]
+    assert main(small.split() + kernel) == 0
+    meta = json.loads((tmp_path / "kernel.json").read_text())
+    assert meta["config"]["score_kernel"] == "pallas_interpret"
+    want, got = (results.read_table(tmp_path / f"{n}.parquet") for n in ("xla", "kernel"))
+    for name in ("found", "actions", "moves"):
+        assert got[name].tolist() == want[name].tolist()  # the same decisions
+    capsys.readouterr()
+    if jax.default_backend() != "gpu":
+        assert (
+            main(small.split() + ["--score-kernel", "pallas", "--out", str(tmp_path / "g.csv")])
+            == 2
+        )
+        assert "StaticConfig.score_kernel = 'pallas' needs a GPU" in capsys.readouterr().err
