@@ -93,11 +93,11 @@ def gathered_tile_products(
     num_stages: int = 3,
 ) -> jax.Array:
     """Each tile's beliefs times its position's block, f32[N_t, T, R] (zero rows for a tile at
-    position -1).
+    position -1 and for unused lanes).
 
     Args:
         p: f32[E, A] beliefs; blocks: f32[P, R, A]; tile_rows: i32[N_t, T] episode of each lane
-            (E or more: an unused lane, whose row is garbage); tile_position: i32[N_t] (-1: an
+            (E or more: an unused lane, whose row is zero); tile_position: i32[N_t] (-1: an
             empty tile).
         rows_per_program: lanes per kernel program (a power of two dividing T); chunk: voxels
             per step of a program's loop (a power of two); precision: one of KERNEL_PRECISIONS
@@ -124,6 +124,7 @@ def gathered_tile_products(
         @pl.when(pos >= 0)
         def _():
             rows = rows_ref[...]
+            used = rows < num_e  # an unused lane loads zeros
             if interpret:  # the compiled loads are masked; the interpreter's gathers clip
                 rows = jnp.minimum(rows, num_e - 1)
 
@@ -132,7 +133,7 @@ def gathered_tile_products(
                 col_ok = cols < num_a if num_a % chunk else jnp.ones(chunk, bool)
                 x = pltriton.load(
                     p_ref.at[rows[:, None], cols[None, :]],
-                    mask=(rows < num_e)[:, None] & col_ok[None, :],
+                    mask=used[:, None] & col_ok[None, :],
                     other=0.0,
                 )
                 out = []

@@ -63,6 +63,7 @@ def test_kernel_equals_numpy_products(num_e, num_a, num_r, num_p, seed, precisio
         want = p[rows[t][used]].astype(np.float64) @ blocks[position[t]].T.astype(np.float64)
         tol = (2e-6 if precision == "highest" else 2e-5) * num_a
         np.testing.assert_allclose(out[t][used], want, rtol=0, atol=tol)
+        assert not out[t][~used].any()  # unused lanes are zero
 
 
 def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
