@@ -117,7 +117,6 @@ def main(argv=None) -> int:
     record("xla gather of the tiles' beliefs", best_time(gather, p, rows))
     one = jax.jit(lambda q: jnp.matmul(q, tables.blocks[0].T, precision="highest"))
     record("xla one block's product over the batch", best_time(one, p))
-    width = tables.blocks.shape[1]
     for pad in a.pad_to:
         cols = -(-num_a // pad) * pad if pad else num_a
         q_in = jnp.pad(p, ((0, 0), (0, cols - num_a)))
@@ -140,11 +139,7 @@ def main(argv=None) -> int:
                         num_warps=warps,
                         num_stages=stages,
                     )
-                    return (
-                        jnp.zeros((e + 1, width), jnp.float32)
-                        .at[r.ravel()]
-                        .set(out.reshape(-1, width))[:e]
-                    )
+                    return planner.untile(out, r, e)
 
                 fn = jax.jit(fn)
                 name = f"kernel {prec}" + (f", voxels padded to {cols}" if cols != num_a else "")

@@ -243,7 +243,7 @@ def score_episodes(
             precision=precision,
             interpret=kernel == "pallas_interpret",
         )
-        return _split(tables, _untile(out, tile_rows, num_e))
+        return _split(tables, untile(out, tile_rows, num_e))
 
     tile_rows, tile_position = tile_layout(position, active, num_p, tile)
     num_tiles = tile_position.shape[0]
@@ -258,10 +258,10 @@ def score_episodes(
 
     batch = num_tiles if tiles_at_once == 0 else min(tiles_at_once, num_tiles)
     out = jax.lax.map(one, jnp.arange(num_tiles), batch_size=None if batch == 1 else batch)
-    return _split(tables, _untile(out, tile_rows, num_e))
+    return _split(tables, untile(out, tile_rows, num_e))
 
 
-def _untile(out: jax.Array, tile_rows: jax.Array, num_e: int) -> jax.Array:
+def untile(out: jax.Array, tile_rows: jax.Array, num_e: int) -> jax.Array:
     """Tiles' scores f32[N_t, T, W] back to one row per episode, f32[E, W] (episodes in no
     tile, the finished ones, get zeros)."""
     width = out.shape[-1]

@@ -75,13 +75,10 @@ def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
     position = jax.random.randint(key[1], (e,), 0, tables.num_positions)
     active = jax.random.bernoulli(key[2], 0.8, (e,))
     want = planner.score_episodes(tables, position, p, active, tile)
-    rows, tile_position = planner.tile_layout(position, active, tables.num_positions, tile)
-    out = gathered_tile_products(p, tables.blocks, rows, tile_position, 4, 64, interpret=True)
-    width = out.shape[-1]
-    got = jnp.zeros((e + 1, width)).at[rows.ravel()].set(out.reshape(-1, width))[:e]
-    np.testing.assert_allclose(got[:, : tables.num_views], want.detect, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(got[:, -1], want.mass, rtol=1e-5)
-    assert not np.asarray(got)[~np.asarray(active)].any()  # finished episodes are not scored
+    got = planner.score_episodes(tables, position, p, active, tile, kernel="pallas_interpret")
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
+    assert not np.asarray(got.mass)[~np.asarray(active)].any()  # finished episodes: no scores
 
 
 @pytest.mark.parametrize(
