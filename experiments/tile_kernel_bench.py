@@ -25,8 +25,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode, planner
-from jaxsearch.config import Params, StaticConfig
-from jaxsearch.tile_kernel import KERNEL_PRECISIONS, gathered_tile_products
+from jaxsearch.config import KERNEL_PRECISIONS, Params, StaticConfig
+from jaxsearch.tile_kernel import gathered_tile_products
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))

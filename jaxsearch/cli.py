@@ -71,8 +71,8 @@ def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
         placement=a.placement,
         position_spacing_m=a.position_spacing,
         episode_chunk=max(a.chunk, 1),
-        score_precision=getattr(a, "score_precision", "highest"),
-        score_kernel=getattr(a, "score_kernel", "xla"),
+        score_precision=a.score_precision,
+        score_kernel=a.score_kernel,
     )
     profile = DetectionProfile(d_min_m=a.d_min, d_max_m=a.d_max)
     params = Params(

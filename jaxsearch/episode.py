@@ -565,7 +565,7 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
         norm = miss_normalizers(tables, s, sc, view)
         if observe_slots is None or observe is None:
             return advance(s, draws, sc, norm)
-        num_e, num_w = s.p.shape
+        num_e = s.p.shape[0]
         k = min(observe_slots, num_e)
         c = min(observe_chunk or k, k)
         looking = ~s.done & ~move
@@ -597,10 +597,10 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
             if sal_c is None:
                 return found_acc, acc[1]
             # saliency is >= 0, so a max keeps the served value over the padding's zeros
-            sal_c = widen(sal_c, num_w)  # over A voxels; the loop's beliefs may be padded
             return found_acc, acc[1].at[idx].max(jnp.where(ok[:, None], sal_c, 0.0))
 
-        acc0 = (jnp.zeros(num_e, jnp.int32), jnp.zeros(s.p.shape, jnp.float32))
+        # the frames' saliency is over the A voxels (step widens it to padded beliefs)
+        acc0 = (jnp.zeros(num_e, jnp.int32), jnp.zeros((num_e, world.num_admissible), jnp.float32))
         todo = -(-jnp.sum(served) // c)  # the chunks that hold a served episode
         found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk_j, acc0)
         found = found_i > 0

@@ -25,8 +25,6 @@ import jax.numpy as jnp
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as pltriton
 
-from jaxsearch.config import KERNEL_PRECISIONS  # noqa: F401  (re-exported)
-
 VOXEL_MULTIPLE = 64
 LANES = 64  # belief rows per kernel program (the best of the settings measured)
 
@@ -100,9 +98,9 @@ def gathered_tile_products(
             (E or more: an unused lane, whose row is zero); tile_position: i32[N_t] (-1: an
             empty tile).
         rows_per_program: lanes per kernel program (a power of two dividing T); chunk: voxels
-            per step of a program's loop (a power of two); precision: one of KERNEL_PRECISIONS
-            ("highest": float32 on the CUDA cores); interpret: run in Pallas's interpreter (any
-            backend, for tests); num_warps, num_stages: Triton's.
+            per step of a program's loop (a power of two); precision: one of
+            ``config.KERNEL_PRECISIONS`` ("highest": float32 on the CUDA cores); interpret: run
+            in Pallas's interpreter (any backend, for tests); num_warps, num_stages: Triton's.
     """
     num_e, num_a = p.shape
     _, num_r, _ = blocks.shape
