@@ -95,8 +95,15 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
     p = p / jnp.sum(p, axis=1, keepdims=True)  # Dirichlet(1, ..., 1), without gamma's temporaries
     state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
     tables, state = episode.loop_inputs(tables, state, config)  # as the loop runs them
+    if episode.defers_update(config):  # the loop's mix: 1 / 1.65 of decisions are looks
+        k1, k2 = jax.random.split(key)
+        view = jax.random.randint(k1, (slots,), 0, tables.num_views)
+        missed = jax.random.bernoulli(k2, 1 / 1.65, (slots,))
+        state = episode.EpisodeState(
+            **{**vars(state), "pending_view": jnp.where(missed, view, -1).astype(jnp.int32)}
+        )
     tile = min(config.score_tile, slots)
-    score = jax.jit(lambda s: episode.score_states(tables, s, config))
+    score = jax.jit(lambda s: episode.score_states(tables, s, config))  # no pending misses
     iterate = jax.jit(episode._iteration(world, tables, config, prm))
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)

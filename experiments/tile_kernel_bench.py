@@ -16,6 +16,7 @@ belief gather and one block's product over the whole batch) and the device's ban
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from pathlib import Path
@@ -33,6 +34,22 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench import machine  # noqa: E402
 from floor import bandwidth, best_time  # noqa: E402
 
+LOOPED = 4  # kernel calls per timing of the in-place update
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def looped(fn, q, b, pos, miss):
+    """``LOOPED`` calls of ``fn`` (products, beliefs after the misses) in a loop that carries the
+    beliefs, so that the kernel updates them in place (outside a loop XLA copies its aliased
+    input first)."""
+
+    def body(i, carry):
+        q, acc = carry
+        scores, q = fn(q, b, pos, miss)
+        return q, acc + scores[0, 0]
+
+    return jax.lax.fori_loop(0, LOOPED, body, (q, jnp.float32(0)))
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
@@ -43,8 +60,16 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--settings",
         nargs="+",
-        default=["64,64,4,3", "32,64,4,3", "64,32,4,4", "64,64,8,3", "32,32,4,4", "128,64,8,3"],
-        help="kernel settings rows_per_program,chunk,num_warps,num_stages",
+        default=["64,64,4,3", "64,64,4,3,4", "64,64,4,3,8", "64,64,4,3,8,evict_first"],
+        help="kernel settings rows_per_program,chunk,num_warps,num_stages[,voxel_splits"
+        "[,belief_eviction]]",
+    )
+    ap.add_argument(
+        "--misses",
+        type=float,
+        default=0.0,
+        help="also time each setting with this fraction of the beliefs taking a pending miss's "
+        "update in the kernel (the loop's is about 0.6), and XLA's update of them alone",
     )
     ap.add_argument("--xla-precisions", nargs="*", default=["tf32x3", "bf16x3"])
     ap.add_argument(
@@ -117,29 +142,45 @@ def main(argv=None) -> int:
     record("xla gather of the tiles' beliefs", best_time(gather, p, rows))
     one = jax.jit(lambda q: jnp.matmul(q, tables.blocks[0].T, precision="highest"))
     record("xla one block's product over the batch", best_time(one, p))
+    k1, k2 = jax.random.split(jax.random.key(2))
+    view = jax.random.randint(k1, (e,), 0, tables.num_views)
+    miss = (
+        jnp.where(jax.random.bernoulli(k2, a.misses, (e,)), view, -1).astype(jnp.int32),
+        jnp.full((e,), 0.9, jnp.float32),
+    )
+    if a.misses > 0:  # the loop's update in XLA (what the kernel's misses replace)
+        after = jax.jit(
+            jax.vmap(
+                lambda q, pos, v, n: jnp.where(v >= 0, tables.after_miss(q, 0.05, pos, v, n)[0], q)
+            )
+        )
+        record("xla update of the missed beliefs", best_time(after, p, position, *miss))
     for pad in a.pad_to:
         cols = -(-num_a // pad) * pad if pad else num_a
         q_in = jnp.pad(p, ((0, 0), (0, cols - num_a)))
         blocks = jnp.pad(tables.blocks, ((0, 0), (0, 0), (0, cols - num_a)))
         for prec in a.precisions:
             for s in a.settings:
-                lanes, chunk, warps, stages = (int(x) for x in s.split(","))
+                lanes, chunk, warps, stages, *more = s.split(",")
+                splits = int(more[0]) if more else 1
+                eviction = more[1] if len(more) > 1 else None
+                kw = {
+                    "rows_per_program": int(lanes),
+                    "chunk": int(chunk),
+                    "voxel_splits": splits,
+                    "precision": prec,
+                    "interpret": a.interpret,
+                    "num_warps": int(warps),
+                    "num_stages": int(stages),
+                    "belief_eviction": eviction,
+                }
 
-                def fn(q, b, pos, lanes=lanes, chunk=chunk, warps=warps, stages=stages, prec=prec):
+                def fn(q, b, pos, miss=None, kw=kw):
                     r, tp = planner.tile_layout(pos, active, tables.num_positions, tile)
-                    out = gathered_tile_products(
-                        q,
-                        b,
-                        r,
-                        tp,
-                        rows_per_program=lanes,
-                        chunk=chunk,
-                        precision=prec,
-                        interpret=a.interpret,
-                        num_warps=warps,
-                        num_stages=stages,
-                    )
-                    return planner.untile(out, r, e)
+                    out = gathered_tile_products(q, b, r, tp, miss, **kw)
+                    if miss is None:
+                        return planner.untile(out, r, e)
+                    return planner.untile(out[0], r, e), out[1]
 
                 fn = jax.jit(fn)
                 name = f"kernel {prec}" + (f", voxels padded to {cols}" if cols != num_a else "")
@@ -148,6 +189,9 @@ def main(argv=None) -> int:
                     err = float(np.max(np.abs(got - ref)))
                     seconds = best_time(fn, q_in, blocks, position)
                     record(name, seconds, err, setting=s)
+                    if a.misses > 0:  # in a loop, as the search runs it: p updated in place
+                        seconds = best_time(looped, fn, q_in, blocks, position, miss) / LOOPED
+                        record(name + f", {a.misses:.0%} misses applied", seconds, setting=s)
                 except Exception as ex:  # a setting Triton cannot compile: say so, go on
                     print(json.dumps({"name": name, "setting": s, "error": repr(ex)[:400]}))
     if a.json:

@@ -58,6 +58,9 @@ class EpisodeState:
         found, done: bool[]; actions, moves: i32[]; time_s, distance_m: f32[].
         just_moved: bool[] the last decision was a move (the next one is a look).
         view_log, position_log: i32[max_actions] view / position of each look (-1 unused).
+        pending_view: i32[] a missed look whose eq. (2) update ``p`` still awaits (-1: none);
+            pending_norm: f32[] its normalizer.  Only a loop that fuses the update into the
+            Pallas scoring kernel defers it (:func:`defers_update`); p_out is updated at once.
     """
 
     p: jax.Array
@@ -74,6 +77,8 @@ class EpisodeState:
     distance_m: jax.Array
     view_log: jax.Array
     position_log: jax.Array
+    pending_view: jax.Array
+    pending_norm: jax.Array
 
 
 @pytree_dataclass
@@ -273,6 +278,8 @@ def reset_from_draws(
         distance_m=zero_f,
         view_log=empty,
         position_log=empty,
+        pending_view=jnp.int32(-1),
+        pending_norm=jnp.float32(1.0),
     )
 
 
@@ -336,6 +343,7 @@ def step(
     found: jax.Array | None = None,
     saliency: jax.Array | None = None,
     norm: jax.Array | None = None,
+    defer_update: bool = False,
 ) -> EpisodeState:
     """Advance one episode by one decision, given its scores at the current position.
 
@@ -349,7 +357,10 @@ def step(
     After an unsuccessful look the belief takes eq. (2) and, when ``params.attention.enabled``
     and a saliency is given, the saliency update (:func:`jaxsearch.belief.saliency_update`).
     ``norm`` (f32[]), when given, is eq. (2)'s normalizer for the look this step takes
-    (:func:`miss_normalizers`); otherwise it is summed over the belief.
+    (:func:`miss_normalizers`); otherwise it is summed over the belief.  ``defer_update``
+    (static; needs ``norm`` and no saliency) leaves ``p`` as it is and records the miss in
+    ``pending_view`` / ``pending_norm`` for the next scoring pass to apply
+    (:func:`jaxsearch.planner.score_episodes_after_misses`); p_out takes its update at once.
 
     The decision is a move when the best view here covers less than ``theta_move`` (and the robot
     did not just arrive); otherwise it is a look.  A move is always followed by a look from the
@@ -384,7 +395,17 @@ def step(
         look = observe or _abstract_hook(world, config)
         out = look(draws, here, pan, tilt, state.actions, params)
         found, saliency = out if isinstance(out, tuple) else (out, None)
-    p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view, norm)
+    deferred = {}
+    if defer_update:
+        if norm is None or saliency is not None:
+            raise ValueError("defer_update needs norm and takes no saliency")
+        p_new, p_out_new = state.p, state.p_out / norm
+        deferred = {
+            "pending_view": jnp.where(found, state.pending_view, view),
+            "pending_norm": jnp.where(found, state.pending_norm, norm),
+        }
+    else:
+        p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view, norm)
     if saliency is not None:
         saliency = widen(saliency, p_new.shape[-1])  # the loop's beliefs may be padded
         raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
@@ -406,6 +427,7 @@ def step(
             "time_s": state.time_s + cost[view],
             "view_log": state.view_log.at[state.actions].set(view),
             "position_log": state.position_log.at[state.actions].set(here),
+            **deferred,
         }
     )
     nxt = jax.tree.map(lambda m, lk: jnp.where(move, m, lk), moved, looked)
@@ -452,6 +474,8 @@ def run_batch(
     tables, state = loop_inputs(tables, state, config)
     iterate = _iteration(world, tables, config, params, observe, observe_slots, observe_chunk)
     final = jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
+    if defers_update(config, observe):  # the last misses
+        final = apply_pending(tables, final)
     return EpisodeState(**{**vars(final), "p": final.p[:, :num_a]})
 
 
@@ -472,6 +496,50 @@ def score_states(
         config.score_precision,
         config.score_kernel,
     )
+
+
+def defers_update(config: StaticConfig, observe=None) -> bool:
+    """Whether the search loop defers each miss's eq. (2) update to the next iteration's scoring
+    pass, where the Pallas kernel applies it as it reads the belief
+    (:func:`score_states_after_misses`): with a Pallas ``score_kernel`` and no ``observe`` hook
+    (abstract mode; a rendered look's saliency update needs the updated belief at once)."""
+    return config.score_kernel != "xla" and observe is None
+
+
+def score_states_after_misses(
+    tables: planner.Tables, state: EpisodeState, config: StaticConfig
+) -> tuple[planner.Scores, EpisodeState]:
+    """(Scores, state): every pending miss of a batch applied to its belief, and the scores of
+    the unfinished episodes' beliefs after it, in one kernel pass
+    (:func:`jaxsearch.planner.score_episodes_after_misses`); the state has no pending miss.
+    A finished episode's last miss is applied too."""
+    pending = state.pending_view >= 0
+    scores, p = planner.score_episodes_after_misses(
+        tables,
+        state.position,
+        state.p,
+        ~state.done | pending,
+        state.pending_view,
+        state.pending_norm,
+        min(config.score_tile, state.p.shape[0]),
+        config.score_precision,
+        config.score_kernel,
+    )
+    cleared = jnp.full_like(state.pending_view, -1)
+    return scores, EpisodeState(**{**vars(state), "p": p, "pending_view": cleared})
+
+
+def apply_pending(tables: planner.Tables, state: EpisodeState) -> EpisodeState:
+    """A batch's state (leading axis E) with every pending miss applied to its belief (in XLA;
+    the end of a loop that defers them)."""
+
+    def one(st):
+        view = jnp.maximum(st.pending_view, 0)
+        p_new, _ = tables.after_miss(st.p, st.p_out, st.position, view, st.pending_norm)
+        return jnp.where(st.pending_view >= 0, p_new, st.p)
+
+    cleared = jnp.full_like(state.pending_view, -1)
+    return EpisodeState(**{**vars(state), "p": jax.vmap(one)(state), "pending_view": cleared})
 
 
 def loop_width(num_admissible: int, config: StaticConfig) -> int:
@@ -550,17 +618,23 @@ def _iteration(world, tables, config, params, observe=None, observe_slots=None, 
     score every unfinished episode at its position and advance it by one decision (at most
     ``observe_slots`` observations, ``observe_chunk`` at a time, see :func:`run_batch`)."""
     angles = jnp.asarray(config.view_angles())
+    defer = defers_update(config, observe)
     stepped = jax.vmap(
         lambda s, d, sc, f, sal, n: step(
             s, d, sc, world, tables, config, params, observe, found=f, saliency=sal, norm=n
         )
     )
     advance = jax.vmap(
-        lambda s, d, sc, n: step(s, d, sc, world, tables, config, params, observe, norm=n)
+        lambda s, d, sc, n: step(
+            s, d, sc, world, tables, config, params, observe, norm=n, defer_update=defer
+        )
     )
 
     def iterate(s, draws):
-        sc = score_states(tables, s, config)
+        if defer:
+            sc, s = score_states_after_misses(tables, s, config)
+        else:
+            sc = score_states(tables, s, config)
         move, view, _ = jax.vmap(lambda st, cs: plan(st, cs, config, params))(s, sc)
         norm = miss_normalizers(tables, s, sc, view)
         if observe_slots is None or observe is None:

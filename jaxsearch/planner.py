@@ -230,20 +230,7 @@ def score_episodes(
     num_p = tables.num_positions
     width = 2 * tables.num_views + num_p + 1
     if kernel != "xla":
-        if isinstance(tables, SparseViewTables):
-            raise ValueError(f"score_kernel {kernel!r} needs dense tables")
-        tile_rows, tile_position = tile_layout(
-            position, active, num_p, tile_kernel.kernel_tile(tile)
-        )
-        out = tile_kernel.gathered_tile_products(
-            p,
-            tables.blocks,
-            tile_rows,
-            tile_position,
-            precision=precision,
-            interpret=kernel == "pallas_interpret",
-        )
-        return _split(tables, untile(out, tile_rows, num_e))
+        return _kernel_scores(tables, position, p, active, tile, precision, kernel)
 
     tile_rows, tile_position = tile_layout(position, active, num_p, tile)
     num_tiles = tile_position.shape[0]
@@ -259,6 +246,58 @@ def score_episodes(
     batch = num_tiles if tiles_at_once == 0 else min(tiles_at_once, num_tiles)
     out = jax.lax.map(one, jnp.arange(num_tiles), batch_size=None if batch == 1 else batch)
     return _split(tables, untile(out, tile_rows, num_e))
+
+
+def _kernel_scores(tables, position, p, active, tile, precision, kernel, miss=None):
+    """:func:`score_episodes` (and with ``miss``, :func:`score_episodes_after_misses`) through
+    the Pallas kernel."""
+    if isinstance(tables, SparseViewTables):
+        raise ValueError(f"score_kernel {kernel!r} needs dense tables")
+    tile_rows, tile_position = tile_layout(
+        position, active, tables.num_positions, tile_kernel.kernel_tile(tile)
+    )
+    out = tile_kernel.gathered_tile_products(
+        p,
+        tables.blocks,
+        tile_rows,
+        tile_position,
+        miss,
+        precision=precision,
+        interpret=kernel == "pallas_interpret",
+    )
+    products, p_new = out if miss is not None else (out, None)
+    scores = _split(tables, untile(products, tile_rows, p.shape[0]))
+    return scores if miss is None else (scores, p_new)
+
+
+def score_episodes_after_misses(
+    tables: ViewTables,
+    position: jax.Array,
+    p: jax.Array,
+    active: jax.Array,
+    view: jax.Array,
+    norm: jax.Array,
+    tile: int,
+    precision: str = "highest",
+    kernel: str = "pallas",
+) -> tuple[Scores, jax.Array]:
+    """Eq. (2) for each active episode's missed look, then its scores, in one pass of the Pallas
+    kernel over the beliefs (read once, the missed ones written once).
+
+    Episode e with ``view[e] >= 0`` missed that view at ``position[e]``; its belief becomes
+    p (1 - b) / ``norm[e]`` (:func:`jaxsearch.belief.bayes_update`; p_out's update is the
+    caller's) before it is scored, as :func:`score_episodes` with ``kernel`` (a Pallas one)
+    would score the updated beliefs.
+
+    Args:
+        position: i32[E]; p: f32[E, A]; active: bool[E] (an inactive episode is neither
+            updated nor scored); view: i32[E] (-1: no missed look); norm: f32[E].
+    Returns:
+        (Scores with leading axis E, the beliefs f32[E, A] after the misses).
+    """
+    if kernel == "xla":
+        raise ValueError("score_episodes_after_misses needs a Pallas score_kernel")
+    return _kernel_scores(tables, position, p, active, tile, precision, kernel, (view, norm))
 
 
 def untile(out: jax.Array, tile_rows: jax.Array, num_e: int) -> jax.Array:

@@ -27,6 +27,8 @@ from jax.experimental.pallas import triton as pltriton
 
 VOXEL_MULTIPLE = 64
 LANES = 64  # belief rows per kernel program (the best of the settings measured)
+CHUNK = 64  # voxels per step of a program
+VOXEL_SPLITS = 1  # programs per lane group, each over a share of the voxels
 
 
 def kernel_tile(tile: int) -> int:
@@ -72,10 +74,12 @@ def _product(x: jax.Array, w: jax.Array, precision: str) -> jax.Array:
     static_argnames=(
         "rows_per_program",
         "chunk",
+        "voxel_splits",
         "precision",
         "interpret",
         "num_warps",
         "num_stages",
+        "belief_eviction",
     ),
 )
 def gathered_tile_products(
@@ -83,24 +87,37 @@ def gathered_tile_products(
     blocks: jax.Array,
     tile_rows: jax.Array,
     tile_position: jax.Array,
+    miss: tuple[jax.Array, jax.Array] | None = None,
     rows_per_program: int = LANES,
-    chunk: int = 64,
+    chunk: int = CHUNK,
+    voxel_splits: int = VOXEL_SPLITS,
     precision: str = "highest",
     interpret: bool = False,
     num_warps: int = 4,
     num_stages: int = 3,
-) -> jax.Array:
+    belief_eviction: str | None = None,
+) -> jax.Array | tuple[jax.Array, jax.Array]:
     """Each tile's beliefs times its position's block, f32[N_t, T, R] (zero rows for a tile at
-    position -1 and for unused lanes).
+    position -1 and for unused lanes); with ``miss``, first each belief's eq. (2) update.
 
     Args:
         p: f32[E, A] beliefs; blocks: f32[P, R, A]; tile_rows: i32[N_t, T] episode of each lane
-            (E or more: an unused lane, whose row is zero); tile_position: i32[N_t] (-1: an
-            empty tile).
+            (E or more: an unused lane, whose row is zero; an episode in at most one lane when
+            ``miss`` is given); tile_position: i32[N_t] (-1: an empty tile).
+        miss: (view i32[E], norm f32[E]): each episode in a tile whose ``view`` >= 0 missed that
+            view (block row) at its tile's position, and its belief first becomes eq. (2)'s
+            p (1 - b) / norm, with b that row (:func:`jaxsearch.belief.bayes_update`); the
+            products are those of the updated beliefs.  Episodes in no tile keep theirs.
         rows_per_program: lanes per kernel program (a power of two dividing T); chunk: voxels
-            per step of a program's loop (a power of two); precision: one of
-            ``config.KERNEL_PRECISIONS`` ("highest": float32 on the CUDA cores); interpret: run
-            in Pallas's interpreter (any backend, for tests); num_warps, num_stages: Triton's.
+            per step of a program's loop (a power of two); voxel_splits: programs that share a
+            lane group, each over its own 1 / voxel_splits of the voxels (their partial products
+            are summed after the kernel; more programs keep more loads in flight); precision:
+            one of ``config.KERNEL_PRECISIONS`` ("highest": float32 on the CUDA cores);
+            interpret: run in Pallas's interpreter (any backend, for tests); num_warps,
+            num_stages: Triton's; belief_eviction: Triton's eviction policy for the belief
+            loads (None, "evict_first", "evict_last").
+    Returns:
+        The products; with ``miss``, (the products, the updated beliefs f32[E, A]).
     """
     num_e, num_a = p.shape
     _, num_r, _ = blocks.shape
@@ -110,9 +127,19 @@ def gathered_tile_products(
         raise ValueError(f"rows_per_program = {rows_per_program} must divide the tile ({tile})")
     pieces = row_pieces(num_r)
     steps = -(-num_a // chunk)
+    splits = max(1, min(voxel_splits, steps))
+    steps_per = -(-steps // splits)
+    ragged = num_a % chunk or steps % splits
+    update = miss is not None
+    if interpret:  # one zero row more: the interpreter's gathers clip, so unused lanes point there
+        p = jnp.concatenate([p, jnp.zeros((1, num_a), p.dtype)])
+    view, norm = miss if update else (None, None)
 
-    def kernel(position_ref, rows_ref, p_ref, blocks_ref, *out_refs):
+    def kernel(position_ref, rows_ref, p_ref, blocks_ref, *refs):
+        view_ref, norm_ref, *refs = refs if update else (None, None, *refs)
+        out_refs, p_out_ref = (refs[:-1], refs[-1]) if update else (refs, None)
         pos = position_ref[pl.program_id(0)]
+        first_step = pl.program_id(2) * steps_per
 
         @pl.when(pos < 0)
         def _():
@@ -123,17 +150,30 @@ def gathered_tile_products(
         def _():
             rows = rows_ref[...]
             used = rows < num_e  # an unused lane loads zeros
-            if interpret:  # the compiled loads are masked; the interpreter's gathers clip
-                rows = jnp.minimum(rows, num_e - 1)
+            if interpret:
+                rows = jnp.minimum(rows, num_e)
+            if update:
+                v = pltriton.load(view_ref.at[rows], mask=used, other=-1)
+                hit = v >= 0
+                n = pltriton.load(norm_ref.at[rows], mask=hit, other=1.0)
+                v = jnp.maximum(v, 0)
 
             def step(i, accs):
-                cols = pl.multiple_of(i * chunk, chunk) + jnp.arange(chunk)
-                col_ok = cols < num_a if num_a % chunk else jnp.ones(chunk, bool)
+                cols = pl.multiple_of((first_step + i) * chunk, chunk) + jnp.arange(chunk)
+                col_ok = cols < num_a if ragged else jnp.ones(chunk, bool)
                 x = pltriton.load(
                     p_ref.at[rows[:, None], cols[None, :]],
                     mask=used[:, None] & col_ok[None, :],
                     other=0.0,
+                    eviction_policy=belief_eviction,
                 )
+                if update:
+                    upd = hit[:, None] & col_ok[None, :]
+                    b = pltriton.load(
+                        blocks_ref.at[pos, v[:, None], cols[None, :]], mask=upd, other=0.0
+                    )
+                    x = jnp.where(upd, x * (1.0 - b) / n[:, None], x)
+                    pltriton.store(p_out_ref.at[rows[:, None], cols[None, :]], x, mask=upd)
                 out = []
                 for (first, size), acc in zip(pieces, accs, strict=True):
                     block_rows = first + jnp.arange(size)
@@ -146,28 +186,39 @@ def gathered_tile_products(
                 return tuple(out)
 
             zeros = tuple(jnp.zeros((lanes, size), jnp.float32) for _, size in pieces)
-            accs = jax.lax.fori_loop(0, steps, step, zeros)
+            accs = jax.lax.fori_loop(0, steps_per, step, zeros)
             for acc, out_ref in zip(accs, out_refs, strict=True):
                 out_ref[...] = acc
 
-    whole = lambda a: pl.BlockSpec(a.shape, lambda t, s: (0,) * a.ndim)  # noqa: E731
+    whole = lambda a: pl.BlockSpec(a.shape, lambda t, s, k: (0,) * a.ndim)  # noqa: E731
     params = (
         None if interpret else pltriton.CompilerParams(num_warps=num_warps, num_stages=num_stages)
     )
+    extra = (view, norm) if update else ()
     outs = pl.pallas_call(
         kernel,
         out_shape=[
-            jax.ShapeDtypeStruct((num_tiles, tile, size), jnp.float32) for _, size in pieces
-        ],
-        grid=(num_tiles, tile // lanes),
+            jax.ShapeDtypeStruct((splits, num_tiles, tile, size), jnp.float32) for _, size in pieces
+        ]
+        + ([jax.ShapeDtypeStruct(p.shape, p.dtype)] if update else []),
+        grid=(num_tiles, tile // lanes, splits),
         in_specs=[
             whole(tile_position),
-            pl.BlockSpec((None, lanes), lambda t, s: (t, s)),
+            pl.BlockSpec((None, lanes), lambda t, s, k: (t, s)),
             whole(p),
             whole(blocks),
+            *(whole(x) for x in extra),
         ],
-        out_specs=[pl.BlockSpec((None, lanes, size), lambda t, s: (t, s, 0)) for _, size in pieces],
+        out_specs=[
+            pl.BlockSpec((None, None, lanes, size), lambda t, s, k: (k, t, s, 0))
+            for _, size in pieces
+        ]
+        + ([whole(p)] if update else []),
+        input_output_aliases={2: len(pieces)} if update else {},
         interpret=interpret,
         compiler_params=params,
-    )(tile_position, tile_rows, p, blocks)
-    return jnp.concatenate(outs, axis=-1)[..., :num_r]
+    )(tile_position, tile_rows, p, blocks, *extra)
+    products = jnp.concatenate([o.sum(axis=0) for o in outs[: len(pieces)]], axis=-1)[..., :num_r]
+    if not update:
+        return products
+    return products, outs[-1][:num_e]

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import episode, planner, reference
+from jaxsearch import episode, planner, reference, tile_kernel
 from jaxsearch.config import ConfigError, Params
 
 
@@ -157,6 +157,42 @@ def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params
     got = planner.score_episodes(wide, pos, episode.widen(p, width), on, 16, 1, precision, "pallas")
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=1e-8)
+
+
+@pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled kernel needs a GPU")
+@pytest.mark.parametrize("splits", [1, 4])
+def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(coarse_room, coarse_config, params, splits):
+    """The compiled kernel's eq. (2) update (and products after it) against XLA's update of the
+    same beliefs, in float32; episodes without a miss keep their beliefs bit for bit."""
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    rng = np.random.default_rng()
+    num_e, a = 64, coarse_room.num_admissible
+    width = episode.loop_width(a, coarse_config.replace(score_kernel="pallas"))
+    wide = planner.pad_voxels(tables, width)
+    p = jnp.asarray(episode.widen(rng.dirichlet(np.ones(a), num_e).astype(np.float32), width))
+    pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
+    view = rng.integers(0, tables.num_views, num_e).astype(np.int32)
+    view = jnp.asarray(np.where(rng.random(num_e) < 0.6, view, -1).astype(np.int32))
+    norm = jnp.asarray(rng.uniform(0.5, 1.0, num_e).astype(np.float32))
+    on = jnp.ones(num_e, bool)
+    updated = jax.vmap(
+        lambda q, j, v, n: jnp.where(
+            v >= 0, wide.after_miss(q, 0.05, j, jnp.maximum(v, 0), n)[0], q
+        )
+    )(p, pos, view, norm)
+    want = planner.score_episodes(wide, pos, updated, on, 16)
+    rows, tpos = planner.tile_layout(pos, on, tables.num_positions, 16)
+    out, got_p = tile_kernel.gathered_tile_products(
+        p, wide.blocks, rows, tpos, (view, norm), voxel_splits=splits
+    )
+    np.testing.assert_allclose(np.asarray(got_p), np.asarray(updated), rtol=1e-6, atol=0)
+    kept = np.asarray(view) < 0
+    np.testing.assert_array_equal(np.asarray(got_p)[kept], np.asarray(p)[kept])
+    got = np.asarray(planner.untile(out, rows, num_e))
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(
+        got[:, : tables.num_views], np.asarray(want.detect), rtol=1e-5, atol=1e-8
+    )
 
 
 def test_view_tables_match_reference(coarse_room, coarse_config, params):

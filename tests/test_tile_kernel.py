@@ -40,8 +40,9 @@ def test_row_pieces_cover_the_rows_in_powers_of_two(num_rows):
     num_p=st.integers(1, 4),
     seed=st.integers(0, 2**31 - 1),
     precision=st.sampled_from(["highest", "bf16x3"]),
+    splits=st.integers(1, 4),
 )
-def test_kernel_equals_numpy_products(num_e, num_a, num_r, num_p, seed, precision):
+def test_kernel_equals_numpy_products(num_e, num_a, num_r, num_p, seed, precision, splits):
     rng = np.random.default_rng(seed)
     tile, num_tiles = 8, 3
     p = rng.random((num_e, num_a), np.float32)
@@ -50,8 +51,8 @@ def test_kernel_equals_numpy_products(num_e, num_a, num_r, num_p, seed, precisio
     position = rng.integers(-1, num_p, num_tiles).astype(np.int32)  # -1: an empty tile
     out = np.asarray(
         gathered_tile_products(
-            p, blocks, rows, position, rows_per_program=4, chunk=32, precision=precision,
-            interpret=True,
+            p, blocks, rows, position, rows_per_program=4, chunk=32, voxel_splits=splits,
+            precision=precision, interpret=True,
         )
     )  # fmt: skip
     assert out.shape == (num_tiles, tile, num_r)
@@ -64,6 +65,47 @@ def test_kernel_equals_numpy_products(num_e, num_a, num_r, num_p, seed, precisio
         tol = (2e-6 if precision == "highest" else 2e-5) * num_a
         np.testing.assert_allclose(out[t][used], want, rtol=0, atol=tol)
         assert not out[t][~used].any()  # unused lanes are zero
+
+
+@settings(max_examples=6)
+@given(
+    num_e=st.integers(1, 30),
+    num_a=st.integers(1, 150),
+    seed=st.integers(0, 2**31 - 1),
+    splits=st.integers(1, 3),
+)
+def test_kernel_applies_the_misses_before_its_products(num_e, num_a, seed, splits):
+    """With ``miss``, each tiled belief whose view is >= 0 takes eq. (2) for that block row at its
+    tile's position (NumPy's p (1 - b) / norm), the products are of the updated beliefs, and
+    beliefs in no tile (or in an empty tile) are returned unchanged."""
+    rng = np.random.default_rng(seed)
+    num_r, num_p, tile, num_tiles = 17, 3, 8, 4
+    p = rng.random((num_e, num_a), np.float32)
+    blocks = rng.random((num_p, num_r, num_a), np.float32)
+    lanes = np.full(num_tiles * tile, num_e + 1, np.int32)  # each episode in at most one lane
+    slots = rng.choice(num_tiles * tile, num_e, replace=False)
+    tiled = rng.random(num_e) < 0.8
+    lanes[slots[tiled]] = np.flatnonzero(tiled)
+    rows = lanes.reshape(num_tiles, tile)
+    position = rng.integers(-1, num_p, num_tiles).astype(np.int32)
+    view = np.where(rng.random(num_e) < 0.6, rng.integers(0, num_r, num_e), -1).astype(np.int32)
+    norm = rng.uniform(0.2, 1.0, num_e).astype(np.float32)
+    out, got_p = gathered_tile_products(
+        p, blocks, rows, position, (view, norm), rows_per_program=4, chunk=32,
+        voxel_splits=splits, interpret=True,
+    )  # fmt: skip
+    want_p = p.copy()
+    for t in range(num_tiles):
+        for e in rows[t][rows[t] < num_e]:
+            if position[t] >= 0 and view[e] >= 0:
+                want_p[e] = p[e] * (1 - blocks[position[t], view[e]]) / norm[e]
+    np.testing.assert_allclose(np.asarray(got_p), want_p, rtol=1e-6, atol=0)
+    for t in range(num_tiles):
+        used = rows[t] < num_e
+        if position[t] < 0:
+            continue
+        want = want_p[rows[t][used]].astype(np.float64) @ blocks[position[t]].T.astype(np.float64)
+        np.testing.assert_allclose(np.asarray(out)[t][used], want, rtol=0, atol=2e-6 * num_a)
 
 
 def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
@@ -176,3 +218,55 @@ def test_kernel_tiles_are_powers_of_two_of_at_least_16(tile):
     k = kernel_tile(tile)
     assert k >= max(tile, 16) and k & (k - 1) == 0 and (k == 16 or k < 2 * tile)
     assert k % min(LANES, k) == 0  # the programs of a tile divide it
+
+
+def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, params):
+    """A loop with the kernel defers each miss's update to the next scoring pass: the step then
+    leaves p as it is and records the miss; applying it (in the kernel, or in XLA at a loop's
+    end) gives the belief, p_out and next scores of the update at once."""
+    config = _kernel_config(coarse_config)
+    assert episode.defers_update(config) and not episode.defers_update(coarse_config)
+    assert not episode.defers_update(config, observe=lambda *a: True)  # rendered: at once
+    prm = episode.canonical_params(params)
+    e = 10
+    draws = episode.draw_episodes(jax.random.key(3), coarse_room, config, prm, e)
+    tables, state = episode.loop_inputs(
+        episode.view_tables(coarse_room, config, prm),
+        jax.vmap(lambda d: episode.reset_from_draws(d, coarse_room, config, prm))(draws),
+        config,
+    )
+    rng = np.random.default_rng()
+    p = np.zeros(state.p.shape, np.float32)
+    p[:, : coarse_room.num_admissible] = rng.dirichlet(np.ones(coarse_room.num_admissible), e)
+    pos = rng.integers(0, tables.num_positions, e).astype(np.int32)
+    state = episode.EpisodeState(
+        **{**vars(state), "p": jnp.asarray(0.9 * p), "position": jnp.asarray(pos)}
+    )
+    scores = episode.score_states(tables, state, config)
+    _, view, _ = jax.vmap(lambda s, sc: episode.plan(s, sc, config, prm))(state, scores)
+    norm = episode.miss_normalizers(tables, state, scores, view)
+    found = jnp.asarray(rng.random(e) < 0.3)
+
+    def stepped(defer):
+        return jax.vmap(
+            lambda s, d, sc, f, n: episode.step(
+                s, d, sc, coarse_room, tables, config, prm, found=f, norm=n, defer_update=defer
+            )
+        )(state, draws, scores, found, norm)
+
+    now, later = stepped(False), stepped(True)
+    looked = np.asarray(now.actions > state.actions)
+    missed = looked & ~np.asarray(found)
+    assert missed.any()
+    np.testing.assert_array_equal(np.asarray(later.p), np.asarray(state.p))  # untouched
+    np.testing.assert_array_equal(np.asarray(later.pending_view >= 0), missed)
+    np.testing.assert_allclose(np.asarray(later.p_out), np.asarray(now.p_out), rtol=1e-6)
+    applied = episode.apply_pending(tables, later)
+    np.testing.assert_allclose(np.asarray(applied.p), np.asarray(now.p), rtol=1e-6, atol=1e-12)
+    got_scores, fused = episode.score_states_after_misses(tables, later, config)
+    np.testing.assert_allclose(np.asarray(fused.p), np.asarray(now.p), rtol=1e-6, atol=1e-12)
+    assert not np.asarray(fused.pending_view >= 0).any()
+    want_scores = episode.score_states(tables, now, config)
+    for g, w in zip(got_scores, want_scores, strict=True):
+        live = ~np.asarray(now.done)
+        np.testing.assert_allclose(np.asarray(g)[live], np.asarray(w)[live], rtol=1e-5, atol=1e-7)
