@@ -7,6 +7,12 @@ beliefs into a new array (one more read and write of every belief) before the pr
 kernel reads each belief row straight from the batch (the gather is its load) and multiplies
 it in chunks of voxels, accumulating the tile's scores on chip.
 
+Given the misses of the previous looks (``miss``), the kernel also applies eq. (2) to each
+missed belief as it reads it, writes the updated belief back in place and scores that: the
+update's own pass over the beliefs (read, the view's row, write) disappears into the scoring's
+read.  The search loop defers each miss to the next iteration's scoring for this
+(:func:`jaxsearch.episode.defers_update`).
+
 Its loads vectorize only when every belief row starts on a 16-byte boundary, so the search
 loop pads the beliefs and tables to a multiple of ``VOXEL_MULTIPLE`` voxels when it uses the
 kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured (office, 16384 beliefs; BENCHMARKS.md):
