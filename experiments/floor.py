@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, planner, results
+from jaxsearch import episode, planner, results, tile_kernel
 from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.world import load_world
 
@@ -121,6 +121,8 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         "tiles_at_once": config.score_tiles_at_once,
         "score_precision": config.score_precision,
         "score_kernel": config.score_kernel,
+        "voxel_splits": tile_kernel.VOXEL_SPLITS,
+        "update_in_kernel": episode.defers_update(config),
     }
 
 
@@ -156,7 +158,15 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument(
+        "--voxel-splits",
+        type=int,
+        default=None,
+        help="tile_kernel.VOXEL_SPLITS for this process's Pallas kernel (default: the module's)",
+    )
     a = ap.parse_args(argv)
+    if a.voxel_splits is not None:  # before anything is traced
+        tile_kernel.VOXEL_SPLITS = a.voxel_splits
     if a.quick:
         a.slots, a.tiles, a.bandwidth_mib, a.rounds = [256], [32], 256, 2
     key = jax.random.PRNGKey(0)

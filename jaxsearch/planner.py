@@ -262,6 +262,7 @@ def _kernel_scores(tables, position, p, active, tile, precision, kernel, miss=No
         tile_rows,
         tile_position,
         miss,
+        voxel_splits=tile_kernel.VOXEL_SPLITS,  # read when traced (experiments set it)
         precision=precision,
         interpret=kernel == "pallas_interpret",
     )
