@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, parallel, results
+from jaxsearch import episode, parallel, results, tile_kernel
 from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
@@ -57,6 +57,25 @@ def machine() -> str:
     import os
 
     return f"{dev.platform}:{getattr(dev, 'device_kind', dev)} | host {cpu} x{os.cpu_count()}"
+
+
+def add_voxel_splits(ap: argparse.ArgumentParser) -> None:
+    """The ``--voxel-splits`` option of the GPU scripts (:func:`set_voxel_splits`)."""
+    ap.add_argument(
+        "--voxel-splits",
+        type=int,
+        default=None,
+        help="tile_kernel.VOXEL_SPLITS for this process's Pallas kernel (default: the module's)",
+    )
+
+
+def set_voxel_splits(a: argparse.Namespace) -> None:
+    """Set tile_kernel.VOXEL_SPLITS from ``--voxel-splits``, before anything is traced (it is
+    read when the kernel is traced, so one process runs one value)."""
+    if a.voxel_splits is not None:
+        if a.voxel_splits < 1:
+            raise SystemExit(f"--voxel-splits = {a.voxel_splits}; allowed >= 1")
+        tile_kernel.VOXEL_SPLITS = a.voxel_splits
 
 
 def bench_reference(world, config, params, episodes: int, key) -> dict:

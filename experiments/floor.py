@@ -42,8 +42,10 @@ from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import (
+    add_voxel_splits,  # noqa: E402
     bench_reference,  # noqa: E402
     machine,  # noqa: E402
+    set_voxel_splits,  # noqa: E402
     timed_twice,  # noqa: E402
 )
 
@@ -158,15 +160,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument(
-        "--voxel-splits",
-        type=int,
-        default=None,
-        help="tile_kernel.VOXEL_SPLITS for this process's Pallas kernel (default: the module's)",
-    )
+    add_voxel_splits(ap)
     a = ap.parse_args(argv)
-    if a.voxel_splits is not None:  # before anything is traced
-        tile_kernel.VOXEL_SPLITS = a.voxel_splits
+    set_voxel_splits(a)
     if a.quick:
         a.slots, a.tiles, a.bandwidth_mib, a.rounds = [256], [32], 256, 2
     key = jax.random.PRNGKey(0)

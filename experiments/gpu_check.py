@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -21,6 +22,9 @@ from jaxsearch import episode
 from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench import add_voxel_splits, set_voxel_splits  # noqa: E402
 
 
 def check_attention(seed: int) -> int:
@@ -83,7 +87,9 @@ def main(argv=None) -> int:
         "--score-precision", default="highest", choices=SCORE_PRECISIONS, help="of the scoring"
     )
     ap.add_argument("--score-kernel", default="xla", choices=SCORE_KERNELS, help="of the scoring")
+    add_voxel_splits(ap)
     a = ap.parse_args(argv)
+    set_voxel_splits(a)
     if a.attention:
         return check_attention(a.seed)
     config, params = (

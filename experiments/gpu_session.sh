@@ -26,8 +26,8 @@
 #                                             kernel tests, the isolated scoring over voxel splits
 #                                             and settings (60% of beliefs updated), then the floor
 #                                             at 16384 slots: XLA's default, then the kernel in
-#                                             bf16x3 per voxel split (SPLITS="1 4"), then the
-#                                             reference check of the office with the kernel
+#                                             bf16x3 with 1 and the fastest voxel split, then
+#                                             the reference check of the office with the latter
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -129,18 +129,23 @@ kernel)
 fused)
     timeout 100 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" 2>&1 \
         | tail -2
-    timeout 170 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
-        --precisions bf16x3 --xla-precisions --misses 0.6 --settings 64,64,4,3 64,64,4,3,2 \
-        64,64,4,3,4 64,64,4,3,8 64,64,4,3,16 64,64,4,3,4,evict_first 64,64,8,3,4 32,64,4,3,4 \
+    timeout 120 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
+        --precisions bf16x3 --xla-precisions --misses 0.6 --settings 64,64,4,3 64,64,4,3,4 \
+        64,64,4,3,8 64,64,4,3,16 64,64,4,3,4,evict_first \
         --json "$out/tile-kernel-splits.json" 2>&1 | grep -v "^{\"name\": \"xla"
+    best=$(python -c "import json, sys; r = json.load(open(sys.argv[1]))['records']
+m = [x for x in r if 'misses' in x['name']]
+s = min(m, key=lambda x: x['ms'])['setting'].split(',')
+print(s[4] if len(s) > 4 else 1)" "$out/tile-kernel-splits.json" || echo 4)
+    echo "fastest voxel splits with misses: $best"
     floor="python experiments/floor.py --scene office --layouts dense --slots 16384 --tiles 128"
-    timeout 60 $floor --rounds 2 --json "$out/floor-xla.json" 2>&1 | grep "^| dense"
-    for n in ${SPLITS:-1 4}; do
-        timeout 75 $floor --rounds 2 --precisions bf16x3 --kernels pallas --voxel-splits "$n" \
+    timeout 80 $floor --rounds 2 --json "$out/floor-xla.json" 2>&1 | grep "^| dense"
+    for n in $(echo 1 "$best" | tr ' ' '\n' | sort -un); do
+        timeout 80 $floor --rounds 2 --precisions bf16x3 --kernels pallas --voxel-splits "$n" \
             --json "$out/floor-fused-splits$n.json" 2>&1 | grep "^| dense"
     done
-    timeout 80 python experiments/gpu_check.py --scene office --episodes 200 \
-        --score-precision bf16x3 --score-kernel pallas 2>&1 | tail -1
+    timeout 70 python experiments/gpu_check.py --scene office --episodes 200 \
+        --score-precision bf16x3 --score-kernel pallas --voxel-splits "$best" 2>&1 | tail -1
     ;;
 confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"
