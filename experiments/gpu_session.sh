@@ -127,11 +127,11 @@ kernel)
     done
     ;;
 fused)
-    timeout 100 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" 2>&1 \
+    timeout 80 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" 2>&1 \
         | tail -2
-    timeout 120 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
+    timeout 100 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
         --precisions bf16x3 --xla-precisions --misses 0.6 --settings 64,64,4,3 64,64,4,3,4 \
-        64,64,4,3,8 64,64,4,3,16 64,64,4,3,4,evict_first \
+        64,64,4,3,8 64,64,4,3,4,evict_first \
         --json "$out/tile-kernel-splits.json" 2>&1 | grep -v "^{\"name\": \"xla"
     best=$(python -c "import json, sys; r = json.load(open(sys.argv[1]))['records']
 m = [x for x in r if 'misses' in x['name']]
