@@ -28,6 +28,7 @@
 #                                             at 16384 slots: XLA's default, then the kernel in
 #                                             bf16x3 with 1 and the fastest voxel split, then
 #                                             the reference check of the office with the latter
+#                                             (SHORT=1: no tests, three settings, one split)
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -127,11 +128,13 @@ kernel)
     done
     ;;
 fused)
-    timeout 80 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" 2>&1 \
-        | tail -2
+    if [ -z "${SHORT:-}" ]; then
+        timeout 80 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" \
+            2>&1 | tail -2
+    fi
     timeout 100 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
         --precisions bf16x3 --xla-precisions --misses 0.6 --settings 64,64,4,3 64,64,4,3,4 \
-        64,64,4,3,8 64,64,4,3,4,evict_first \
+        64,64,4,3,8 $([ -n "${SHORT:-}" ] || echo 64,64,4,3,4,evict_first) \
         --json "$out/tile-kernel-splits.json" 2>&1 | grep -v "^{\"name\": \"xla"
     best=$(python -c "import json, sys; r = json.load(open(sys.argv[1]))['records']
 m = [x for x in r if 'misses' in x['name']]
@@ -140,7 +143,9 @@ print(s[4] if len(s) > 4 else 1)" "$out/tile-kernel-splits.json" || echo 4)
     echo "fastest voxel splits with misses: $best"
     floor="python experiments/floor.py --scene office --layouts dense --slots 16384 --tiles 128"
     timeout 80 $floor --rounds 2 --json "$out/floor-xla.json" 2>&1 | grep "^| dense"
-    for n in $(echo 1 "$best" | tr ' ' '\n' | sort -un); do
+    splits=$(echo 1 "$best" | tr ' ' '\n' | sort -un)
+    [ -n "${SHORT:-}" ] && splits="$best"
+    for n in $splits; do
         timeout 80 $floor --rounds 2 --precisions bf16x3 --kernels pallas --voxel-splits "$n" \
             --json "$out/floor-fused-splits$n.json" 2>&1 | grep "^| dense"
     done
