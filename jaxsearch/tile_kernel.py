@@ -15,11 +15,12 @@ read.  The search loop defers each miss to the next iteration's scoring for this
 
 Its loads vectorize only when every belief row starts on a 16-byte boundary, so the search
 loop pads the beliefs and tables to a multiple of ``VOXEL_MULTIPLE`` voxels when it uses the
-kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured (office, 16384 beliefs; BENCHMARKS.md):
-with padded rows and bf16x3 products it scores a batch 3.0x faster than XLA's default loop on
-an H200 (``experiments/tile_kernel_bench.py``), and the whole search streamed 1.96x the default
-looks/s on an H100 (``experiments/floor.py --kernels``).  Unpadded, or in float32 (the CUDA
-cores), it is slower than XLA's best.
+kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured (office, 16384 beliefs, H100;
+BENCHMARKS.md): with padded rows, bf16x3 products and 8 voxel splits it scores a batch in
+2.39 ms (XLA's default loop: 12.9 ms), 3.72 ms with 60% of the beliefs updated
+(``experiments/tile_kernel_bench.py``), and the whole search with the update fused streamed
+3.0x the default looks/s, 32.8% of the bandwidth floor (``experiments/floor.py --kernels``).
+Unpadded, or in float32 (the CUDA cores), it is slower than XLA's best.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from jax.experimental.pallas import triton as pltriton
 VOXEL_MULTIPLE = 64
 LANES = 64  # belief rows per kernel program (the best of the settings measured)
 CHUNK = 64  # voxels per step of a program
-VOXEL_SPLITS = 1  # programs per lane group, each over a share of the voxels
+VOXEL_SPLITS = 8  # programs per lane group, each over 1/8 of the voxels (the best measured)
 
 
 def kernel_tile(tile: int) -> int:
