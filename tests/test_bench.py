@@ -60,6 +60,21 @@ def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
     assert "| sparse |" in table and "| dense |" in table
 
 
+def test_floor_runs_the_kernel_with_the_update_fused_and_a_voxel_split(tmp_path):
+    out = tmp_path / "floor.json"
+    args = "--scene room --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 --layouts dense"
+    run("floor.py", *args.split(), "--kernels", "pallas_interpret", "--voxel-splits", "2",
+        "--json", str(out))  # fmt: skip
+    (rec,) = json.loads(out.read_text())["records"]
+    assert rec["score_kernel"] == "pallas_interpret" and rec["voxel_splits"] == 2
+    assert rec["update_in_kernel"] and 0 < rec["fraction_of_floor"] < 1
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / "floor.py"), "--voxel-splits", "0"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "--voxel-splits = 0; allowed >= 1" in proc.stderr
+
+
 def test_look_profile_times_every_stage_and_its_checks_hold(tmp_path):
     out = tmp_path / "profile.json"
     run("profile_look.py", "--frames", "2", "--reps", "1", "--json", str(out))
@@ -118,12 +133,17 @@ def test_loop_profile_reads_kernel_times_back(tmp_path):
 def test_tile_kernel_bench_times_xla_and_the_kernel(tmp_path):
     out = tmp_path / "kernel.json"
     args = "--scene room --slots 16 --tile 8 --bandwidth-mib 16 --interpret --precisions highest"
-    args += " --xla-precisions --settings 8,64,4,3 --pad-to 0 64"
+    args += " --xla-precisions --settings 8,64,4,3 8,64,4,3,2 --pad-to 0 64 --misses 0.5"
     run("tile_kernel_bench.py", *args.split(), "--json", str(out))
     recs = {r["name"]: r for r in json.loads(out.read_text())["records"]}
     xla = {f"xla score_episodes, tiles at once {k}" for k in (0, 1)}
     assert xla <= set(recs)
-    kernel = [r for name, r in recs.items() if name.startswith("kernel highest")]
-    assert len(kernel) == 2 and "padded to" in [r["name"] for r in kernel][1]
+    records = json.loads(out.read_text())["records"]
+    assert recs["xla update of the missed beliefs"]["ms"] > 0
+    missed = [r for r in records if r["name"].endswith("50% misses applied")]
+    assert [r["setting"] for r in missed] == ["8,64,4,3", "8,64,4,3,2"] * 2  # unpadded, padded
+    assert all(r["ms"] > 0 for r in missed)
+    kernel = [r for r in records if r["name"].startswith("kernel highest") and r not in missed]
+    assert len(kernel) == 4 and all("padded to" in r["name"] for r in kernel[2:])
     for r in kernel:  # the same scores as XLA's float32, padded or not
         assert r["ms"] > 0 and r["max_abs_diff"] < 1e-5
