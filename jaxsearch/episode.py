@@ -452,6 +452,8 @@ def run_batch(
     (:func:`planner.score_episodes`) and advances each by one decision; finished episodes are
     masked.  ``prior`` optionally gives per-episode priors (p: f32[E, A], p_out: f32[E]); ``live``
     (bool[E]) marks padding episodes as already finished; ``observe`` as in :func:`step`.
+    A loop that defers its updates (:func:`defers_update`) applies the last misses after it ends,
+    so the returned beliefs are those of the update at once.
 
     ``observe_slots`` (K, static) bounds the observations made per iteration: at most K of the
     episodes that look this iteration are observed (lowest index first) and advanced; the other
@@ -616,7 +618,9 @@ def miss_normalizers(
 def _iteration(world, tables, config, params, observe=None, observe_slots=None, observe_chunk=None):
     """One loop iteration of a batch, ``(state, draws) -> state`` (leading axis E on both):
     score every unfinished episode at its position and advance it by one decision (at most
-    ``observe_slots`` observations, ``observe_chunk`` at a time, see :func:`run_batch`)."""
+    ``observe_slots`` observations, ``observe_chunk`` at a time, see :func:`run_batch`).  When
+    the loop defers its updates (:func:`defers_update`), the scoring pass first applies the
+    previous iteration's misses, and the step records its own for the next."""
     angles = jnp.asarray(config.view_angles())
     defer = defers_update(config, observe)
     stepped = jax.vmap(

@@ -228,7 +228,7 @@ def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, p
     assert episode.defers_update(config) and not episode.defers_update(coarse_config)
     assert not episode.defers_update(config, observe=lambda *a: True)  # rendered: at once
     prm = episode.canonical_params(params)
-    e = 10
+    e = 16
     draws = episode.draw_episodes(jax.random.key(3), coarse_room, config, prm, e)
     tables, state = episode.loop_inputs(
         episode.view_tables(coarse_room, config, prm),
@@ -245,7 +245,7 @@ def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, p
     scores = episode.score_states(tables, state, config)
     _, view, _ = jax.vmap(lambda s, sc: episode.plan(s, sc, config, prm))(state, scores)
     norm = episode.miss_normalizers(tables, state, scores, view)
-    found = jnp.asarray(rng.random(e) < 0.3)
+    found = jnp.arange(e) % 4 == 0  # the others miss unless they move
 
     def stepped(defer):
         return jax.vmap(
