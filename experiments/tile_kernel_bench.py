@@ -40,8 +40,8 @@ LOOPED = 4  # kernel calls per timing of the in-place update
 @functools.partial(jax.jit, static_argnums=0)
 def looped(fn, q, b, pos, miss):
     """``LOOPED`` calls of ``fn`` (products, beliefs after the misses) in a loop that carries the
-    beliefs, so that the kernel updates them in place (outside a loop XLA copies its aliased
-    input first)."""
+    beliefs, so that the kernel updates them in place (a single call that does not donate
+    its beliefs has XLA copy them for the kernel's aliased output)."""
 
     def body(i, carry):
         q, acc = carry

@@ -399,7 +399,7 @@ def step(
     if defer_update:
         if norm is None or saliency is not None:
             raise ValueError("defer_update needs norm and takes no saliency")
-        p_new, p_out_new = state.p, state.p_out / norm
+        p_new, p_out_new = None, state.p_out / norm  # p waits for the next scoring pass
         deferred = {
             "pending_view": jnp.where(found, state.pending_view, view),
             "pending_norm": jnp.where(found, state.pending_norm, norm),
@@ -416,7 +416,7 @@ def step(
     looked = EpisodeState(
         **{
             **vars(state),
-            "p": jnp.where(found, state.p, p_new),
+            "p": state.p if defer_update else jnp.where(found, state.p, p_new),
             "p_out": jnp.where(found, state.p_out, p_out_new),
             "pan": pan,
             "tilt": tilt,
