@@ -61,6 +61,20 @@ def best_time(fn, *args, repeats: int = 5) -> float:
     return min(times)
 
 
+def best_time_donated(fn, make_args, repeats: int = 5) -> float:
+    """Smallest wall time (s) of ``fn(*make_args())`` over ``repeats`` calls after one warm-up,
+    each on fresh arguments made (untimed) before it: for a ``fn`` that donates its arguments,
+    which then updates its beliefs in place as the loop does, instead of copying them first."""
+    jax.block_until_ready(fn(*make_args()))
+    times = []
+    for _ in range(repeats):
+        args = jax.block_until_ready(make_args())
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
 def bandwidth(nbytes: int, passes: int = 10) -> float:
     """Measured device memory bandwidth (bytes/s) of an elementwise f32 pass (read + write),
     ``passes`` times over the same buffer inside one jitted loop, as the search loop's body
@@ -106,7 +120,9 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         )
     tile = min(config.score_tile, slots)
     score = jax.jit(lambda s: episode.score_states(tables, s, config))  # no pending misses
-    iterate = jax.jit(episode._iteration(world, tables, config, prm))
+    # donated, so that its beliefs are updated in place as in the loop (not copied first)
+    iterate = jax.jit(episode._iteration(world, tables, config, prm), donate_argnums=0)
+    fresh_state = lambda: (jax.tree.map(jnp.copy, state), draws)  # noqa: E731
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)
     tiles = int(np.sum(-(-counts // tile)))
@@ -116,7 +132,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         tile_bytes = tables.blocks[0].nbytes
     return {
         "score_s": best_time(score, state),
-        "iteration_s": best_time(iterate, state, draws),
+        "iteration_s": best_time_donated(iterate, fresh_state),
         # each tile reads its position's tables once; each belief is read once
         "score_bytes": tiles * tile_bytes + slots * world.num_admissible * 4,
         "layout": episode.table_layout(world, config),

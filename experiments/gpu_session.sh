@@ -29,6 +29,11 @@
 #                                             bf16x3 with 1 and the fastest voxel split, then
 #                                             the reference check of the office with the latter
 #                                             (SHORT=1: no tests, three settings, one split)
+#   bash experiments/gpu_session.sh refill    the streamed loop refilling only its ended rows:
+#                                             the floor at 16384 slots (XLA's default, the fused
+#                                             kernel over 2 and 8 rounds; OLD=dir: also the fused
+#                                             kernel in dir), a GPU profile of the fused loop,
+#                                             then the isolated kernel over Triton settings
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -151,6 +156,25 @@ print(s[4] if len(s) > 4 else 1)" "$out/tile-kernel-splits.json" || echo 4)
     done
     timeout 70 python experiments/gpu_check.py --scene office --episodes 200 \
         --score-precision bf16x3 --score-kernel pallas --voxel-splits "$best" 2>&1 | tail -1
+    ;;
+refill)
+    floor="python experiments/floor.py --scene office --layouts dense --slots 16384 --tiles 128"
+    fast="--precisions bf16x3 --kernels pallas"
+    timeout 80 $floor --rounds 2 --json "$out/floor-xla.json" 2>&1 | grep "^| dense"
+    timeout 80 $floor --rounds 2 $fast --json "$out/floor-fused.json" 2>&1 | grep "^| dense"
+    if [ -n "${OLD:-}" ]; then
+        (cd "$OLD" && PYTHONPATH="$PWD" timeout 80 $floor --rounds 2 $fast \
+            --json "$out/floor-fused-old.json" 2>&1 | grep "^| dense")
+    fi
+    timeout 90 $floor --rounds 8 $fast --json "$out/floor-fused-rounds8.json" 2>&1 \
+        | grep "^| dense"
+    timeout 80 python experiments/profile_loop.py --slots 16384 --rounds 2 --tile 128 \
+        --score-kernel pallas --score-precision bf16x3 --top 25 \
+        --json "$out/profile-loop-fused.json" 2>&1 | tail -60
+    timeout 120 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
+        --precisions bf16x3 --misses 0.6 --settings 64,64,4,3,8 64,64,4,3,8,evict_first \
+        64,64,8,3,8 64,64,4,4,8 64,64,4,2,8 64,128,4,3,8 32,64,4,3,8 \
+        --json "$out/tile-kernel-settings.json" 2>&1 | grep -v "^{"
     ;;
 confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"

@@ -1,13 +1,17 @@
 """Where the abstract loop's time goes: its streamed rate, then a kernel profile of the same run.
 
     python experiments/profile_loop.py --scene office --slots 1024 --json F.json
+    python experiments/profile_loop.py --slots 16384 --rounds 2 --score-kernel pallas \
+        --score-precision bf16x3 --tile 128                    # the GPU's fastest scoring
 
 Streams ``--rounds`` x S episodes through S slots (``episode._run_with_tables``, the tables as an
 argument, as ``bench.py`` times it), reports looks/s of a second call, and profiles a third
-under ``jax.profiler.trace``.  The trace is read back with ``jax.profiler.ProfileData``: each
-XLA kernel's time is summed over the threads that ran it (thread time, so on a 2-core CPU about
-twice the wall time), and the wrappers that only contain other kernels (thunk executors, loops,
-conds, waits) are left out.  Kernel names are XLA's (``ynn_fusion`` is a product, on the CPU).
+under ``jax.profiler.trace``.  The trace is read back with ``jax.profiler.ProfileData``.  On the
+CPU each XLA kernel's time is summed over the threads that ran it (thread time, so on a 2-core
+CPU about twice the wall time), and the wrappers that only contain other kernels (thunk
+executors, loops, conds, waits) are left out.  On a GPU only the device's planes are read: the
+kernels on its streams (GPU time, kernel names as launched) and, apart, its "XLA Ops" line (HLO
+instruction names).  Kernel names are XLA's (``ynn_fusion`` is a product, on the CPU).
 """
 
 from __future__ import annotations
@@ -24,31 +28,51 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import episode, results
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import machine  # noqa: E402
+from bench import add_voxel_splits, machine, set_voxel_splits  # noqa: E402
 
 # events that only wrap other kernels (their time is the kernels' inside them, or waiting)
 WRAPPERS = ("ThunkExecutor", "SlinkyThreadPool", "while", "cond", "$")
 
 
-def kernel_times(trace_dir: Path) -> dict[str, dict]:
-    """{kernel name: {"thread_s": summed duration, "calls": count}} from a profiler trace."""
+def kernel_times(trace_dir: Path, line_kind: str = "kernels") -> dict[str, dict]:
+    """{kernel name: {"thread_s": summed duration, "calls": count}} from a profiler trace.
+
+    ``line_kind``: "kernels" (the CPU's threads, or a GPU's streams) or "ops" (a GPU's XLA Ops
+    line: HLO instructions)."""
     (path,) = trace_dir.glob("**/*.xplane.pb")
     data = jax.profiler.ProfileData.from_file(str(path))
+    gpu = [p for p in data.planes if p.name.startswith("/device:GPU")]
     total: collections.Counter = collections.Counter()
     calls: collections.Counter = collections.Counter()
-    for plane in data.planes:
+    for plane in gpu or data.planes:
         for line in plane.lines:
+            if gpu:
+                wanted = line.name == "XLA Ops" if line_kind == "ops" else "Stream" in line.name
+                if not wanted:
+                    continue
+            elif line.name == "python":
+                continue
             for ev in line.events:
-                if line.name == "python" or ev.name.startswith(WRAPPERS):
+                if not gpu and ev.name.startswith(WRAPPERS):
                     continue
                 name = ev.name.split(".")[0]  # fusion.3 and fusion.7: one kind of kernel
                 total[name] += ev.duration_ns * 1e-9
                 calls[name] += 1
     return {k: {"thread_s": v, "calls": calls[k]} for k, v in total.most_common()}
+
+
+def print_table(kernels: dict[str, dict], top: int) -> None:
+    in_kernels = sum(k["thread_s"] for k in kernels.values()) or 1.0
+    print("| kernel | s | share | calls |\n| --- | ---: | ---: | ---: |")
+    for name, k in list(kernels.items())[:top]:
+        print(
+            f"| {name[:80]} | {k['thread_s']:.3f} | {k['thread_s'] / in_kernels:.0%} "
+            f"| {k['calls']} |"
+        )
 
 
 def main(argv=None) -> int:
@@ -57,10 +81,21 @@ def main(argv=None) -> int:
     ap.add_argument("--slots", type=int, default=1024)
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--layout", default="dense", choices=["auto", "sparse", "dense"])
+    ap.add_argument("--tile", type=int, default=StaticConfig().score_tile)
+    ap.add_argument("--score-kernel", default="xla", choices=SCORE_KERNELS)
+    ap.add_argument("--score-precision", default="highest", choices=SCORE_PRECISIONS)
     ap.add_argument("--top", type=int, default=12, help="kernels to print")
     ap.add_argument("--json", type=Path, default=None)
+    add_voxel_splits(ap)
     a = ap.parse_args(argv)
-    config = StaticConfig(episode_chunk=a.slots, view_layout=a.layout)
+    set_voxel_splits(a)
+    config = StaticConfig(
+        episode_chunk=a.slots,
+        view_layout=a.layout,
+        score_tile=a.tile,
+        score_kernel=a.score_kernel,
+        score_precision=a.score_precision,
+    )
     world = load_world(a.scene, config)
     params = episode.canonical_params(Params())
     tables = episode.view_tables(world, config, params)
@@ -76,15 +111,17 @@ def main(argv=None) -> int:
         with jax.profiler.trace(tmp):
             jax.block_until_ready(run(jax.random.fold_in(key, 1), tables))
         kernels = kernel_times(Path(tmp))
+        ops = kernel_times(Path(tmp), "ops")
     in_kernels = sum(k["thread_s"] for k in kernels.values())
     print(f"machine: {machine()}")
     print(
-        f"{a.scene}, {a.slots} slots, {len(ids)} episodes: {looks / run_s:.0f} looks/s; "
-        f"{in_kernels:.1f} s of thread time in kernels"
+        f"{a.scene}, {a.slots} slots, {len(ids)} episodes: {looks / run_s:.0f} looks/s "
+        f"({run_s:.3f} s); {in_kernels:.3f} s of kernel time"
     )
-    print("| kernel | thread s | share | calls |\n| --- | ---: | ---: | ---: |")
-    for name, k in list(kernels.items())[: a.top]:
-        print(f"| {name} | {k['thread_s']:.2f} | {k['thread_s'] / in_kernels:.0%} | {k['calls']} |")
+    print_table(kernels, a.top)
+    if ops != kernels:
+        print("XLA ops:")
+        print_table(ops, a.top)
     if a.json:
         rec = {
             "scene": a.scene,
@@ -92,7 +129,12 @@ def main(argv=None) -> int:
             "episodes": len(ids),
             "looks": looks,
             "looks_per_s": looks / run_s,
+            "run_s": run_s,
+            "score_kernel": a.score_kernel,
+            "score_precision": a.score_precision,
+            "tile": a.tile,
             "kernels": kernels,
+            "ops": ops,
         }
         results.write_json({"machine": machine(), "records": [rec]}, a.json)
     return 0

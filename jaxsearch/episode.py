@@ -725,6 +725,7 @@ def run_stream(
     state = reset(slot_draws)
     kept = lambda st: EpisodeState(**{**vars(st), "p": st.p[:, :0]})  # noqa: E731
     final = jax.tree.map(lambda x: jnp.zeros((num + 1,) + x.shape[1:], x.dtype), kept(state))
+    prior_row = state.p[0]  # every episode starts from the same uniform prior
 
     def body(carry):
         s, d, src, nxt, final = carry
@@ -741,10 +742,11 @@ def run_stream(
             nxt = nxt + jnp.sum(ended, dtype=jnp.int32)
             refill = ended & (new_src < num)
             fresh_d = take(draws, jnp.minimum(new_src, num - 1))
-            fresh = reset(fresh_d)
+            fresh = kept(reset(fresh_d))  # the beliefs apart: only refilled rows are written
             pick = lambda new, old: jnp.where(_bcast(refill, old), new, old)  # noqa: E731
+            p = refill_rows(s.p, refill, prior_row)
             return (
-                jax.tree.map(pick, fresh, s),
+                EpisodeState(**{**vars(jax.tree.map(pick, fresh, kept(s))), "p": p}),
                 jax.tree.map(pick, fresh_d, d),
                 new_src,
                 nxt,
@@ -756,6 +758,33 @@ def run_stream(
     carry = (state, slot_draws, src, jnp.int32(s_num), final)
     out = jax.lax.while_loop(lambda c: jnp.any(c[2] < num), body, carry)
     return jax.tree.map(lambda x: x[:num], out[4])
+
+
+REFILL_ROWS = 256
+
+
+def refill_rows(
+    p: jax.Array, refill: jax.Array, row: jax.Array, rows_at_once: int | None = None
+) -> jax.Array:
+    """``p`` (f32[S, A]) with ``row`` (f32[A]) written into the rows where ``refill`` (bool[S]).
+
+    The refilled rows are written ``rows_at_once`` (default ``REFILL_ROWS``, read when traced)
+    at a time, in as many scatters as they need, so that the cost is that of the refilled rows.
+    A select over all S rows read and wrote every belief whenever any episode ended (nearly
+    every iteration at 16384 slots): one more pass over the beliefs, as large as the scoring's
+    read."""
+    num_s = p.shape[0]
+    chunk = max(1, min(rows_at_once or REFILL_ROWS, num_s))
+    padded = -(-num_s // chunk) * chunk
+    idx = jnp.nonzero(refill, size=padded, fill_value=num_s)[0].astype(jnp.int32)
+    block = jnp.broadcast_to(row, (chunk,) + row.shape)
+
+    def scatter(j, q):
+        rows = jax.lax.dynamic_slice_in_dim(idx, j * chunk, chunk)
+        return q.at[rows].set(block, mode="drop")  # num_s (no row) is dropped
+
+    todo = -(-jnp.sum(refill, dtype=jnp.int32) // chunk)
+    return jax.lax.fori_loop(0, todo, scatter, p)
 
 
 def _bcast(mask: jax.Array, like: jax.Array) -> jax.Array:

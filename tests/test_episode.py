@@ -4,6 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from jaxsearch import episode, planner
 from jaxsearch.config import AttentionParams, ConfigError, DetectionProfile, Params, StaticConfig
@@ -72,6 +74,38 @@ def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
     )
     for k in whole:
         assert whole[k].tobytes() == small[k].tobytes(), k
+
+
+@given(
+    rows=st.integers(1, 40),
+    rows_at_once=st.integers(1, 50),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_refill_rows_writes_the_row_into_exactly_the_refilled_rows(rows, rows_at_once, seed):
+    rng = np.random.default_rng(seed)
+    p = rng.random((rows, 7)).astype(np.float32)
+    refill = rng.random(rows) < rng.random()
+    row = rng.random(7).astype(np.float32)
+    got = np.asarray(episode.refill_rows(jnp.asarray(p), jnp.asarray(refill), row, rows_at_once))
+    want = np.where(refill[:, None], row[None], p)
+    assert got.tobytes() == want.tobytes()
+
+
+def test_streamed_run_is_the_same_when_refills_take_several_scatters(
+    coarse_room, coarse_config, params, monkeypatch
+):
+    """With one row per scatter (many scatters per refill), a streamed run equals the default."""
+    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    config = coarse_config.replace(episode_chunk=8)
+    whole = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
+    episode._run_with_tables.clear_cache()
+    monkeypatch.setattr(episode, "REFILL_ROWS", 1)
+    try:
+        one_row = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
+    finally:
+        episode._run_with_tables.clear_cache()
+    for k in whole:
+        assert whole[k].tobytes() == one_row[k].tobytes(), k
 
 
 def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coarse_config, params):
