@@ -31,9 +31,10 @@
 #                                             (SHORT=1: no tests, three settings, one split)
 #   bash experiments/gpu_session.sh refill    the streamed loop refilling only its ended rows:
 #                                             the floor at 16384 slots (XLA's default, the fused
-#                                             kernel over 2 and 8 rounds; OLD=dir: also the fused
-#                                             kernel in dir), a GPU profile of the fused loop,
-#                                             then the isolated kernel over Triton settings
+#                                             kernel over 2 and 8 rounds; OLD="dirs": also the
+#                                             fused kernel in each), a GPU profile of the loop,
+#                                             the GPU kernel tests, then the isolated kernel
+#                                             over Triton settings
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -162,17 +163,20 @@ refill)
     fast="--precisions bf16x3 --kernels pallas"
     timeout 80 $floor --rounds 2 --json "$out/floor-xla.json" 2>&1 | grep "^| dense"
     timeout 80 $floor --rounds 2 $fast --json "$out/floor-fused.json" 2>&1 | grep "^| dense"
-    if [ -n "${OLD:-}" ]; then
-        (cd "$OLD" && PYTHONPATH="$PWD" timeout 80 $floor --rounds 2 $fast \
-            --json "$out/floor-fused-old.json" 2>&1 | grep "^| dense")
-    fi
+    for dir in ${OLD:-}; do  # earlier trees, for ratios in the same call
+        (cd "$dir" && PYTHONPATH="$PWD" timeout 80 $floor --rounds 2 $fast \
+            --json "$out/floor-fused-$(basename "$dir").json" 2>&1 | grep "^| dense")
+    done
     timeout 90 $floor --rounds 8 $fast --json "$out/floor-fused-rounds8.json" 2>&1 \
         | grep "^| dense"
     timeout 80 python experiments/profile_loop.py --slots 16384 --rounds 2 --tile 128 \
         --score-kernel pallas --score-precision bf16x3 --top 25 \
         --json "$out/profile-loop-fused.json" 2>&1 | tail -60
+    timeout 80 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" \
+        2>&1 | tail -2
     timeout 120 python experiments/tile_kernel_bench.py --slots 16384 --pad-to 64 \
-        --precisions bf16x3 --misses 0.6 --settings 64,64,4,3,8 64,64,4,3,8,evict_first \
+        --precisions bf16x3 --xla-precisions --misses 0.6 --settings 64,64,4,3,8 \
+        64,64,4,3,8,evict_first 128,64,4,3,8 128,64,8,3,8 \
         64,64,8,3,8 64,64,4,4,8 64,64,4,2,8 64,128,4,3,8 32,64,4,3,8 \
         --json "$out/tile-kernel-settings.json" 2>&1 | grep -v "^{"
     ;;

@@ -147,29 +147,30 @@ def gathered_tile_products(
         out_refs, p_out_ref = (refs[:-1], refs[-1]) if update else (refs, None)
         pos = position_ref[pl.program_id(0)]
         first_step = pl.program_id(2) * steps_per
+        rows = rows_ref[...]
+        # a lane group with no episode (a tile's last, when its position has few) loads nothing
+        busy = (pos >= 0) & (jnp.min(rows) < num_e)
 
-        @pl.when(pos < 0)
+        @pl.when(~busy)
         def _():
             for (_, size), out_ref in zip(pieces, out_refs, strict=True):
                 out_ref[...] = jnp.zeros((lanes, size), jnp.float32)
 
-        @pl.when(pos >= 0)
+        @pl.when(busy)
         def _():
-            rows = rows_ref[...]
             used = rows < num_e  # an unused lane loads zeros
-            if interpret:
-                rows = jnp.minimum(rows, num_e)
+            lane_rows = jnp.minimum(rows, num_e) if interpret else rows
             if update:
-                v = pltriton.load(view_ref.at[rows], mask=used, other=-1)
+                v = pltriton.load(view_ref.at[lane_rows], mask=used, other=-1)
                 hit = v >= 0
-                n = pltriton.load(norm_ref.at[rows], mask=hit, other=1.0)
+                n = pltriton.load(norm_ref.at[lane_rows], mask=hit, other=1.0)
                 v = jnp.maximum(v, 0)
 
             def step(i, accs):
                 cols = pl.multiple_of((first_step + i) * chunk, chunk) + jnp.arange(chunk)
                 col_ok = cols < num_a if ragged else jnp.ones(chunk, bool)
                 x = pltriton.load(
-                    p_ref.at[rows[:, None], cols[None, :]],
+                    p_ref.at[lane_rows[:, None], cols[None, :]],
                     mask=used[:, None] & col_ok[None, :],
                     other=0.0,
                     eviction_policy=belief_eviction,
@@ -180,7 +181,7 @@ def gathered_tile_products(
                         blocks_ref.at[pos, v[:, None], cols[None, :]], mask=upd, other=0.0
                     )
                     x = jnp.where(upd, x * (1.0 - b) / n[:, None], x)
-                    pltriton.store(p_out_ref.at[rows[:, None], cols[None, :]], x, mask=upd)
+                    pltriton.store(p_out_ref.at[lane_rows[:, None], cols[None, :]], x, mask=upd)
                 out = []
                 for (first, size), acc in zip(pieces, accs, strict=True):
                     block_rows = first + jnp.arange(size)

@@ -108,6 +108,38 @@ def test_kernel_applies_the_misses_before_its_products(num_e, num_a, seed, split
         np.testing.assert_allclose(np.asarray(out)[t][used], want, rtol=0, atol=2e-6 * num_a)
 
 
+@settings(max_examples=6)
+@given(num_e=st.integers(1, 40), seed=st.integers(0, 2**31 - 1))
+def test_kernel_on_the_loops_tile_layout_with_empty_lane_groups(num_e, seed):
+    """planner.tile_layout fills each position's tiles lane by lane, so a position with few
+    episodes leaves whole lane groups empty, which the kernel skips: its updated beliefs and
+    products are still NumPy's for every active episode, and inactive ones keep their beliefs."""
+    rng = np.random.default_rng(seed)
+    num_a, num_r, num_p, tile = 70, 17, 5, 16
+    p = rng.random((num_e, num_a), np.float32)
+    blocks = rng.random((num_p, num_r, num_a), np.float32)
+    position = rng.integers(0, num_p, num_e).astype(np.int32)
+    active = rng.random(num_e) < 0.9
+    rows, tile_position = planner.tile_layout(
+        jnp.asarray(position), jnp.asarray(active), num_p, tile
+    )
+    view = np.where(rng.random(num_e) < 0.6, rng.integers(0, num_r, num_e), -1).astype(np.int32)
+    norm = rng.uniform(0.2, 1.0, num_e).astype(np.float32)
+    out, got_p = gathered_tile_products(
+        p, blocks, rows, tile_position, (view, norm), rows_per_program=4, chunk=32,
+        interpret=True,
+    )  # fmt: skip
+    want_p = p.copy()
+    hit = active & (view >= 0)
+    b = blocks[position[hit], view[hit]]
+    want_p[hit] = p[hit] * (1 - b) / norm[hit, None]
+    np.testing.assert_allclose(np.asarray(got_p), want_p, rtol=1e-6, atol=0)
+    scores = np.asarray(planner.untile(out, rows, num_e))
+    want = np.einsum("ea,era->er", want_p.astype(np.float64), blocks[position].astype(np.float64))
+    np.testing.assert_allclose(scores[active], want[active], rtol=0, atol=2e-6 * num_a)
+    assert not scores[~active].any()
+
+
 def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
     config = dataclasses.replace(coarse_config, view_layout="dense")
     tables = episode.view_tables(coarse_room, config, params)
