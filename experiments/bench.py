@@ -59,23 +59,44 @@ def machine() -> str:
     return f"{dev.platform}:{getattr(dev, 'device_kind', dev)} | host {cpu} x{os.cpu_count()}"
 
 
-def add_voxel_splits(ap: argparse.ArgumentParser) -> None:
-    """The ``--voxel-splits`` option of the GPU scripts (:func:`set_voxel_splits`)."""
-    ap.add_argument(
-        "--voxel-splits",
-        type=int,
-        default=None,
-        help="tile_kernel.VOXEL_SPLITS for this process's Pallas kernel (default: the module's)",
-    )
+KERNEL_OPTIONS = {  # option: (tile_kernel's setting, smallest allowed)
+    "voxel_splits": ("VOXEL_SPLITS", 1),
+    "lanes": ("LANES", 16),
+    "num_warps": ("NUM_WARPS", 1),
+    "num_stages": ("NUM_STAGES", 1),
+}
 
 
-def set_voxel_splits(a: argparse.Namespace) -> None:
-    """Set tile_kernel.VOXEL_SPLITS from ``--voxel-splits``, before anything is traced (it is
-    read when the kernel is traced, so one process runs one value)."""
-    if a.voxel_splits is not None:
-        if a.voxel_splits < 1:
-            raise SystemExit(f"--voxel-splits = {a.voxel_splits}; allowed >= 1")
-        tile_kernel.VOXEL_SPLITS = a.voxel_splits
+def add_kernel_options(ap: argparse.ArgumentParser) -> None:
+    """The Pallas kernel's settings as options of the GPU scripts (:func:`set_kernel_options`):
+    ``--voxel-splits``, ``--lanes``, ``--num-warps``, ``--num-stages``."""
+    for option, (setting, _) in KERNEL_OPTIONS.items():
+        ap.add_argument(
+            "--" + option.replace("_", "-"),
+            type=int,
+            default=None,
+            help=f"tile_kernel.{setting} for this process's Pallas kernel (default: the module's)",
+        )
+
+
+def set_kernel_options(a: argparse.Namespace) -> None:
+    """Set tile_kernel's settings from :func:`add_kernel_options`' options, before anything is
+    traced (they are read when the kernel is traced, so one process runs one setting)."""
+    for option, (setting, low) in KERNEL_OPTIONS.items():
+        value = getattr(a, option)
+        if value is None:
+            continue
+        if value < low or (option == "lanes" and value & (value - 1)):
+            allowed = ">= 16, a power of two" if option == "lanes" else f">= {low}"
+            raise SystemExit(f"--{option.replace('_', '-')} = {value}; allowed {allowed}")
+        setattr(tile_kernel, setting, value)
+
+
+def kernel_settings() -> dict:
+    """tile_kernel's settings now, for a record."""
+    return {
+        option: getattr(tile_kernel, setting) for option, (setting, _) in KERNEL_OPTIONS.items()
+    }
 
 
 def bench_reference(world, config, params, episodes: int, key) -> dict:

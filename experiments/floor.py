@@ -36,16 +36,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, planner, results, tile_kernel
+from jaxsearch import episode, planner, results
 from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import (
-    add_voxel_splits,  # noqa: E402
+    add_kernel_options,  # noqa: E402
     bench_reference,  # noqa: E402
+    kernel_settings,  # noqa: E402
     machine,  # noqa: E402
-    set_voxel_splits,  # noqa: E402
+    set_kernel_options,  # noqa: E402
     timed_twice,  # noqa: E402
 )
 
@@ -139,7 +140,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         "tiles_at_once": config.score_tiles_at_once,
         "score_precision": config.score_precision,
         "score_kernel": config.score_kernel,
-        "voxel_splits": tile_kernel.VOXEL_SPLITS,
+        **kernel_settings(),
         "update_in_kernel": episode.defers_update(config),
     }
 
@@ -176,9 +177,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
     ap.add_argument("--json", type=Path, default=None)
-    add_voxel_splits(ap)
+    add_kernel_options(ap)
     a = ap.parse_args(argv)
-    set_voxel_splits(a)
+    set_kernel_options(a)
     if a.quick:
         a.slots, a.tiles, a.bandwidth_mib, a.rounds = [256], [32], 256, 2
     key = jax.random.PRNGKey(0)

@@ -24,7 +24,7 @@ from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import add_voxel_splits, set_voxel_splits  # noqa: E402
+from bench import add_kernel_options, set_kernel_options  # noqa: E402
 
 
 def check_attention(seed: int) -> int:
@@ -82,19 +82,28 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="room")
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--slots",
+        type=int,
+        default=StaticConfig().episode_chunk,
+        help="StaticConfig.episode_chunk: fewer than --episodes streams them (slots refilled)",
+    )
     ap.add_argument("--attention", action="store_true", help="check the attention pipeline")
     ap.add_argument(
         "--score-precision", default="highest", choices=SCORE_PRECISIONS, help="of the scoring"
     )
     ap.add_argument("--score-kernel", default="xla", choices=SCORE_KERNELS, help="of the scoring")
-    add_voxel_splits(ap)
+    add_kernel_options(ap)
     a = ap.parse_args(argv)
-    set_voxel_splits(a)
+    set_kernel_options(a)
     if a.attention:
         return check_attention(a.seed)
     config, params = (
         StaticConfig(
-            max_actions=40, score_precision=a.score_precision, score_kernel=a.score_kernel
+            max_actions=40,
+            episode_chunk=a.slots,
+            score_precision=a.score_precision,
+            score_kernel=a.score_kernel,
         ),
         Params(),
     )
@@ -118,7 +127,7 @@ def main(argv=None) -> int:
     finite = all(np.isfinite(res[k]).all() for k in ("time_s", "distance_m", "final_p_out"))
     print(
         f"device {jax.devices()[0]}, score_precision {a.score_precision}, "
-        f"score_kernel {a.score_kernel}: "
+        f"score_kernel {a.score_kernel}, {a.slots} slots: "
         f"{same}/{a.episodes} episodes identical to the reference; "
         f"finite={finite}"
     )

@@ -35,6 +35,11 @@
 #                                             fused kernel in each), a GPU profile of the loop,
 #                                             the GPU kernel tests, then the isolated kernel
 #                                             over Triton settings
+#   bash experiments/gpu_session.sh settings  the fused kernel's Triton settings and XLA's command
+#                                             buffers (CUDA graphs) over the loop's while and
+#                                             conds: the floor at 16384 slots for each, a GPU
+#                                             profile with command buffers, then the reference
+#                                             check of room and office streamed through 64 slots
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -179,6 +184,27 @@ refill)
         64,64,4,3,8,evict_first 128,64,4,3,8 128,64,8,3,8 \
         64,64,8,3,8 64,64,4,4,8 64,64,4,2,8 64,128,4,3,8 32,64,4,3,8 \
         --json "$out/tile-kernel-settings.json" 2>&1 | grep -v "^{"
+    ;;
+settings)
+    floor="python experiments/floor.py --scene office --layouts dense --slots 16384 --tiles 128"
+    fast="--rounds 2 --precisions bf16x3 --kernels pallas"
+    graphs="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+    timeout 70 $floor $fast --json "$out/floor-fused.json" 2>&1 | grep "^| dense"
+    timeout 70 $floor $fast --num-stages 2 --json "$out/floor-fused-stages2.json" 2>&1 \
+        | grep "^| dense"
+    timeout 70 $floor $fast --lanes 128 --num-warps 8 --json "$out/floor-fused-lanes128.json" \
+        2>&1 | grep "^| dense"
+    timeout 70 $floor $fast --lanes 128 --num-warps 8 --num-stages 2 \
+        --json "$out/floor-fused-lanes128-stages2.json" 2>&1 | grep "^| dense"
+    XLA_FLAGS="$graphs" timeout 90 $floor $fast --json "$out/floor-fused-graphs.json" 2>&1 \
+        | grep "^| dense\|rror" | head -5
+    XLA_FLAGS="$graphs" timeout 70 python experiments/profile_loop.py --slots 16384 --rounds 2 \
+        --tile 128 --score-kernel pallas --score-precision bf16x3 --top 12 \
+        --json "$out/profile-loop-graphs.json" 2>&1 | grep -v "^W1\|^I1" | tail -16
+    check="python experiments/gpu_check.py --episodes 200 --slots 64 --score-precision bf16x3"
+    timeout 60 $check --scene office --score-kernel pallas 2>&1 | tail -1
+    timeout 60 $check --scene room --score-kernel pallas 2>&1 | tail -1
+    XLA_FLAGS="$graphs" timeout 60 $check --scene office --score-kernel pallas 2>&1 | tail -1
     ;;
 confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"

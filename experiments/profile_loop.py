@@ -9,9 +9,9 @@ argument, as ``bench.py`` times it), reports looks/s of a second call, and profi
 under ``jax.profiler.trace``.  The trace is read back with ``jax.profiler.ProfileData``.  On the
 CPU each XLA kernel's time is summed over the threads that ran it (thread time, so on a 2-core
 CPU about twice the wall time), and the wrappers that only contain other kernels (thunk
-executors, loops, conds, waits) are left out.  On a GPU only the device's planes are read: the
-kernels on its streams (GPU time, kernel names as launched) and, apart, its "XLA Ops" line (HLO
-instruction names).  Kernel names are XLA's (``ynn_fusion`` is a product, on the CPU).
+executors, loops, conds, waits) are left out.  On a GPU only the kernels on the device's
+streams are read (GPU time; the wall time they leave idle is the launches' and the host's).
+Kernel names are XLA's (``ynn_fusion`` is a product, on the CPU; ``kernel`` is the Pallas one).
 """
 
 from __future__ import annotations
@@ -32,17 +32,15 @@ from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConf
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import add_voxel_splits, machine, set_voxel_splits  # noqa: E402
+from bench import add_kernel_options, machine, set_kernel_options  # noqa: E402
 
 # events that only wrap other kernels (their time is the kernels' inside them, or waiting)
 WRAPPERS = ("ThunkExecutor", "SlinkyThreadPool", "while", "cond", "$")
 
 
-def kernel_times(trace_dir: Path, line_kind: str = "kernels") -> dict[str, dict]:
-    """{kernel name: {"thread_s": summed duration, "calls": count}} from a profiler trace.
-
-    ``line_kind``: "kernels" (the CPU's threads, or a GPU's streams) or "ops" (a GPU's XLA Ops
-    line: HLO instructions)."""
+def kernel_times(trace_dir: Path) -> dict[str, dict]:
+    """{kernel name: {"thread_s": summed duration, "calls": count}} from a profiler trace (the
+    CPU's threads, or a GPU's streams)."""
     (path,) = trace_dir.glob("**/*.xplane.pb")
     data = jax.profiler.ProfileData.from_file(str(path))
     gpu = [p for p in data.planes if p.name.startswith("/device:GPU")]
@@ -50,11 +48,7 @@ def kernel_times(trace_dir: Path, line_kind: str = "kernels") -> dict[str, dict]
     calls: collections.Counter = collections.Counter()
     for plane in gpu or data.planes:
         for line in plane.lines:
-            if gpu:
-                wanted = line.name == "XLA Ops" if line_kind == "ops" else "Stream" in line.name
-                if not wanted:
-                    continue
-            elif line.name == "python":
+            if (gpu and "Stream" not in line.name) or line.name == "python":
                 continue
             for ev in line.events:
                 if not gpu and ev.name.startswith(WRAPPERS):
@@ -86,9 +80,9 @@ def main(argv=None) -> int:
     ap.add_argument("--score-precision", default="highest", choices=SCORE_PRECISIONS)
     ap.add_argument("--top", type=int, default=12, help="kernels to print")
     ap.add_argument("--json", type=Path, default=None)
-    add_voxel_splits(ap)
+    add_kernel_options(ap)
     a = ap.parse_args(argv)
-    set_voxel_splits(a)
+    set_kernel_options(a)
     config = StaticConfig(
         episode_chunk=a.slots,
         view_layout=a.layout,
@@ -111,7 +105,6 @@ def main(argv=None) -> int:
         with jax.profiler.trace(tmp):
             jax.block_until_ready(run(jax.random.fold_in(key, 1), tables))
         kernels = kernel_times(Path(tmp))
-        ops = kernel_times(Path(tmp), "ops")
     in_kernels = sum(k["thread_s"] for k in kernels.values())
     print(f"machine: {machine()}")
     print(
@@ -119,9 +112,6 @@ def main(argv=None) -> int:
         f"({run_s:.3f} s); {in_kernels:.3f} s of kernel time"
     )
     print_table(kernels, a.top)
-    if ops != kernels:
-        print("XLA ops:")
-        print_table(ops, a.top)
     if a.json:
         rec = {
             "scene": a.scene,
@@ -134,7 +124,6 @@ def main(argv=None) -> int:
             "score_precision": a.score_precision,
             "tile": a.tile,
             "kernels": kernels,
-            "ops": ops,
         }
         results.write_json({"machine": machine(), "records": [rec]}, a.json)
     return 0

@@ -262,7 +262,11 @@ def _kernel_scores(tables, position, p, active, tile, precision, kernel, miss=No
         tile_rows,
         tile_position,
         miss,
-        voxel_splits=tile_kernel.VOXEL_SPLITS,  # read when traced (experiments set it)
+        # the module's settings, read when traced (experiments set them)
+        rows_per_program=tile_kernel.LANES,
+        voxel_splits=tile_kernel.VOXEL_SPLITS,
+        num_warps=tile_kernel.NUM_WARPS,
+        num_stages=tile_kernel.NUM_STAGES,
         precision=precision,
         interpret=kernel == "pallas_interpret",
     )

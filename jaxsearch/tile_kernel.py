@@ -36,6 +36,8 @@ VOXEL_MULTIPLE = 64
 LANES = 64  # belief rows per kernel program (the best of the settings measured)
 CHUNK = 64  # voxels per step of a program
 VOXEL_SPLITS = 8  # programs per lane group, each over 1/8 of the voxels (the best measured)
+NUM_WARPS = 4  # Triton's warps per program
+NUM_STAGES = 3  # Triton's software pipelining stages of a program's loop
 
 
 def kernel_tile(tile: int) -> int:
@@ -100,8 +102,8 @@ def gathered_tile_products(
     voxel_splits: int = VOXEL_SPLITS,
     precision: str = "highest",
     interpret: bool = False,
-    num_warps: int = 4,
-    num_stages: int = 3,
+    num_warps: int = NUM_WARPS,
+    num_stages: int = NUM_STAGES,
     belief_eviction: str | None = None,
 ) -> jax.Array | tuple[jax.Array, jax.Array]:
     """Each tile's beliefs times its position's block, f32[N_t, T, R] (zero rows for a tile at

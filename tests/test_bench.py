@@ -60,19 +60,24 @@ def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
     assert "| sparse |" in table and "| dense |" in table
 
 
-def test_floor_runs_the_kernel_with_the_update_fused_and_a_voxel_split(tmp_path):
+def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
     out = tmp_path / "floor.json"
     args = "--scene room --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 --layouts dense"
     run("floor.py", *args.split(), "--kernels", "pallas_interpret", "--voxel-splits", "2",
-        "--json", str(out))  # fmt: skip
+        "--lanes", "16", "--num-stages", "2", "--json", str(out))  # fmt: skip
     (rec,) = json.loads(out.read_text())["records"]
     assert rec["score_kernel"] == "pallas_interpret" and rec["voxel_splits"] == 2
+    assert rec["lanes"] == 16 and rec["num_stages"] == 2 and rec["num_warps"] == 4
     assert rec["update_in_kernel"] and 0 < rec["fraction_of_floor"] < 1
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "experiments" / "floor.py"), "--voxel-splits", "0"],
-        cwd=ROOT, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode != 0 and "--voxel-splits = 0; allowed >= 1" in proc.stderr
+    for option, message in [
+        ("--voxel-splits=0", "--voxel-splits = 0; allowed >= 1"),
+        ("--lanes=24", "--lanes = 24; allowed >= 16, a power of two"),
+    ]:
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / "experiments" / "floor.py"), option],
+            cwd=ROOT, capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert proc.returncode != 0 and message in proc.stderr
 
 
 def test_look_profile_times_every_stage_and_its_checks_hold(tmp_path):
