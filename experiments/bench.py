@@ -75,7 +75,8 @@ def add_kernel_options(ap: argparse.ArgumentParser) -> None:
             "--" + option.replace("_", "-"),
             type=int,
             default=None,
-            help=f"tile_kernel.{setting} for this process's Pallas kernel (default: the module's)",
+            help=f"tile_kernel.{setting} for this process's Pallas kernel (default: the module's, "
+            f"{getattr(tile_kernel, setting)})",
         )
 
 

@@ -40,6 +40,9 @@
 #                                             conds: the floor at 16384 slots for each, a GPU
 #                                             profile with command buffers, then the reference
 #                                             check of room and office streamed through 64 slots
+#   bash experiments/gpu_session.sh defaults  the kernel's defaults: the GPU kernel tests, the floor
+#                                             at 16384 slots, the reference check of office and
+#                                             room (400 episodes through 200 slots, tile 128)
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
 set -u
@@ -205,6 +208,16 @@ settings)
     timeout 60 $check --scene office --score-kernel pallas 2>&1 | tail -1
     timeout 60 $check --scene room --score-kernel pallas 2>&1 | tail -1
     XLA_FLAGS="$graphs" timeout 60 $check --scene office --score-kernel pallas 2>&1 | tail -1
+    ;;
+defaults)
+    timeout 90 python -m pytest -q -p no:cacheprovider tests/test_planner.py -k "kernel" \
+        2>&1 | tail -2
+    timeout 80 python experiments/floor.py --scene office --layouts dense --slots 16384 \
+        --tiles 128 --rounds 2 --precisions bf16x3 --kernels pallas \
+        --json "$out/floor-fused.json" 2>&1 | grep "^| dense"
+    check="python experiments/gpu_check.py --score-precision bf16x3 --score-kernel pallas"
+    timeout 80 $check --scene office --episodes 400 --slots 200 2>&1 | tail -1
+    timeout 60 $check --scene room --episodes 400 --slots 200 2>&1 | tail -1
     ;;
 confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"

@@ -33,10 +33,10 @@ from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as pltriton
 
 VOXEL_MULTIPLE = 64
-LANES = 64  # belief rows per kernel program (the best of the settings measured)
+LANES = 128  # belief rows per kernel program (with 8 warps, the best of the settings measured)
 CHUNK = 64  # voxels per step of a program
 VOXEL_SPLITS = 8  # programs per lane group, each over 1/8 of the voxels (the best measured)
-NUM_WARPS = 4  # Triton's warps per program
+NUM_WARPS = None  # Triton's warps per program; None: one per 16 lanes (64 lanes 4, 128 lanes 8)
 NUM_STAGES = 3  # Triton's software pipelining stages of a program's loop
 
 
@@ -102,7 +102,7 @@ def gathered_tile_products(
     voxel_splits: int = VOXEL_SPLITS,
     precision: str = "highest",
     interpret: bool = False,
-    num_warps: int = NUM_WARPS,
+    num_warps: int | None = NUM_WARPS,
     num_stages: int = NUM_STAGES,
     belief_eviction: str | None = None,
 ) -> jax.Array | tuple[jax.Array, jax.Array]:
@@ -122,7 +122,8 @@ def gathered_tile_products(
             lane group, each over its own 1 / voxel_splits of the voxels (their partial products
             are summed after the kernel; more programs keep more loads in flight); precision:
             one of ``config.KERNEL_PRECISIONS`` ("highest": float32 on the CUDA cores);
-            interpret: run in Pallas's interpreter (any backend, for tests); num_warps,
+            interpret: run in Pallas's interpreter (any backend, for tests); num_warps (None:
+            one per 16 lanes, the pairs measured best: 64 lanes with 4, 128 with 8),
             num_stages: Triton's; belief_eviction: Triton's eviction policy for the belief
             loads (None, "evict_first", "evict_last").
     Returns:
@@ -202,7 +203,11 @@ def gathered_tile_products(
 
     whole = lambda a: pl.BlockSpec(a.shape, lambda t, s, k: (0,) * a.ndim)  # noqa: E731
     params = (
-        None if interpret else pltriton.CompilerParams(num_warps=num_warps, num_stages=num_stages)
+        None
+        if interpret
+        else pltriton.CompilerParams(
+            num_warps=num_warps or max(1, lanes // 16), num_stages=num_stages
+        )
     )
     extra = (view, norm) if update else ()
     outs = pl.pallas_call(

@@ -67,7 +67,7 @@ def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
         "--lanes", "16", "--num-stages", "2", "--json", str(out))  # fmt: skip
     (rec,) = json.loads(out.read_text())["records"]
     assert rec["score_kernel"] == "pallas_interpret" and rec["voxel_splits"] == 2
-    assert rec["lanes"] == 16 and rec["num_stages"] == 2 and rec["num_warps"] == 4
+    assert rec["lanes"] == 16 and rec["num_stages"] == 2 and rec["num_warps"] is None
     assert rec["update_in_kernel"] and 0 < rec["fraction_of_floor"] < 1
     for option, message in [
         ("--voxel-splits=0", "--voxel-splits = 0; allowed >= 1"),
