@@ -64,15 +64,31 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def scoring_choice(kernel: str, precision: str, backend: str) -> tuple[str, str]:
+    """``--score-kernel`` and ``--score-precision`` with "auto" resolved for the JAX ``backend``
+    ("cpu", "gpu", ...): on a GPU the Pallas kernel in bf16x3 (5.2x XLA's float32 loop in the
+    office on an H100, every checked episode identical to the NumPy reference: BENCHMARKS.md),
+    elsewhere XLA in float32.  An "auto" precision with a chosen kernel is bf16x3 for "pallas"
+    and float32 otherwise."""
+    if kernel == "auto":
+        kernel = "pallas" if backend == "gpu" else "xla"
+    if precision == "auto":
+        precision = "bf16x3" if kernel == "pallas" else "highest"
+    return kernel, precision
+
+
 def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
+    import jax
+
+    kernel, precision = scoring_choice(a.score_kernel, a.score_precision, jax.default_backend())
     config = StaticConfig(
         voxel_size_m=a.voxel_mm / 1000.0,
         max_actions=a.max_actions,
         placement=a.placement,
         position_spacing_m=a.position_spacing,
         episode_chunk=max(a.chunk, 1),
-        score_precision=a.score_precision,
-        score_kernel=a.score_kernel,
+        score_precision=precision,
+        score_kernel=kernel,
     )
     profile = DetectionProfile(d_min_m=a.d_min, d_max_m=a.d_max)
     params = Params(
@@ -285,15 +301,17 @@ def build_parser() -> argparse.ArgumentParser:
     speed = run.add_argument_group("scoring (speed; the same decisions up to rounding)")
     speed.add_argument(
         "--score-precision",
-        choices=SCORE_PRECISIONS,
-        default="highest",
-        help="the scoring products: float32 (default) or a GPU tensor-core split",
+        choices=("auto",) + SCORE_PRECISIONS,
+        default="auto",
+        help="the scoring products: float32 ('highest') or a GPU tensor-core split; auto "
+        "(default): bf16x3 with the Pallas kernel, float32 otherwise",
     )
     speed.add_argument(
         "--score-kernel",
-        choices=SCORE_KERNELS,
-        default="xla",
-        help="XLA (default) or the Pallas kernel (GPU; fastest with --score-precision bf16x3)",
+        choices=("auto",) + SCORE_KERNELS,
+        default="auto",
+        help="XLA or the Pallas kernel (GPU only); auto (default): the Pallas kernel on a GPU "
+        "(the fastest), XLA elsewhere",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(

@@ -926,8 +926,8 @@ def _check_inputs(world: World, config: StaticConfig, params: Params) -> None:
                 f"{now!r}; build the world with the same config"
             )
     check_compatible(config, params)
+    planner.check_score_kernel(config.score_kernel)  # first: a kernel off a GPU says so
     planner.check_score_precision(config.score_precision)
-    planner.check_score_kernel(config.score_kernel)
 
 
 def canonical_params(params: Params) -> Params:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import results
-from jaxsearch.cli import main
+from jaxsearch.cli import main, scoring_choice
 from jaxsearch.montecarlo import run_monte_carlo
 
 
@@ -114,11 +114,30 @@ def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
     assert meta["params"]["model"]["b_max"] == pytest.approx(load_profile()["fit"]["b_max"])
 
 
+@pytest.mark.parametrize(
+    "kernel, precision, backend, want",
+    [
+        ("auto", "auto", "gpu", ("pallas", "bf16x3")),
+        ("auto", "auto", "cpu", ("xla", "highest")),
+        ("xla", "auto", "gpu", ("xla", "highest")),
+        ("pallas", "auto", "gpu", ("pallas", "bf16x3")),
+        ("pallas_interpret", "auto", "cpu", ("pallas_interpret", "highest")),
+        ("auto", "tf32x3", "gpu", ("pallas", "tf32x3")),
+        ("xla", "bf16x3", "cpu", ("xla", "bf16x3")),  # chosen values pass as given
+    ],
+)
+def test_auto_scoring_is_the_kernel_on_a_gpu_and_xla_elsewhere(kernel, precision, backend, want):
+    assert scoring_choice(kernel, precision, backend) == want
+
+
 def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
     small = (
         "run --scene room --voxel-mm 100 --episodes 8 --chunk 8 --seed 2 --max-actions 20 --quiet"
     )
     assert main(small.split() + ["--out", str(tmp_path / "xla.parquet")]) == 0
+    meta = json.loads((tmp_path / "xla.json").read_text())  # "auto", resolved and recorded
+    want_kernel = "pallas" if jax.default_backend() == "gpu" else "xla"
+    assert meta["config"]["score_kernel"] == want_kernel
     kernel = ["--score-kernel", "pallas_interpret", "--out", str(tmp_path / "kernel.parquet")]
     assert main(small.split() + kernel) == 0
     meta = json.loads((tmp_path / "kernel.json").read_text())
