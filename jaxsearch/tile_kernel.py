@@ -16,11 +16,12 @@ read.  The search loop defers each miss to the next iteration's scoring for this
 Its loads vectorize only when every belief row starts on a 16-byte boundary, so the search
 loop pads the beliefs and tables to a multiple of ``VOXEL_MULTIPLE`` voxels when it uses the
 kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured (office, 16384 beliefs, H100;
-BENCHMARKS.md): with padded rows, bf16x3 products and 8 voxel splits it scores a batch in
-2.39 ms (XLA's default loop: 12.9 ms), 3.72 ms with 60% of the beliefs updated
-(``experiments/tile_kernel_bench.py``), and the whole search with the update fused streamed
-3.0x the default looks/s, 32.8% of the bandwidth floor (``experiments/floor.py --kernels``).
-Unpadded, or in float32 (the CUDA cores), it is slower than XLA's best.
+BENCHMARKS.md): with padded rows, bf16x3 products and 8 voxel splits, 64 lanes per program
+scored a batch in 2.08 ms (XLA's default loop: 12.2 ms) and 3.42 ms with 60% of the beliefs
+updated, 128 lanes with 8 warps 2.37 and 2.94 ms (``experiments/tile_kernel_bench.py``); the
+whole search with the update fused and 128 lanes streamed 5.2x the default looks/s, 66% of the
+bandwidth floor (``experiments/floor.py --kernels pallas``).  Unpadded, or in float32 (the CUDA
+cores), it is slower than XLA's best.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxsearch import episode, planner
@@ -76,6 +76,7 @@ def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
         assert whole[k].tobytes() == small[k].tobytes(), k
 
 
+@settings(max_examples=12)  # each shape compiles anew
 @given(
     rows=st.integers(1, 40),
     rows_at_once=st.integers(1, 50),
