@@ -760,7 +760,8 @@ def run_stream(
     return jax.tree.map(lambda x: x[:num], out[4])
 
 
-REFILL_ROWS = 256
+REFILL_ROWS = 256  # rows per scatter of a refill (0: a select over every row)
+REFILL_ROWS_CPU = 0  # on the CPU
 
 
 def refill_rows(
@@ -768,13 +769,20 @@ def refill_rows(
 ) -> jax.Array:
     """``p`` (f32[S, A]) with ``row`` (f32[A]) written into the rows where ``refill`` (bool[S]).
 
-    The refilled rows are written ``rows_at_once`` (default ``REFILL_ROWS``, read when traced)
-    at a time, in as many scatters as they need, so that the cost is that of the refilled rows.
-    A select over all S rows read and wrote every belief whenever any episode ended (nearly
-    every iteration at 16384 slots): one more pass over the beliefs, as large as the scoring's
-    read."""
+    The refilled rows are written ``rows_at_once`` at a time, in as many scatters as they need,
+    so that the cost is that of the refilled rows; 0 selects over all S rows instead.  The
+    default, read when traced, is ``REFILL_ROWS`` (256), or ``REFILL_ROWS_CPU`` (0) on the CPU.
+    On an H100 the select read and wrote every belief whenever any episode ended (nearly every
+    iteration at 16384 slots), a pass as large as the scoring's read, and the scatters streamed
+    1.76x more looks/s.  On the 2-core CPU XLA fuses the select into a neighbouring pass, while
+    its scatter costs about 1.5 ms per 256 rows at 17 329 voxels; the room streamed slower with
+    the scatters in three runs of three (BENCHMARKS.md)."""
+    if rows_at_once is None:
+        rows_at_once = REFILL_ROWS_CPU if jax.default_backend() == "cpu" else REFILL_ROWS
+    if rows_at_once == 0:
+        return jnp.where(refill[:, None], row[None], p)
     num_s = p.shape[0]
-    chunk = max(1, min(rows_at_once or REFILL_ROWS, num_s))
+    chunk = max(1, min(rows_at_once, num_s))
     padded = -(-num_s // chunk) * chunk
     idx = jnp.nonzero(refill, size=padded, fill_value=num_s)[0].astype(jnp.int32)
     block = jnp.broadcast_to(row, (chunk,) + row.shape)

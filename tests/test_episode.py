@@ -79,7 +79,7 @@ def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
 @settings(max_examples=12)  # each shape compiles anew
 @given(
     rows=st.integers(1, 40),
-    rows_at_once=st.integers(1, 50),
+    rows_at_once=st.integers(0, 50),  # 0: the select
     seed=st.integers(0, 2**31 - 1),
 )
 def test_refill_rows_writes_the_row_into_exactly_the_refilled_rows(rows, rows_at_once, seed):
@@ -95,12 +95,14 @@ def test_refill_rows_writes_the_row_into_exactly_the_refilled_rows(rows, rows_at
 def test_streamed_run_is_the_same_when_refills_take_several_scatters(
     coarse_room, coarse_config, params, monkeypatch
 ):
-    """With one row per scatter (many scatters per refill), a streamed run equals the default."""
+    """With one row per scatter (many scatters per refill), a streamed run equals the default
+    (on the CPU, the select over every row)."""
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
     config = coarse_config.replace(episode_chunk=8)
     whole = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
     episode._run_with_tables.clear_cache()
     monkeypatch.setattr(episode, "REFILL_ROWS", 1)
+    monkeypatch.setattr(episode, "REFILL_ROWS_CPU", 1)
     try:
         one_row = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
     finally:
