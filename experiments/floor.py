@@ -53,13 +53,7 @@ from bench import (
 
 def best_time(fn, *args, repeats: int = 5) -> float:
     """Smallest wall time (s) of ``fn(*args)`` over ``repeats`` calls after one warm-up."""
-    jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    return best_time_donated(fn, lambda: args, repeats)
 
 
 def best_time_donated(fn, make_args, repeats: int = 5) -> float:
