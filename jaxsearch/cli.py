@@ -77,6 +77,29 @@ def scoring_choice(kernel: str, precision: str, backend: str) -> tuple[str, str]
     return kernel, precision
 
 
+def _fit_scoring(a: argparse.Namespace, world, config: StaticConfig) -> StaticConfig:
+    """``config`` with XLA's scoring instead of an "auto"-chosen Pallas kernel when ``world``'s
+    dense view tables exceed ``config.dense_tables_max_bytes``: the kernel needs the dense
+    tables, and the "auto" layout would keep such a scene compact (``episode.table_layout``)."""
+    import jax
+
+    from jaxsearch import episode
+
+    if a.score_kernel != "auto" or config.score_kernel == "xla":
+        return config
+    kernel, precision = scoring_choice("xla", a.score_precision, jax.default_backend())
+    xla = config.replace(score_kernel=kernel, score_precision=precision)
+    if episode.table_layout(world, xla) == "dense":
+        return config
+    print(
+        "--score-kernel auto: this scene's dense view tables exceed "
+        f"{config.dense_tables_max_bytes / 2**30:.1f} GiB, so the scoring is XLA's on compact "
+        "tables (--score-kernel pallas forces the kernel and dense tables)",
+        file=sys.stderr,
+    )
+    return xla
+
+
 def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
     import jax
 
@@ -175,6 +198,11 @@ def cmd_run(a: argparse.Namespace) -> int:
         world = search.world
     else:
         world = load_world(a.scene, config)
+    fitted = _fit_scoring(a, world, config)
+    if fitted is not config and search is not None:  # the search holds its config
+        search = RenderedSearch(resolve(a.scene), fitted)
+        world = search.world
+    config = fitted
     print(
         f"scene {world.name}: grid {world.shape} at {config.voxel_size_m * 1000:.0f} mm, "
         f"{world.num_admissible} admissible voxels, {world.num_positions} positions, "

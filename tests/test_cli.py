@@ -1,3 +1,4 @@
+import argparse
 import functools
 import json
 import subprocess
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import results
-from jaxsearch.cli import main, scoring_choice
+from jaxsearch.cli import _fit_scoring, main, scoring_choice
 from jaxsearch.montecarlo import run_monte_carlo
 
 
@@ -128,6 +129,22 @@ def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
 )
 def test_auto_scoring_is_the_kernel_on_a_gpu_and_xla_elsewhere(kernel, precision, backend, want):
     assert scoring_choice(kernel, precision, backend) == want
+
+
+def test_auto_scoring_falls_back_to_xla_where_dense_tables_do_not_fit(
+    coarse_room, coarse_config, capsys
+):
+    """An "auto"-chosen kernel (as on a GPU) needs dense tables; a scene whose dense tables exceed
+    dense_tables_max_bytes is scored by XLA on compact tables instead, and says so."""
+    a = argparse.Namespace(score_kernel="auto", score_precision="auto")
+    kernel = coarse_config.replace(score_kernel="pallas", score_precision="bf16x3")
+    assert _fit_scoring(a, coarse_room, kernel) is kernel  # the room's tables fit
+    small = kernel.replace(dense_tables_max_bytes=1 << 10)
+    fitted = _fit_scoring(a, coarse_room, small)
+    assert (fitted.score_kernel, fitted.score_precision) == ("xla", "highest")
+    assert "compact" in capsys.readouterr().err
+    chosen = argparse.Namespace(score_kernel="pallas", score_precision="auto")
+    assert _fit_scoring(chosen, coarse_room, small) is small  # a chosen kernel is kept
 
 
 def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
