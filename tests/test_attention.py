@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxsearch import belief, reference
@@ -396,6 +396,7 @@ def test_the_pipeline_runs_jitted_and_vmapped_on_frames(open_floor):
     np.testing.assert_allclose(out[1], single, atol=1e-3)
 
 
+@settings(max_examples=15)  # each shape compiles anew (40 examples took 81 s on the 2-core VM)
 @given(
     st.integers(1, 300),
     st.floats(0.0, 0.999),
@@ -437,6 +438,7 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
             np.testing.assert_array_equal(np.asarray(got)[i], np.asarray(one))
 
 
+@settings(max_examples=15)  # each shape compiles anew (40 examples took 65 s on the 2-core VM)
 @given(
     st.integers(1, 600),
     st.integers(1, 6),
