@@ -134,7 +134,7 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         "tiles_at_once": config.score_tiles_at_once,
         "score_precision": config.score_precision,
         "score_kernel": config.score_kernel,
-        **kernel_settings(),
+        **(kernel_settings() if config.score_kernel != "xla" else {}),
         "update_in_kernel": episode.defers_update(config),
     }
 

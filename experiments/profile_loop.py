@@ -32,7 +32,7 @@ from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConf
 from jaxsearch.world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import add_kernel_options, machine, set_kernel_options  # noqa: E402
+from bench import add_kernel_options, kernel_settings, machine, set_kernel_options  # noqa: E402
 
 # events that only wrap other kernels (their time is the kernels' inside them, or waiting)
 WRAPPERS = ("ThunkExecutor", "SlinkyThreadPool", "while", "cond", "$")
@@ -123,6 +123,7 @@ def main(argv=None) -> int:
             "score_kernel": a.score_kernel,
             "score_precision": a.score_precision,
             "tile": a.tile,
+            **(kernel_settings() if a.score_kernel != "xla" else {}),
             "kernels": kernels,
         }
         results.write_json({"machine": machine(), "records": [rec]}, a.json)

@@ -774,9 +774,10 @@ def refill_rows(
     default, read when traced, is ``REFILL_ROWS`` (256), or ``REFILL_ROWS_CPU`` (0) on the CPU.
     On an H100 the select read and wrote every belief whenever any episode ended (nearly every
     iteration at 16384 slots), a pass as large as the scoring's read, and the scatters streamed
-    1.76x more looks/s.  On the 2-core CPU XLA fuses the select into a neighbouring pass, while
-    its scatter costs about 1.5 ms per 256 rows at 17 329 voxels; the room streamed slower with
-    the scatters in three runs of three (BENCHMARKS.md)."""
+    1.76x more looks/s.  On the 2-core CPU a scatter of 256 rows cost more than the select
+    (1.5-3.9 against 0.2-1.0 ms per iteration at 1024 x 17 329, ``experiments/refill_bench.py``:
+    XLA's CPU scatter pays for the dropped rows), and the room streamed slower with the scatters
+    in three runs of three (BENCHMARKS.md)."""
     if rows_at_once is None:
         rows_at_once = REFILL_ROWS_CPU if jax.default_backend() == "cpu" else REFILL_ROWS
     if rows_at_once == 0:

@@ -152,3 +152,13 @@ def test_tile_kernel_bench_times_xla_and_the_kernel(tmp_path):
     assert len(kernel) == 4 and all("padded to" in r["name"] for r in kernel[2:])
     for r in kernel:  # the same scores as XLA's float32, padded or not
         assert r["ms"] > 0 and r["max_abs_diff"] < 1e-5
+
+
+def test_refill_bench_times_the_select_and_the_scatters(tmp_path):
+    out = tmp_path / "refill.json"
+    table = run("refill_bench.py", "--slots", "16", "--voxels", "40", "--rows", "0", "4",
+                "--iterations", "3", "--json", str(out))  # fmt: skip
+    doc = json.loads(out.read_text())
+    assert [r["rows_at_once"] for r in doc["records"]] == [None, 0, 4]
+    assert all(r["ms"] > 0 for r in doc["records"])
+    assert "| select over every row |" in table and "| scatters of 4 rows |" in table
