@@ -23,7 +23,7 @@ from jaxsearch.attention import (
 )
 from jaxsearch.attention import aim as aim_mod
 from jaxsearch.attention import backprojection as bp
-from jaxsearch.attention.basis import BasisSpec, learn_basis, load_basis
+from jaxsearch.attention.basis import BasisSpec, learn_basis, load_basis, sample_patches
 from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
 from jaxsearch.frame import Frame, frame_points
 from jaxsearch.geometry import camera_axes
@@ -114,6 +114,28 @@ def test_aim_rejects_bad_images(bad, match):
         aim_saliency(np.zeros((30, 40, 3)), bins=1)
 
 
+def test_a_small_basis_learned_afresh_unmixes_its_patches():
+    """learn_basis on a small spec (9 x 9 patches, two photos): K components explain the variance
+    asked for, the responses to the patches are unit-variance and uncorrelated (FastICA's
+    whitening), each filter's largest weight is positive, and the metadata says what was done."""
+    spec = BasisSpec(patch_px=9, photos=("astronaut", "coffee"), patches_per_photo=600, seed=3)
+    filters, meta = learn_basis(spec)
+    k = meta["num_filters"]
+    assert filters.shape == (k, 9, 9, 3) and meta["shape"] == [k, 9, 9, 3]
+    assert meta["num_patches"] == 1200 and meta["photos"] == ["astronaut", "coffee"]
+    x = sample_patches(spec)
+    centered = x - x.mean(axis=0)
+    eig = np.linalg.eigvalsh(centered.T @ centered / len(x))[::-1]
+    share = np.cumsum(eig) / eig.sum()
+    assert share[k - 1] >= 0.95 > share[k - 2] and meta["variance_explained"] == share[k - 1]
+    flat = filters.reshape(k, -1).astype(np.float64)
+    responses = centered @ flat.T
+    np.testing.assert_allclose(np.cov(responses.T, bias=True), np.eye(k), atol=0.02)
+    peak = np.take_along_axis(flat, np.abs(flat).argmax(axis=1)[:, None], axis=1)
+    assert np.all(peak > 0)
+
+
+@pytest.mark.slow  # about 50 s: FastICA on 20 000 patches of 21 x 21 x 3
 def test_shipped_basis_is_what_its_metadata_says_and_relearning_reproduces_it():
     filters, meta = load_basis()
     assert list(filters.shape) == meta["shape"] and meta["variance_explained"] >= 0.95
@@ -396,9 +418,20 @@ def test_the_pipeline_runs_jitted_and_vmapped_on_frames(open_floor):
     np.testing.assert_allclose(out[1], single, atol=1e-3)
 
 
-@settings(max_examples=15)  # each shape compiles anew (40 examples took 81 s on the 2-core VM)
+# jitted once here: called eagerly, the bisection's loop compiled anew on every call.  Each
+# length compiles anew too, so the lengths come from a fixed set (singleton, tiny, odd, a power
+# of two, long) and the values vary (15 free lengths, eagerly, took 59 s on the 2-core VM)
+ORDER_STATISTIC_WAYS = (  # the public one, and both of its platforms' ways
+    jax.jit(fusion.order_statistic),
+    jax.jit(lambda v, k: fusion._order_statistics_by_bisection(v, k[..., None])[..., 0]),
+    jax.jit(lambda v, k: fusion._order_statistics_by_sort(v, k[..., None])[..., 0]),
+)
+QUANTILE = jax.jit(fusion.quantile)
+
+
+@settings(max_examples=25)
 @given(
-    st.integers(1, 300),
+    st.sampled_from([1, 2, 5, 64, 300]),
     st.floats(0.0, 0.999),
     st.integers(0, 2**31 - 1),
     st.sampled_from(["normal", "ties", "signs"]),
@@ -414,14 +447,10 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
     x = x.astype(np.float32)
     k = rng.integers(0, n, 3)
     want_k = np.sort(x, axis=-1)[np.arange(3), k]
-    for method in (  # the public one, and both of its platforms' ways
-        fusion.order_statistic,
-        lambda v, k: fusion._order_statistics_by_bisection(v, k[..., None])[..., 0],
-        lambda v, k: fusion._order_statistics_by_sort(v, k[..., None])[..., 0],
-    ):
+    for method in ORDER_STATISTIC_WAYS:
         got = np.asarray(method(jnp.asarray(x), jnp.asarray(k, jnp.int32)))
         np.testing.assert_array_equal(got, want_k)
-    thr, low = (np.asarray(v) for v in fusion.quantile(jnp.asarray(x), jnp.float32(q)))
+    thr, low = (np.asarray(v) for v in QUANTILE(jnp.asarray(x), jnp.float32(q)))
     pos = np.float32(q) * np.float32(n - 1)  # where jnp.quantile interpolates, in float32
     s = np.sort(x, axis=-1).astype(np.float64)
     w = float(pos - np.floor(pos))
@@ -431,24 +460,25 @@ def test_order_statistics_and_quantile_match_numpy(n, q, seed, kind):
     for i in range(3):  # above the quantile = above the lower order statistic
         np.testing.assert_array_equal(x[i] > low[i], x[i].astype(np.float64) > want[i])
     qs = jnp.asarray(rng.uniform(0, 1, 3), jnp.float32)  # one q per row = each row alone
-    rows = fusion.quantile(jnp.asarray(x), qs)
+    rows = QUANTILE(jnp.asarray(x), qs)
     for i in range(3):
-        alone = fusion.quantile(jnp.asarray(x[i]), qs[i])
+        alone = QUANTILE(jnp.asarray(x[i]), qs[i])
         for got, one in zip(rows, alone, strict=True):
             np.testing.assert_array_equal(np.asarray(got)[i], np.asarray(one))
 
 
-@settings(max_examples=15)  # each shape compiles anew (40 examples took 65 s on the 2-core VM)
+# each (pixels, channels, bins) shape compiles anew (15 free shapes took 45 s on the 2-core VM),
+# so the shapes come from a fixed set and the indices vary
+@settings(max_examples=20)
 @given(
-    st.integers(1, 600),
-    st.integers(1, 6),
-    st.integers(2, 70),
+    st.sampled_from([(1, 1, 2), (7, 3, 9), (255, 2, 33), (600, 6, 70), (600, 1, 2)]),
     st.integers(0, 2**31 - 1),
     st.booleans(),
 )
-def test_every_histogram_way_gives_numpys_bin_counts(n, k, bins, seed, crowded):
+def test_every_histogram_way_gives_numpys_bin_counts(shape, seed, crowded):
     """Fresh indices, or (crowded) most of them in one or two bins, so that the packed way's
-    8-bit counters reach a full run."""
+    8-bit counters reach a full run (600 pixels in two bins: over 255 in one)."""
+    n, k, bins = shape
     rng = np.random.default_rng(seed)
     hi = 2 if crowded else bins
     idx = rng.integers(0, min(hi, bins), (n, k)).astype(np.int32)

@@ -298,11 +298,17 @@ def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config
 
     plain = episode._run_with_tables(key, world, tables, prm, ids, config)
     on = episode.canonical_params(params.replace(attention=AttentionParams(enabled=True)))
-    for hook, prm_k, ref in ((observe, prm, plain), (observe_salient, on, None)):
+    # each (slots, chunk) pair compiles its own loop: one slot, slots < episodes with and
+    # without chunks, slots = episodes in chunks of one
+    cases = (
+        (observe, prm, plain, ((1, None), (5, 2), (12, 1))),
+        (observe_salient, on, None, ((5, None), (12, 5))),
+    )
+    for hook, prm_k, ref, slots_chunks in cases:
         if ref is None:  # the lockstep loop (observe in every episode's step) is the reference
             ref = episode._run_with_tables(key, world, tables, prm_k, ids, config, observe=hook)
             assert not np.array_equal(ref.view_log, plain.view_log)  # saliency changed looks
-        for k, c in ((1, None), (5, None), (5, 2), (12, 5), (12, 1)):
+        for k, c in slots_chunks:
             slotted = episode._run_with_tables(
                 key, world, tables, prm_k, ids, config,
                 observe=hook, observe_slots=k, observe_chunk=c,

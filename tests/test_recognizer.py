@@ -30,10 +30,12 @@ from jaxsearch.render import Renderer
 from jaxsearch.scenes import load, scene_from_xml, voxelize
 
 
+# each template size compiles anew (40 free sizes in 8..40 took 46 s on the 2-core VM), so the
+# sizes come from a fixed set (smallest, odd, largest) and the images vary
 @given(
     seed=st.integers(0, 2**31 - 1),
-    w=st.integers(8, 40),
-    h=st.integers(8, 40),
+    w=st.sampled_from([8, 13, 40]),
+    h=st.sampled_from([8, 21, 40]),
     smooth=st.booleans(),
 )
 def test_ncc_map_equals_exact_ncc_and_opencv_tm_ccoeff_normed(seed, w, h, smooth):

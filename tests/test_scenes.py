@@ -119,15 +119,16 @@ def test_builtin_offices_are_valid_and_differ_in_size():
         load("missing.xml")
 
 
-def test_a_thousand_generator_seeds_give_valid_scenes():
-    """Target not inside furniture and resting on a surface, robot positions clear of obstacles
-    (checked analytically, not by the voxel map), target seen from a candidate position."""
+def invalid_generated_scenes(seeds: range) -> list:
+    """The seeds among ``seeds`` whose generated office fails a check: target not inside
+    furniture and resting on a surface, robot positions clear of obstacles (checked
+    analytically, not by the voxel map), target seen from a candidate position."""
     from jaxsearch.scenes.mjcf import office_with_target
     from jaxsearch.scenes.validate import check_office
 
     cfg = StaticConfig(voxel_size_m=0.1)
     bad = []
-    for seed in range(1000):
+    for seed in seeds:
         size = (float(4 + seed % 6), float(3 + (seed // 6) % 5))
         spec, target = office_with_target(seed, size, cfg)
         r = check_office(spec, target, cfg)
@@ -138,6 +139,18 @@ def test_a_thousand_generator_seeds_give_valid_scenes():
             and r["target_visible"]
         ):
             bad.append((seed, r))
+    return bad
+
+
+def test_generator_seeds_give_valid_scenes():
+    """200 seeds: every one of the 30 office sizes (4-9 x 3-7 m) more than six times."""
+    bad = invalid_generated_scenes(range(200))
+    assert not bad, bad[:3]
+
+
+@pytest.mark.slow  # about 37 s for the thousand
+def test_a_thousand_generator_seeds_give_valid_scenes():
+    bad = invalid_generated_scenes(range(200, 1000))
     assert not bad, bad[:3]
 
 
