@@ -47,3 +47,33 @@ def room(default_config):
 @pytest.fixture(scope="session")
 def params() -> Params:
     return Params()
+
+
+# Seconds each module took on the 2-core VM (2026-12-14), used only to hand the modules to the
+# two xdist workers largest first (``--no-loadscope-reorder`` keeps this order), so that both
+# finish together; xdist's own order, by number of tests, left one worker alone for minutes.
+MODULE_SECONDS = {
+    "test_bench.py": 217,
+    "test_episode.py": 157,
+    "test_robot_session.py": 109,
+    "test_recognizer.py": 103,
+    "test_parallel.py": 87,
+    "test_attention_episodes.py": 76,
+    "test_table1.py": 69,
+    "test_rendered.py": 63,
+    "test_tile_kernel.py": 62,
+    "test_cli.py": 50,
+    "test_attention.py": 40,
+    "test_render.py": 30,
+    "test_robot_stereo.py": 24,
+    "test_belief.py": 16,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Order the modules by MODULE_SECONDS, largest first (others after, as collected); the
+    tests inside a module keep their order."""
+    rank = {}
+    for item in items:
+        rank.setdefault(item.path.name, len(rank))
+    items.sort(key=lambda it: (-MODULE_SECONDS.get(it.path.name, 0), rank[it.path.name]))
