@@ -45,6 +45,14 @@
 #                                             room (400 episodes through 200 slots, tile 128)
 #   bash experiments/gpu_session.sh confirm   the rendered run's trace and compile times at 4096
 #                                             slots, then rendered office1 at 4096 slots
+#   bash experiments/gpu_session.sh cli       `jaxsearch run` with its GPU defaults (the kernel in
+#                                             bf16x3) against XLA float32: the abstract office
+#                                             (16384 episodes) and rendered office1 with attention
+#                                             (1024), episode by episode (compare_runs.py); the GPU
+#                                             floor at 16384 slots with the kernel (OLD="dirs":
+#                                             also in each), the GPU kernel tests, rendered +
+#                                             attention at 4096 slots with the kernel and with XLA
+#                                             (needs the mujoco wheels)
 set -u
 out="${OUT:-/tmp/out}"
 mkdir -p "$out"
@@ -223,5 +231,39 @@ confirm)
     timeout 150 python experiments/compile_time.py --slots 4096 --json "$out/compile-time-4096.json"
     timeout 200 python experiments/bench.py --mode rendered --scenes office1 --batches 4096 \
         --chunk 4096 --json "$out/rendered-4096.json" 2>&1 | tail -3
+    ;;
+cli)
+    xla="--score-kernel xla --score-precision highest"
+    for run in "abstract office ${ABSTRACT:-16384}" "rendered office1 ${RENDERED:-1024}"; do
+        set -- $run
+        extra=""
+        [ "$1" = rendered ] && extra="--attention"
+        for scoring in auto xla; do
+            opts=""
+            [ "$scoring" = xla ] && opts="$xla"
+            timeout 170 python -m jaxsearch.cli run --mode "$1" --scene "$2" --episodes "$3" \
+                --chunk "$3" --quiet $extra $opts --out "$out/$1-$scoring.parquet" 2>&1 \
+                | grep -v "^Failed to" | tail -4
+            python -c "import json, sys; m = json.load(open(sys.argv[1])); c = m['config']
+print(sys.argv[2], {k: c[k] for k in ('score_kernel', 'score_precision', 'view_layout')},
+      f\"{m['wall_s']:.1f} s\")" "$out/$1-$scoring.json" "$1 $scoring"
+        done
+        python experiments/compare_runs.py "$out/$1-auto.parquet" "$out/$1-xla.parquet" \
+            --json "$out/compare-$1.json"
+    done
+    floor="python experiments/floor.py --scene office --layouts dense --slots 16384 --tiles 128"
+    fast="--rounds 2 --precisions bf16x3 --kernels pallas"
+    timeout 80 $floor $fast --json "$out/floor-fused.json" 2>&1 | grep "^| dense"
+    for dir in ${OLD:-}; do  # earlier trees, for ratios in the same call
+        (cd "$dir" && PYTHONPATH="$PWD:${PYTHONPATH:-}" timeout 80 $floor $fast \
+            --json "$out/floor-fused-$(basename "$dir").json" 2>&1 | grep "^| dense")
+    done
+    timeout 100 python -m pytest -q -p no:cacheprovider tests/test_planner.py tests/test_tile_kernel.py \
+        -k "kernel or precision" 2>&1 | tail -2
+    bench="python experiments/bench.py --mode rendered --scenes office1 --batches ${SLOTS:-4096}"
+    bench="$bench --chunk ${SLOTS:-4096}"
+    timeout 120 $bench --score-kernel pallas --score-precision bf16x3 \
+        --json "$out/rendered-4096-kernel.json" 2>&1 | grep "^| office1"
+    timeout 100 $bench --json "$out/rendered-4096-xla.json" 2>&1 | grep "^| office1"
     ;;
 esac

@@ -710,12 +710,20 @@ def run_stream(
     office 43% of slot-iterations did work, in the room 10%; BENCHMARKS.md).  Memory is that of
     S episodes plus the N final states (without beliefs).
 
+    The collection of ended episodes and the refill run under a ``lax.cond`` on whether any
+    episode ended where ``COLLECT_UNDER_COND_CPU`` (on the CPU) or ``COLLECT_UNDER_COND``
+    (elsewhere) is set, read when traced; otherwise in every iteration.  On a GPU the cond's
+    predicate is one more device-to-host copy, and wait of the host, per iteration, and with
+    many slots nearly every iteration has an ended episode.  Both ways give the same results.
+
     Returns:
         The final EpisodeState of each episode, leading axis N, in the order of ``draws``,
         without the beliefs (``p`` is f32[N, 0]: N final beliefs need not fit in memory).
     """
     num = draws.start_position.shape[0]
     s_num = min(slots, num)
+    on_cpu = jax.default_backend() == "cpu"
+    collect_under_cond = COLLECT_UNDER_COND_CPU if on_cpu else COLLECT_UNDER_COND
     reset = jax.vmap(lambda d: loop_state(reset_from_draws(d, world, config, params), config))
     tables = loop_tables(tables, world.num_admissible, config)
     iterate = _iteration(world, tables, config, params, observe, observe_slots, observe_chunk)
@@ -753,7 +761,10 @@ def run_stream(
                 final,
             )
 
-        return jax.lax.cond(jnp.any(ended), collect, lambda a: a, (s, d, src, nxt, final))
+        args = (s, d, src, nxt, final)
+        if not collect_under_cond:  # a collect with nothing ended changes nothing
+            return collect(args)
+        return jax.lax.cond(jnp.any(ended), collect, lambda a: a, args)
 
     carry = (state, slot_draws, src, jnp.int32(s_num), final)
     out = jax.lax.while_loop(lambda c: jnp.any(c[2] < num), body, carry)
@@ -762,6 +773,8 @@ def run_stream(
 
 REFILL_ROWS = 256  # rows per scatter of a refill (0: a select over every row)
 REFILL_ROWS_CPU = 0  # on the CPU
+COLLECT_UNDER_COND = False  # run_stream collects only in iterations where an episode ended
+COLLECT_UNDER_COND_CPU = True  # on the CPU
 
 
 def refill_rows(

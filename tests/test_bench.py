@@ -162,3 +162,48 @@ def test_refill_bench_times_the_select_and_the_scatters(tmp_path):
     assert [r["rows_at_once"] for r in doc["records"]] == [None, 0, 4]
     assert all(r["ms"] > 0 for r in doc["records"])
     assert "| select over every row |" in table and "| scatters of 4 rows |" in table
+
+
+def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path):
+    """Two result tables of fresh random episodes, the second shuffled and changed in known
+    rows (one decision column each, and one final_p_out beyond the tolerance)."""
+    from jaxsearch import results
+
+    decisions = ("found", "actions", "moves", "moved", "time_s", "distance_m",
+                 "start_position", "target_voxel_i", "target_voxel_j", "target_voxel_k",
+                 "target_yaw_rad")  # fmt: skip
+
+    rng = np.random.default_rng()
+    n = 40
+    a = {"episode": np.arange(n, dtype=np.int64), "final_p_out": rng.uniform(0.05, 1, n)}
+    for name in decisions:
+        a[name] = rng.integers(0, 5, n)
+    for name in ("found", "moved"):
+        a[name] = rng.random(n) < 0.5
+    for name in ("time_s", "distance_m", "target_yaw_rad"):
+        a[name] = rng.uniform(0, 100, n)
+    b = {k: v.copy() for k, v in a.items()}
+    changed = rng.choice(n, 4, replace=False)
+    b["actions"][changed[0]] += 1
+    b["time_s"][changed[1]] += 0.5
+    b["final_p_out"][changed[2]] *= 1.01  # beyond the default rtol 1e-4
+    b["final_p_out"][changed[3]] *= 1 + 1e-6  # within it: the same episode
+    order = rng.permutation(n)  # row order does not matter
+    b = {k: v[order] for k, v in b.items()}
+    results.write_parquet(a, tmp_path / "a.parquet")
+    results.write_parquet(b, tmp_path / "b.parquet")
+    out = tmp_path / "cmp.json"
+    printed = run("compare_runs.py", str(tmp_path / "a.parquet"), str(tmp_path / "b.parquet"),
+                  "--json", str(out))  # fmt: skip
+    rec = json.loads(out.read_text())
+    assert rec["identical"] == n - 3 and f"{n - 3} of {n} episodes identical" in printed
+    assert sorted(rec["differing_episodes"]) == sorted(int(e) for e in changed[:3])
+    assert rec["differing_by_column"]["actions"] == 1 and rec["differing_by_column"]["time_s"] == 1
+    short = {k: v[:-1] for k, v in a.items()}
+    results.write_parquet(short, tmp_path / "short.parquet")
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / "compare_runs.py"),
+         str(tmp_path / "a.parquet"), str(tmp_path / "short.parquet")],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "different episodes" in proc.stderr

@@ -95,14 +95,16 @@ def test_refill_rows_writes_the_row_into_exactly_the_refilled_rows(rows, rows_at
 def test_streamed_run_is_the_same_when_refills_take_several_scatters(
     coarse_room, coarse_config, params, monkeypatch
 ):
-    """With one row per scatter (many scatters per refill), a streamed run equals the default
-    (on the CPU, the select over every row)."""
+    """With one row per scatter (many scatters per refill) and the collection in every
+    iteration (no cond), a streamed run equals the default (on the CPU, the select over every
+    row, under a cond)."""
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
     config = coarse_config.replace(episode_chunk=8)
     whole = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
     episode._run_with_tables.clear_cache()
     monkeypatch.setattr(episode, "REFILL_ROWS", 1)
     monkeypatch.setattr(episode, "REFILL_ROWS_CPU", 1)
+    monkeypatch.setattr(episode, "COLLECT_UNDER_COND_CPU", False)
     try:
         one_row = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
     finally:
