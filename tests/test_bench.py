@@ -207,3 +207,17 @@ def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path):
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 2 and "different episodes" in proc.stderr
+
+
+def test_cpu_dot_bench_times_float32_and_bfloat16_products(tmp_path):
+    out = tmp_path / "dot.json"
+    table = run("cpu_dot_bench.py", "--shapes", "8x300x5", "--repeats", "2", "--json", str(out))
+    (rec,) = json.loads(out.read_text())["records"]
+    assert rec["shape"] == [8, 300, 5] and rec["float32_s"] > 0 and rec["bfloat16_s"] > 0
+    assert rec["bfloat16_speedup"] == rec["float32_s"] / rec["bfloat16_s"]
+    assert "| 8x300x5 |" in table
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / "cpu_dot_bench.py"), "--shapes", "8x0x5"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "every size must be >= 1" in proc.stderr
