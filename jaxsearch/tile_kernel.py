@@ -61,13 +61,22 @@ def row_pieces(num_rows: int) -> tuple[tuple[int, int], ...]:
     return tuple(pieces)
 
 
-def _product(x: jax.Array, w: jax.Array, precision: str) -> jax.Array:
+def _split_bf16(x: jax.Array, interpret: bool) -> tuple[jax.Array, jax.Array]:
+    """x (f32) = hi + lo to bf16 rounding of lo: (hi, lo), both bf16.  In the interpreter the
+    kernel is plain XLA, and XLA's GPU compiler drops a round trip f32 -> bf16 -> f32 (it allows
+    excess precision), which made lo zero and bf16x3 a single bf16 product there (found on an
+    H100); ``reduce_precision`` rounds hi in a way it keeps."""
+    if interpret:
+        hi = jax.lax.reduce_precision(x, exponent_bits=8, mantissa_bits=7)
+        return hi.astype(jnp.bfloat16), (x - hi).astype(jnp.bfloat16)
+    hi = x.astype(jnp.bfloat16)
+    return hi, (x - hi.astype(jnp.float32)).astype(jnp.bfloat16)
+
+
+def _product(x: jax.Array, w: jax.Array, precision: str, interpret: bool = False) -> jax.Array:
     """x f32[T, K] @ w f32[R, K].T in ``precision``, f32[T, R]."""
     if precision == "bf16x3":  # x w = xh wh + xh wl + xl wh, each split exact in bf16
-        bf = jnp.bfloat16
-        xh, wh = x.astype(bf), w.astype(bf)
-        xl = (x - xh.astype(jnp.float32)).astype(bf)
-        wl = (w - wh.astype(jnp.float32)).astype(bf)
+        (xh, xl), (wh, wl) = _split_bf16(x, interpret), _split_bf16(w, interpret)
         dot = functools.partial(
             pltriton.dot, trans_b=True, precision=jax.lax.DotAlgorithmPreset.BF16_BF16_F32
         )
@@ -194,7 +203,7 @@ def gathered_tile_products(
                         mask=(block_rows < num_r)[:, None] & col_ok[None, :],
                         other=0.0,
                     )
-                    out.append(acc + _product(x, w, precision))
+                    out.append(acc + _product(x, w, precision, interpret))
                 return tuple(out)
 
             zeros = tuple(jnp.zeros((lanes, size), jnp.float32) for _, size in pieces)
