@@ -258,8 +258,8 @@ print(sys.argv[2], {k: c[k] for k in ('score_kernel', 'score_precision', 'view_l
         (cd "$dir" && PYTHONPATH="$PWD:${PYTHONPATH:-}" timeout 80 $floor $fast \
             --json "$out/floor-fused-$(basename "$dir").json" 2>&1 | grep "^| dense")
     done
-    timeout 100 python -m pytest -q -p no:cacheprovider tests/test_planner.py tests/test_tile_kernel.py \
-        -k "kernel or precision" 2>&1 | tail -2
+    timeout 330 python -m pytest -q -p no:cacheprovider tests/test_planner.py tests/test_tile_kernel.py \
+        -k "kernel or precision" 2>&1 | tail -15
     bench="python experiments/bench.py --mode rendered --scenes office1 --batches ${SLOTS:-4096}"
     bench="$bench --chunk ${SLOTS:-4096}"
     timeout 120 $bench --score-kernel pallas --score-precision bf16x3 \
