@@ -713,7 +713,7 @@ def run_stream(
     The collection of ended episodes and the refill run under a ``lax.cond`` on whether any
     episode ended where ``COLLECT_UNDER_COND_CPU`` (on the CPU) or ``COLLECT_UNDER_COND``
     (elsewhere) is set, read when traced; otherwise in every iteration.  On a GPU the cond's
-    predicate is one more device-to-host copy, and wait of the host, per iteration, and with
+    predicate is one more device-to-host copy, and a wait of the host, per iteration, and with
     many slots nearly every iteration has an ended episode.  Both ways give the same results.
 
     Returns:

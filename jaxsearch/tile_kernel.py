@@ -62,7 +62,8 @@ def row_pieces(num_rows: int) -> tuple[tuple[int, int], ...]:
 
 
 def _split_bf16(x: jax.Array, interpret: bool) -> tuple[jax.Array, jax.Array]:
-    """x (f32) = hi + lo to bf16 rounding of lo: (hi, lo), both bf16.  In the interpreter the
+    """x (f32) split as hi + lo: (hi, lo) in bf16, hi the rounding of x and lo that of x - hi
+    (bf16x3 drops lo's own remainder and the product of the two lows).  In the interpreter the
     kernel is plain XLA, and XLA's GPU compiler drops a round trip f32 -> bf16 -> f32 (it allows
     excess precision), which made lo zero and bf16x3 a single bf16 product there (found on an
     H100); ``reduce_precision`` rounds hi in a way it keeps."""
