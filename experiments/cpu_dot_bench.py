@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -26,18 +25,9 @@ from jaxsearch import results
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import machine  # noqa: E402
+from floor import best_time  # noqa: E402
 
 CONTRACT = (((1,), (1,)), ((), ()))  # [E, A] x [R, A] -> [E, R]
-
-
-def best_time(fn, args, repeats: int) -> float:
-    jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def time_shape(e: int, a: int, r: int, repeats: int, rng: np.random.Generator) -> dict:
@@ -47,8 +37,8 @@ def time_shape(e: int, a: int, r: int, repeats: int, rng: np.random.Generator) -
     bf16 = jax.jit(
         lambda x, y: jax.lax.dot_general(x, y, CONTRACT, preferred_element_type=jnp.float32)
     )
-    t32 = best_time(f32, (p, w), repeats)
-    t16 = best_time(bf16, (p.astype(jnp.bfloat16), w.astype(jnp.bfloat16)), repeats)
+    t32 = best_time(f32, p, w, repeats=repeats)
+    t16 = best_time(bf16, p.astype(jnp.bfloat16), w.astype(jnp.bfloat16), repeats=repeats)
     flop = 2.0 * e * a * r
     return {
         "shape": [e, a, r],

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -24,6 +23,7 @@ from jaxsearch import episode, results
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import machine  # noqa: E402
+from floor import best_time  # noqa: E402
 
 
 def ms_per_iteration(refill, p, masks, row, repeats: int = 3) -> float:
@@ -35,13 +35,7 @@ def ms_per_iteration(refill, p, masks, row, repeats: int = 3) -> float:
         return q * 1.0001
 
     loop = jax.jit(lambda q: jax.lax.fori_loop(0, masks.shape[0], body, q))
-    jax.block_until_ready(loop(p))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(loop(p))
-        times.append(time.perf_counter() - t0)
-    return 1e3 * min(times) / masks.shape[0]
+    return 1e3 * best_time(loop, p, repeats=repeats) / masks.shape[0]
 
 
 def main(argv=None) -> int:
