@@ -16,9 +16,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxsearch import belief, episode
+from jaxsearch import belief
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import AttentionParams, StaticConfig
+from jaxsearch.params import canonical_params
 from jaxsearch.rendered import RenderedSearch
 from jaxsearch.scenes import resolve
 
@@ -37,9 +38,7 @@ def main(argv=None) -> int:
     centres = np.asarray(w.admissible_centers)
     target = int(np.argmin(np.linalg.norm(centres - np.array([5.45, 1.5, 0.9]), axis=1)))
     pos = int(np.argmin(np.linalg.norm(np.asarray(w.positions) - np.array([1.5, 1.5]), axis=1)))
-    params = episode.canonical_params(
-        rendered_params().replace(attention=AttentionParams(enabled=True))
-    )
+    params = canonical_params(rendered_params().replace(attention=AttentionParams(enabled=True)))
     frame = jax.jit(search.frame)(pos, 0.0, 0.0, target, np.pi)
     maps = jax.tree.map(
         lambda x: np.asarray(x[0]), search.attention.maps(frame.rgb[None], params.attention)

@@ -25,9 +25,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxsearch import episode
+from jaxsearch import sim
 from jaxsearch.calibration import rendered_params
-from jaxsearch.config import AttentionParams, StaticConfig
+from jaxsearch.config import AttentionParams, ExecOptions, StaticConfig
 from jaxsearch.rendered import RenderedSearch
 from jaxsearch.scenes import resolve
 from jaxsearch.scenes.procedural import hall_far_placements
@@ -45,8 +45,9 @@ def random_placements(a) -> int:
     base = rendered_params()
     key = jax.random.PRNGKey(a.seed)
     for name in a.scenes:
-        config = StaticConfig(max_actions=a.max_actions, episode_chunk=min(512, a.placements))
-        search = RenderedSearch(load(name), config)
+        config = StaticConfig(max_actions=a.max_actions)
+        options = ExecOptions(slots=min(512, a.placements))
+        search = RenderedSearch(load(name), config, options=options)
         off = search.run(key, base, a.placements)
         a0, f0, m0 = (np.asarray(getattr(off, k)) for k in ("actions", "found", "moved"))
         for kappa in a.kappa:
@@ -74,12 +75,14 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.scenes:
         return random_placements(a)
-    config = StaticConfig(max_actions=a.max_actions, episode_chunk=min(64, a.placements))
-    search = RenderedSearch(resolve("hall"), config)
+    config = StaticConfig(max_actions=a.max_actions)
+    search = RenderedSearch(
+        resolve("hall"), config, options=ExecOptions(slots=min(64, a.placements))
+    )
     rng = np.random.default_rng(a.seed)
     base = rendered_params()
     start, target, yaw = hall_far_placements(search.world, search.candidates, rng, a.placements)
-    draws = episode.placement_draws(
+    draws = sim.placement_draws(
         jax.random.PRNGKey(a.seed), search.world, config, base, start, target, yaw
     )
     off = search.run_draws(draws, base)

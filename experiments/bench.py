@@ -38,10 +38,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, parallel, results, tile_kernel
-from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
+from jaxsearch import parallel, results, sim
+from jaxsearch.config import (
+    SCORE_KERNELS,
+    SCORE_PRECISIONS,
+    ConfigError,
+    ExecOptions,
+    Params,
+    StaticConfig,
+)
+from jaxsearch.params import canonical_params
 from jaxsearch.reference import ReferenceSearch
-from jaxsearch.world import load_world
+from jaxsearch.scene_world import load_world
 
 
 def machine() -> str:
@@ -59,52 +67,42 @@ def machine() -> str:
     return f"{dev.platform}:{getattr(dev, 'device_kind', dev)} | host {cpu} x{os.cpu_count()}"
 
 
-KERNEL_OPTIONS = {  # option: (tile_kernel's setting, smallest allowed)
-    "voxel_splits": ("VOXEL_SPLITS", 1),
-    "lanes": ("LANES", 16),
-    "num_warps": ("NUM_WARPS", 1),
-    "num_stages": ("NUM_STAGES", 1),
+KERNEL_OPTIONS = {  # option: the ExecOptions field it sets
+    "voxel_splits": "kernel_voxel_splits",
+    "lanes": "kernel_lanes",
+    "num_warps": "kernel_num_warps",
+    "num_stages": "kernel_num_stages",
 }
 
 
 def add_kernel_options(ap: argparse.ArgumentParser) -> None:
-    """The Pallas kernel's settings as options of the GPU scripts (:func:`set_kernel_options`):
+    """The Pallas kernel's settings as options of the GPU scripts (:func:`kernel_options`):
     ``--voxel-splits``, ``--lanes``, ``--num-warps``, ``--num-stages``."""
-    for option, (setting, _) in KERNEL_OPTIONS.items():
+    defaults = ExecOptions()
+    for option, field in KERNEL_OPTIONS.items():
         ap.add_argument(
             "--" + option.replace("_", "-"),
             type=int,
-            default=None,
-            help=f"tile_kernel.{setting} for this process's Pallas kernel (default: the module's, "
-            f"{getattr(tile_kernel, setting)})",
+            default=getattr(defaults, field),
+            help=f"ExecOptions.{field} of the Pallas kernel (default {getattr(defaults, field)})",
         )
 
 
-def set_kernel_options(a: argparse.Namespace) -> None:
-    """Set tile_kernel's settings from :func:`add_kernel_options`' options, before anything is
-    traced (they are read when the kernel is traced, so one process runs one setting)."""
-    for option, (setting, low) in KERNEL_OPTIONS.items():
-        value = getattr(a, option)
-        if value is None:
-            continue
-        if value < low or (option == "lanes" and value & (value - 1)):
-            allowed = ">= 16, a power of two" if option == "lanes" else f">= {low}"
-            raise SystemExit(f"--{option.replace('_', '-')} = {value}; allowed {allowed}")
-        setattr(tile_kernel, setting, value)
-
-
-def kernel_settings() -> dict:
-    """tile_kernel's settings now, for a record."""
-    return {
-        option: getattr(tile_kernel, setting) for option, (setting, _) in KERNEL_OPTIONS.items()
-    }
+def kernel_options(a: argparse.Namespace) -> dict:
+    """The ExecOptions fields of :func:`add_kernel_options`' options (checked by ExecOptions)."""
+    fields = {field: getattr(a, option) for option, field in KERNEL_OPTIONS.items()}
+    try:
+        ExecOptions(**fields)
+    except ConfigError as exc:
+        raise SystemExit(str(exc)) from exc
+    return fields
 
 
 def bench_reference(world, config, params, episodes: int, key) -> dict:
     t0 = time.perf_counter()
     ref = ReferenceSearch(world, config, params)
     build_s = time.perf_counter() - t0
-    draws = jax.tree.map(np.asarray, episode.draw_episodes(key, world, config, params, episodes))
+    draws = jax.tree.map(np.asarray, sim.draw_episodes(key, world, config, params, episodes))
     steps = 0
     t0 = time.perf_counter()
     for i in range(episodes):
@@ -150,18 +148,29 @@ def _record(res, batch: int, compile_s: float, run_s: float, peak: int) -> dict:
     }
 
 
-def bench_jax(world, config, params, batch: int, key, devices: int = 1) -> dict:
+def run_options(a: argparse.Namespace, batch: int) -> ExecOptions:
+    """The ExecOptions of a batch from the command line's scoring options."""
+    return ExecOptions(
+        slots=min(batch, a.chunk),
+        score_tile=a.tile,
+        view_layout=a.layout,
+        score_precision=a.score_precision,
+        score_kernel=a.score_kernel,
+    )
+
+
+def bench_jax(world, config, options, params, batch: int, key, devices: int = 1) -> dict:
     if devices == 1:
-        run = lambda k: episode.run_episodes(k, world, config, params, batch)  # noqa: E731
+        run = lambda k: sim.run_episodes(k, world, config, params, batch, 0, options)  # noqa: E731
     else:  # the episodes split over local devices (jaxsearch.parallel)
         run = lambda k: parallel.run_episodes_sharded(  # noqa: E731
-            k, world, config, params, batch, devices=devices
+            k, world, config, params, batch, 0, devices, options
         )
     res, compile_s, run_s = timed_twice(run, key)
     eps = jnp.arange(batch, dtype=jnp.int32)
-    prm = episode.canonical_params(params)
-    tables = episode.view_tables(world, config, prm)  # the function timed above
-    lowered = episode._run_with_tables.lower(key, world, tables, prm, eps, config)
+    prm = canonical_params(params)
+    tables = sim.view_tables(world, config, prm, options)  # the function timed above
+    lowered = sim.run_with_tables.lower(key, world, tables, prm, eps, config, options)
     mem = lowered.compile().memory_analysis()
     peak = 0
     if mem is not None:
@@ -181,9 +190,7 @@ def main_attention(a, key, device) -> list[dict]:
     scene = a.scenes[0] if a.scenes != ["room", "office"] else "office1"
     search = RenderedSearch(load(scene), StaticConfig())
     w = search.world
-    prm = episode.canonical_params(
-        rendered_params().replace(attention=AttentionParams(enabled=True))
-    )
+    prm = canonical_params(rendered_params().replace(attention=AttentionParams(enabled=True)))
     angles = np.asarray(search.config.view_angles())
     n = max(a.batches)
     rng = np.random.default_rng(a.seed)
@@ -276,23 +283,18 @@ def main_rendered(a, key, device) -> list[dict]:
     records = []
     for name in a.scenes:
         for batch in a.batches:
-            cfg = StaticConfig(
-                episode_chunk=min(batch, a.chunk),
-                score_tile=a.tile,
-                view_layout=a.layout,
-                score_tiles_at_once=a.at_once,
-                score_precision=a.score_precision,
-                score_kernel=a.score_kernel,
+            cfg = StaticConfig()
+            options = run_options(a, batch).replace(
+                frames_per_iteration=a.frames, frames_per_batch=a.frames_per_batch
             )
             search = RenderedSearch(
                 load(name),
                 cfg,
-                frames_per_iteration=a.frames,
-                frames_per_batch=a.frames_per_batch,
+                options=options,
                 attention_config=AttentionConfig(aim_histogram=a.aim_histogram),
             )
             w = search.world
-            layout = episode.table_layout(w, cfg)
+            layout = sim.table_layout(w, cfg, search.options)
             common = {
                 "scene": name,
                 "voxels": int(np.prod(w.shape)),
@@ -302,11 +304,10 @@ def main_rendered(a, key, device) -> list[dict]:
                 "device": device,
                 "tile": a.tile,
                 "layout": layout,
-                "tiles_at_once": a.at_once,
                 "score_precision": a.score_precision,
                 "score_kernel": a.score_kernel,
-                "frames_per_iteration": search.frames_per_iteration,
-                "frames_per_batch": search.frames_per_batch,
+                "frames_per_iteration": search.options.frames_per_iteration,
+                "frames_per_batch": search.options.frames_per_batch,
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
                 "aim_histogram": a.aim_histogram,
@@ -345,26 +346,25 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 64, 1024, 4096])
     ap.add_argument("--reference-episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--chunk", type=int, default=4096, help="StaticConfig.episode_chunk cap")
-    ap.add_argument("--tile", type=int, default=128, help="StaticConfig.score_tile")
+    ap.add_argument("--chunk", type=int, default=4096, help="ExecOptions.slots cap")
+    ap.add_argument("--tile", type=int, default=128, help="ExecOptions.score_tile")
     ap.add_argument(
         "--layout",
         choices=("auto", "sparse", "dense"),
         default="auto",
-        help="StaticConfig.view_layout",
+        help="ExecOptions.view_layout",
     )
-    ap.add_argument("--at-once", type=int, default=1, help="StaticConfig.score_tiles_at_once")
     ap.add_argument(
         "--score-precision",
         default="highest",
         choices=SCORE_PRECISIONS,
-        help="StaticConfig.score_precision (the splits need a GPU)",
+        help="ExecOptions.score_precision (bf16x3 needs a GPU)",
     )
     ap.add_argument(
         "--score-kernel",
         default="xla",
         choices=SCORE_KERNELS,
-        help="StaticConfig.score_kernel ('pallas' needs a GPU)",
+        help="ExecOptions.score_kernel ('pallas' needs a GPU)",
     )
     ap.add_argument(
         "--frames",
@@ -434,7 +434,6 @@ def main(argv=None) -> int:
             "attention": False,
             "device": device,
             "tile": a.tile,
-            "tiles_at_once": a.at_once,
             "score_precision": a.score_precision,
             "score_kernel": a.score_kernel,
         }
@@ -444,16 +443,9 @@ def main(argv=None) -> int:
             write_records(a.json, records)
             print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
         for batch in a.batches:
-            cfg = config.replace(
-                episode_chunk=min(batch, a.chunk),
-                score_tile=a.tile,
-                view_layout=a.layout,
-                score_tiles_at_once=a.at_once,
-                score_precision=a.score_precision,
-                score_kernel=a.score_kernel,
-            )
-            rec = bench_jax(world, cfg, params, batch, key, a.devices)
-            layout = episode.table_layout(world, cfg)
+            options = run_options(a, batch)
+            rec = bench_jax(world, config, options, params, batch, key, a.devices)
+            layout = sim.table_layout(world, config, options)
             records.append({**common, **rec, "devices": a.devices, "layout": layout})
             write_records(a.json, records)
             print(

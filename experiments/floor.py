@@ -13,7 +13,7 @@ possible rate,
 (a decision is a look or a move; both score the belief).  The script measures
 
 * BW on the device;
-* full runs: N = ``--rounds`` x S episodes streamed through S slots (``episode.run_stream``), and
+* full runs: N = ``--rounds`` x S episodes streamed through S slots (``sim.run_stream``), and
   the same S episodes as one fixed batch (no refill, N = S), looks/s of each;
 * one loop iteration at full occupancy (S busy slots, random beliefs), split into scoring
   (``planner.score_episodes``: the views' gathers at each position's stored voxels and the
@@ -36,18 +36,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, planner, results
-from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
-from jaxsearch.world import load_world
+from jaxsearch import planner, results, sim
+from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, ExecOptions, Params, StaticConfig
+from jaxsearch.params import canonical_params
+from jaxsearch.policies import GREEDY
+from jaxsearch.scene_world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import (
-    add_kernel_options,  # noqa: E402
-    bench_reference,  # noqa: E402
-    kernel_settings,  # noqa: E402
-    machine,  # noqa: E402
-    set_kernel_options,  # noqa: E402
-    timed_twice,  # noqa: E402
+from bench import (  # noqa: E402
+    KERNEL_OPTIONS,
+    add_kernel_options,
+    bench_reference,
+    kernel_options,
+    machine,
+    timed_twice,
 )
 
 
@@ -83,40 +85,45 @@ def bandwidth(nbytes: int, passes: int = 10) -> float:
     return passes * 2 * nbytes / best_time(loop, x)
 
 
-def run_rate(world, config, params, num: int, key) -> dict:
-    """Looks/s, decisions per look of ``num`` episodes streamed through config.episode_chunk."""
-    prm = episode.canonical_params(params)
-    tables = episode.view_tables(world, config, prm)
+def kernel_record(options: ExecOptions) -> dict:
+    """The kernel's settings of ``options``, for a record."""
+    return {option: getattr(options, field) for option, field in KERNEL_OPTIONS.items()}
+
+
+def run_rate(world, config, options, params, num: int, key) -> dict:
+    """Looks/s, decisions per look of ``num`` episodes streamed through ``options.slots``."""
+    prm = canonical_params(params)
+    tables = sim.view_tables(world, config, prm, options)
     ids = jnp.arange(num, dtype=jnp.int32)
     res, _, run_s = timed_twice(
-        lambda k: episode._run_with_tables(k, world, tables, prm, ids, config), key
+        lambda k: sim.run_with_tables(k, world, tables, prm, ids, config, options), key
     )
     looks = int(np.asarray(res.actions).sum())
     decisions = looks + int(np.asarray(res.moves).sum())
     return {"episodes": num, "looks_per_s": looks / run_s, "decisions_per_look": decisions / looks}
 
 
-def iteration_times(world, config, params, slots: int, key) -> dict:
+def iteration_times(world, config, options, params, slots: int, key) -> dict:
     """Seconds per loop iteration at full occupancy: scoring alone and the whole iteration."""
-    prm = episode.canonical_params(params)
-    tables = episode.view_tables(world, config, prm)
-    draws = episode.draw_episodes(key, world, config, prm, slots)
-    state = jax.vmap(lambda d: episode.reset_from_draws(d, world, config, prm))(draws)
+    prm = canonical_params(params)
+    tables = sim.view_tables(world, config, prm, options)
+    draws = sim.draw_episodes(key, world, config, prm, slots)
+    state = jax.vmap(lambda d: sim.reset_from_draws(d, world, config, prm))(draws)
     p = -jnp.log(jax.random.uniform(key, (slots, world.num_admissible), minval=1e-12))
     p = p / jnp.sum(p, axis=1, keepdims=True)  # Dirichlet(1, ..., 1), without gamma's temporaries
-    state = episode.EpisodeState(**{**vars(state), "p": 0.95 * p})
-    tables, state = episode.loop_inputs(tables, state, config)  # as the loop runs them
-    if episode.defers_update(config):  # the loop's mix: 1 / 1.65 of decisions are looks
+    state = sim.EpisodeState(**{**vars(state), "p": 0.95 * p})
+    tables, state = sim.loop_inputs(tables, state, options)  # as the loop runs them
+    if sim.defers_update(options):  # the loop's mix: 1 / 1.65 of decisions are looks
         k1, k2 = jax.random.split(key)
         view = jax.random.randint(k1, (slots,), 0, tables.num_views)
         missed = jax.random.bernoulli(k2, 1 / 1.65, (slots,))
-        state = episode.EpisodeState(
+        state = sim.EpisodeState(
             **{**vars(state), "pending_view": jnp.where(missed, view, -1).astype(jnp.int32)}
         )
-    tile = min(config.score_tile, slots)
-    score = jax.jit(lambda s: episode.score_states(tables, s, config))  # no pending misses
+    tile = min(options.score_tile, slots)
+    score = jax.jit(lambda s: sim.score_states(tables, s, options))  # no pending misses
     # donated, so that its beliefs are updated in place as in the loop (not copied first)
-    iterate = jax.jit(episode._iteration(world, tables, config, prm), donate_argnums=0)
+    iterate = jax.jit(sim.iteration(world, tables, config, prm, options, GREEDY), donate_argnums=0)
     fresh_state = lambda: (jax.tree.map(jnp.copy, state), draws)  # noqa: E731
     pos = np.asarray(state.position)
     counts = np.bincount(pos, minlength=tables.num_positions)
@@ -130,12 +137,11 @@ def iteration_times(world, config, params, slots: int, key) -> dict:
         "iteration_s": best_time_donated(iterate, fresh_state),
         # each tile reads its position's tables once; each belief is read once
         "score_bytes": tiles * tile_bytes + slots * world.num_admissible * 4,
-        "layout": episode.table_layout(world, config),
-        "tiles_at_once": config.score_tiles_at_once,
-        "score_precision": config.score_precision,
-        "score_kernel": config.score_kernel,
-        **(kernel_settings() if config.score_kernel != "xla" else {}),
-        "update_in_kernel": episode.defers_update(config),
+        "layout": sim.table_layout(world, config, options),
+        "score_precision": options.score_precision,
+        "score_kernel": options.score_kernel,
+        **(kernel_record(options) if options.score_kernel != "xla" else {}),
+        "update_in_kernel": sim.defers_update(options),
     }
 
 
@@ -145,20 +151,19 @@ def main(argv=None) -> int:
     ap.add_argument("--slots", nargs="+", type=int, default=[1024, 4096])
     ap.add_argument("--tiles", nargs="+", type=int, default=[128])
     ap.add_argument("--layouts", nargs="+", default=["auto"], choices=["auto", "sparse", "dense"])
-    ap.add_argument("--at-once", nargs="+", type=int, default=[1], help="score_tiles_at_once")
     ap.add_argument(
         "--precisions",
         nargs="+",
         default=["highest"],
         choices=SCORE_PRECISIONS,
-        help="StaticConfig.score_precision (the splits need a GPU)",
+        help="ExecOptions.score_precision (bf16x3 needs a GPU)",
     )
     ap.add_argument(
         "--kernels",
         nargs="+",
         default=["xla"],
         choices=SCORE_KERNELS,
-        help="StaticConfig.score_kernel ('pallas' needs a GPU)",
+        help="ExecOptions.score_kernel ('pallas' needs a GPU)",
     )
     ap.add_argument("--rounds", type=int, default=4, help="streamed episodes per slot")
     ap.add_argument("--bandwidth-mib", type=int, default=2048)
@@ -173,7 +178,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     add_kernel_options(ap)
     a = ap.parse_args(argv)
-    set_kernel_options(a)
+    kernel = kernel_options(a)
     if a.quick:
         a.slots, a.tiles, a.bandwidth_mib, a.rounds = [256], [32], 256, 2
     key = jax.random.PRNGKey(0)
@@ -185,21 +190,22 @@ def main(argv=None) -> int:
     if a.reference_episodes > 0:
         reference = bench_reference(world, StaticConfig(), Params(), a.reference_episodes, key)
         print(f"reference: {reference['episode_steps_per_s']:.0f} looks/s", flush=True)
-    grid = itertools.product(a.layouts, a.at_once, a.tiles, a.slots, a.precisions, a.kernels)
-    for layout, at_once, tile, slots, precision, kernel in grid:
-        config = StaticConfig(
-            episode_chunk=slots,
+    grid = itertools.product(a.layouts, a.tiles, a.slots, a.precisions, a.kernels)
+    config = StaticConfig()
+    for layout, tile, slots, precision, kernel_name in grid:
+        options = ExecOptions(
+            slots=slots,
             score_tile=tile,
             view_layout=layout,
-            score_tiles_at_once=at_once,
             score_precision=precision,
-            score_kernel=kernel,
+            score_kernel=kernel_name,
+            **kernel,
         )
         params = Params()
         try:
-            fixed = run_rate(world, config, params, slots, key)
-            streamed = run_rate(world, config, params, a.rounds * slots, key)
-            it = iteration_times(world, config, params, slots, key)
+            fixed = run_rate(world, config, options, params, slots, key)
+            streamed = run_rate(world, config, options, params, a.rounds * slots, key)
+            it = iteration_times(world, config, options, params, slots, key)
         except jax.errors.JaxRuntimeError as exc:  # e.g. out of device memory: go on
             print(f"{layout}, slots {slots}, tile {tile}: {str(exc)[:200]}", flush=True)
             continue
@@ -232,16 +238,14 @@ def main(argv=None) -> int:
         if a.json:  # after every record: a run cut off keeps what it measured
             results.write_json({"machine": machine(), "records": records}, a.json)
     print(
-        "\n| layout | at once | precision | kernel | slots | tile | fixed batch looks/s "
+        "\n| layout | precision | kernel | slots | tile | fixed batch looks/s "
         "| streamed looks/s | floor looks/s | of floor | iteration ms | scoring share "
         "| scoring GB/s |"
     )
-    print(
-        "| --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
-    )
+    print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in records:
         print(
-            f"| {r['layout']} | {r['tiles_at_once']} | {r['score_precision']} "
+            f"| {r['layout']} | {r['score_precision']} "
             f"| {r['score_kernel']} | {r['slots']} "
             f"| {r['tile']} "
             f"| {r['fixed_looks_per_s']:.0f} "

@@ -18,13 +18,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxsearch import episode
-from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, Params, StaticConfig
+from jaxsearch import sim
+from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, ExecOptions, Params, StaticConfig
 from jaxsearch.reference import ReferenceSearch
-from jaxsearch.world import load_world
+from jaxsearch.scene_world import load_world
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench import add_kernel_options, set_kernel_options  # noqa: E402
+from bench import add_kernel_options, kernel_options  # noqa: E402
 
 
 def check_attention(seed: int) -> int:
@@ -85,8 +85,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--slots",
         type=int,
-        default=StaticConfig().episode_chunk,
-        help="StaticConfig.episode_chunk: fewer than --episodes streams them (slots refilled)",
+        default=ExecOptions().slots,
+        help="ExecOptions.slots: fewer than --episodes streams them (slots refilled)",
     )
     ap.add_argument("--attention", action="store_true", help="check the attention pipeline")
     ap.add_argument(
@@ -95,25 +95,22 @@ def main(argv=None) -> int:
     ap.add_argument("--score-kernel", default="xla", choices=SCORE_KERNELS, help="of the scoring")
     add_kernel_options(ap)
     a = ap.parse_args(argv)
-    set_kernel_options(a)
+    kernel = kernel_options(a)
     if a.attention:
         return check_attention(a.seed)
-    config, params = (
-        StaticConfig(
-            max_actions=40,
-            episode_chunk=a.slots,
-            score_precision=a.score_precision,
-            score_kernel=a.score_kernel,
-        ),
-        Params(),
+    config, params = StaticConfig(max_actions=40), Params()
+    options = ExecOptions(
+        slots=a.slots, score_precision=a.score_precision, score_kernel=a.score_kernel, **kernel
     )
     world = load_world(a.scene, config)
     key = jax.random.PRNGKey(a.seed)
     res = {
         k: np.asarray(v)
-        for k, v in vars(episode.run_episodes(key, world, config, params, a.episodes)).items()
+        for k, v in vars(
+            sim.run_episodes(key, world, config, params, a.episodes, 0, options)
+        ).items()
     }
-    draws = jax.tree.map(np.asarray, episode.draw_episodes(key, world, config, params, a.episodes))
+    draws = jax.tree.map(np.asarray, sim.draw_episodes(key, world, config, params, a.episodes))
     ref = ReferenceSearch(world, config, params)
     same = 0
     for i in range(a.episodes):

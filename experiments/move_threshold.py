@@ -18,17 +18,17 @@ import sys
 import jax
 import numpy as np
 
-from jaxsearch import episode
+from jaxsearch import sim
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import StaticConfig
-from jaxsearch.world import load_world
+from jaxsearch.scene_world import load_world
 
 
 def run_setting(scene: str, episodes: int, theta: float, spacing: float, budget: int) -> dict:
-    config = StaticConfig(max_actions=budget, position_spacing_m=spacing, episode_chunk=256)
+    config = StaticConfig(max_actions=budget, position_spacing_m=spacing)
     world = load_world(scene, config)
     params = rendered_params(theta_move=theta)
-    res = episode.run_episodes(jax.random.PRNGKey(0), world, config, params, episodes)
+    res = sim.run_episodes(jax.random.PRNGKey(0), world, config, params, episodes)
     found = np.asarray(res.found)
     moved = found & np.asarray(res.moved)
     actions, moves = np.asarray(res.actions)[moved], np.asarray(res.moves)[moved]

@@ -17,7 +17,8 @@ import numpy as np
 
 from jaxsearch import paired, results
 from jaxsearch.config import StaticConfig
-from jaxsearch.scenes import load, voxelize
+from jaxsearch.scene_world import voxelize
+from jaxsearch.scenes import load
 
 BINS = ((0.0, 3.0), (3.0, 5.0), (5.0, np.inf))
 

@@ -8,6 +8,7 @@ User-facing units: degrees for angles, millimetres for the voxel size; everythin
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import shutil
 import sys
@@ -20,56 +21,116 @@ from jaxsearch.config import (
     AttentionParams,
     ConfigError,
     DetectionProfile,
+    ExecOptions,
     Params,
     StaticConfig,
 )
+from jaxsearch.policies import GREEDY, POLICIES
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelFlag:
+    """A ``jaxsearch run`` flag that sets one model field: ``owner`` ("config", "params",
+    "profile": both model and truth detection profiles, "attention") and ``field`` name it, and
+    ``unit`` is the user's unit ("": the field's own SI unit, "mm" or "deg"); the flag's default
+    is the field's default in that unit."""
+
+    flag: str
+    owner: str
+    field: str
+    help: str
+    unit: str = ""
+    group: str = "model"
+
+
+# (to SI, from SI) of each user-facing unit
+_UNITS = {
+    "": (lambda v: v, lambda v: v),
+    "mm": (lambda v: v / 1000.0, lambda v: v * 1000.0),
+    "deg": (math.radians, math.degrees),
+}
+
+
+MODEL_FLAGS = (
+    ModelFlag("--voxel-mm", "config", "voxel_size_m", "voxel edge in mm", "mm"),
+    ModelFlag("--max-actions", "config", "max_actions", "action budget per episode"),
+    ModelFlag("--theta-move", "params", "theta_move", "move threshold"),
+    ModelFlag("--p-out", "params", "p_out", "prior mass outside the region"),
+    ModelFlag("--d-min", "profile", "d_min_m", "recognizer range start (m)"),
+    ModelFlag("--d-max", "profile", "d_max_m", "recognizer range end (m)"),
+    ModelFlag(
+        "--facing-deg", "params", "facing_limit_rad", "recognizer facing limit (deg)", "deg"
+    ),  # fmt: skip
+    ModelFlag("--look-time", "params", "look_time_s", "capture+recognition per look (s)"),
+    ModelFlag("--speed", "params", "speed_m_per_s", "robot speed (m/s)"),
+    ModelFlag(
+        "--position-spacing", "config", "position_spacing_m", "candidate position lattice (m)"
+    ),  # fmt: skip
+    ModelFlag(
+        "--kappa", "attention", "kappa", "saliency update p(c)(1 + kappa s(c))", group="attention"
+    ),  # fmt: skip
+    ModelFlag(
+        "--saliency-time",
+        "params",
+        "saliency_time_s",
+        "extra time per look with attention (s)",
+        group="attention",
+    ),  # fmt: skip
+)
+
+_DEFAULTS = {
+    "config": StaticConfig(),
+    "params": Params(),
+    "profile": DetectionProfile(),
+    "attention": AttentionParams(),
+}
+
+
+def flag_default(f: ModelFlag):
+    """The default of a model flag: its field's default in the user's unit."""
+    value = getattr(_DEFAULTS[f.owner], f.field)
+    if isinstance(value, int):
+        return value
+    return round(_UNITS[f.unit][1](value), 9)
+
+
+def _dest(f: ModelFlag) -> str:
+    return f.flag.lstrip("-").replace("-", "_")
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("model")
-    g.add_argument("--voxel-mm", type=float, default=50.0, help="voxel edge in mm (default 50)")
-    g.add_argument("--max-actions", type=int, default=60, help="action budget per episode")
-    g.add_argument("--theta-move", type=float, default=0.05, help="move threshold (default 0.05)")
-    g.add_argument("--p-out", type=float, default=0.05, help="prior mass outside the region")
-    g.add_argument("--d-min", type=float, default=0.5, help="recognizer range start (m)")
-    g.add_argument("--d-max", type=float, default=3.0, help="recognizer range end (m)")
-    g.add_argument("--facing-deg", type=float, default=45.0, help="recognizer facing limit (deg)")
-    g.add_argument("--look-time", type=float, default=64.0, help="capture+recognition per look (s)")
-    g.add_argument("--speed", type=float, default=0.35, help="robot speed (m/s)")
-    g.add_argument(
+    groups = {
+        "model": p.add_argument_group("model"),
+        "attention": p.add_argument_group("attention (rendered mode)"),
+    }
+    for f in MODEL_FLAGS:
+        default = flag_default(f)
+        groups[f.group].add_argument(
+            f.flag, type=type(default), default=default, help=f"{f.help} (default {default})"
+        )
+    groups["model"].add_argument(
         "--move-by-cost",
         action="store_true",
         help="where-to-move divides probability by travel time (default: probability only)",
     )
-    g.add_argument(
+    groups["model"].add_argument(
         "--placement",
         choices=("findable", "uniform"),
-        default="findable",
+        default=StaticConfig().placement,
         help="target placement: detectable from some view (default) or any admissible voxel",
     )
-    g.add_argument(
-        "--position-spacing", type=float, default=1.0, help="candidate position lattice (m)"
-    )
-    g = p.add_argument_group("attention (rendered mode)")
-    g.add_argument(
+    groups["attention"].add_argument(
         "--attention",
         action="store_true",
         help="AIM saliency + backprojection raise far salient voxels after each failed look",
-    )
-    g.add_argument(
-        "--kappa", type=float, default=20.0, help="saliency update p(c)(1 + kappa s(c)) (20)"
-    )
-    g.add_argument(
-        "--saliency-time", type=float, default=1.2, help="extra time per look with attention (s)"
     )
 
 
 def scoring_choice(kernel: str, precision: str, backend: str) -> tuple[str, str]:
     """``--score-kernel`` and ``--score-precision`` with "auto" resolved for the JAX ``backend``
-    ("cpu", "gpu", ...): on a GPU the Pallas kernel in bf16x3 (5.2x XLA's float32 loop in the
-    office on an H100, every checked episode identical to the NumPy reference: BENCHMARKS.md),
-    elsewhere XLA in float32.  An "auto" precision with a chosen kernel is bf16x3 for "pallas"
-    and float32 otherwise."""
+    ("cpu", "gpu", ...): on a GPU the Pallas kernel in bf16x3 (the fastest; every checked
+    episode identical to the NumPy reference: BENCHMARKS.md), elsewhere XLA in float32.  An
+    "auto" precision with a chosen kernel is bf16x3 for "pallas" and float32 otherwise."""
     if kernel == "auto":
         kernel = "pallas" if backend == "gpu" else "xla"
     if precision == "auto":
@@ -77,58 +138,51 @@ def scoring_choice(kernel: str, precision: str, backend: str) -> tuple[str, str]
     return kernel, precision
 
 
-def _fit_scoring(a: argparse.Namespace, world, config: StaticConfig) -> StaticConfig:
-    """``config`` with XLA's scoring instead of an "auto"-chosen Pallas kernel when ``world``'s
-    dense view tables exceed ``config.dense_tables_max_bytes``: the kernel needs the dense
-    tables, and the "auto" layout would keep such a scene compact (``episode.table_layout``)."""
+def fit_scoring(
+    a: argparse.Namespace, world, config: StaticConfig, options: ExecOptions
+) -> ExecOptions:
+    """``options`` with XLA's scoring instead of an "auto"-chosen Pallas kernel when ``world``'s
+    dense view tables exceed ``options.dense_tables_max_bytes``: the kernel needs the dense
+    tables, and the "auto" layout would keep such a scene compact (``sim.table_layout``)."""
     import jax
 
-    from jaxsearch import episode
+    from jaxsearch import sim
 
-    if a.score_kernel != "auto" or config.score_kernel == "xla":
-        return config
+    if a.score_kernel != "auto" or options.score_kernel == "xla":
+        return options
     kernel, precision = scoring_choice("xla", a.score_precision, jax.default_backend())
-    xla = config.replace(score_kernel=kernel, score_precision=precision)
-    if episode.table_layout(world, xla) == "dense":
-        return config
+    xla = options.replace(score_kernel=kernel, score_precision=precision)
+    if sim.table_layout(world, config, xla) == "dense":
+        return options
     print(
         "--score-kernel auto: this scene's dense view tables exceed "
-        f"{config.dense_tables_max_bytes / 2**30:.1f} GiB, so the scoring is XLA's on compact "
+        f"{options.dense_tables_max_bytes / 2**30:.1f} GiB, so the scoring is XLA's on compact "
         "tables (--score-kernel pallas forces the kernel and dense tables)",
         file=sys.stderr,
     )
     return xla
 
 
-def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params]:
+def _config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, ExecOptions]:
     import jax
 
-    kernel, precision = scoring_choice(a.score_kernel, a.score_precision, jax.default_backend())
-    config = StaticConfig(
-        voxel_size_m=a.voxel_mm / 1000.0,
-        max_actions=a.max_actions,
-        placement=a.placement,
-        position_spacing_m=a.position_spacing,
-        episode_chunk=max(a.chunk, 1),
-        score_precision=precision,
-        score_kernel=kernel,
-    )
-    profile = DetectionProfile(d_min_m=a.d_min, d_max_m=a.d_max)
+    values: dict[str, dict] = {owner: {} for owner in _DEFAULTS}
+    for f in MODEL_FLAGS:
+        values[f.owner][f.field] = _UNITS[f.unit][0](getattr(a, _dest(f)))
+    config = StaticConfig(placement=a.placement, **values["config"])
+    profile = DetectionProfile(**values["profile"])
     params = Params(
-        theta_move=a.theta_move,
-        p_out=a.p_out,
         model=profile,
         truth=profile,
-        facing_limit_rad=math.radians(a.facing_deg),
-        look_time_s=a.look_time,
-        speed_m_per_s=a.speed,
         move_by_cost=a.move_by_cost,
-        saliency_time_s=a.saliency_time,
-        attention=AttentionParams(enabled=a.attention, kappa=a.kappa),
+        attention=AttentionParams(enabled=a.attention, **values["attention"]),
+        **values["params"],
     )
     if a.attention and getattr(a, "mode", "rendered") != "rendered":
         raise ConfigError("--attention needs frames: use it with --mode rendered")
-    return config, params
+    kernel, precision = scoring_choice(a.score_kernel, a.score_precision, jax.default_backend())
+    options = ExecOptions(slots=max(a.chunk, 1), score_kernel=kernel, score_precision=precision)
+    return config, params, options
 
 
 def cmd_table1(a: argparse.Namespace) -> int:
@@ -167,10 +221,10 @@ def cmd_merge(a: argparse.Namespace) -> int:
 
 
 def cmd_run(a: argparse.Namespace) -> int:
-    from jaxsearch import parallel, results
-    from jaxsearch.config import config_to_dict, params_to_dict
+    from jaxsearch import parallel, policies, results
+    from jaxsearch.config import config_to_dict, options_to_dict, params_to_dict
     from jaxsearch.montecarlo import run_monte_carlo
-    from jaxsearch.world import load_world
+    from jaxsearch.scene_world import load_world
 
     if a.episodes < 1:
         raise ConfigError(f"--episodes = {a.episodes} must be >= 1")
@@ -178,14 +232,15 @@ def cmd_run(a: argparse.Namespace) -> int:
         raise ConfigError(f"--chunk = {a.chunk} must be >= 1, or 0 to size it from memory")
     # before anything touches a JAX backend (jax.distributed requires it)
     rank, procs = parallel.initialize_distributed(a.coordinator, a.num_processes, a.process_id)
-    config, params = _config_and_params(a)
+    config, params, options = _config_and_params(a)
+    policy = policies.by_name(a.policy)
     out = Path(a.out)
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
     search = None
     if a.mode == "rendered":
         from jaxsearch.calibration import rendered_params
-        from jaxsearch.rendered import RenderedSearch
+        from jaxsearch.rendered import RenderedSearch, rendered_frames
         from jaxsearch.scenes import resolve
 
         # the model is the profile calibrated to the pixel recognizer, which decides the looks
@@ -194,15 +249,11 @@ def cmd_run(a: argparse.Namespace) -> int:
             for k in ("theta_move", "p_out", "look_time_s", "speed_m_per_s", "move_by_cost",
                       "saliency_time_s", "attention")
         })  # fmt: skip
-        search = RenderedSearch(resolve(a.scene), config)
+        search = RenderedSearch(resolve(a.scene), config, options=options, policy=policy)
         world = search.world
     else:
         world = load_world(a.scene, config)
-    fitted = _fit_scoring(a, world, config)
-    if fitted is not config and search is not None:  # the search holds its config
-        search = RenderedSearch(resolve(a.scene), fitted)
-        world = search.world
-    config = fitted
+    options = fit_scoring(a, world, config, options)
     print(
         f"scene {world.name}: grid {world.shape} at {config.voxel_size_m * 1000:.0f} mm, "
         f"{world.num_admissible} admissible voxels, {world.num_positions} positions, "
@@ -214,10 +265,13 @@ def cmd_run(a: argparse.Namespace) -> int:
         out = parallel.part_path(out, rank, procs)
     devices = 1 if search is not None else a.devices
     if a.chunk == 0:  # sized from the device's memory and the per-episode footprint
-        slots = parallel.slots_for_memory(world, config, params)
+        slots = parallel.slots_for_memory(world, config, params, options)
         a.chunk = min(slots, a.episodes)
-        config = config.replace(episode_chunk=a.chunk)
+        options = options.replace(slots=a.chunk)
         print(f"--chunk 0: {slots} episodes fit in half the device memory", file=sys.stderr)
+    if search is not None and search.options != rendered_frames(options):
+        # the search holds its options (the scoring or slots changed above)
+        search = RenderedSearch(search.scene, config, world=world, options=options, policy=policy)
     t0 = time.perf_counter()
     chunks = out.with_name(out.name + ".chunks")
     cols = run_monte_carlo(
@@ -233,6 +287,8 @@ def cmd_run(a: argparse.Namespace) -> int:
         search=search,
         first_episode=first,
         devices=devices,
+        options=options,
+        policy=policy,
     )
     wall = time.perf_counter() - t0
     (results.write_csv if out.suffix == ".csv" else results.write_parquet)(cols, out)
@@ -247,6 +303,8 @@ def cmd_run(a: argparse.Namespace) -> int:
         process={"id": rank, "count": procs, "first_episode": first, "episodes": count},
         seed=a.seed,
         config=config_to_dict(config),
+        options=options_to_dict(options),
+        policy=policy.name,
         params=params_to_dict(params),
         wall_s=wall,
         summary=summary,
@@ -340,6 +398,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="XLA or the Pallas kernel (GPU only); auto (default): the Pallas kernel on a GPU "
         "(the fastest), XLA elsewhere",
+    )
+    run.add_argument(
+        "--policy",
+        choices=tuple(POLICIES),
+        default=GREEDY.name,
+        help=f"where to look or move next (default {GREEDY.name}: the paper's)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(

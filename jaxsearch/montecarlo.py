@@ -17,9 +17,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxsearch import results
-from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
-from jaxsearch.episode import run_episodes
+from jaxsearch.config import ExecOptions, Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.parallel import run_episodes_sharded
+from jaxsearch.policies import GREEDY, Policy
+from jaxsearch.sim import DEFAULT_OPTIONS, run_episodes
 from jaxsearch.world import World
 
 
@@ -30,11 +31,14 @@ def run_fingerprint(
     seed: int,
     chunk: int,
     mode: str = "abstract",
+    policy: Policy = GREEDY,
 ) -> dict[str, Any]:
-    """What must match for a checkpoint to be reused."""
+    """What must match for a checkpoint to be reused (the execution options do not change a
+    result, so they need not)."""
     return {
         "scene": world.name,
         "mode": mode,
+        "policy": policy.name,
         "grid": list(world.shape),
         "seed": int(seed),
         "chunk": int(chunk),
@@ -56,6 +60,8 @@ def run_monte_carlo(
     search=None,
     first_episode: int = 0,
     devices: int | None = 1,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
 ) -> dict[str, np.ndarray]:
     """Run episodes ``first_episode .. first_episode + num_episodes - 1`` and return their
     result columns (episode order).
@@ -63,13 +69,14 @@ def run_monte_carlo(
     ``search`` (a :class:`jaxsearch.rendered.RenderedSearch` of the same world and config) runs
     rendered-mode episodes instead of abstract ones and adds a ``false_alarm`` column.
     ``devices`` (abstract mode): local devices to split each chunk over
-    (:func:`jaxsearch.parallel.run_episodes_sharded`; None = all); results do not depend on it."""
+    (:func:`jaxsearch.parallel.run_episodes_sharded`; None = all); results do not depend on it,
+    nor on ``options``.  ``policy`` decides the looks and moves (the search's own, if given)."""
     if num_episodes < 1:
         raise ValueError(f"num_episodes = {num_episodes} must be >= 1")
     chunk = max(1, min(int(chunk), int(num_episodes)))
     key = jax.random.PRNGKey(seed)
     mode = "abstract" if search is None else "rendered"
-    fingerprint = run_fingerprint(world, config, params, seed, chunk, mode)
+    fingerprint = run_fingerprint(world, config, params, seed, chunk, mode, policy)
     fingerprint["first_episode"] = int(first_episode)
     if search is not None and devices not in (1, None):
         raise ValueError(f"devices = {devices}: rendered mode runs on one device")
@@ -90,9 +97,11 @@ def run_monte_carlo(
             if search is not None:
                 res = search.run(key, params, chunk, first_episode=start)
             elif devices == 1:
-                res = run_episodes(key, world, config, params, chunk, first_episode=start)
+                res = run_episodes(key, world, config, params, chunk, start, options, policy)
             else:
-                res = run_episodes_sharded(key, world, config, params, chunk, start, devices)
+                res = run_episodes_sharded(
+                    key, world, config, params, chunk, start, devices, options, policy
+                )
             cols = results.episode_rows(res, world, seed)
             if search is not None:
                 cols["false_alarm"] = search.false_alarms(res)

@@ -2,8 +2,8 @@
 
 * :func:`run_episodes_sharded`: the episode axis split over a 1-D mesh of local devices
   (``jax.shard_map``); each device streams its block of episodes through its slots
-  (``episode.run_stream``).  Episode i uses ``fold_in(key, i)`` on every device count, so the
-  results are those of :func:`jaxsearch.episode.run_episodes`, bit for bit.
+  (``sim.run_stream``).  Episode i uses ``fold_in(key, i)`` on every device count, so the
+  results are those of :func:`jaxsearch.sim.run_episodes`, bit for bit.
 * :func:`initialize_distributed` + :func:`process_slice`: several processes (hosts), each with
   ``jax.distributed.initialize``; process k runs its contiguous slice of the episodes on its own
   devices and writes its own result file; :func:`merge_parts` joins the files in episode order.
@@ -22,6 +22,7 @@ Launching several processes, e.g. under SLURM (one task per host)::
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -30,8 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec as P
 
-from jaxsearch import episode, results
-from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch import results, sim
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.params import canonical_params
+from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.world import World
 
 AXIS = "episodes"
@@ -54,42 +57,40 @@ def run_episodes_sharded(
     num_episodes: int,
     first_episode: int = 0,
     devices: int | None = None,
-) -> episode.EpisodeResult:
-    """:func:`jaxsearch.episode.run_episodes` with the episodes split over ``devices`` local
+    options: ExecOptions = sim.DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+) -> sim.EpisodeResult:
+    """:func:`jaxsearch.sim.run_episodes` with the episodes split over ``devices`` local
     devices (contiguous blocks; the last block padded with repeats, which are dropped)."""
-    episode.check_abstract_run(world, config, params, num_episodes, first_episode)
+    sim.check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     mesh = local_mesh(devices)
     n = mesh.size
     per = -(-num_episodes // n)
     ids = first_episode + np.minimum(np.arange(per * n), num_episodes - 1).astype(np.int32)
-    prm = episode.canonical_params(params)
-    tables = episode.view_tables(world, config, prm)
+    prm = canonical_params(params)
+    tables = sim.view_tables(world, config, prm, options)
     ids = jax.device_put(jnp.asarray(ids), jax.sharding.NamedSharding(mesh, P(AXIS)))
-    out = _sharded_run(mesh, config)(key, world, tables, prm, ids)
+    out = sharded_run(mesh, config, options, policy)(key, world, tables, prm, ids)
     return jax.tree.map(lambda x: x[:num_episodes], out)
 
 
-_RUNS: dict = {}
+@functools.lru_cache(maxsize=16)
+def sharded_run(mesh, config, options, policy):
+    """The jitted shard_map of one (mesh, config, options, policy), cached: a second call does
+    not recompile."""
 
+    def block(key, world, tables, prm, ids):
+        return sim.run_with_tables(key, world, tables, prm, ids, config, options, policy)
 
-def _sharded_run(mesh, config):
-    """The jitted shard_map of one (mesh, config), cached: a second call does not recompile."""
-    cache_key = (tuple(d.id for d in mesh.devices.flat), config)
-    if cache_key not in _RUNS:
-
-        def block(key, world, tables, prm, ids):
-            return episode._run_with_tables(key, world, tables, prm, ids, config)
-
-        _RUNS[cache_key] = jax.jit(
-            jax.shard_map(
-                block,
-                mesh=mesh,
-                in_specs=(P(), P(), P(), P(), P(AXIS)),
-                out_specs=P(AXIS),
-                check_vma=False,  # no collectives; the loop's conds mix replicated and varying
-            )
+    return jax.jit(
+        jax.shard_map(
+            block,
+            mesh=mesh,
+            in_specs=(P(), P(), P(), P(), P(AXIS)),
+            out_specs=P(AXIS),
+            check_vma=False,  # no collectives; the loop's conds mix replicated and varying
         )
-    return _RUNS[cache_key]
+    )
 
 
 def initialize_distributed(
@@ -154,11 +155,12 @@ def slots_for_memory(
     world: World,
     config: StaticConfig,
     params: Params,
+    options: ExecOptions = sim.DEFAULT_OPTIONS,
     device: jax.Device | None = None,
     fraction: float = 0.5,
     probe: tuple[int, int] = (64, 128),
 ) -> int:
-    """The largest number of concurrent episodes (``StaticConfig.episode_chunk``) whose
+    """The largest number of concurrent episodes (``ExecOptions.slots``) whose
     program fits in ``fraction`` of the device's memory.  The per-slot footprint is the slope
     of XLA's memory analysis (arguments + outputs + temporaries) between two probe sizes.
     Devices that do not report their memory (the CPU) use the host's physical memory."""
@@ -168,14 +170,15 @@ def slots_for_memory(
         limit = stats["bytes_limit"]
     else:
         limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    prm = episode.canonical_params(params)
-    tables = episode.view_tables(world, config, prm)
+    prm = canonical_params(params)
+    tables = sim.view_tables(world, config, prm, options)
 
     def footprint(slots: int) -> int:
-        cfg = config.replace(episode_chunk=slots)
+        opts = options.replace(slots=slots)
         ids = jnp.arange(slots, dtype=jnp.int32)
+        key = jax.random.PRNGKey(0)
         mem = (
-            episode._run_with_tables.lower(jax.random.PRNGKey(0), world, tables, prm, ids, cfg)
+            sim.run_with_tables.lower(key, world, tables, prm, ids, config, opts)
             .compile()
             .memory_analysis()
         )

@@ -9,15 +9,13 @@ with a dense block, plus one (P x A) product for the unions).
 
 from __future__ import annotations
 
-import functools
-import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxsearch import geometry, sensor, tile_kernel
-from jaxsearch.config import ConfigError, Params
+from jaxsearch import sensor, tile_kernel
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
     SparseViewTables,
     ViewTables,
@@ -28,28 +26,7 @@ from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's ta
 )
 
 Tables = ViewTables | SparseViewTables
-
-
-@functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
-def visibility_table(
-    occupancy: jax.Array,
-    origin: jax.Array,
-    voxel_size: float,
-    cams: jax.Array,
-    targets: jax.Array,
-    max_range: float,
-    samples: int,
-) -> jax.Array:
-    """bool[P, A] line of sight from each camera f32[P, 3] to each target point f32[A, 3].
-
-    Targets farther than ``max_range`` (m) are reported not visible (no ray is marched).
-    """
-
-    def one(cam):
-        vis = geometry.line_of_sight(occupancy, origin, voxel_size, cam, targets, samples)
-        return vis & (jnp.linalg.norm(targets - cam, axis=-1) <= max_range)
-
-    return jax.lax.map(one, cams)
+DEFAULT_OPTIONS = ExecOptions()
 
 
 class Scores(NamedTuple):
@@ -68,32 +45,27 @@ class Scores(NamedTuple):
 
 
 _HI = jax.lax.Precision.HIGHEST
-_ALGORITHMS = {
-    "highest": _HI,
-    "tf32x3": jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3,
-    "bf16x3": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X3,
-    "bf16x6": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X6,
-}
+_ALGORITHMS = {"highest": _HI, "bf16x3": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X3}
 
 
 def check_score_precision(precision: str) -> None:
-    """Raise ConfigError unless StaticConfig.score_precision ``precision`` runs on the default
+    """Raise ConfigError unless ExecOptions.score_precision ``precision`` runs on the default
     backend (the tensor-core splits exist only on a GPU)."""
     backend = jax.default_backend()
     if precision != "highest" and backend != "gpu":
         raise ConfigError(
-            f"StaticConfig.score_precision = {precision!r} needs a GPU (the default backend is "
+            f"ExecOptions.score_precision = {precision!r} needs a GPU (the default backend is "
             f"{backend!r}); allowed here: 'highest'"
         )
 
 
 def check_score_kernel(kernel: str) -> None:
-    """Raise ConfigError unless StaticConfig.score_kernel ``kernel`` runs on the default backend
+    """Raise ConfigError unless ExecOptions.score_kernel ``kernel`` runs on the default backend
     (the compiled Pallas kernel is Triton's, GPU only; its interpreter runs anywhere)."""
     backend = jax.default_backend()
     if kernel == "pallas" and backend != "gpu":
         raise ConfigError(
-            f"StaticConfig.score_kernel = 'pallas' needs a GPU (the default backend is "
+            f"ExecOptions.score_kernel = 'pallas' needs a GPU (the default backend is "
             f"{backend!r}); allowed here: 'xla' or 'pallas_interpret' (slow, for tests)"
         )
 
@@ -119,7 +91,7 @@ def _tile_scores(
     row belongs to one view); dense tables take one product with the position's block (whose
     last row of ones gives sum(p)).  Sparse tables take the union masses as one product with the
     (P x A) union indicator, and sum(p) as a sum.  The products with the tables run in
-    ``precision`` (a StaticConfig.score_precision).
+    ``precision`` (a ExecOptions.score_precision).
     """
     alg = _ALGORITHMS[precision]
     v = tables.num_views
@@ -198,28 +170,21 @@ def score_episodes(
     position: jax.Array,
     p: jax.Array,
     active: jax.Array,
-    tile: int,
-    tiles_at_once: int = 1,
-    precision: str = "highest",
-    kernel: str = "xla",
+    options: ExecOptions = DEFAULT_OPTIONS,
 ) -> Scores:
     """Scores of a batch of beliefs, each at its own position (grouped).
 
-    Episodes are sorted by position and packed into tiles of ``tile`` (static) episodes that
-    share one position; each tile reads its position's tables once and costs one gather (sparse)
-    or one (tile x A) @ (A x (2V + P + 1)) product (dense), and empty tiles are skipped by a
-    ``lax.cond``.  There are at most ``ceil(E / tile) + P`` tiles, so the work is that of the
-    episodes themselves plus at most ``tile - 1`` padding episodes per position.  Inactive
-    (finished) episodes are not scored (their rows are zero).
+    Episodes are sorted by position and packed into tiles of ``options.score_tile`` episodes
+    (at most E) that share one position; each tile reads its position's tables once and costs
+    one gather (sparse) or one (tile x A) @ (A x (2V + P + 1)) product (dense), and empty tiles
+    are skipped by a ``lax.cond``.  There are at most ``ceil(E / tile) + P`` tiles, so the work
+    is that of the episodes themselves plus at most ``tile - 1`` padding episodes per position.
+    Inactive (finished) episodes are not scored (their rows are zero).
 
-    ``tiles_at_once`` (static) tiles are computed together, vectorized (``lax.map``'s batch
-    size; 0 = all): one large kernel instead of a loop of small ones, which suits a GPU, at the
-    price of also computing the empty tiles among them (the loop skips those).  ``precision``
-    (static) is the products' StaticConfig.score_precision, ``kernel`` (static) their
-    StaticConfig.score_kernel: "pallas" (or "pallas_interpret") computes all tiles of dense
-    tables in one Pallas kernel (:func:`jaxsearch.tile_kernel.gathered_tile_products`), which
-    skips empty tiles (``tiles_at_once`` is then unused; its tiles are ``tile`` rounded up to
-    :func:`jaxsearch.tile_kernel.kernel_tile`).
+    The products run in ``options.score_precision``; ``options.score_kernel`` "pallas" (or
+    "pallas_interpret") computes all tiles of dense tables in one Pallas kernel
+    (:func:`jaxsearch.tile_kernel.gathered_tile_products`), whose tiles are the tile rounded up
+    to :func:`jaxsearch.tile_kernel.kernel_tile`.
 
     Args:
         position: i32[E]; p: f32[E, A]; active: bool[E].
@@ -229,8 +194,9 @@ def score_episodes(
     num_e = p.shape[0]
     num_p = tables.num_positions
     width = 2 * tables.num_views + num_p + 1
-    if kernel != "xla":
-        return _kernel_scores(tables, position, p, active, tile, precision, kernel)
+    tile = min(options.score_tile, num_e)
+    if options.score_kernel != "xla":
+        return _kernel_scores(tables, position, p, active, tile, options)
 
     tile_rows, tile_position = tile_layout(position, active, num_p, tile)
     num_tiles = tile_position.shape[0]
@@ -239,20 +205,19 @@ def score_episodes(
         pos, rows = tile_position[t], tile_rows[t]
         return jax.lax.cond(
             pos >= 0,
-            lambda: _tile_scores(tables, p, rows, pos, precision),
+            lambda: _tile_scores(tables, p, rows, pos, options.score_precision),
             lambda: jnp.zeros((tile, width), jnp.float32),
         )
 
-    batch = num_tiles if tiles_at_once == 0 else min(tiles_at_once, num_tiles)
-    out = jax.lax.map(one, jnp.arange(num_tiles), batch_size=None if batch == 1 else batch)
+    out = jax.lax.map(one, jnp.arange(num_tiles))
     return _split(tables, untile(out, tile_rows, num_e))
 
 
-def _kernel_scores(tables, position, p, active, tile, precision, kernel, miss=None):
+def _kernel_scores(tables, position, p, active, tile, options, miss=None):
     """:func:`score_episodes` (and with ``miss``, :func:`score_episodes_after_misses`) through
     the Pallas kernel."""
     if isinstance(tables, SparseViewTables):
-        raise ValueError(f"score_kernel {kernel!r} needs dense tables")
+        raise ValueError(f"score_kernel {options.score_kernel!r} needs dense tables")
     tile_rows, tile_position = tile_layout(
         position, active, tables.num_positions, tile_kernel.kernel_tile(tile)
     )
@@ -262,13 +227,12 @@ def _kernel_scores(tables, position, p, active, tile, precision, kernel, miss=No
         tile_rows,
         tile_position,
         miss,
-        # the module's settings, read when traced (experiments set them)
-        rows_per_program=tile_kernel.LANES,
-        voxel_splits=tile_kernel.VOXEL_SPLITS,
-        num_warps=tile_kernel.NUM_WARPS,
-        num_stages=tile_kernel.NUM_STAGES,
-        precision=precision,
-        interpret=kernel == "pallas_interpret",
+        rows_per_program=options.kernel_lanes,
+        voxel_splits=options.kernel_voxel_splits,
+        num_warps=options.kernel_num_warps,
+        num_stages=options.kernel_num_stages,
+        precision=options.score_precision,
+        interpret=options.score_kernel == "pallas_interpret",
     )
     products, p_new = out if miss is not None else (out, None)
     scores = _split(tables, untile(products, tile_rows, p.shape[0]))
@@ -282,17 +246,15 @@ def score_episodes_after_misses(
     active: jax.Array,
     view: jax.Array,
     norm: jax.Array,
-    tile: int,
-    precision: str = "highest",
-    kernel: str = "pallas",
+    options: ExecOptions,
 ) -> tuple[Scores, jax.Array]:
     """Eq. (2) for each active episode's missed look, then its scores, in one pass of the Pallas
     kernel over the beliefs (read once, the missed ones written once).
 
     Episode e with ``view[e] >= 0`` missed that view at ``position[e]``; its belief becomes
     p (1 - b) / ``norm[e]`` (:func:`jaxsearch.belief.bayes_update`; p_out's update is the
-    caller's) before it is scored, as :func:`score_episodes` with ``kernel`` (a Pallas one)
-    would score the updated beliefs.
+    caller's) before it is scored, as :func:`score_episodes` with ``options`` (a Pallas
+    ``score_kernel``) would score the updated beliefs.
 
     Args:
         position: i32[E]; p: f32[E, A]; active: bool[E] (an inactive episode is neither
@@ -300,9 +262,10 @@ def score_episodes_after_misses(
     Returns:
         (Scores with leading axis E, the beliefs f32[E, A] after the misses).
     """
-    if kernel == "xla":
+    if options.score_kernel == "xla":
         raise ValueError("score_episodes_after_misses needs a Pallas score_kernel")
-    return _kernel_scores(tables, position, p, active, tile, precision, kernel, (view, norm))
+    tile = min(options.score_tile, p.shape[0])
+    return _kernel_scores(tables, position, p, active, tile, options, (view, norm))
 
 
 def untile(out: jax.Array, tile_rows: jax.Array, num_e: int) -> jax.Array:
@@ -335,6 +298,13 @@ def first_best(scores: jax.Array, rtol: float = TIE_RTOL) -> jax.Array:
     return jnp.argmax(tied).astype(jnp.int32)
 
 
+def look_costs(pan: jax.Array, tilt: jax.Array, config: StaticConfig, params: Params) -> jax.Array:
+    """t(f) (s) of every view from the current pan and tilt (rad), f32[V]: the slew, the look
+    time and, when ``params.attention.enabled``, the saliency time."""
+    angles = jnp.asarray(config.view_angles())
+    return sensor.look_cost(pan, tilt, angles[:, 0], angles[:, 1], params, params.attention.enabled)
+
+
 def view_utilities(detect: jax.Array, cost: jax.Array) -> jax.Array:
     """E(f) = P_Psi(f) / t(f) for the views of one position: f32[V] / f32[V]."""
     return detect / cost
@@ -358,55 +328,3 @@ def move_scores(
     score = jnp.where(params.move_by_cost, union_prob / cost, union_prob)
     score = jnp.where(jnp.isfinite(travel_m), score, -jnp.inf)
     return score.at[here].set(-jnp.inf)
-
-
-# --------------------------------------------------------------------------------------------
-# Travel distance along free space
-# --------------------------------------------------------------------------------------------
-
-_NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
-
-
-def _shift(a: jax.Array, dx: int, dy: int, fill) -> jax.Array:
-    """out[x, y] = a[x + dx, y + dy], ``fill`` outside the grid."""
-    nx, ny = a.shape
-    padded = jnp.pad(a, 1, constant_values=fill)
-    return jax.lax.dynamic_slice(padded, (1 + dx, 1 + dy), (nx, ny))
-
-
-def geodesic_distance_field(free: jax.Array, sources: jax.Array, cell_size: float) -> jax.Array:
-    """Shortest free-space path length (m) from each source cell to every cell, f32[S, X, Y].
-
-    The floor map ``free`` (bool[X, Y]) is an 8-connected graph with edge lengths 1 and sqrt(2)
-    cells; a diagonal step needs both orthogonal neighbours free (no corner cutting).  Computed by
-    Bellman-Ford relaxation on the grid (``lax.while_loop`` until nothing changes); unreachable or
-    blocked cells get +inf.  ``sources``: i32[S, 2] cell indices.
-    """
-    free = jnp.asarray(free, bool)
-    inf = jnp.float32(jnp.inf)
-    steps = []
-    for dx, dy in _NEIGHBOURS:
-        ok = _shift(free, dx, dy, False)
-        if dx and dy:
-            ok = ok & _shift(free, dx, 0, False) & _shift(free, 0, dy, False)
-        steps.append((dx, dy, ok & free, math.hypot(dx, dy) * cell_size))
-
-    def one(src):
-        d0 = jnp.full(free.shape, inf).at[src[0], src[1]].set(0.0)
-        d0 = jnp.where(free, d0, inf)
-
-        def relax(d):
-            best = d
-            for dx, dy, ok, w in steps:
-                best = jnp.minimum(best, jnp.where(ok, _shift(d, dx, dy, inf) + w, inf))
-            return best
-
-        def body(carry):
-            d, _ = carry
-            new = relax(d)
-            return new, jnp.any(new < d)
-
-        d, _ = jax.lax.while_loop(lambda c: c[1], body, (d0, jnp.bool_(True)))
-        return d
-
-    return jax.jit(jax.vmap(one))(jnp.asarray(sources, jnp.int32))

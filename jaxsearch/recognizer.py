@@ -46,7 +46,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch.config import ConfigError, _check_range, pytree_dataclass
+from jaxsearch.errors import ConfigError, check_range
+from jaxsearch.params import pytree_dataclass
 
 TARGET_EDGE_M = 0.3
 CODE = (
@@ -115,22 +116,22 @@ class RecognizerConfig:
 
     def __post_init__(self) -> None:
         o = "RecognizerConfig"
-        _check_range(o, "threshold", self.threshold, 0.0, 1.0, lo_open=True)
-        _check_range(o, "d_min_m", self.d_min_m, 0.0, 100.0)
-        _check_range(o, "d_max_m", self.d_max_m, 0.0, 100.0, lo_open=True)
+        check_range(o, "threshold", self.threshold, 0.0, 1.0, lo_open=True)
+        check_range(o, "d_min_m", self.d_min_m, 0.0, 100.0)
+        check_range(o, "d_max_m", self.d_max_m, 0.0, 100.0, lo_open=True)
         if self.d_min_m >= self.d_max_m:
             raise ConfigError(
                 f"{o}.d_min_m = {self.d_min_m} must be below {o}.d_max_m = {self.d_max_m}"
             )
-        _check_range(o, "edge_m", self.edge_m, 0.0, 10.0, lo_open=True)
-        _check_range(o, "min_width_ratio", self.min_width_ratio, 0.0, 1.0, lo_open=True)
-        _check_range(o, "min_height_ratio", self.min_height_ratio, 0.0, 1.0, lo_open=True)
-        _check_range(o, "max_size_ratio", self.max_size_ratio, 1.0, 10.0)
-        _check_range(o, "scale_step", self.scale_step, 1.01, 2.0)
-        _check_range(o, "min_size_px", self.min_size_px, 4, 1024)
-        _check_range(o, "min_contrast", self.min_contrast, 0.0, 1.0)
-        _check_range(o, "min_relative_contrast", self.min_relative_contrast, 0.0, 10.0)
-        _check_range(o, "max_depth_spread_m", self.max_depth_spread_m, 0.0, 100.0, lo_open=True)
+        check_range(o, "edge_m", self.edge_m, 0.0, 10.0, lo_open=True)
+        check_range(o, "min_width_ratio", self.min_width_ratio, 0.0, 1.0, lo_open=True)
+        check_range(o, "min_height_ratio", self.min_height_ratio, 0.0, 1.0, lo_open=True)
+        check_range(o, "max_size_ratio", self.max_size_ratio, 1.0, 10.0)
+        check_range(o, "scale_step", self.scale_step, 1.01, 2.0)
+        check_range(o, "min_size_px", self.min_size_px, 4, 1024)
+        check_range(o, "min_contrast", self.min_contrast, 0.0, 1.0)
+        check_range(o, "min_relative_contrast", self.min_relative_contrast, 0.0, 10.0)
+        check_range(o, "max_depth_spread_m", self.max_depth_spread_m, 0.0, 100.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)

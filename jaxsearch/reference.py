@@ -3,7 +3,7 @@
 Written for clarity and as an honest speed peer: vectorized over voxels the way a competent
 researcher would (per-position tables computed once per scene, one matrix-vector product per
 decision), with Python loops only over steps.  It shares no code with the JAX implementation except
-the input :class:`~jaxsearch.world.World` grids and the episode :class:`~jaxsearch.episode.Draws`,
+the input :class:`~jaxsearch.world.World` grids and the episode :class:`~jaxsearch.sim.Draws`,
 so that agreement between the two is evidence that both are right.
 """
 
@@ -182,8 +182,44 @@ class ReferenceSearch:
             for v in range(len(self.angles))
         )
 
+    def must_move(self, p: np.ndarray, pos: int) -> bool:
+        """The move rule: every view at ``pos`` covers less than theta_move of ``p``."""
+        return bool((self.inside[pos] @ p).max() < float(self.params.theta_move))
+
+    def where_to_move(self, p: np.ndarray, pos: int) -> int:
+        """The reachable other position whose union of influence ranges holds the most of
+        ``p`` (divided by travel + look time with ``move_by_cost``)."""
+        prm = self.params
+        score = self.union @ p
+        if bool(prm.move_by_cost):
+            score = score / (self.travel[pos] / float(prm.speed_m_per_s) + float(prm.look_time_s))
+        score[~np.isfinite(self.travel[pos])] = -np.inf
+        score[pos] = -np.inf
+        return first_best(score)
+
+    def look_costs(self, pan: float, tilt: float) -> np.ndarray:
+        """t(f) of every view from the current pan and tilt (rad), f64[V] (attention off)."""
+        prm = self.params
+        pans = np.array([a[0] for a in self.angles])
+        tilts = np.array([a[1] for a in self.angles])
+        slew = np.maximum(
+            np.abs(pans - pan) * float(prm.pan_time_s_per_rad),
+            np.abs(tilts - tilt) * float(prm.tilt_time_s_per_rad),
+        )
+        return slew + float(prm.look_time_s)
+
+    def where_to_look(self, p: np.ndarray, pos: int, pan: float, tilt: float) -> int:
+        """The view at ``pos`` maximizing E(f) = P_Psi(f) / t(f)."""
+        return first_best((self.b[pos] @ p) / self.look_costs(pan, tilt))
+
+    def after_miss(self, p: np.ndarray, p_out: float, pos: int, view: int):
+        """Eq. (2) after a missed look: (p', p_out')."""
+        miss = p * (1.0 - self.b[pos][view])
+        norm = p_out + miss.sum()
+        return miss / norm, p_out / norm
+
     def replay(self, draws, i: int) -> EpisodeOutcome:
-        """Run episode ``i`` of a batch of :class:`jaxsearch.episode.Draws` (any array type)."""
+        """Run episode ``i`` of a batch of :class:`jaxsearch.sim.Draws` (any array type)."""
         return self.run_episode(
             int(draws.start_position[i]),
             int(draws.target_index[i]),
@@ -200,34 +236,20 @@ class ReferenceSearch:
         p_out = float(prm.p_out)
         p = np.full(n, (1.0 - p_out) / n)
         pos, pan, tilt = int(start_position), 0.0, 0.0
-        pans = np.array([a[0] for a in self.angles])
-        tilts = np.array([a[1] for a in self.angles])
         time_s = distance = 0.0
         moves = 0
         views: list[int] = []
         positions: list[int] = []
         found = False
         while len(views) < self.config.max_actions:
-            cover = self.inside[pos] @ p
-            if cover.max() < float(prm.theta_move):
-                score = self.union @ p
-                if bool(prm.move_by_cost):
-                    score = score / (
-                        self.travel[pos] / float(prm.speed_m_per_s) + float(prm.look_time_s)
-                    )
-                score[~np.isfinite(self.travel[pos])] = -np.inf
-                score[pos] = -np.inf
-                new = first_best(score)
+            if self.must_move(p, pos):
+                new = self.where_to_move(p, pos)
                 distance += self.travel[pos, new]
                 time_s += self.travel[pos, new] / float(prm.speed_m_per_s)
                 pos = new
                 moves += 1
-            slew = np.maximum(
-                np.abs(pans - pan) * float(prm.pan_time_s_per_rad),
-                np.abs(tilts - tilt) * float(prm.tilt_time_s_per_rad),
-            )
-            cost = slew + float(prm.look_time_s)
-            view = first_best((self.b[pos] @ p) / cost)
+            cost = self.look_costs(pan, tilt)
+            view = self.where_to_look(p, pos, pan, tilt)
             pan, tilt = self.angles[view]
             time_s += cost[view]
             views.append(view)
@@ -235,9 +257,7 @@ class ReferenceSearch:
             if detect_u[len(views) - 1] < self.true_b(pos, view, target_index, target_yaw):
                 found = True
                 break
-            miss = p * (1.0 - self.b[pos][view])
-            norm = p_out + miss.sum()
-            p, p_out = miss / norm, p_out / norm
+            p, p_out = self.after_miss(p, p_out, pos, view)
         return EpisodeOutcome(found, len(views), time_s, distance, moves, views, positions, p_out)
 
 

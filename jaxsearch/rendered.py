@@ -34,22 +34,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch import sim
 from jaxsearch.attention import Attention, AttentionConfig
-from jaxsearch.config import ConfigError, Params, StaticConfig
-from jaxsearch.episode import (
-    Draws,
-    EpisodeResult,
-    _check_inputs,
-    _result,
-    _run_with_tables,
-    canonical_params,
-    plan,
-    reset_from_draws,
-    run_batch,
-    step,
-    view_tables,
-)
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.errors import SceneError
+from jaxsearch.params import canonical_params
 from jaxsearch.planner import score_position
+from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.recognizer import (
     TARGET_EDGE_M,
     Recognition,
@@ -58,18 +49,30 @@ from jaxsearch.recognizer import (
     map_frames,
 )
 from jaxsearch.render import Frame, Renderer
-from jaxsearch.scenes import Scene, SceneError, scene_from_xml, voxelize
+from jaxsearch.scene_world import voxelize
+from jaxsearch.scenes import Scene, scene_from_xml
+from jaxsearch.sim import Draws, EpisodeResult, Look, Observation
 from jaxsearch.world import World, target_clearance
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
 
 FRAMES_PER_BATCH = {"cpu": 16, "default": 128}
-"""Default frames rendered together, by JAX backend.  An iteration in which few episodes look
-renders one batch, not every slot's frame: in office1 at 4096 slots a fixed 1024 frames per
-iteration were looks for 45% of the frames, batches of 128 for 91%
-(``experiments/frame_use.py``, BENCHMARKS.md).  128 frames are 2.5 M rays, enough to fill a
-GPU (256 were no faster with attention on the H100).  On a CPU the attention pipeline ran as
-fast per frame in batches of 16 as of 64, and a smaller batch wastes fewer frames."""
+"""Default frames rendered together, by JAX backend (``ExecOptions.frames_per_batch`` None):
+an iteration in which few episodes look renders one batch, not every slot's frame; 128 frames
+fill a GPU, and on a CPU a smaller batch wastes fewer frames."""
+
+
+def rendered_frames(options: ExecOptions) -> ExecOptions:
+    """``options`` with its rendered-mode frame counts resolved: ``frames_per_iteration``
+    None -> ``slots``, ``frames_per_batch`` None -> min(K, :func:`default_frames_per_batch`)."""
+    k = options.slots if options.frames_per_iteration is None else options.frames_per_iteration
+    b = options.frames_per_batch
+    b = min(k, default_frames_per_batch()) if b is None else b
+    if b > k:
+        raise ConfigError(
+            f"ExecOptions.frames_per_batch = {b} must be <= {k}, the frames per iteration"
+        )
+    return options.replace(frames_per_iteration=k, frames_per_batch=b)
 
 
 def default_frames_per_batch() -> int:
@@ -85,17 +88,15 @@ class RenderedSearch:
         config: static config (image size and field of view come from it).
         recognizer_config: the recognizer's settings.
         world: the scene's World at ``config`` (built by voxelizing the scene when None).
-        frames_per_iteration: the most frames rendered per loop iteration (K of
-            :func:`jaxsearch.episode.run_batch`'s ``observe_slots``); default
-            ``config.episode_chunk`` (every episode that looks is served).
-        frames_per_batch: frames rendered together (c, ``observe_chunk``), in a loop of
-            ceil(lookers / c) batches per iteration; default min(K,
-            :func:`default_frames_per_batch`).
-            Results depend on neither, only the speed does (on a GPU up to float rounding,
-            which can differ with the batch shape).
+        options: how runs execute; its ``frames_per_iteration`` (default ``slots``: every
+            episode that looks is served) and ``frames_per_batch`` (default min(K,
+            :func:`default_frames_per_batch`)) are resolved here (``self.options``).  Results
+            depend on neither, only the speed does (on a GPU up to float rounding, which can
+            differ with the batch shape).
         attention_config: static settings of the attention pipeline.
         template: the target's template image f32[h, w, 3] for backprojection (default the
             shipped :func:`target_template` render, ``jaxsearch/data/target_template.npy``).
+        policy: where to look or move (default the paper's greedy policy).
     """
 
     def __init__(
@@ -104,10 +105,10 @@ class RenderedSearch:
         config: StaticConfig | None = None,
         recognizer_config: RecognizerConfig | None = None,
         world: World | None = None,
-        frames_per_iteration: int | None = None,
-        frames_per_batch: int | None = None,
+        options: ExecOptions | None = None,
         attention_config: AttentionConfig | None = None,
         template=None,
+        policy: Policy = GREEDY,
     ):
         self.scene = scene
         self.config = config or StaticConfig()
@@ -127,18 +128,9 @@ class RenderedSearch:
                 f"{TARGET_EDGE_M} m target cube"
             )
         self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
-        k = c.episode_chunk if frames_per_iteration is None else frames_per_iteration
-        if not isinstance(k, (int, np.integer)) or k < 1:
-            raise ConfigError(f"frames_per_iteration = {k!r} must be an int >= 1")
-        b = (
-            min(int(k), default_frames_per_batch())
-            if frames_per_batch is None
-            else frames_per_batch
-        )
-        if not isinstance(b, (int, np.integer)) or not 1 <= b <= k:
-            raise ConfigError(f"frames_per_batch = {b!r} must be an int in [1, {k}]")
-        self.frames_per_iteration = int(k)
-        self.frames_per_batch = int(b)
+        self.options = rendered_frames(options or ExecOptions())
+        sim.check_policy(policy)
+        self.policy = policy
         if template is None:
             template = np.load(TEMPLATE_PATH, allow_pickle=False)
         self.attention = Attention(template, attention_config)
@@ -165,14 +157,11 @@ class RenderedSearch:
         """The recognizer's verdict on one frame."""
         return self.recognizer(frame.rgb, frame.depth)
 
-    def observe(
-        self, draws: Draws, position, pan, tilt, look, params: Params
-    ) -> tuple[jax.Array, jax.Array]:
-        """``episode.step``'s hook: (bool[] the recognizer fires on the look's rendered frame,
-        f32[A] the frame's voxel saliency, zeros when attention is off)."""
-        del look
-        frame = self.frame(position, pan, tilt, draws.target_index, draws.target_yaw)
-        return self.recognize(frame).detected, self.saliency(frame, params)
+    def observe(self, draws: Draws, look: Look, params: Params) -> Observation:
+        """The search loop's observer: the recognizer's verdict on the look's rendered frame,
+        and the frame's voxel saliency f32[A] (zeros when attention is off)."""
+        frame = self.frame(look.position, look.pan, look.tilt, draws.target_index, draws.target_yaw)
+        return Observation(self.recognize(frame).detected, self.saliency(frame, params))
 
     def saliency(self, frame: Frame, params: Params) -> jax.Array:
         """Voxel saliency f32[A] of a frame (:func:`look_saliency`)."""
@@ -185,52 +174,45 @@ class RenderedSearch:
         num_episodes: int,
         first_episode: int = 0,
     ) -> EpisodeResult:
-        """Run ``num_episodes`` rendered episodes (as :func:`jaxsearch.episode.run_episodes`:
+        """Run ``num_episodes`` rendered episodes (as :func:`jaxsearch.sim.run_episodes`:
         episode i uses ``fold_in(key, i)``)."""
-        _check_inputs(self.world, self.config, params)
-        if not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
-            raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
-        if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
-            raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
-        params = canonical_params(params)
-        tables = view_tables(self.world, self.config, params)
+        params, tables = self._prepare(params)
+        sim.check_episodes(num_episodes, first_episode)
         episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
-        return _run_with_tables(
+        return sim.run_with_tables(
             key,
             self.world,
             tables,
             params,
             episodes,
             self.config,
+            self.options,
+            self.policy,
             self.candidates,
             observe=self.observe,
-            observe_slots=self.frames_per_iteration,
-            observe_chunk=self.frames_per_batch,
         )
+
+    def _prepare(self, params: Params):
+        """(canonical params, view tables) after the checks of a run's arguments."""
+        sim.check_run(self.world, self.config, params, self.options, self.policy)
+        params = canonical_params(params)
+        return params, sim.view_tables(self.world, self.config, params, self.options)
 
     def run_draws(self, draws: Draws, params: Params) -> EpisodeResult:
         """Run rendered episodes from given draws (every field with a leading axis E, e.g.
-        :func:`jaxsearch.episode.placement_draws` for chosen placements; a paired study runs
+        :func:`jaxsearch.sim.placement_draws` for chosen placements; a paired study runs
         the same draws with attention on and off).  Results are numbered 0 .. E - 1."""
-        _check_inputs(self.world, self.config, params)
-        params = canonical_params(params)
-        tables = view_tables(self.world, self.config, params)
+        params, tables = self._prepare(params)
         return self._run_draws(draws, tables, params)
 
     @functools.partial(jax.jit, static_argnums=0)
     def _run_draws(self, draws, tables, params):
         num = draws.start_position.shape[0]
-        final = run_batch(
-            draws,
-            self.world,
-            tables,
-            self.config,
-            params,
+        final = sim.run_batch(
+            draws, self.world, tables, self.config, params, self.options, self.policy,
             observe=self.observe,
-            observe_slots=min(self.frames_per_iteration, num),
-            observe_chunk=min(self.frames_per_batch, num),
-        )
-        return jax.vmap(_result)(jnp.arange(num, dtype=jnp.int32), draws, final)
+        )  # fmt: skip
+        return jax.vmap(sim.result_of)(jnp.arange(num, dtype=jnp.int32), draws, final)
 
     def trace(self, draws: Draws, params: Params) -> list[dict]:
         """One episode (unbatched ``draws``) decision by decision, for figures: a list with the
@@ -238,10 +220,8 @@ class RenderedSearch:
         ``position``, ``pan``, ``tilt``, ``actions``, ``moved_now`` (the decision was a move),
         ``found`` and ``saliency`` f32[A] (the voxel saliency the look's frame gave; zeros for
         moves and with attention off).  The decisions are those of :meth:`run_draws`."""
-        _check_inputs(self.world, self.config, params)
-        params = canonical_params(params)
-        tables = view_tables(self.world, self.config, params)
-        state = reset_from_draws(draws, self.world, self.config, params)
+        params, tables = self._prepare(params)
+        state = sim.reset_from_draws(draws, self.world, self.config, params)
         out = []
         while not bool(state.done):
             state, sal, moved = self._trace_step(state, draws, tables, params)
@@ -259,17 +239,13 @@ class RenderedSearch:
     @functools.partial(jax.jit, static_argnums=0)
     def _trace_step(self, state, draws, tables, params):
         scores = score_position(tables, state.position, state.p)
-        move, view, _ = plan(state, scores, self.config, params)
-        angles = jnp.asarray(self.config.view_angles())
-        found, sal = self.observe(
-            draws, state.position, angles[view, 0], angles[view, 1], state.actions, params
+        action = self.policy.decide(state, scores, self.world, self.config, params)
+        obs = self.observe(draws, sim.look_of(state, action, self.config), params)
+        sal = jnp.where(action.move, 0.0, obs.saliency)
+        new = sim.apply(
+            state, action, Observation(obs.found, sal), self.world, tables, self.config, params
         )
-        sal = jnp.where(move, 0.0, sal)
-        new = step(
-            state, draws, scores, self.world, tables, self.config, params,
-            found=found, saliency=sal,
-        )  # fmt: skip
-        return new, sal, move
+        return new, sal, action.move
 
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:
         """bool[E]: found episodes whose final detection matched something other than the

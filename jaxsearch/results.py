@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from jaxsearch.episode import EpisodeResult
+from jaxsearch.types import EpisodeResult
 from jaxsearch.world import World
 
 

@@ -25,7 +25,15 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxsearch import paired, results
-from jaxsearch.config import AttentionParams, Params, StaticConfig, config_to_dict, params_to_dict
+from jaxsearch.config import (
+    AttentionParams,
+    ExecOptions,
+    Params,
+    StaticConfig,
+    config_to_dict,
+    options_to_dict,
+    params_to_dict,
+)
 
 DEFAULT_SCENES = ("office1", "office2", "office3")
 
@@ -68,9 +76,8 @@ def run_table1(
         raise ValueError(f"chunk = {chunk} must be >= 1")
     out = Path(out_dir)
     chunk = min(chunk, episodes)
-    config = StaticConfig(
-        max_actions=max_actions, episode_chunk=chunk, position_spacing_m=position_spacing_m
-    )
+    config = StaticConfig(max_actions=max_actions, position_spacing_m=position_spacing_m)
+    options = ExecOptions(slots=chunk)
     base = rendered_params().replace(theta_move=theta_move)
     fingerprint = {
         "experiment": "table1",
@@ -80,6 +87,7 @@ def run_table1(
         "chunk": chunk,
         "kappa": kappa,
         "config": config_to_dict(config),
+        "options": options_to_dict(options),
         "params": params_to_dict(condition_params(base, True, kappa)),
     }
     chunks = results.open_checkpoints(out / "chunks", fingerprint, resume)
@@ -96,7 +104,7 @@ def run_table1(
                 bar.update(2 * n)
                 continue
             if search is None:
-                search = RenderedSearch(load(scene), config)
+                search = RenderedSearch(load(scene), config, options=options)
             rows = []
             for attention in (False, True):
                 prm = condition_params(base, attention, kappa)

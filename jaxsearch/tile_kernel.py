@@ -1,5 +1,5 @@
 """The dense scoring's gathered tile products as one Pallas (Triton) kernel, for the GPU
-(``StaticConfig.score_kernel = "pallas"``).
+(``ExecOptions.score_kernel = "pallas"``).
 
 :func:`jaxsearch.planner.score_episodes` packs the beliefs into tiles of episodes that share a
 position and multiplies each tile by its position's block.  In XLA that gathers each tile's
@@ -11,17 +11,12 @@ Given the misses of the previous looks (``miss``), the kernel also applies eq. (
 missed belief as it reads it, writes the updated belief back in place and scores that: the
 update's own pass over the beliefs (read, the view's row, write) disappears into the scoring's
 read.  The search loop defers each miss to the next iteration's scoring for this
-(:func:`jaxsearch.episode.defers_update`).
+(:func:`jaxsearch.sim.scoring.defers_update`).
 
 Its loads vectorize only when every belief row starts on a 16-byte boundary, so the search
 loop pads the beliefs and tables to a multiple of ``VOXEL_MULTIPLE`` voxels when it uses the
-kernel (:func:`jaxsearch.episode.loop_inputs`).  Measured (office, 16384 beliefs, H100;
-BENCHMARKS.md): with padded rows, bf16x3 products and 8 voxel splits, 64 lanes per program
-scored a batch in 2.08 ms (XLA's default loop: 12.2 ms) and 3.42 ms with 60% of the beliefs
-updated, 128 lanes with 8 warps 2.37 and 2.94 ms (``experiments/tile_kernel_bench.py``); the
-whole search with the update fused and 128 lanes streamed 5.2x the default looks/s, 66% of the
-bandwidth floor (``experiments/floor.py --kernels pallas``).  Unpadded, or in float32 (the CUDA
-cores), it is slower than XLA's best.
+kernel (:func:`jaxsearch.sim.scoring.loop_inputs`).  It pays with bf16x3 products (tensor
+cores); in float32 (the CUDA cores) it is slower than XLA.  Its figures are in BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -82,11 +77,7 @@ def _product(x: jax.Array, w: jax.Array, precision: str, interpret: bool = False
             pltriton.dot, trans_b=True, precision=jax.lax.DotAlgorithmPreset.BF16_BF16_F32
         )
         return dot(xl, wh) + dot(xh, wl) + dot(xh, wh)
-    alg = {
-        "highest": jax.lax.Precision.HIGHEST,
-        "tf32x3": jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3,
-    }[precision]
-    return pltriton.dot(x, w, trans_b=True, precision=alg)
+    return pltriton.dot(x, w, trans_b=True, precision=jax.lax.Precision.HIGHEST)
 
 
 @functools.partial(

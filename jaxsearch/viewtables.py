@@ -4,10 +4,10 @@ Visibility from a position does not depend on the belief, so the model's detecti
 every view at every candidate position is computed once.  Two layouts hold it:
 
 * :class:`ViewTables` (dense): f32[P, 2 V + P + 1, A] blocks.  Built by a traceable function, so a
-  jitted run can vmap or differentiate over the detection profile (``episode._run``).
+  jitted run can vmap or differentiate over the detection profile (``jaxsearch.sim.run_traced``).
 * :class:`SparseViewTables` (compact): only the voxels where b > 0, which are 2-7% of the
   admissible voxels for one view (office: 1880 of 44377 on average).  Built on the host from
-  concrete values (``episode.view_tables`` with ``StaticConfig.view_layout`` "sparse", or
+  concrete values (``jaxsearch.sim.view_tables`` with ``ExecOptions.view_layout`` "sparse", or
   "auto" when the dense blocks would be too large).  Scoring a belief then gathers its values at
   the stored voxels instead of multiplying mostly zeros, and the tables take tens of MB instead
   of P x (2 V + P + 1) x A floats (the 10 x 8 x 2.5 m floor scene: 76 MB instead of 2.7 GB).  The
@@ -21,7 +21,6 @@ functions of :mod:`jaxsearch.planner`.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -29,9 +28,7 @@ import numpy as np
 
 from jaxsearch import belief, geometry, sensor
 from jaxsearch.config import DetectionProfile, StaticConfig
-
-if TYPE_CHECKING:
-    from jaxsearch.world import World
+from jaxsearch.world import World
 
 ROW_WIDTH = 128
 """Entries per row of :class:`SparseViewTables` (each row holds voxels of one view only)."""

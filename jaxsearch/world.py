@@ -7,16 +7,17 @@ recompile) with the voxel size and name as static metadata.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch import geometry
 from jaxsearch.config import StaticConfig
-from jaxsearch.planner import geodesic_distance_field, visibility_table
-from jaxsearch.scenes.mjcf import SceneError  # one error type for all scenes
-from jaxsearch.scenes.procedural import SceneSpec
+from jaxsearch.errors import SceneError
+from jaxsearch.grids import admissible_mask, floor_map
 
 # StaticConfig fields that a World's grids depend on (checked again when episodes run)
 WORLD_CONFIG_FIELDS = (
@@ -94,57 +95,6 @@ jax.tree_util.register_dataclass(
 )
 
 
-def admissible_mask(occupancy: np.ndarray, voxel_size: float, config: StaticConfig) -> np.ndarray:
-    """Target-admissible voxels bool[X, Y, Z]: free, centre within the height band, and resting
-    on a supporting surface (occupied voxel or the floor) at most ``support_band_m`` below."""
-    _, _, nz = occupancy.shape
-    z_idx = np.arange(nz)
-    # highest occupied index strictly below each voxel (-1 = the floor)
-    occ_idx = np.where(occupancy, z_idx[None, None, :], -1)
-    below = np.maximum.accumulate(occ_idx, axis=2)
-    below = np.concatenate([np.full(below.shape[:2] + (1,), -1), below[:, :, :-1]], axis=2)
-    support_top = (below + 1) * voxel_size  # height of the surface under each voxel
-    center_z = (z_idx + 0.5) * voxel_size
-    gap = center_z[None, None, :] - support_top
-    lo, hi = config.target_height_band_m
-    band = (center_z >= lo) & (center_z <= hi)
-    return ~occupancy & (gap <= config.support_band_m + 1e-9) & band[None, None, :]
-
-
-def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
-    """Cells within ``radius_cells`` (centre to centre) of a blocked cell, bool[X, Y]."""
-    out = blocked.copy()
-    r = int(math.floor(radius_cells))
-    nx, ny = blocked.shape
-    for dx in range(-r, r + 1):
-        for dy in range(-r, r + 1):
-            if dx * dx + dy * dy > radius_cells**2 or (dx == 0 and dy == 0):
-                continue
-            src = blocked[max(0, -dx) : nx - max(0, dx), max(0, -dy) : ny - max(0, dy)]
-            out[max(0, dx) : nx - max(0, -dx), max(0, dy) : ny - max(0, -dy)] |= src
-    return out
-
-
-def build_world(spec: SceneSpec, config: StaticConfig) -> World:
-    """Voxelize a procedural scene and derive admissible voxels, floor map, positions, travel."""
-    from jaxsearch.scenes import scene_from_spec, voxelize
-
-    return voxelize(scene_from_spec(spec), config)
-
-
-def floor_map(
-    occupancy: np.ndarray, voxel_size: float, config: StaticConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """(free bool[X, Y], lattice cells i32[P, 2]): floor cells where the robot's centre may stand
-    and the candidate cells.  A cell is free when no occupied voxel below ``robot_height_m`` has
-    its centre within ``robot_radius_m`` plus half a voxel, so the robot's disc clears every
-    obstacle to within half a voxel (checked analytically in ``scenes.validate``)."""
-    low = int(math.ceil(config.robot_height_m / voxel_size))
-    blocked = occupancy[:, :, :low].any(axis=2)
-    free = ~inflate(blocked, config.robot_radius_m / voxel_size + 0.5)
-    return free, _lattice_cells(free, voxel_size, config.position_spacing_m)
-
-
 def build_world_from_grid(
     occupancy: np.ndarray, origin: np.ndarray, voxel_size: float, config: StaticConfig, name: str
 ) -> World:
@@ -201,25 +151,6 @@ def build_world_from_grid(
     )
 
 
-def _lattice_cells(free: np.ndarray, voxel_size: float, spacing: float) -> np.ndarray:
-    """Free floor cells on a lattice of the given spacing (m), i32[P, 2]."""
-    nx, ny = free.shape
-    step = max(1, int(round(spacing / voxel_size)))
-    xs = np.arange(step // 2, nx, step)
-    ys = np.arange(step // 2, ny, step)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    cells = np.stack([gx.ravel(), gy.ravel()], axis=-1)
-    return cells[free[cells[:, 0], cells[:, 1]]].astype(np.int32)
-
-
-def load_world(name: str, config: StaticConfig) -> World:
-    """World of a scene: a built-in procedural name (``room``, ``office``, ``floor``,
-    ``random:SEED[:WxD]``), a built-in MJCF office, or a path to any MJCF file."""
-    from jaxsearch.scenes import resolve, voxelize
-
-    return voxelize(resolve(name), config)
-
-
 def target_clearance(world: World, half_m: float) -> np.ndarray:
     """bool[A]: admissible voxels where a cube of half edge ``half_m`` centred on the voxel
     centre, at any yaw, stays above the floor and clear of obstacles (no occupied voxel centre
@@ -245,3 +176,73 @@ def target_clearance(world: World, half_m: float) -> np.ndarray:
     )
     above_floor = np.asarray(world.admissible_centers)[:, 2] >= half_m
     return (count == 0) & above_floor
+
+
+@functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
+def visibility_table(
+    occupancy: jax.Array,
+    origin: jax.Array,
+    voxel_size: float,
+    cams: jax.Array,
+    targets: jax.Array,
+    max_range: float,
+    samples: int,
+) -> jax.Array:
+    """bool[P, A] line of sight from each camera f32[P, 3] to each target point f32[A, 3].
+
+    Targets farther than ``max_range`` (m) are reported not visible (no ray is marched).
+    """
+
+    def one(cam):
+        vis = geometry.line_of_sight(occupancy, origin, voxel_size, cam, targets, samples)
+        return vis & (jnp.linalg.norm(targets - cam, axis=-1) <= max_range)
+
+    return jax.lax.map(one, cams)
+
+
+_NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+def _shift(a: jax.Array, dx: int, dy: int, fill) -> jax.Array:
+    """out[x, y] = a[x + dx, y + dy], ``fill`` outside the grid."""
+    nx, ny = a.shape
+    padded = jnp.pad(a, 1, constant_values=fill)
+    return jax.lax.dynamic_slice(padded, (1 + dx, 1 + dy), (nx, ny))
+
+
+def geodesic_distance_field(free: jax.Array, sources: jax.Array, cell_size: float) -> jax.Array:
+    """Shortest free-space path length (m) from each source cell to every cell, f32[S, X, Y].
+
+    The floor map ``free`` (bool[X, Y]) is an 8-connected graph with edge lengths 1 and sqrt(2)
+    cells; a diagonal step needs both orthogonal neighbours free (no corner cutting).  Computed by
+    Bellman-Ford relaxation on the grid (``lax.while_loop`` until nothing changes); unreachable or
+    blocked cells get +inf.  ``sources``: i32[S, 2] cell indices.
+    """
+    free = jnp.asarray(free, bool)
+    inf = jnp.float32(jnp.inf)
+    steps = []
+    for dx, dy in _NEIGHBOURS:
+        ok = _shift(free, dx, dy, False)
+        if dx and dy:
+            ok = ok & _shift(free, dx, 0, False) & _shift(free, 0, dy, False)
+        steps.append((dx, dy, ok & free, math.hypot(dx, dy) * cell_size))
+
+    def one(src):
+        d0 = jnp.full(free.shape, inf).at[src[0], src[1]].set(0.0)
+        d0 = jnp.where(free, d0, inf)
+
+        def relax(d):
+            best = d
+            for dx, dy, ok, w in steps:
+                best = jnp.minimum(best, jnp.where(ok, _shift(d, dx, dy, inf) + w, inf))
+            return best
+
+        def body(carry):
+            d, _ = carry
+            new = relax(d)
+            return new, jnp.any(new < d)
+
+        d, _ = jax.lax.while_loop(lambda c: c[1], body, (d0, jnp.bool_(True)))
+        return d
+
+    return jax.jit(jax.vmap(one))(jnp.asarray(sources, jnp.int32))

@@ -16,7 +16,7 @@ import pytest  # noqa: E402
 from hypothesis import settings  # noqa: E402
 
 from jaxsearch.config import Params, StaticConfig  # noqa: E402
-from jaxsearch.world import load_world  # noqa: E402
+from jaxsearch.scene_world import load_world  # noqa: E402
 
 settings.register_profile("ci", deadline=None, max_examples=40, derandomize=False)
 settings.load_profile("ci")

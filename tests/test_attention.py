@@ -502,12 +502,6 @@ def test_histogram_ways_count_a_whole_frame_in_one_bin():
             np.testing.assert_array_equal(got, want, err_msg=way)
 
 
-def test_matmul_histogram_refuses_images_it_cannot_count_exactly():
-    big = jax.ShapeDtypeStruct((1 << 24, 1), jnp.int32)
-    with pytest.raises(ValueError, match="matmul"):
-        jax.eval_shape(lambda i: aim_mod.bin_counts(i, 64, "matmul"), big)
-
-
 def test_aim_is_the_same_with_every_histogram_way():
     rng = fresh_rng()
     img = rng.uniform(0, 1, (2, 30, 40, 3)).astype(np.float32)

@@ -5,10 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import episode, planner
+from jaxsearch import planner, sim
 from jaxsearch.calibration import rendered_params
-from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, ExecOptions, StaticConfig
 from jaxsearch.frame import Frame
+from jaxsearch.params import canonical_params
 from jaxsearch.rendered import TEMPLATE_PATH, RenderedSearch, target_template
 from jaxsearch.scenes import resolve
 from jaxsearch.scenes.procedural import hall_far_placements
@@ -16,8 +17,8 @@ from jaxsearch.scenes.procedural import hall_far_placements
 
 @pytest.fixture(scope="module")
 def hall():
-    config = StaticConfig(max_actions=30, episode_chunk=16)
-    return RenderedSearch(resolve("hall"), config)
+    config = StaticConfig(max_actions=30)
+    return RenderedSearch(resolve("hall"), config, options=ExecOptions(slots=16))
 
 
 def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
@@ -26,7 +27,7 @@ def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
     rng = np.random.default_rng(seed)
     params = rendered_params()
     start, target, yaw = hall_far_placements(hall.world, hall.candidates, rng, 12)
-    draws = episode.placement_draws(
+    draws = sim.placement_draws(
         jax.random.key(seed), hall.world, hall.config, params, start, target, yaw
     )
     off = hall.run_draws(draws, params)
@@ -43,9 +44,7 @@ def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
 def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall):
     w = hall.world
     rng = np.random.default_rng()
-    params = episode.canonical_params(
-        rendered_params().replace(attention=AttentionParams(enabled=True))
-    )
+    params = canonical_params(rendered_params().replace(attention=AttentionParams(enabled=True)))
     cams = np.column_stack([np.asarray(w.positions), np.full(w.num_positions, 0.72)])
     # a camera 3.9-4.4 m from the target: beyond the recognizer, within the stereo range, in
     # plain sight.  Closer (3.5-3.9 m) or farther (4.4-4.8 m), the ten most salient voxels
@@ -78,23 +77,22 @@ def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall):
     sal_cam = np.asarray(saliency(camera, params))
     top_cam = np.argsort(sal_cam)[-10:]
     assert np.linalg.norm(centres[top_cam] - centre, axis=1).max() < 0.45
-    off = np.asarray(saliency(frame, episode.canonical_params(rendered_params())))
+    off = np.asarray(saliency(frame, canonical_params(rendered_params())))
     assert not off.any()  # attention off: no saliency at all
 
 
 def test_attention_adds_its_processing_time_to_every_look(hall):
     params = rendered_params()
     on = params.replace(attention=AttentionParams(enabled=True))
-    draws = episode.placement_draws(
-        jax.random.key(0), hall.world, hall.config, params, [0], [0], [0.0]
-    )
-    state = episode.reset_from_draws(
+    draws = sim.placement_draws(jax.random.key(0), hall.world, hall.config, params, [0], [0], [0.0])
+    state = sim.reset_from_draws(
         jax.tree.map(lambda x: x[0], draws), hall.world, hall.config, params
     )
-    tables = episode.view_tables(hall.world, hall.config, params)
+    tables = sim.view_tables(hall.world, hall.config, params)
     scores = planner.score_position(tables, state.position, state.p)
-    _, _, cost_off = episode.plan(state, scores, hall.config, episode.canonical_params(params))
-    _, _, cost_on = episode.plan(state, scores, hall.config, episode.canonical_params(on))
+    del scores
+    cost_off = planner.look_costs(state.pan, state.tilt, hall.config, canonical_params(params))
+    cost_on = planner.look_costs(state.pan, state.tilt, hall.config, canonical_params(on))
     np.testing.assert_allclose(
         np.asarray(cost_on) - np.asarray(cost_off), params.saliency_time_s, rtol=1e-5
     )
@@ -103,7 +101,7 @@ def test_attention_adds_its_processing_time_to_every_look(hall):
 def test_abstract_episodes_refuse_attention(coarse_room, coarse_config):
     params = rendered_params().replace(attention=AttentionParams(enabled=True))
     with pytest.raises(ConfigError, match="attention"):
-        episode.run_episodes(jax.random.key(0), coarse_room, coarse_config, params, 2)
+        sim.run_episodes(jax.random.key(0), coarse_room, coarse_config, params, 2)
 
 
 @pytest.mark.slow
@@ -130,11 +128,11 @@ def test_rendered_attention_episodes_with_the_kernel_equal_xla_episodes(hall):
     start, target, yaw = hall_far_placements(
         hall.world, hall.candidates, np.random.default_rng(seed), 3
     )
-    draws = episode.placement_draws(
+    draws = sim.placement_draws(
         jax.random.key(seed), hall.world, hall.config, params, start, target, yaw
     )
-    config = hall.config.replace(score_kernel="pallas_interpret", score_tile=8)
-    kernel = RenderedSearch(hall.scene, config, world=hall.world)
+    options = ExecOptions(slots=16, score_kernel="pallas_interpret", score_tile=8)
+    kernel = RenderedSearch(hall.scene, hall.config, world=hall.world, options=options)
     want, got = hall.run_draws(draws, params), kernel.run_draws(draws, params)
     for field in ("found", "actions", "view_log", "position_log"):
         np.testing.assert_array_equal(

@@ -70,98 +70,14 @@ def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
     assert rec["lanes"] == 16 and rec["num_stages"] == 2 and rec["num_warps"] is None
     assert rec["update_in_kernel"] and 0 < rec["fraction_of_floor"] < 1
     for option, message in [
-        ("--voxel-splits=0", "--voxel-splits = 0; allowed >= 1"),
-        ("--lanes=24", "--lanes = 24; allowed >= 16, a power of two"),
+        ("--voxel-splits=0", "ExecOptions.kernel_voxel_splits = 0 is out of range"),
+        ("--lanes=24", "ExecOptions.kernel_lanes = 24; allowed a power of two >= 16"),
     ]:
         proc = subprocess.run(
             [sys.executable, str(ROOT / "experiments" / "floor.py"), option],
             cwd=ROOT, capture_output=True, text=True, timeout=300,
         )  # fmt: skip
         assert proc.returncode != 0 and message in proc.stderr
-
-
-def test_look_profile_times_every_stage_and_its_checks_hold(tmp_path):
-    out = tmp_path / "profile.json"
-    run("profile_look.py", "--frames", "2", "--reps", "1", "--json", str(out))
-    doc = json.loads(out.read_text())
-    stages = {r["stage"]: r for r in doc["records"]}
-    for name in ("render", "recognizer", "whole pipeline", "aim self-information (compare)"):
-        assert stages[name]["us_per_frame"] > 0, name
-    assert not any("error" in r for r in doc["records"])
-    checks = doc["checks"]  # the candidates equal what they replace, to rounding
-    assert checks["quantile - jnp.quantile, max abs"] <= 1e-4  # AIM nats of order 100
-    assert max(checks["self-information ways, max abs diff from scatter"].values()) < 1e-3
-
-
-def test_footprints_bound_an_incremental_scoring(tmp_path):
-    out = tmp_path / "fp.json"
-    run("footprints.py", "--scenes", "room", "--episodes", "16", "--json", str(out))
-    (rec,) = json.loads(out.read_text())["records"]
-    assert 0 < rec["footprint_mean"] <= rec["footprint_max"] <= rec["admissible"]
-    assert 0 < rec["rows_mean"] <= rec["rows_max"]
-    assert 0 < rec["delta_over_full_mean"] <= rec["delta_over_full_static"] <= 1
-    assert rec["looks"] >= 16 and rec["moves"] >= 0
-
-
-def test_frame_use_counts_the_frames_a_loop_renders(tmp_path):
-    out = tmp_path / "fu.json"
-    run("frame_use.py", "--slots", "12", "--frames", "4", "--chunks", "4", "2", "1",
-        "--json", str(out))  # fmt: skip
-    rec = json.loads(out.read_text())
-    served = np.asarray(rec["served"])
-    assert served.sum() == rec["looks"] > 0 and np.all(served <= 4)
-    assert np.all(served <= np.asarray(rec["looking"]))
-    use = {r["chunk"]: r for r in rec["rows"]}
-    assert use[None]["frames_rendered"] == 4 * rec["iterations"]  # a fixed 4 per iteration
-    assert use[1]["frames_rendered"] == rec["looks"] and use[1]["utilization"] == 1.0
-    assert use[None]["utilization"] <= use[4]["utilization"] <= use[2]["utilization"] <= 1.0
-
-
-def test_compile_time_splits_trace_and_compile(tmp_path):
-    out = tmp_path / "ct.json"
-    run("compile_time.py", "--slots", "4", "--json", str(out))
-    (rec,) = json.loads(out.read_text())["records"]
-    assert rec["trace_s"] > 0 and rec["compile_s"] > 0
-    assert rec["frames_per_iteration"] == 4 and 1 <= rec["frames_per_batch"] <= 4
-
-
-def test_loop_profile_reads_kernel_times_back(tmp_path):
-    out = tmp_path / "pl.json"
-    run("profile_loop.py", "--scene", "room", "--slots", "8", "--rounds", "2", "--json", str(out))
-    (rec,) = json.loads(out.read_text())["records"]
-    assert rec["looks"] > 0 and rec["looks_per_s"] > 0
-    kernels = rec["kernels"]
-    assert kernels and all(k["thread_s"] >= 0 and k["calls"] >= 1 for k in kernels.values())
-    assert not any(name.startswith(("ThunkExecutor", "while")) for name in kernels)
-
-
-def test_tile_kernel_bench_times_xla_and_the_kernel(tmp_path):
-    out = tmp_path / "kernel.json"
-    args = "--scene room --slots 16 --tile 8 --bandwidth-mib 16 --interpret --precisions highest"
-    args += " --xla-precisions --settings 8,64,4,3 8,64,4,3,2 --pad-to 0 64 --misses 0.5"
-    run("tile_kernel_bench.py", *args.split(), "--json", str(out))
-    recs = {r["name"]: r for r in json.loads(out.read_text())["records"]}
-    xla = {f"xla score_episodes, tiles at once {k}" for k in (0, 1)}
-    assert xla <= set(recs)
-    records = json.loads(out.read_text())["records"]
-    assert recs["xla update of the missed beliefs"]["ms"] > 0
-    missed = [r for r in records if r["name"].endswith("50% misses applied")]
-    assert [r["setting"] for r in missed] == ["8,64,4,3", "8,64,4,3,2"] * 2  # unpadded, padded
-    assert all(r["ms"] > 0 for r in missed)
-    kernel = [r for r in records if r["name"].startswith("kernel highest") and r not in missed]
-    assert len(kernel) == 4 and all("padded to" in r["name"] for r in kernel[2:])
-    for r in kernel:  # the same scores as XLA's float32, padded or not
-        assert r["ms"] > 0 and r["max_abs_diff"] < 1e-5
-
-
-def test_refill_bench_times_the_select_and_the_scatters(tmp_path):
-    out = tmp_path / "refill.json"
-    table = run("refill_bench.py", "--slots", "16", "--voxels", "40", "--rows", "0", "4",
-                "--iterations", "3", "--json", str(out))  # fmt: skip
-    doc = json.loads(out.read_text())
-    assert [r["rows_at_once"] for r in doc["records"]] == [None, 0, 4]
-    assert all(r["ms"] > 0 for r in doc["records"])
-    assert "| select over every row |" in table and "| scatters of 4 rows |" in table
 
 
 def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path):
@@ -207,17 +123,3 @@ def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path):
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 2 and "different episodes" in proc.stderr
-
-
-def test_cpu_dot_bench_times_float32_and_bfloat16_products(tmp_path):
-    out = tmp_path / "dot.json"
-    table = run("cpu_dot_bench.py", "--shapes", "8x300x5", "--repeats", "2", "--json", str(out))
-    (rec,) = json.loads(out.read_text())["records"]
-    assert rec["shape"] == [8, 300, 5] and rec["float32_s"] > 0 and rec["bfloat16_s"] > 0
-    assert rec["bfloat16_speedup"] == rec["float32_s"] / rec["bfloat16_s"]
-    assert "| 8x300x5 |" in table
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "experiments" / "cpu_dot_bench.py"), "--shapes", "8x0x5"],
-        cwd=ROOT, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode != 0 and "every size must be >= 1" in proc.stderr

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from jaxsearch import results
-from jaxsearch.cli import _fit_scoring, main, scoring_choice
+from jaxsearch.cli import fit_scoring, main, scoring_choice
+from jaxsearch.config import ExecOptions
 from jaxsearch.montecarlo import run_monte_carlo
 
 
@@ -123,7 +124,7 @@ def test_rendered_run_records_mode_and_false_alarms(tmp_path, capsys):
         ("xla", "auto", "gpu", ("xla", "highest")),
         ("pallas", "auto", "gpu", ("pallas", "bf16x3")),
         ("pallas_interpret", "auto", "cpu", ("pallas_interpret", "highest")),
-        ("auto", "tf32x3", "gpu", ("pallas", "tf32x3")),
+        ("auto", "highest", "gpu", ("pallas", "highest")),
         ("xla", "bf16x3", "cpu", ("xla", "bf16x3")),  # chosen values pass as given
     ],
 )
@@ -137,14 +138,15 @@ def test_auto_scoring_falls_back_to_xla_where_dense_tables_do_not_fit(
     """An "auto"-chosen kernel (as on a GPU) needs dense tables; a scene whose dense tables exceed
     dense_tables_max_bytes is scored by XLA on compact tables instead, and says so."""
     a = argparse.Namespace(score_kernel="auto", score_precision="auto")
-    kernel = coarse_config.replace(score_kernel="pallas", score_precision="bf16x3")
-    assert _fit_scoring(a, coarse_room, kernel) is kernel  # the room's tables fit
+    kernel = ExecOptions(score_kernel="pallas", score_precision="bf16x3")
+    cfg = coarse_config
+    assert fit_scoring(a, coarse_room, cfg, kernel) is kernel  # the room's tables fit
     small = kernel.replace(dense_tables_max_bytes=1 << 10)
-    fitted = _fit_scoring(a, coarse_room, small)
+    fitted = fit_scoring(a, coarse_room, cfg, small)
     assert (fitted.score_kernel, fitted.score_precision) == ("xla", "highest")
     assert "compact" in capsys.readouterr().err
     chosen = argparse.Namespace(score_kernel="pallas", score_precision="auto")
-    assert _fit_scoring(chosen, coarse_room, small) is small  # a chosen kernel is kept
+    assert fit_scoring(chosen, coarse_room, cfg, small) is small  # a chosen kernel is kept
 
 
 def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
@@ -154,11 +156,12 @@ def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
     assert main(small.split() + ["--out", str(tmp_path / "xla.parquet")]) == 0
     meta = json.loads((tmp_path / "xla.json").read_text())  # "auto", resolved and recorded
     want_kernel = "pallas" if jax.default_backend() == "gpu" else "xla"
-    assert meta["config"]["score_kernel"] == want_kernel
+    assert meta["options"]["score_kernel"] == want_kernel
+    assert meta["policy"] == "greedy" and "score_kernel" not in meta["config"]
     kernel = ["--score-kernel", "pallas_interpret", "--out", str(tmp_path / "kernel.parquet")]
     assert main(small.split() + kernel) == 0
     meta = json.loads((tmp_path / "kernel.json").read_text())
-    assert meta["config"]["score_kernel"] == "pallas_interpret"
+    assert meta["options"]["score_kernel"] == "pallas_interpret"
     want, got = (results.read_table(tmp_path / f"{n}.parquet") for n in ("xla", "kernel"))
     for name in ("found", "actions", "moves"):
         assert got[name].tolist() == want[name].tolist()  # the same decisions
@@ -168,4 +171,32 @@ def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
             main(small.split() + ["--score-kernel", "pallas", "--out", str(tmp_path / "g.csv")])
             == 2
         )
-        assert "StaticConfig.score_kernel = 'pallas' needs a GPU" in capsys.readouterr().err
+        assert "ExecOptions.score_kernel = 'pallas' needs a GPU" in capsys.readouterr().err
+
+
+def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
+    """Every model flag's default is its field's default (in the flag's unit), and a value
+    given on the command line reaches exactly that field."""
+    from jaxsearch.cli import MODEL_FLAGS, _config_and_params, build_parser
+    from jaxsearch.config import DetectionProfile, Params, StaticConfig
+
+    parser = build_parser()
+    defaults = parser.parse_args(["run"])
+    config, params, options = _config_and_params(defaults)
+    assert config == StaticConfig() and options == ExecOptions()
+    assert jax.tree.map(float, params) == jax.tree.map(float, Params())
+    rng = np.random.default_rng()
+    owners = {"config": lambda c, p: c, "params": lambda c, p: p,
+              "profile": lambda c, p: p.model, "attention": lambda c, p: p.attention}  # fmt: skip
+    for f in MODEL_FLAGS:
+        dest = f.flag.lstrip("-").replace("-", "_")
+        base = getattr(defaults, dest)
+        value = base + 1 if isinstance(base, int) else round(base * rng.uniform(0.9, 1.0), 6)
+        args = parser.parse_args(["run", f.flag, str(value)])
+        config, params, _ = _config_and_params(args)
+        got = getattr(owners[f.owner](config, params), f.field)
+        want = {"mm": value / 1000.0, "deg": np.radians(value)}.get(f.unit, value)
+        assert float(got) == pytest.approx(want, rel=1e-12), f.flag
+        if f.owner == "profile":
+            assert params.truth == params.model  # one profile for both
+    assert isinstance(DetectionProfile(), DetectionProfile)

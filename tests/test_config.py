@@ -8,6 +8,7 @@ import pytest
 from jaxsearch.config import (
     ConfigError,
     DetectionProfile,
+    ExecOptions,
     Params,
     StaticConfig,
     check_compatible,
@@ -54,8 +55,15 @@ def test_defaults_follow_design():
         (lambda: StaticConfig(max_actions=0), r"StaticConfig\.max_actions"),
         (lambda: StaticConfig(max_actions=2.5), r"StaticConfig\.max_actions must be an int"),
         (lambda: StaticConfig(placement="best"), r"StaticConfig\.placement"),
-        (lambda: StaticConfig(view_layout="csr"), r"StaticConfig\.view_layout"),
-        (lambda: StaticConfig(score_precision="fp8"), r"StaticConfig\.score_precision .*'tf32x3'"),
+        (lambda: ExecOptions(view_layout="csr"), r"ExecOptions\.view_layout"),
+        (lambda: ExecOptions(score_precision="fp8"), r"ExecOptions\.score_precision .*'bf16x3'"),
+        (lambda: ExecOptions(slots=0), r"ExecOptions\.slots .*\[1, "),
+        (lambda: ExecOptions(kernel_lanes=24), r"ExecOptions\.kernel_lanes = 24; allowed a power"),
+        (lambda: ExecOptions(refill_rows=-1), r"ExecOptions\.refill_rows"),
+        (
+            lambda: ExecOptions(frames_per_batch=2.5),
+            r"ExecOptions\.frames_per_batch must be an int",
+        ),
         (lambda: StaticConfig(target_height_band_m=(1.0, 0.5)), r"target_height_band_m"),
     ],
 )

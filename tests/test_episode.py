@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import jax
@@ -7,10 +8,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jaxsearch import episode, planner
-from jaxsearch.config import AttentionParams, ConfigError, DetectionProfile, Params, StaticConfig
+from jaxsearch import planner, sim
+from jaxsearch.config import (
+    AttentionParams,
+    ConfigError,
+    DetectionProfile,
+    ExecOptions,
+    Params,
+    StaticConfig,
+)
+from jaxsearch.params import canonical_params
+from jaxsearch.policies import GREEDY
 from jaxsearch.reference import ReferenceSearch
-from jaxsearch.world import load_world
+from jaxsearch.scene_world import load_world
 
 
 def as_np(res):
@@ -28,9 +38,9 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params, 
     """
     n = 200
     key = jax.random.PRNGKey(seed)
-    res = as_np(episode.run_episodes(key, room, default_config, params, n))
+    res = as_np(sim.run_episodes(key, room, default_config, params, n))
     ref = ReferenceSearch(room, default_config, params)
-    draws = jax.tree.map(np.asarray, episode.draw_episodes(key, room, default_config, params, n))
+    draws = jax.tree.map(np.asarray, sim.draw_episodes(key, room, default_config, params, n))
     moved = 0
     for i in range(n):
         out = ref.replay(draws, i)
@@ -49,9 +59,9 @@ def test_jax_and_reference_take_identical_actions(room, default_config, params, 
 
 
 def test_same_seed_same_results_bit_for_bit(coarse_room, coarse_config, params):
-    a = as_np(episode.run_episodes(jax.random.PRNGKey(7), coarse_room, coarse_config, params, 64))
-    b = as_np(episode.run_episodes(jax.random.PRNGKey(7), coarse_room, coarse_config, params, 64))
-    c = as_np(episode.run_episodes(jax.random.PRNGKey(8), coarse_room, coarse_config, params, 64))
+    a = as_np(sim.run_episodes(jax.random.PRNGKey(7), coarse_room, coarse_config, params, 64))
+    b = as_np(sim.run_episodes(jax.random.PRNGKey(7), coarse_room, coarse_config, params, 64))
+    c = as_np(sim.run_episodes(jax.random.PRNGKey(8), coarse_room, coarse_config, params, 64))
     for k in a:
         assert a[k].tobytes() == b[k].tobytes(), k
     assert a["target_index"].tobytes() != c["target_index"].tobytes()
@@ -59,18 +69,14 @@ def test_same_seed_same_results_bit_for_bit(coarse_room, coarse_config, params):
 
 def test_chunked_run_equals_one_call(coarse_room, coarse_config, params):
     key = jax.random.PRNGKey(3)
-    whole = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 32))
-    first = as_np(
-        episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=0)
-    )
-    second = as_np(
-        episode.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=16)
-    )
+    whole = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 32))
+    first = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=0))
+    second = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 16, first_episode=16))
     for k in whole:
         assert whole[k].tobytes() == np.concatenate([first[k], second[k]]).tobytes(), k
     # the chunk size used inside the call does not change results either
     small = as_np(
-        episode.run_episodes(key, coarse_room, coarse_config.replace(episode_chunk=5), params, 32)
+        sim.run_episodes(key, coarse_room, coarse_config, params, 32, options=ExecOptions(slots=5))
     )
     for k in whole:
         assert whole[k].tobytes() == small[k].tobytes(), k
@@ -87,47 +93,41 @@ def test_refill_rows_writes_the_row_into_exactly_the_refilled_rows(rows, rows_at
     p = rng.random((rows, 7)).astype(np.float32)
     refill = rng.random(rows) < rng.random()
     row = rng.random(7).astype(np.float32)
-    got = np.asarray(episode.refill_rows(jnp.asarray(p), jnp.asarray(refill), row, rows_at_once))
+    got = np.asarray(sim.refill_rows(jnp.asarray(p), jnp.asarray(refill), row, rows_at_once))
     want = np.where(refill[:, None], row[None], p)
     assert got.tobytes() == want.tobytes()
 
 
 def test_streamed_run_is_the_same_when_refills_take_several_scatters(
-    coarse_room, coarse_config, params, monkeypatch
+    coarse_room, coarse_config, params
 ):
     """With one row per scatter (many scatters per refill) and the collection in every
     iteration (no cond), a streamed run equals the default (on the CPU, the select over every
     row, under a cond)."""
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
-    config = coarse_config.replace(episode_chunk=8)
-    whole = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
-    episode._run_with_tables.clear_cache()
-    monkeypatch.setattr(episode, "REFILL_ROWS", 1)
-    monkeypatch.setattr(episode, "REFILL_ROWS_CPU", 1)
-    monkeypatch.setattr(episode, "COLLECT_UNDER_COND_CPU", False)
-    try:
-        one_row = as_np(episode.run_episodes(key, coarse_room, config, params, 40))
-    finally:
-        episode._run_with_tables.clear_cache()
+    options = ExecOptions(slots=8)
+    whole = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 40, 0, options))
+    scatters = options.replace(refill_rows=1, collect_when_ended=False)
+    one_row = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 40, 0, scatters))
     for k in whole:
         assert whole[k].tobytes() == one_row[k].tobytes(), k
 
 
 def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coarse_config, params):
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
-    sparse_cfg = coarse_config.replace(view_layout="sparse")
-    sparse = as_np(episode.run_episodes(key, coarse_room, sparse_cfg, params, 48))
-    dense_cfg = coarse_config.replace(view_layout="dense")
-    dense = as_np(episode.run_episodes(key, coarse_room, dense_cfg, params, 48))
-    assert isinstance(episode.view_tables(coarse_room, dense_cfg, params), planner.ViewTables)
-    tables = episode.view_tables(coarse_room, sparse_cfg, params)
+    cfg = coarse_config
+    sparse_opt, dense_opt = ExecOptions(view_layout="sparse"), ExecOptions(view_layout="dense")
+    sparse = as_np(sim.run_episodes(key, coarse_room, cfg, params, 48, options=sparse_opt))
+    dense = as_np(sim.run_episodes(key, coarse_room, cfg, params, 48, options=dense_opt))
+    assert isinstance(sim.view_tables(coarse_room, cfg, params, dense_opt), planner.ViewTables)
+    tables = sim.view_tables(coarse_room, cfg, params, sparse_opt)
     assert isinstance(tables, planner.SparseViewTables)
     # "auto" picks dense while the blocks fit the limit, sparse beyond it
-    need = episode.view_tables(coarse_room, dense_cfg, params).blocks.nbytes
-    assert episode.table_layout(coarse_room, coarse_config) == "dense"
-    small = coarse_config.replace(dense_tables_max_bytes=need - 1)
-    assert episode.table_layout(coarse_room, small) == "sparse"
-    assert episode.table_layout(coarse_room, small.replace(dense_tables_max_bytes=need)) == "dense"
+    need = sim.view_tables(coarse_room, cfg, params, dense_opt).blocks.nbytes
+    assert sim.table_layout(coarse_room, cfg, ExecOptions()) == "dense"
+    small = ExecOptions(dense_tables_max_bytes=need - 1)
+    assert sim.table_layout(coarse_room, cfg, small) == "sparse"
+    assert sim.table_layout(coarse_room, cfg, small.replace(dense_tables_max_bytes=need)) == "dense"
     for k in ("found", "actions", "moves", "view_log", "position_log", "target_index"):
         np.testing.assert_array_equal(sparse[k], dense[k], err_msg=k)
     for k in ("time_s", "distance_m", "final_p_out"):
@@ -136,9 +136,9 @@ def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coar
 
 def test_run_episodes_compiles_once(coarse_room, coarse_config):
     cfg = coarse_config.replace(max_actions=17)  # a config no other test uses
-    episode._run_with_tables.clear_cache()
-    episode.run_episodes(jax.random.PRNGKey(0), coarse_room, cfg, Params(), 8)
-    episode.run_episodes(
+    sim.run_with_tables.clear_cache()
+    sim.run_episodes(jax.random.PRNGKey(0), coarse_room, cfg, Params(), 8)
+    sim.run_episodes(
         jax.random.PRNGKey(1),
         coarse_room,
         cfg,
@@ -146,17 +146,17 @@ def test_run_episodes_compiles_once(coarse_room, coarse_config):
         8,
         8,
     )
-    episode.run_episodes(jax.random.PRNGKey(2), coarse_room, cfg, Params(p_out=np.float64(0.1)), 8)
-    assert episode._run_with_tables._cache_size() == 1
+    sim.run_episodes(jax.random.PRNGKey(2), coarse_room, cfg, Params(p_out=np.float64(0.1)), 8)
+    assert sim.run_with_tables._cache_size() == 1
     # a new detection profile rebuilds the tables (traced values, same compilation)
-    episode.run_episodes(
+    sim.run_episodes(
         jax.random.PRNGKey(3), coarse_room, cfg, Params(model=DetectionProfile(b_max=0.8)), 8
     )
-    assert episode._run_with_tables._cache_size() == 1
+    assert sim.run_with_tables._cache_size() == 1
 
 
 def test_outputs_are_finite_and_consistent(coarse_room, coarse_config, params):
-    r = as_np(episode.run_episodes(jax.random.PRNGKey(11), coarse_room, coarse_config, params, 128))
+    r = as_np(sim.run_episodes(jax.random.PRNGKey(11), coarse_room, coarse_config, params, 128))
     for k in ("time_s", "distance_m", "final_p_out"):
         assert np.all(np.isfinite(r[k])), k
     assert np.all((r["actions"] >= 1) & (r["actions"] <= coarse_config.max_actions))
@@ -176,9 +176,9 @@ def test_success_rate_within_budget_is_reported_and_uniform_placement_is_harder(
     coarse_room, coarse_config
 ):
     key = jax.random.PRNGKey(5)
-    f = as_np(episode.run_episodes(key, coarse_room, coarse_config, Params(), 128))
+    f = as_np(sim.run_episodes(key, coarse_room, coarse_config, Params(), 128))
     u = as_np(
-        episode.run_episodes(
+        sim.run_episodes(
             key, coarse_room, coarse_config.replace(placement="uniform"), Params(), 128
         )
     )
@@ -190,20 +190,18 @@ def test_success_rate_within_budget_is_reported_and_uniform_placement_is_harder(
 def test_parameter_sweep_by_vmap(coarse_room, coarse_config):
     """Params are a pytree: a sweep over theta_move is one vmapped call of the episode core."""
     thetas = jnp.array([0.0, 0.05, 0.5])
-    base = episode.canonical_params(Params())
+    base = canonical_params(Params())
     sweep = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), base).replace(
         theta_move=thetas
     )
     key = jax.random.PRNGKey(2)
     eps = jnp.arange(16, dtype=jnp.int32)
-    out = jax.vmap(lambda p: episode._run(key, coarse_room, p, eps, coarse_config))(sweep)
+    out = jax.vmap(lambda p: sim.run_traced(key, coarse_room, p, eps, coarse_config))(sweep)
     moves = np.asarray(out.moves)
     assert moves.shape == (3, 16)
     assert moves[0].sum() == 0  # theta 0 never moves
     assert moves[2].mean() > moves[1].mean()
-    single = as_np(
-        episode.run_episodes(key, coarse_room, coarse_config, Params(theta_move=0.5), 16)
-    )
+    single = as_np(sim.run_episodes(key, coarse_room, coarse_config, Params(theta_move=0.5), 16))
     assert np.array_equal(single["moves"], moves[2])
 
 
@@ -229,7 +227,7 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
         p = p / p.sum() * (1 - params.p_out)
         priors.append(p.astype(np.float32))
         draws.append((j, a, yaw, rng.random(cfg.max_actions)))
-    d = episode.Draws(
+    d = sim.Draws(
         start_position=jnp.array([x[0] for x in draws], jnp.int32),
         target_index=jnp.array([x[1] for x in draws], jnp.int32),
         target_yaw=jnp.array([x[2] for x in draws], jnp.float32),
@@ -238,7 +236,11 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
     )
     prior_p = jnp.asarray(np.stack(priors))
     prior_out = jnp.full(len(draws), params.p_out, jnp.float32)
-    run = jax.jit(lambda dr, pp, po: episode.run_batch(dr, room, tables, cfg, params, (pp, po)))
+    run = jax.jit(
+        lambda dr, pp, po: sim.run_batch(
+            dr, room, tables, cfg, params, sim.DEFAULT_OPTIONS, GREEDY, (pp, po)
+        )
+    )
     final = run(d, prior_p, prior_out)
     first_look = np.asarray(final.found) & (np.asarray(final.actions) == 1)
     print(f"found by the first look: {first_look.mean():.3f}")
@@ -247,35 +249,32 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
 
 def test_bad_inputs_get_clear_errors(coarse_room, coarse_config, params):
     with pytest.raises(ConfigError, match=r"built with StaticConfig\.voxel_size_m = 0\.1"):
-        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, StaticConfig(), params, 4)
+        sim.run_episodes(jax.random.PRNGKey(0), coarse_room, StaticConfig(), params, 4)
     with pytest.raises(ConfigError, match="num_episodes"):
-        episode.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 0)
+        sim.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, params, 0)
     with pytest.raises(ConfigError, match="first_episode"):
-        episode.run_episodes(
+        sim.run_episodes(
             jax.random.PRNGKey(0), coarse_room, coarse_config, params, 4, first_episode=-1
         )
     with pytest.raises(ConfigError, match="params must be a Params"):
-        episode.run_episodes(
-            jax.random.PRNGKey(0), coarse_room, coarse_config, {"theta_move": 0.1}, 4
-        )
+        sim.run_episodes(jax.random.PRNGKey(0), coarse_room, coarse_config, {"theta_move": 0.1}, 4)
 
 
 def test_default_office_runs_a_batch(default_config, params):
     w = load_world("office", default_config)
-    r = as_np(episode.run_episodes(jax.random.PRNGKey(0), w, default_config, params, 16))
+    r = as_np(sim.run_episodes(jax.random.PRNGKey(0), w, default_config, params, 16))
     assert r["found"].shape == (16,) and np.all(np.isfinite(r["time_s"]))
 
 
 def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params):
     key = jax.random.PRNGKey(21)
-    batch = as_np(episode.run_episodes(key, coarse_room, coarse_config, params, 6))
+    batch = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 6))
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
     for i in (0, 5):
-        state, draws = episode.reset(
-            episode.episode_key(key, i), coarse_room, coarse_config, params
-        )
+        draws = sim.draw_episode(sim.episode_key(key, i), coarse_room, coarse_config, params)
+        state = sim.reset_from_draws(draws, coarse_room, coarse_config, params)
         assert float(state.p.sum() + state.p_out) == pytest.approx(1.0, abs=1e-5)
-        final = episode.run_episode(draws, coarse_room, tables, coarse_config, params)
+        final = sim.run_episode(draws, coarse_room, tables, coarse_config, params)
         assert int(final.actions) == batch["actions"][i] and bool(final.found) == batch["found"][i]
         assert np.array_equal(np.asarray(final.view_log), batch["view_log"][i])
 
@@ -283,23 +282,26 @@ def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params
 def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config, params):
     """run_batch with at most K observations per iteration (others wait), c at a time, equals
     the plain loop, with and without a saliency returned by the observation."""
-    world, config = coarse_room, coarse_config.replace(episode_chunk=12)
+    world, config = coarse_room, coarse_config
     key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
-    prm = episode.canonical_params(params)
-    tables = episode.view_tables(world, config, prm)
+    prm = canonical_params(params)
+    tables = sim.view_tables(world, config, prm)
     ids = jnp.arange(12, dtype=jnp.int32)
 
-    def observe(draws, position, pan, tilt, look, prm):
-        return episode.abstract_observation(world, config, prm, draws, position, pan, tilt, look)
+    options = ExecOptions(slots=12)
 
-    def observe_salient(draws, position, pan, tilt, look, prm):
+    def observe(draws, look, prm):
+        return sim.abstract_observation(world, config, prm, draws, look)
+
+    def observe_salient(draws, look, prm):
         # a saliency that depends on the look: a band of voxels beyond the range, raised
-        far = jnp.linalg.norm(world.admissible_centers[:, :2] - world.positions[position], axis=1)
-        band = (far > 3.0) & (far < 3.0 + 0.5 * (1 + look % 3))
-        return observe(draws, position, pan, tilt, look, prm), band.astype(jnp.float32)
+        xy = world.positions[look.position]
+        far = jnp.linalg.norm(world.admissible_centers[:, :2] - xy, axis=1)
+        band = (far > 3.0) & (far < 3.0 + 0.5 * (1 + look.index % 3))
+        return sim.Observation(observe(draws, look, prm).found, band.astype(jnp.float32))
 
-    plain = episode._run_with_tables(key, world, tables, prm, ids, config)
-    on = episode.canonical_params(params.replace(attention=AttentionParams(enabled=True)))
+    plain = sim.run_with_tables(key, world, tables, prm, ids, config, options)
+    on = canonical_params(params.replace(attention=AttentionParams(enabled=True)))
     # each (slots, chunk) pair compiles its own loop: one slot, slots < episodes with and
     # without chunks, slots = episodes in chunks of one
     cases = (
@@ -308,13 +310,15 @@ def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config
     )
     for hook, prm_k, ref, slots_chunks in cases:
         if ref is None:  # the lockstep loop (observe in every episode's step) is the reference
-            ref = episode._run_with_tables(key, world, tables, prm_k, ids, config, observe=hook)
+            ref = sim.run_with_tables(
+                key, world, tables, prm_k, ids, config, options, GREEDY, observe=hook
+            )
             assert not np.array_equal(ref.view_log, plain.view_log)  # saliency changed looks
         for k, c in slots_chunks:
-            slotted = episode._run_with_tables(
-                key, world, tables, prm_k, ids, config,
-                observe=hook, observe_slots=k, observe_chunk=c,
-            )  # fmt: skip
+            slotted_options = options.replace(frames_per_iteration=k, frames_per_batch=c)
+            slotted = sim.run_with_tables(
+                key, world, tables, prm_k, ids, config, slotted_options, GREEDY, observe=hook
+            )
             for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(slotted), strict=True):
                 np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
@@ -325,8 +329,8 @@ def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, 
     float64; with p_out = 0 and beliefs on the voxels a view sees with b = 1, the normalizer is
     tiny against sum p and the batch falls back to the direct sums."""
     params = Params(model=DetectionProfile(b_max=1.0))
-    config = coarse_config.replace(view_layout=layout)
-    tables = episode.view_tables(coarse_room, config, params)
+    config = coarse_config
+    tables = sim.view_tables(coarse_room, config, params, ExecOptions(view_layout=layout))
     rng = np.random.default_rng()
     num_e, a = 24, coarse_room.num_admissible
     every_b = np.asarray(jax.vmap(tables.b_position)(jnp.arange(tables.num_positions)))
@@ -342,9 +346,9 @@ def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, 
         p[e] = np.where(b[e] >= 0.999, rng.random(a), 0.0)
         p[e] /= p[e].sum()
         p_out[e] = 0.0
-    draws = episode.draw_episodes(jax.random.key(0), coarse_room, config, params, num_e)
-    state = jax.vmap(lambda d: episode.reset_from_draws(d, coarse_room, config, params))(draws)
-    state = episode.EpisodeState(
+    draws = sim.draw_episodes(jax.random.key(0), coarse_room, config, params, num_e)
+    state = jax.vmap(lambda d: sim.reset_from_draws(d, coarse_room, config, params))(draws)
+    state = sim.EpisodeState(
         **{
             **vars(state),
             "p": jnp.asarray(p, jnp.float32),
@@ -352,10 +356,12 @@ def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, 
             "position": jnp.asarray(pos),
         }
     )
-    scores = planner.score_episodes(tables, state.position, state.p, ~state.done, 8)
+    scores = planner.score_episodes(
+        tables, state.position, state.p, ~state.done, ExecOptions(score_tile=8)
+    )
     p32 = np.asarray(state.p, np.float64)  # the float32 beliefs the run holds
     want = np.asarray(state.p_out, np.float64) + np.sum(p32 * (1 - b), axis=1)
-    got = np.asarray(episode.miss_normalizers(tables, state, scores, jnp.asarray(view)))
+    got = np.asarray(sim.miss_normalizers(tables, state, scores, jnp.asarray(view)))
     sure = p_out > 0
     np.testing.assert_allclose(got[sure], want[sure], rtol=2e-6)
     # tiny normalizers (sum p (1 - b) with b near 1) come from the direct float32 sums
@@ -367,3 +373,93 @@ def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, 
         if want[e] > 1e-6:
             p_new, po_new = tables.after_miss(state.p[e], state.p_out[e], pos[e], view[e], got[e])
             assert abs(float(jnp.sum(p_new)) + float(po_new) - 1.0) < 1e-4
+
+
+def test_decide_and_apply_take_the_references_decision_and_update_on_random_states(
+    room, default_config, params
+):
+    """The greedy policy's decide and apply, on random beliefs, positions, pan/tilt and
+    just-moved flags, against the NumPy reference's decision rules and eq. (2) in float64."""
+    rng = np.random.default_rng()
+    cfg, prm = default_config, canonical_params(params)
+    tables = sim.view_tables(room, cfg, prm)
+    ref = ReferenceSearch(room, cfg, params)
+    angles = cfg.view_angles()
+    draws = sim.draw_episodes(jax.random.key(int(rng.integers(1 << 30))), room, cfg, prm, 40)
+    state0 = jax.vmap(lambda d: sim.reset_from_draws(d, room, cfg, prm))(draws)
+    num_a, num_p = room.num_admissible, room.num_positions
+    # beliefs of every spread; every third one holds its mass out of sight of its position
+    # (so that the robot must move)
+    position = rng.integers(0, num_p, 40)
+    conc = rng.choice([0.05, 1.0, 50.0], 40)
+    p = np.stack([rng.dirichlet(np.full(num_a, c)) for c in conc])
+    unseen = ~np.stack([ref.union[j] > 0 for j in range(num_p)])
+    for e in range(0, 40, 3):
+        p[e] = np.where(unseen[position[e]], p[e], 0.0)
+        p[e] /= p[e].sum()
+    p *= 1 - float(params.p_out)
+    state = sim.EpisodeState(**{
+        **vars(state0),
+        "p": jnp.asarray(p, jnp.float32),
+        "position": jnp.asarray(position, jnp.int32),
+        "pan": jnp.asarray(angles[rng.integers(0, len(angles), 40), 0]),
+        "tilt": jnp.asarray(angles[rng.integers(0, len(angles), 40), 1]),
+        "just_moved": jnp.asarray(rng.random(40) < 0.3),
+    })  # fmt: skip
+    scores = jax.vmap(lambda s: planner.score_position(tables, s.position, s.p))(state)
+    action = jax.vmap(lambda s, sc: GREEDY.decide(s, sc, room, cfg, prm))(state, scores)
+    miss = sim.Observation(found=jnp.zeros(40, bool))
+    after = jax.vmap(lambda s, a, o: sim.apply(s, a, o, room, tables, cfg, prm))(
+        state, action, miss
+    )
+    moves = 0
+    for e in range(40):
+        pe, pos = np.asarray(state.p[e], np.float64), int(state.position[e])
+        move = not bool(state.just_moved[e]) and ref.must_move(pe, pos)
+        assert bool(action.move[e]) == move, e
+        if move:
+            moves += 1
+            new = ref.where_to_move(pe, pos)
+            assert int(action.position[e]) == new and int(after.position[e]) == new
+            assert float(after.distance_m[e]) == pytest.approx(ref.travel[pos, new], rel=1e-5)
+            np.testing.assert_array_equal(np.asarray(after.p[e]), np.asarray(state.p[e]))
+            continue
+        pan, tilt = float(state.pan[e]), float(state.tilt[e])
+        view = ref.where_to_look(pe, pos, pan, tilt)
+        assert int(action.view[e]) == view and int(after.view_log[e, 0]) == view
+        p_ref, out_ref = ref.after_miss(pe, float(state.p_out[e]), pos, view)
+        np.testing.assert_allclose(np.asarray(after.p[e]), p_ref, rtol=2e-4, atol=1e-12)
+        assert float(after.p_out[e]) == pytest.approx(out_ref, rel=1e-4)
+        assert float(after.time_s[e]) == pytest.approx(ref.look_costs(pan, tilt)[view], rel=1e-6)
+    assert 0 < moves < 40  # both kinds of decision were compared
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepInOrder:
+    """A policy written outside the library: never moves, looks at view (looks so far) mod V."""
+
+    name = "sweep-in-order"
+
+    def decide(self, state, scores, world, config, params):
+        v = scores.detect.shape[-1]
+        return sim.Action(move=jnp.bool_(False), position=state.position, view=state.actions % v)
+
+
+def test_a_policy_written_outside_the_library_plugs_into_run_episodes(
+    coarse_room, coarse_config, params
+):
+    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    res = as_np(
+        sim.run_episodes(key, coarse_room, coarse_config, params, 24, policy=SweepInOrder())
+    )
+    v = coarse_config.num_views
+    for e in range(24):
+        k = res["actions"][e]
+        assert res["view_log"][e][:k].tolist() == [i % v for i in range(k)]
+        assert (
+            res["moves"][e] == 0 and (res["position_log"][e][:k] == res["start_position"][e]).all()
+        )
+    greedy = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 24))
+    assert not np.array_equal(greedy["view_log"], res["view_log"])
+    with pytest.raises(ConfigError, match="decide"):
+        sim.run_episodes(key, coarse_room, coarse_config, params, 4, policy=object())

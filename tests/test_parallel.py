@@ -12,25 +12,26 @@ import jax
 import numpy as np
 import pytest
 
-from jaxsearch import episode, parallel, results
-from jaxsearch.config import AttentionParams, ConfigError, Params, StaticConfig
-from jaxsearch.world import load_world
+from jaxsearch import parallel, results, sim
+from jaxsearch.config import AttentionParams, ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.policies import GREEDY
+from jaxsearch.scene_world import load_world
 
 FOUR_DEVICES = textwrap.dedent(
     """
     import os, sys
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
     import jax, numpy as np
-    from jaxsearch import episode, parallel
-    from jaxsearch.config import Params, StaticConfig
-    from jaxsearch.world import load_world
+    from jaxsearch import sim, parallel
+    from jaxsearch.config import ExecOptions, Params, StaticConfig
+    from jaxsearch.scene_world import load_world
     assert len(jax.devices()) == 4
-    cfg = StaticConfig(voxel_size_m=0.1, episode_chunk=8)
+    cfg, opt = StaticConfig(voxel_size_m=0.1), ExecOptions(slots=8)
     world = load_world("room", cfg)
     key = jax.random.PRNGKey(3)
-    runs = {d: parallel.run_episodes_sharded(key, world, cfg, Params(), 30, 5, devices=d)
+    runs = {d: parallel.run_episodes_sharded(key, world, cfg, Params(), 30, 5, d, opt)
             for d in (1, 2, 4)}
-    runs[0] = episode.run_episodes(key, world, cfg, Params(), 30, first_episode=5)
+    runs[0] = sim.run_episodes(key, world, cfg, Params(), 30, 5, opt)
     np.savez(sys.argv[1], **{f"{d}_{i}": np.asarray(x)
              for d, r in runs.items() for i, x in enumerate(jax.tree.leaves(r))})
     """
@@ -44,9 +45,9 @@ def test_four_cpu_devices_give_one_devices_results_bit_for_bit(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     got = np.load(out)
-    cfg = StaticConfig(voxel_size_m=0.1, episode_chunk=8)
-    here = episode.run_episodes(
-        jax.random.PRNGKey(3), load_world("room", cfg), cfg, Params(), 30, first_episode=5
+    cfg = StaticConfig(voxel_size_m=0.1)
+    here = sim.run_episodes(
+        jax.random.PRNGKey(3), load_world("room", cfg), cfg, Params(), 30, 5, ExecOptions(slots=8)
     )
     leaves = jax.tree.leaves(here)
     for d in (0, 1, 2, 4):
@@ -56,13 +57,14 @@ def test_four_cpu_devices_give_one_devices_results_bit_for_bit(tmp_path):
 
 
 def test_sharded_run_does_not_recompile():
-    cfg = StaticConfig(voxel_size_m=0.1, episode_chunk=4)
+    cfg, opt = StaticConfig(voxel_size_m=0.1), ExecOptions(slots=4)
     world = load_world("room", cfg)
-    parallel._RUNS.clear()
-    a = parallel.run_episodes_sharded(jax.random.PRNGKey(0), world, cfg, Params(), 8)
-    fn = next(iter(parallel._RUNS.values()))
-    b = parallel.run_episodes_sharded(jax.random.PRNGKey(1), world, cfg, Params(theta_move=0.1), 8)
-    assert fn._cache_size() == 1 and len(parallel._RUNS) == 1
+    a = parallel.run_episodes_sharded(jax.random.PRNGKey(0), world, cfg, Params(), 8, options=opt)
+    fn = parallel.sharded_run(parallel.local_mesh(), cfg, opt, GREEDY)
+    b = parallel.run_episodes_sharded(
+        jax.random.PRNGKey(1), world, cfg, Params(theta_move=0.1), 8, options=opt
+    )
+    assert fn._cache_size() == 1 and parallel.sharded_run.cache_info().currsize >= 1
     assert not np.array_equal(np.asarray(a.view_log), np.asarray(b.view_log))
     with pytest.raises(ConfigError, match="devices"):
         parallel.local_mesh(len(jax.local_devices()) + 1)

@@ -5,8 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import episode, planner, reference, tile_kernel
-from jaxsearch.config import ConfigError, Params
+from jaxsearch import planner, reference, sim, tile_kernel, world
+from jaxsearch.config import ConfigError, ExecOptions, Params
+
+
+def opts(tile: int, precision: str = "highest", kernel: str = "xla") -> ExecOptions:
+    return ExecOptions(score_tile=tile, score_precision=precision, score_kernel=kernel)
 
 
 def test_geodesic_distance_matches_dijkstra_on_random_maps():
@@ -14,7 +18,7 @@ def test_geodesic_distance_matches_dijkstra_on_random_maps():
     for _ in range(3):
         free = rng.random((30, 25)) > 0.25
         src = np.argwhere(free)[rng.choice(free.sum(), 3, replace=False)]
-        got = np.asarray(planner.geodesic_distance_field(jnp.asarray(free), jnp.asarray(src), 0.05))
+        got = np.asarray(world.geodesic_distance_field(jnp.asarray(free), jnp.asarray(src), 0.05))
         for s, g in zip(src, got, strict=True):
             want = reference.dijkstra(free, tuple(s), 0.05)
             assert np.array_equal(np.isfinite(g), np.isfinite(want))
@@ -25,12 +29,12 @@ def test_geodesic_distance_matches_dijkstra_on_random_maps():
 def test_geodesic_goes_around_a_wall_not_through_it():
     free = np.ones((40, 40), bool)
     free[20, :35] = False  # a wall with a gap at y >= 35
-    d = np.asarray(planner.geodesic_distance_field(jnp.asarray(free), jnp.array([[10, 5]]), 0.1))[0]
+    d = np.asarray(world.geodesic_distance_field(jnp.asarray(free), jnp.array([[10, 5]]), 0.1))[0]
     straight = 0.1 * 20  # (10,5) -> (30,5)
     assert d[30, 5] > straight + 4.0  # must detour through the gap
     assert math.isfinite(d[30, 5])
     free[20, :] = False  # closed wall: unreachable
-    d = np.asarray(planner.geodesic_distance_field(jnp.asarray(free), jnp.array([[10, 5]]), 0.1))[0]
+    d = np.asarray(world.geodesic_distance_field(jnp.asarray(free), jnp.array([[10, 5]]), 0.1))[0]
     assert np.isinf(d[30, 5]) and np.isinf(d[20, 5])
 
 
@@ -103,9 +107,9 @@ def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config
     pos = rng.integers(0, tables.num_positions, num_e).astype(np.int32)
     pos[:12] = 1  # one crowded position (spans several tiles)
     active = rng.random(num_e) < 0.8
-    for tile, at_once in ((1, 1), (4, 1), (16, 1), (4, 0), (4, 3)):
+    for tile in (1, 4, 16):
         s = planner.score_episodes(
-            tables, jnp.asarray(pos), jnp.asarray(p), jnp.asarray(active), tile, at_once
+            tables, jnp.asarray(pos), jnp.asarray(p), jnp.asarray(active), opts(tile)
         )
         for e in range(num_e):
             want = planner.score_position(tables, jnp.int32(pos[e]), jnp.asarray(p[e]))
@@ -120,13 +124,13 @@ def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config
 
 @pytest.mark.skipif(jax.default_backend() == "gpu", reason="checks the refusal off a GPU")
 def test_split_score_precision_is_refused_off_a_gpu(coarse_room, coarse_config, params):
-    config = coarse_config.replace(score_precision="tf32x3")
-    with pytest.raises(ConfigError, match=r"StaticConfig\.score_precision = 'tf32x3' needs a GPU"):
-        episode.run_episodes(jax.random.key(0), coarse_room, config, params, 2)
+    options = ExecOptions(score_precision="bf16x3")
+    with pytest.raises(ConfigError, match=r"ExecOptions\.score_precision = 'bf16x3' needs a GPU"):
+        sim.run_episodes(jax.random.key(0), coarse_room, coarse_config, params, 2, 0, options)
 
 
 @pytest.mark.skipif(jax.default_backend() != "gpu", reason="the tensor-core splits need a GPU")
-@pytest.mark.parametrize("precision, rtol", [("tf32x3", 2e-6), ("bf16x6", 2e-6), ("bf16x3", 5e-5)])
+@pytest.mark.parametrize("precision, rtol", [("bf16x3", 5e-5)])
 def test_split_score_precisions_match_float32_on_a_gpu(
     coarse_room, coarse_config, params, precision, rtol
 ):
@@ -136,14 +140,14 @@ def test_split_score_precisions_match_float32_on_a_gpu(
     p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
     pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
     on = jnp.ones(num_e, bool)
-    want = planner.score_episodes(tables, pos, p, on, 16)
-    got = planner.score_episodes(tables, pos, p, on, 16, 1, precision)
+    want = planner.score_episodes(tables, pos, p, on, opts(16))
+    got = planner.score_episodes(tables, pos, p, on, opts(16, precision))
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=1e-9)
 
 
 @pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled kernel needs a GPU")
-@pytest.mark.parametrize("precision, rtol", [("highest", 1e-5), ("tf32x3", 2e-6), ("bf16x3", 5e-5)])
+@pytest.mark.parametrize("precision, rtol", [("highest", 1e-5), ("bf16x3", 5e-5)])
 def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params, precision, rtol):
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
     rng = np.random.default_rng()
@@ -151,10 +155,10 @@ def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params
     p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
     pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
     on = jnp.asarray(rng.random(num_e) < 0.9)
-    want = planner.score_episodes(tables, pos, p, on, 16)
-    width = episode.loop_width(a, coarse_config.replace(score_kernel="pallas"))
+    want = planner.score_episodes(tables, pos, p, on, opts(16))
+    width = sim.loop_width(a, opts(16, kernel="pallas"))
     wide = planner.pad_voxels(tables, width)
-    got = planner.score_episodes(wide, pos, episode.widen(p, width), on, 16, 1, precision, "pallas")
+    got = planner.score_episodes(wide, pos, sim.widen(p, width), on, opts(16, precision, "pallas"))
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=1e-8)
 
@@ -167,9 +171,9 @@ def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(coarse_room, coarse_conf
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
     rng = np.random.default_rng()
     num_e, a = 64, coarse_room.num_admissible
-    width = episode.loop_width(a, coarse_config.replace(score_kernel="pallas"))
+    width = sim.loop_width(a, opts(16, kernel="pallas"))
     wide = planner.pad_voxels(tables, width)
-    p = jnp.asarray(episode.widen(rng.dirichlet(np.ones(a), num_e).astype(np.float32), width))
+    p = jnp.asarray(sim.widen(rng.dirichlet(np.ones(a), num_e).astype(np.float32), width))
     pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
     view = rng.integers(0, tables.num_views, num_e).astype(np.int32)
     view = jnp.asarray(np.where(rng.random(num_e) < 0.6, view, -1).astype(np.int32))
@@ -180,7 +184,7 @@ def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(coarse_room, coarse_conf
             v >= 0, wide.after_miss(q, 0.05, j, jnp.maximum(v, 0), n)[0], q
         )
     )(p, pos, view, norm)
-    want = planner.score_episodes(wide, pos, updated, on, 16)
+    want = planner.score_episodes(wide, pos, updated, on, opts(16))
     rows, tpos = planner.tile_layout(pos, on, tables.num_positions, 16)
     out, got_p = tile_kernel.gathered_tile_products(
         p, wide.blocks, rows, tpos, (view, norm), voxel_splits=splits

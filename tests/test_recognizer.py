@@ -27,7 +27,8 @@ from jaxsearch.recognizer import (
     template_bank,
 )
 from jaxsearch.render import Renderer
-from jaxsearch.scenes import load, scene_from_xml, voxelize
+from jaxsearch.scene_world import voxelize
+from jaxsearch.scenes import load, scene_from_xml
 
 
 # each template size compiles anew (40 free sizes in 8..40 took 46 s on the 2-core VM), so the

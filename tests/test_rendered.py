@@ -7,9 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import episode, rendered
+from jaxsearch import rendered, sim
 from jaxsearch.calibration import rendered_params
-from jaxsearch.config import ConfigError, StaticConfig
+from jaxsearch.config import ConfigError, ExecOptions, StaticConfig
+from jaxsearch.params import canonical_params
 from jaxsearch.recognizer import TARGET_EDGE_M
 from jaxsearch.rendered import RenderedSearch
 from jaxsearch.scenes import load
@@ -18,8 +19,8 @@ from jaxsearch.world import target_clearance
 
 @pytest.fixture(scope="module")
 def search():
-    config = StaticConfig(max_actions=14, episode_chunk=8)
-    return RenderedSearch(load("office1"), config)
+    config = StaticConfig(max_actions=14)
+    return RenderedSearch(load("office1"), config, options=ExecOptions(slots=8))
 
 
 @pytest.fixture(scope="module")
@@ -32,10 +33,12 @@ def run(search):
 def test_rendered_episodes_follow_the_abstract_planner_until_a_detection(search, run):
     key, params, rendered = run
     config, world = search.config, search.world
-    tables = episode.view_tables(world, config, params)
+    tables = sim.view_tables(world, config, params)
     ids = jnp.arange(16, dtype=jnp.int32)
-    abstract = episode._run_with_tables(
-        key, world, tables, episode.canonical_params(params), ids, config, search.candidates
+    prm = canonical_params(params)
+    options = search.options
+    abstract = sim.run_with_tables(
+        key, world, tables, prm, ids, config, options, search.policy, search.candidates
     )
     for name in ("start_position", "target_index", "target_yaw"):
         np.testing.assert_array_equal(getattr(rendered, name), getattr(abstract, name))
@@ -102,6 +105,9 @@ def test_frame_counts_are_checked(search):
         ({"frames_per_batch": 2.5}, "frames_per_batch"),
     ):
         with pytest.raises(ConfigError, match=field):
-            RenderedSearch(scene, config, world=search.world, **kwargs)
-    made = RenderedSearch(scene, config, world=search.world, frames_per_iteration=6)
-    assert made.frames_per_batch == min(6, rendered.default_frames_per_batch())
+            RenderedSearch(scene, config, world=search.world, options=ExecOptions(**kwargs))
+    made = RenderedSearch(
+        scene, config, world=search.world, options=ExecOptions(frames_per_iteration=6)
+    )
+    assert made.options.frames_per_batch == min(6, rendered.default_frames_per_batch())
+    assert made.options.frames_per_iteration == 6

@@ -11,10 +11,11 @@ import jax
 import numpy as np
 import pytest
 
-from jaxsearch import episode
+from jaxsearch import sim
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import StaticConfig
-from jaxsearch.robot.drivers import _searcher_for, record_sim, replay
+from jaxsearch.params import canonical_params
+from jaxsearch.robot.drivers import record_sim, replay, searcher_for
 from jaxsearch.robot.session import SessionError, SessionLog
 from jaxsearch.robot.sources import CameraError, RGBDSource, StereoSource
 from jaxsearch.robot.stereo import StereoCalibration, middlebury_motorcycle
@@ -51,22 +52,22 @@ def test_session_decisions_equal_the_simulators(recorded):
     decisions RenderedSearch.trace makes for the same draws: the same functions are used."""
     _, decisions = recorded
     params = rendered_params()
-    search, _ = _searcher_for("office1", CONFIG, params)
-    draws = episode._draw_ids(
+    search, _ = searcher_for("office1", CONFIG, params)
+    draws = sim.draw_ids(
         jax.random.PRNGKey(0),
         search.world,
         CONFIG,
-        episode.canonical_params(params),
+        canonical_params(params),
         np.array([PLACEMENT], np.int32),
         search.candidates,
     )
     trace = search.trace(jax.tree.map(lambda x: x[0], draws), params)
     angles = np.asarray(CONFIG.view_angles())
-    sim = [
+    simulated = [
         ("move" if s["moved_now"] else "look", int(s["position"]), bool(s["found"])) for s in trace
     ]
     ses = [(d.kind, d.position, d.found) for d in decisions]
-    assert ses == sim
+    assert ses == simulated
     for d, s in zip(decisions, trace, strict=True):
         if d.kind == "look":
             assert (d.pan, d.tilt) == pytest.approx(tuple(angles[d.view]))

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from jaxsearch.config import StaticConfig
+from jaxsearch.scene_world import load_world, voxelize
 from jaxsearch.scenes import (
     SceneError,
     builtin_mjcf_names,
@@ -11,10 +12,8 @@ from jaxsearch.scenes import (
     random_office,
     scene_from_spec,
     scene_from_xml,
-    voxelize,
 )
 from jaxsearch.scenes.mjcf import occupancy_grid, signed_distance, spec_to_mjcf
-from jaxsearch.world import load_world
 
 PRIMITIVES = """
 <mujoco>
@@ -123,7 +122,7 @@ def invalid_generated_scenes(seeds: range) -> list:
     """The seeds among ``seeds`` whose generated office fails a check: target not inside
     furniture and resting on a surface, robot positions clear of obstacles (checked
     analytically, not by the voxel map), target seen from a candidate position."""
-    from jaxsearch.scenes.mjcf import office_with_target
+    from jaxsearch.scenes.generate import office_with_target
     from jaxsearch.scenes.validate import check_office
 
     cfg = StaticConfig(voxel_size_m=0.1)

@@ -1,8 +1,6 @@
 """The Pallas tile kernel (jaxsearch.tile_kernel), run in Pallas's interpreter on the CPU,
 against NumPy's products and against planner.score_episodes."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,8 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jaxsearch import episode, planner
-from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
+from jaxsearch import planner, sim
+from jaxsearch.config import AttentionParams, ConfigError, ExecOptions
+from jaxsearch.params import canonical_params
+from jaxsearch.policies import GREEDY
 from jaxsearch.tile_kernel import (
     LANES,
     VOXEL_MULTIPLE,
@@ -141,15 +141,15 @@ def test_kernel_on_the_loops_tile_layout_with_empty_lane_groups(num_e, seed):
 
 
 def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
-    config = dataclasses.replace(coarse_config, view_layout="dense")
-    tables = episode.view_tables(coarse_room, config, params)
+    tables = sim.view_tables(coarse_room, coarse_config, params, ExecOptions(view_layout="dense"))
     e, tile = 12, 4
     key = jax.random.split(jax.random.key(np.random.default_rng().integers(2**31)), 3)
     p = jax.random.uniform(key[0], (e, coarse_room.num_admissible))
     position = jax.random.randint(key[1], (e,), 0, tables.num_positions)
     active = jax.random.bernoulli(key[2], 0.8, (e,))
-    want = planner.score_episodes(tables, position, p, active, tile)
-    got = planner.score_episodes(tables, position, p, active, tile, kernel="pallas_interpret")
+    want = planner.score_episodes(tables, position, p, active, ExecOptions(score_tile=tile))
+    kernel = ExecOptions(score_tile=tile, score_kernel="pallas_interpret")
+    got = planner.score_episodes(tables, position, p, active, kernel)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
     assert not np.asarray(got.mass)[~np.asarray(active)].any()  # finished episodes: no scores
@@ -158,44 +158,40 @@ def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
 @pytest.mark.parametrize(
     "fields, match",
     [
-        ({"score_kernel": "cuda"}, r"StaticConfig\.score_kernel = 'cuda'; allowed 'xla'"),
+        ({"score_kernel": "cuda"}, r"ExecOptions\.score_kernel = 'cuda'; allowed 'xla'"),
         ({"score_kernel": "pallas", "view_layout": "sparse"}, r"needs dense tables"),
-        (
-            {"score_kernel": "pallas_interpret", "score_precision": "bf16x6"},
-            r"score_precision = 'bf16x6' with score_kernel = 'pallas_interpret'; allowed",
-        ),
+        ({"kernel_voxel_splits": 0}, r"ExecOptions\.kernel_voxel_splits = 0 is out of range"),
     ],
 )
 def test_score_kernel_settings_are_checked(fields, match):
     with pytest.raises(ConfigError, match=match):
-        StaticConfig(**fields)
+        ExecOptions(**fields)
 
 
 @pytest.mark.skipif(jax.default_backend() == "gpu", reason="checks the refusal off a GPU")
 def test_compiled_kernel_is_refused_off_a_gpu(coarse_room, coarse_config, params):
-    config = coarse_config.replace(score_kernel="pallas")
-    with pytest.raises(ConfigError, match=r"StaticConfig\.score_kernel = 'pallas' needs a GPU"):
-        episode.run_episodes(jax.random.key(0), coarse_room, config, params, 2)
+    options = ExecOptions(score_kernel="pallas")
+    with pytest.raises(ConfigError, match=r"ExecOptions\.score_kernel = 'pallas' needs a GPU"):
+        sim.run_episodes(jax.random.key(0), coarse_room, coarse_config, params, 2, 0, options)
 
 
-def test_loop_width_pads_to_aligned_rows(coarse_config):
-    assert episode.loop_width(3092, coarse_config) == 3092  # XLA: unpadded
-    kernel = coarse_config.replace(score_kernel="pallas_interpret")
+def test_loop_width_pads_to_aligned_rows():
+    assert sim.loop_width(3092, ExecOptions()) == 3092  # XLA: unpadded
+    kernel = KERNEL
     for a in (1, 63, 64, 65, 3092, 44377):
-        w = episode.loop_width(a, kernel)
+        w = sim.loop_width(a, kernel)
         assert w % VOXEL_MULTIPLE == 0 and a <= w < a + VOXEL_MULTIPLE
 
 
-def _kernel_config(config):
-    return config.replace(score_kernel="pallas_interpret", score_tile=8)
+KERNEL = ExecOptions(score_kernel="pallas_interpret", score_tile=8)
 
 
 def test_episodes_with_the_kernel_equal_xla_episodes(coarse_room, coarse_config, params):
     """The interpreted kernel in the whole loop (padded beliefs and tables) takes the same
     decisions as XLA's scoring, episode by episode."""
     key = jax.random.key(np.random.default_rng().integers(2**31))
-    want = episode.run_episodes(key, coarse_room, coarse_config, params, 16)
-    got = episode.run_episodes(key, coarse_room, _kernel_config(coarse_config), params, 16)
+    want = sim.run_episodes(key, coarse_room, coarse_config, params, 16)
+    got = sim.run_episodes(key, coarse_room, coarse_config, params, 16, options=KERNEL)
     for field in ("found", "actions", "moves", "view_log", "position_log"):
         np.testing.assert_array_equal(
             np.asarray(getattr(got, field)), np.asarray(getattr(want, field))
@@ -204,17 +200,20 @@ def test_episodes_with_the_kernel_equal_xla_episodes(coarse_room, coarse_config,
 
 
 def test_run_batch_with_the_kernel_returns_unpadded_beliefs(coarse_room, coarse_config, params):
-    prm = episode.canonical_params(params)
-    draws = episode.draw_episodes(jax.random.key(5), coarse_room, coarse_config, prm, 6)
+    prm = canonical_params(params)
+    draws = sim.draw_episodes(jax.random.key(5), coarse_room, coarse_config, prm, 6)
     a = coarse_room.num_admissible
     rng = np.random.default_rng()
     p = rng.dirichlet(np.ones(a), 6).astype(np.float32) * 0.9
     prior = (jnp.asarray(p), jnp.full((6,), 0.1, jnp.float32))
     finals = []
-    for config in (coarse_config, _kernel_config(coarse_config)):
-        tables = episode.view_tables(coarse_room, config, prm)
+    for options in (ExecOptions(view_layout="dense"), KERNEL):
+        tables = sim.view_tables(coarse_room, coarse_config, prm, options)
         assert tables.blocks.shape[-1] == a  # the padding lives inside the loop only
-        finals.append(episode.run_batch(draws, coarse_room, tables, config, prm, prior))
+        final = sim.run_batch(
+            draws, coarse_room, tables, coarse_config, prm, options, GREEDY, prior
+        )
+        finals.append(final)
     want, got = finals
     assert got.p.shape == want.p.shape == (6, a)
     np.testing.assert_array_equal(np.asarray(got.actions), np.asarray(want.actions))
@@ -223,23 +222,23 @@ def test_run_batch_with_the_kernel_returns_unpadded_beliefs(coarse_room, coarse_
 
 def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, params):
     """Rendered looks give a saliency over the A voxels; the loop's padded beliefs take it."""
-    config = _kernel_config(coarse_config)
-    prm = episode.canonical_params(params.replace(attention=AttentionParams(enabled=True)))
-    draws = episode.draw_episodes(jax.random.key(2), coarse_room, config, prm, 1)
+    config = coarse_config
+    prm = canonical_params(params.replace(attention=AttentionParams(enabled=True)))
+    draws = sim.draw_episodes(jax.random.key(2), coarse_room, config, prm, 1)
     d = jax.tree.map(lambda x: x[0], draws)
-    state = episode.reset_from_draws(d, coarse_room, config, prm)
-    tables = episode.view_tables(coarse_room, config, prm)
+    state = sim.reset_from_draws(d, coarse_room, config, prm)
+    tables = sim.view_tables(coarse_room, config, prm, KERNEL)
     saliency = jnp.asarray(np.random.default_rng().random(coarse_room.num_admissible), jnp.float32)
-    found = jnp.bool_(False)
-    plain = episode.step(
-        state, d, planner.score_position(tables, state.position, state.p), coarse_room, tables,
-        config.replace(score_kernel="xla"), prm, found=found, saliency=saliency,
-    )  # fmt: skip
-    wide_tables, wide = episode.loop_inputs(tables, state, config)
-    scores = planner.score_position(wide_tables, wide.position, wide.p)
-    padded = episode.step(
-        wide, d, scores, coarse_room, wide_tables, config, prm, found=found, saliency=saliency
-    )
+    obs = sim.Observation(found=jnp.bool_(False), saliency=saliency)
+
+    def applied(s, tabs):
+        scores = planner.score_position(tabs, s.position, s.p)
+        action = GREEDY.decide(s, scores, coarse_room, config, prm)
+        return sim.apply(s, action, obs, coarse_room, tabs, config, prm)
+
+    plain = applied(state, tables)
+    wide_tables, wide = sim.loop_inputs(tables, state, KERNEL)
+    padded = applied(wide, wide_tables)
     a = coarse_room.num_admissible
     assert padded.p.shape[-1] > a and not np.asarray(padded.p[a:]).any()
     np.testing.assert_allclose(np.asarray(padded.p[:a]), np.asarray(plain.p), rtol=1e-5, atol=1e-9)
@@ -256,35 +255,35 @@ def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, p
     """A loop with the kernel defers each miss's update to the next scoring pass: the step then
     leaves p as it is and records the miss; applying it (in the kernel, or in XLA at a loop's
     end) gives the belief, p_out and next scores of the update at once."""
-    config = _kernel_config(coarse_config)
-    assert episode.defers_update(config) and not episode.defers_update(coarse_config)
-    assert not episode.defers_update(config, observe=lambda *a: True)  # rendered: at once
-    prm = episode.canonical_params(params)
+    config = coarse_config
+    assert sim.defers_update(KERNEL) and not sim.defers_update(ExecOptions())
+    assert not sim.defers_update(KERNEL, observe=lambda *a: True)  # rendered: at once
+    prm = canonical_params(params)
     e = 16
-    draws = episode.draw_episodes(jax.random.key(3), coarse_room, config, prm, e)
-    tables, state = episode.loop_inputs(
-        episode.view_tables(coarse_room, config, prm),
-        jax.vmap(lambda d: episode.reset_from_draws(d, coarse_room, config, prm))(draws),
-        config,
+    draws = sim.draw_episodes(jax.random.key(3), coarse_room, config, prm, e)
+    tables, state = sim.loop_inputs(
+        sim.view_tables(coarse_room, config, prm, KERNEL),
+        jax.vmap(lambda d: sim.reset_from_draws(d, coarse_room, config, prm))(draws),
+        KERNEL,
     )
     rng = np.random.default_rng()
     p = np.zeros(state.p.shape, np.float32)
     p[:, : coarse_room.num_admissible] = rng.dirichlet(np.ones(coarse_room.num_admissible), e)
     pos = rng.integers(0, tables.num_positions, e).astype(np.int32)
-    state = episode.EpisodeState(
+    state = sim.EpisodeState(
         **{**vars(state), "p": jnp.asarray(0.9 * p), "position": jnp.asarray(pos)}
     )
-    scores = episode.score_states(tables, state, config)
-    _, view, _ = jax.vmap(lambda s, sc: episode.plan(s, sc, config, prm))(state, scores)
-    norm = episode.miss_normalizers(tables, state, scores, view)
+    scores = sim.score_states(tables, state, KERNEL)
+    action = jax.vmap(lambda s, sc: GREEDY.decide(s, sc, coarse_room, config, prm))(state, scores)
+    norm = sim.miss_normalizers(tables, state, scores, action.view)
     found = jnp.arange(e) % 4 == 0  # the others miss unless they move
 
     def stepped(defer):
         return jax.vmap(
-            lambda s, d, sc, f, n: episode.step(
-                s, d, sc, coarse_room, tables, config, prm, found=f, norm=n, defer_update=defer
+            lambda s, a, f, n: sim.apply(
+                s, a, sim.Observation(f), coarse_room, tables, config, prm, n, defer
             )
-        )(state, draws, scores, found, norm)
+        )(state, action, found, norm)
 
     now, later = stepped(False), stepped(True)
     looked = np.asarray(now.actions > state.actions)
@@ -293,12 +292,12 @@ def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, p
     np.testing.assert_array_equal(np.asarray(later.p), np.asarray(state.p))  # untouched
     np.testing.assert_array_equal(np.asarray(later.pending_view >= 0), missed)
     np.testing.assert_allclose(np.asarray(later.p_out), np.asarray(now.p_out), rtol=1e-6)
-    applied = episode.apply_pending(tables, later)
+    applied = sim.apply_pending(tables, later)
     np.testing.assert_allclose(np.asarray(applied.p), np.asarray(now.p), rtol=1e-6, atol=1e-12)
-    got_scores, fused = episode.score_states_after_misses(tables, later, config)
+    got_scores, fused = sim.score_states_after_misses(tables, later, KERNEL)
     np.testing.assert_allclose(np.asarray(fused.p), np.asarray(now.p), rtol=1e-6, atol=1e-12)
     assert not np.asarray(fused.pending_view >= 0).any()
-    want_scores = episode.score_states(tables, now, config)
+    want_scores = sim.score_states(tables, now, KERNEL)
     for g, w in zip(got_scores, want_scores, strict=True):
         live = ~np.asarray(now.done)
         np.testing.assert_allclose(np.asarray(g)[live], np.asarray(w)[live], rtol=1e-5, atol=1e-7)

@@ -2,10 +2,12 @@ import numpy as np
 import pytest
 
 from jaxsearch.config import StaticConfig
+from jaxsearch.errors import SceneError
+from jaxsearch.grids import admissible_mask
+from jaxsearch.scene_world import build_world, load_world
 from jaxsearch.scenes import scene_from_spec
 from jaxsearch.scenes.mjcf import occupancy_grid
 from jaxsearch.scenes.procedural import Box, SceneSpec, builtin_scene, random_office
-from jaxsearch.world import SceneError, admissible_mask, build_world, load_world
 
 
 def _grid(boxes, n=10, vs=0.1):

@@ -59,24 +59,15 @@ def responses(images: jax.Array, filters: jax.Array) -> jax.Array:
     return full[:, p - 1 : p - 1 + h, p - 1 : p - 1 + w, :].astype(jnp.float32)
 
 
-HISTOGRAMS = ("auto", "scatter", "compare", "copies", "packed", "matmul")
-"""Ways to count the histogram of :func:`self_information` (all give the same counts):
-"scatter" adds each response to its bin (``segment_sum``); "compare" sums, for every bin, the
-responses that fall in it (compare-and-sum along the pixels: B x more operations, no scatter);
-"copies" scatters into 16 private copies (pixel mod 16) and adds them, so that fewer adds hit
-one address at a time; "packed" is the compare-and-sum with four bins per 32-bit word, an
-8-bit counter each, over runs of :data:`PACKED_RUN` pixels (a quarter of the compares);
-"matmul" counts on matrix units: the bin b = 8 hi + lo, and count[hi, lo] = sum over pixels of
-onehot(hi) x onehot(lo), a product of 0/1 bf16 matrices summed exactly in f32; "auto" is
-"scatter" on a CPU and ``GPU_HISTOGRAM`` elsewhere."""
+HISTOGRAMS = ("auto", "scatter", "packed")
+"""Ways to count the histogram of :func:`self_information` (both give the same counts):
+"scatter" adds each response to its bin (``segment_sum``), the fastest on a CPU; "packed"
+compares every response with every bin, four bins per 32-bit word with an 8-bit counter each,
+over runs of :data:`PACKED_RUN` pixels: no scatter, which is what a GPU wants (BENCHMARKS.md);
+"auto" is "scatter" on a CPU and "packed" elsewhere."""
 
 PACKED_RUN = 240
 """Pixels per run of the "packed" histogram: a run's count of one bin must fit 8 bits."""
-
-GPU_HISTOGRAM = "packed"
-"""The histogram "auto" uses off the CPU.  On the H100 at 128 frames
-(``experiments/profile_look.py --frames 128``, BENCHMARKS.md) the self-information took, in us
-per frame: packed 11.7, copies 13.9, matmul 34.3, scatter 34.5, compare 66.2."""
 
 
 def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
@@ -87,19 +78,12 @@ def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
     return jnp.clip(jnp.floor((resp - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
 
 
-def _counts_scatter(idx: jax.Array, bins: int, copies: int = 1) -> jax.Array:
-    """Scatter-add counts into ``copies`` private histograms (pixel mod copies), then add them."""
+def _counts_scatter(idx: jax.Array, bins: int) -> jax.Array:
+    """Scatter-add counts: i32[K, bins] of the bin indices i32[N, K]."""
     n, k = idx.shape
-    copy = (jnp.arange(n, dtype=jnp.int32) % copies)[:, None]
-    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :] + (bins * k) * copy
-    total = copies * k * bins
-    counts = jax.ops.segment_sum(jnp.ones(n * k, jnp.int32), seg.ravel(), num_segments=total)
-    return counts.reshape(copies, k, bins).sum(0)
-
-
-def _counts_compare(idx: jax.Array, bins: int) -> jax.Array:
-    t = idx.T  # K, N: the sum runs along the minor axis
-    return jnp.sum(t[:, None, :] == jnp.arange(bins)[None, :, None], axis=-1, dtype=jnp.int32)
+    seg = idx + bins * jnp.arange(k, dtype=jnp.int32)[None, :]
+    counts = jax.ops.segment_sum(jnp.ones(n * k, jnp.int32), seg.ravel(), num_segments=k * bins)
+    return counts.reshape(k, bins)
 
 
 def _counts_packed(idx: jax.Array, bins: int) -> jax.Array:
@@ -117,30 +101,7 @@ def _counts_packed(idx: jax.Array, bins: int) -> jax.Array:
     return lanes.sum(axis=1, dtype=jnp.int32).reshape(k, 4 * groups)[:, :bins]
 
 
-def _counts_matmul(idx: jax.Array, bins: int) -> jax.Array:
-    """count[k, 8 hi + lo] = sum_n [hi(n, k) = hi] [lo(n, k) = lo]: a batched product of 0/1
-    bf16 one-hot matrices (exact) with f32 sums (exact below 2^24 pixels)."""
-    n, k = idx.shape
-    groups = -(-bins // 8)
-    t = idx.T  # K, N
-    hi = (t[:, None, :] >> 3) == jnp.arange(groups, dtype=jnp.int32)[:, None]
-    lo = (t[:, None, :] & 7) == jnp.arange(8, dtype=jnp.int32)[:, None]
-    counts = jnp.einsum(
-        "khn,kln->khl",
-        hi.astype(jnp.bfloat16),
-        lo.astype(jnp.bfloat16),
-        preferred_element_type=jnp.float32,
-    )
-    return counts.reshape(k, 8 * groups)[:, :bins].astype(jnp.int32)
-
-
-_COUNTS = {
-    "scatter": _counts_scatter,
-    "compare": _counts_compare,
-    "copies": lambda idx, bins: _counts_scatter(idx, bins, copies=16),
-    "packed": _counts_packed,
-    "matmul": _counts_matmul,
-}
+_COUNTS = {"scatter": _counts_scatter, "packed": _counts_packed}
 
 
 def bin_counts(idx: jax.Array, bins: int, histogram: str = "auto") -> jax.Array:
@@ -148,16 +109,12 @@ def bin_counts(idx: jax.Array, bins: int, histogram: str = "auto") -> jax.Array:
     counted the ``histogram`` way (:data:`HISTOGRAMS`)."""
     if histogram not in HISTOGRAMS:
         raise ValueError(f"histogram = {histogram!r}; allowed {HISTOGRAMS}")
-    if histogram == "matmul" and idx.shape[0] >= 1 << 24:
-        raise ValueError(
-            f"histogram = 'matmul' counts exactly below 2^24 pixels; the image has {idx.shape[0]}"
-        )
     if histogram != "auto":
         return _COUNTS[histogram](idx, bins)
     return jax.lax.platform_dependent(
         idx,
         cpu=lambda i: _counts_scatter(i, bins),
-        default=lambda i: _COUNTS[GPU_HISTOGRAM](i, bins),
+        default=lambda i: _counts_packed(i, bins),
     )
 
 

@@ -161,7 +161,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     from jaxsearch.rendered import TEMPLATE_PATH
     from jaxsearch.robot.drivers import ConsoleDriver
     from jaxsearch.robot.session import Searcher, SessionLog, run_session, session_meta
-    from jaxsearch.scenes import voxelize
+    from jaxsearch.scene_world import voxelize
 
     try:
         cfg = json.loads(Path(a.config).read_text())

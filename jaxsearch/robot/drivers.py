@@ -21,8 +21,10 @@ from typing import Any
 import jax
 import numpy as np
 
+from jaxsearch import sim
 from jaxsearch.config import Params, StaticConfig, config_from_dict, params_from_dict
 from jaxsearch.frame import Frame
+from jaxsearch.params import canonical_params
 from jaxsearch.robot.session import (
     Searcher,
     SessionError,
@@ -121,7 +123,7 @@ class ConsoleDriver:
         return Frame.from_arrays(rgb, depth, intrinsics, pos, axes)
 
 
-def _searcher_for(scene: str, config: StaticConfig, params: Params):
+def searcher_for(scene: str, config: StaticConfig, params: Params):
     """(RenderedSearch of the scene, Searcher with its recognizer and attention)."""
     from jaxsearch.rendered import RenderedSearch
     from jaxsearch.scenes import resolve
@@ -143,17 +145,16 @@ def record_sim(
 ) -> tuple[SessionLog, list]:
     """Record a session with the simulator driver: placement ``placement`` of seed ``seed``
     (the draws of ``RenderedSearch.run``'s episode ``placement``) in ``scene``."""
-    from jaxsearch import episode
     from jaxsearch.calibration import rendered_params
 
     config = config or StaticConfig()
     params = params or rendered_params()
-    search, searcher = _searcher_for(scene, config, params)
-    draws = episode._draw_ids(
+    search, searcher = searcher_for(scene, config, params)
+    draws = sim.draw_ids(
         jax.random.PRNGKey(seed),
         search.world,
         config,
-        episode.canonical_params(params),
+        canonical_params(params),
         np.array([placement], np.int32),
         search.candidates,
     )
@@ -223,7 +224,7 @@ def replay(folder: str | Path, progress=None) -> dict[str, Any]:
         intrinsics = meta["intrinsics"]
     except (KeyError, TypeError, ValueError) as exc:
         raise SessionError(f"{log.folder / 'session.json'}: {exc!r}") from exc
-    _, searcher = _searcher_for(meta["scene"], config, params)
+    _, searcher = searcher_for(meta["scene"], config, params)
     driver = ReplayDriver(log, searcher.world, config, start, intrinsics)
     mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
     theirs = [(d["kind"], d["position"], d["view"], d["found"], d["actions"]) for d in logged]

@@ -1,9 +1,10 @@
 """A search session on a robot: the simulator's functions driving a real (or simulated) robot.
 
 :class:`Searcher` binds, for one world, exactly the functions a rendered simulation uses:
-``planner.score_position`` + ``episode.plan`` (where to look or go next), the recognizer's
-verdict and :func:`jaxsearch.rendered.look_saliency` on a frame, and ``episode.step`` (the
-belief update, eq. (2), and the saliency update).  :func:`run_session` loops: decide, command
+``planner.score_position`` + the policy's ``decide`` (where to look or go next), the
+recognizer's verdict and :func:`jaxsearch.rendered.look_saliency` on a frame (an
+:class:`~jaxsearch.sim.Observation`), and :func:`jaxsearch.sim.apply` (the belief update,
+eq. (2), and the saliency update).  :func:`run_session` loops: decide, command
 the driver (point the pan-tilt or move the base), take a frame, perceive, update, log.
 
 The log (:class:`SessionLog`) is a folder: ``session.json`` (scene, config, params, the
@@ -26,11 +27,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import episode, geometry
+from jaxsearch import geometry, sim
 from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.frame import Frame
+from jaxsearch.params import canonical_params
 from jaxsearch.planner import score_position
+from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.recognizer import map_frames
+from jaxsearch.rendered import look_saliency
 from jaxsearch.world import World
 
 
@@ -74,27 +78,33 @@ class Decision:
 
 
 class Searcher:
-    """The simulator's decision and update functions for one world (jitted once each).
+    """The simulator's decide / perceive / apply functions for one world (jitted once each).
 
     Args:
         world, config, params: as for a rendered search.
         recognizer: a :class:`jaxsearch.recognizer.Recognizer` for the camera's frames.
         attention: a :class:`jaxsearch.attention.Attention` (used when
             ``params.attention.enabled``).
+        policy: where to look or move (default the paper's greedy policy).
     """
 
-    def __init__(self, world: World, config: StaticConfig, params: Params, recognizer, attention):
-        from jaxsearch.rendered import look_saliency
-
+    def __init__(
+        self,
+        world: World,
+        config: StaticConfig,
+        params: Params,
+        recognizer,
+        attention,
+        policy: Policy = GREEDY,
+    ):
         self.world, self.config = world, config
-        self.params = episode.canonical_params(params)
-        tables = episode.view_tables(world, config, self.params)
+        self.params = canonical_params(params)
+        tables = sim.view_tables(world, config, self.params)
         self.angles = np.asarray(config.view_angles())
 
         def decide(state, prm):
             scores = score_position(tables, state.position, state.p)
-            move, view, _ = episode.plan(state, scores, config, prm)
-            return move, view, scores
+            return policy.decide(state, scores, world, config, prm)
 
         def perceive(frame, prm):
             def one(fr):
@@ -103,49 +113,46 @@ class Searcher:
 
             # as a loop body (map_frames): XLA's CPU backend failed to compile this top-level
             found, sal = map_frames(one, jax.tree.map(lambda x: x[None], frame))
-            return found[0], sal[0]
+            return sim.Observation(found=found[0], saliency=sal[0])
 
-        def advance(state, scores, found, sal, prm):
-            return episode.step(
-                state, _no_draws(), scores, world, tables, config, prm, found=found, saliency=sal
-            )
+        def advance(state, action, obs, prm):
+            return sim.apply(state, action, obs, world, tables, config, prm)
 
         self._decide = jax.jit(decide)
         self._perceive = jax.jit(perceive)
         self._advance = jax.jit(advance)
 
-    def reset(self, start_position: int) -> episode.EpisodeState:
+    def reset(self, start_position: int) -> sim.EpisodeState:
         if not 0 <= start_position < self.world.num_positions:
             raise ValueError(
                 f"start position {start_position} not in [0, {self.world.num_positions - 1}]"
             )
-        draws = _no_draws(start_position)
-        return episode.reset_from_draws(draws, self.world, self.config, self.params)
+        draws = sim.Draws(
+            start_position=np.int32(start_position),
+            target_index=np.int32(0),  # the real target's place is unknown: not used
+            target_yaw=np.float32(0.0),
+            findable=np.bool_(True),
+            detect_u=np.zeros((0,), np.float32),
+        )
+        return sim.reset_from_draws(draws, self.world, self.config, self.params)
 
-    def decide(self, state) -> tuple[bool, int, Any]:
-        """(move?, view index, the position's scores for :meth:`advance`)."""
-        move, view, scores = self._decide(state, self.params)
-        return bool(move), int(view), scores
+    def decide(self, state) -> sim.Action:
+        """The policy's action for the state (move, position, view)."""
+        return self._decide(state, self.params)
 
-    def perceive(self, frame: Frame) -> tuple[jax.Array, jax.Array]:
+    def perceive(self, frame: Frame) -> sim.Observation:
+        """The recognizer's verdict and the voxel saliency of a frame."""
         return self._perceive(frame, self.params)
 
-    def advance(self, state, scores, found, saliency) -> episode.EpisodeState:
-        return self._advance(state, scores, found, saliency, self.params)
+    def advance(self, state, action: sim.Action, obs: sim.Observation) -> sim.EpisodeState:
+        """The state after the action and its observation (:func:`jaxsearch.sim.apply`)."""
+        return self._advance(state, action, obs, self.params)
 
-    def no_saliency(self) -> jax.Array:
-        return jnp.zeros((self.world.num_admissible,), jnp.float32)
-
-
-def _no_draws(start_position: int = 0) -> episode.Draws:
-    """Draws for ``episode.step`` when the observation is given (they are then unused)."""
-    return episode.Draws(
-        start_position=np.int32(start_position),
-        target_index=np.int32(0),
-        target_yaw=np.float32(0.0),
-        findable=np.bool_(True),
-        detect_u=np.zeros((0,), np.float32),
-    )
+    def no_observation(self) -> sim.Observation:
+        """The observation given with a move (no frame)."""
+        return sim.Observation(
+            found=jnp.bool_(False), saliency=jnp.zeros((self.world.num_admissible,), jnp.float32)
+        )
 
 
 def camera_pose(
@@ -277,9 +284,10 @@ def run_session(
     out: list[Decision] = []
     step = 0
     while not bool(state.done) and (max_steps is None or step < max_steps):
-        move, view, scores = searcher.decide(state)
+        action = searcher.decide(state)
+        move, view = bool(action.move), int(action.view)
         if move:
-            state = searcher.advance(state, scores, jnp.bool_(False), searcher.no_saliency())
+            state = searcher.advance(state, action, searcher.no_observation())
             pos = int(state.position)
             xy = np.asarray(searcher.world.positions[pos])
             driver.move_to(pos, float(xy[0]), float(xy[1]), float(searcher.world.position_yaw[pos]))
@@ -291,9 +299,9 @@ def run_session(
             frame = driver.capture()
             if log is not None:
                 frame = log.store_frame(step, frame)
-            found_a, sal = searcher.perceive(frame)
-            state = searcher.advance(state, scores, found_a, sal)
-            found = bool(found_a)
+            obs = searcher.perceive(frame)
+            state = searcher.advance(state, action, obs)
+            found = bool(obs.found)
         decision = Decision(
             step=step,
             kind="move" if move else "look",

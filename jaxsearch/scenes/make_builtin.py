@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from jaxsearch.scenes.mjcf import write_office_mjcf
+from jaxsearch.scenes.generate import write_office_mjcf
 
 OFFICES = {"office1": (101, (4.0, 3.5)), "office2": (202, (6.0, 5.0)), "office3": (303, (9.0, 7.0))}
 

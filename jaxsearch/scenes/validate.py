@@ -18,8 +18,9 @@ import math
 import numpy as np
 
 from jaxsearch.config import DetectionProfile, StaticConfig
+from jaxsearch.grids import floor_map
 from jaxsearch.reference import line_of_sight
-from jaxsearch.scenes.mjcf import TARGET_HALF_M, occupancy_grid, signed_distance
+from jaxsearch.scenes.mjcf import TARGET_HALF_M, occupancy_grid, scene_from_spec, signed_distance
 
 
 def check_office(
@@ -27,8 +28,6 @@ def check_office(
 ) -> dict:
     """Validity checks of a procedural spec with target pose ``((x, y, z), yaw)``; a dict of bools
     (``target_free``, ``target_supported``, ``positions_free``, ``target_visible``) and counts."""
-    from jaxsearch.scenes import scene_from_spec
-    from jaxsearch.world import floor_map
 
     profile = profile or DetectionProfile()
     scene = scene_from_spec(spec)

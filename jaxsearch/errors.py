@@ -1,0 +1,56 @@
+"""The errors jaxsearch raises for bad input, and the range check that names the field.
+
+A leaf module (it imports no other part of jaxsearch), so that every layer, the scenes included,
+can raise the same errors.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import numpy as np
+
+__all__ = ["ConfigError", "SceneError", "check_range", "is_concrete"]
+
+
+class ConfigError(ValueError):
+    """A configuration or parameter value is outside its allowed range."""
+
+
+class SceneError(ValueError):
+    """A scene that cannot be loaded or searched; the message names the file or the scene."""
+
+
+def is_concrete(value: Any) -> bool:
+    """True for host numbers / arrays whose value can be checked (not tracers, not sentinels)."""
+    if isinstance(value, jax.core.Tracer):
+        return False
+    return isinstance(value, (bool, int, float, np.ndarray, np.generic, jax.Array))
+
+
+def check_range(
+    owner: str,
+    name: str,
+    value: Any,
+    lo: float,
+    hi: float,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> None:
+    """Raise ConfigError naming ``owner.name`` unless every element of ``value`` is finite and
+    lies in the interval [lo, hi] (open at an end with ``lo_open`` / ``hi_open``); traced values
+    are not checked."""
+    if not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=np.float64)
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    interval = f"{left}{lo}, {hi}{right}"
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{owner}.{name} = {value!r} must be finite; allowed range {interval}")
+    bad_lo = np.any(arr <= lo) if lo_open else np.any(arr < lo)
+    bad_hi = np.any(arr >= hi) if hi_open else np.any(arr > hi)
+    if bad_lo or bad_hi:
+        raise ConfigError(f"{owner}.{name} = {value!r} is out of range; allowed {interval}")

@@ -1,0 +1,201 @@
+"""The model's values: a pytree of scalars (thresholds, detection profiles, costs, the prior).
+
+:class:`Params` is traced, so it can be changed without recompiling, vmapped over for sweeps, or
+differentiated.  Everything inside is SI: metres, radians, seconds.  Defaults come from
+DESIGN.md section 3 (the paper and the authors' released code).  Each class validates itself on
+construction and raises :class:`~jaxsearch.errors.ConfigError` naming the field, the value and
+the allowed range; traced values (inside jit/vmap) are not checked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.errors import ConfigError, check_range, is_concrete
+
+__all__ = [
+    "AttentionParams",
+    "DetectionProfile",
+    "Params",
+    "canonical_params",
+    "params_from_dict",
+    "params_to_dict",
+    "pytree_dataclass",
+]
+
+
+def pytree_dataclass(cls):
+    """Frozen dataclass registered as a JAX pytree whose fields are all data (traced) leaves."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    return jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
+
+
+@pytree_dataclass
+class DetectionProfile:
+    """Detection function b(c, f) inside the influence range, as documented in ``sensor.py``.
+
+    b = b_max * g(d; d_plateau_m, sigma_d_m) * g(alpha; alpha_plateau_rad, sigma_alpha_rad)
+    for voxels inside the frustum, inside [d_min_m, d_max_m] and not occluded; 0 elsewhere.
+    g(x; x0, s) = 1 for x <= x0 and exp(-(x - x0)^2 / (2 s^2)) beyond (C1-smooth at x0).
+
+    d is the camera-to-voxel distance (m); alpha the angle off the optical axis (rad).
+    """
+
+    b_max: Any = 0.95
+    d_min_m: Any = 0.5
+    d_max_m: Any = 3.0
+    d_plateau_m: Any = 1.5
+    sigma_d_m: Any = 1.5
+    alpha_plateau_rad: Any = math.radians(10.0)
+    sigma_alpha_rad: Any = math.radians(25.0)
+
+    def __post_init__(self) -> None:
+        o = "DetectionProfile"
+        check_range(o, "b_max", self.b_max, 0.0, 1.0, lo_open=True)
+        check_range(o, "d_min_m", self.d_min_m, 0.0, 100.0)
+        check_range(o, "d_max_m", self.d_max_m, 0.0, 100.0, lo_open=True)
+        check_range(o, "d_plateau_m", self.d_plateau_m, 0.0, 100.0)
+        check_range(o, "sigma_d_m", self.sigma_d_m, 0.0, 100.0, lo_open=True)
+        check_range(o, "alpha_plateau_rad", self.alpha_plateau_rad, 0.0, math.pi)
+        check_range(o, "sigma_alpha_rad", self.sigma_alpha_rad, 0.0, math.pi, lo_open=True)
+        if is_concrete(self.d_min_m) and is_concrete(self.d_max_m):
+            if float(np.max(np.asarray(self.d_min_m))) >= float(np.min(np.asarray(self.d_max_m))):
+                raise ConfigError(
+                    f"DetectionProfile.d_min_m = {self.d_min_m!r} must be below "
+                    f"DetectionProfile.d_max_m = {self.d_max_m!r}"
+                )
+
+
+@pytree_dataclass
+class AttentionParams:
+    """Dynamic parameters of the attention pipeline (``jaxsearch.attention``); all traced, so
+    they can be swept or differentiated.
+
+    Attributes:
+        enabled: the on/off switch of attention in episodes (after each unsuccessful look the
+            frame goes through AIM, backprojection and the saliency update; each look costs
+            ``Params.saliency_time_s`` more).  Off by default (the Ye & Tsotsos baseline).
+        mask_quantile: AIM is thresholded at this quantile to the salient mask (paper: 0.8, the
+            80th percentile; released code 0.95). Range (0, 1).
+        aim_weight, hb_weight: conspicuity = aim_weight * AIM + hb_weight * HB (paper 0.4 / 0.6).
+            Each in [0, 1].
+        kappa: the saliency update p(c) <- p(c) (1 + kappa s(c)), renormalized with p_out: a
+            voxel of saliency 1 is believed (1 + kappa) times as likely to hold the target as
+            before. Range [0, 1e4].
+        mask_sharpness: 0 (default) thresholds AIM with a hard step; s > 0 uses the smooth mask
+            sigmoid(s * (AIM - threshold)) on the normalized AIM (for gradients through the
+            quantile). Range [0, 1e6].
+    """
+
+    enabled: Any = False
+    mask_quantile: Any = 0.8
+    aim_weight: Any = 0.4
+    hb_weight: Any = 0.6
+    kappa: Any = 20.0
+    mask_sharpness: Any = 0.0
+
+    def __post_init__(self) -> None:
+        o = "AttentionParams"
+        check_range(o, "mask_quantile", self.mask_quantile, 0.0, 1.0, lo_open=True, hi_open=True)
+        check_range(o, "aim_weight", self.aim_weight, 0.0, 1.0)
+        check_range(o, "hb_weight", self.hb_weight, 0.0, 1.0)
+        check_range(o, "kappa", self.kappa, 0.0, 1e4)
+        check_range(o, "mask_sharpness", self.mask_sharpness, 0.0, 1e6)
+
+
+@pytree_dataclass
+class Params:
+    """Dynamic (traced) parameters of the search model and of the simulated truth.
+
+    Attributes:
+        theta_move: move when the best remaining view at this position covers less probability
+            than this (paper: 0.05). Range [0, 1].
+        p_out: prior probability that the target is outside the search region. Range [0, 1).
+        model: the detection function the robot believes (used for planning and updates).
+        truth: the detection function the simulated world applies (ground truth draws).
+        facing_limit_rad: the recognizer fires only when the target's front faces the camera
+            within this angle (paper: 45 degrees). Truth only.
+        look_time_s: capture + recognition + bookkeeping per look (Table I: ~64 s).
+        saliency_time_s: extra time per look when attention is on (Table I: ~1.2 s).
+        pan_time_s_per_rad, tilt_time_s_per_rad: pan-tilt slew cost; the axes move together,
+            so a slew costs max(|dpan| * pan rate, |dtilt| * tilt rate). Released code: 0.027 s/deg.
+        speed_m_per_s: robot travel speed (released code: 0.35 m/s).
+        move_by_cost: where-to-move switch. False (paper): the position with the most probability
+            in the union of its views' influence ranges. True: that probability divided by
+            (travel time + look_time_s).
+        attention: the attention pipeline's parameters and on/off switch (rendered mode).
+    """
+
+    theta_move: Any = 0.05
+    p_out: Any = 0.05
+    model: DetectionProfile = dataclasses.field(default_factory=DetectionProfile)
+    truth: DetectionProfile = dataclasses.field(default_factory=DetectionProfile)
+    facing_limit_rad: Any = math.radians(45.0)
+    look_time_s: Any = 64.0
+    saliency_time_s: Any = 1.2
+    pan_time_s_per_rad: Any = 0.027 * 180.0 / math.pi
+    tilt_time_s_per_rad: Any = 0.027 * 180.0 / math.pi
+    speed_m_per_s: Any = 0.35
+    move_by_cost: Any = False
+    attention: AttentionParams = dataclasses.field(default_factory=AttentionParams)
+
+    def __post_init__(self) -> None:
+        o = "Params"
+        check_range(o, "theta_move", self.theta_move, 0.0, 1.0)
+        check_range(o, "p_out", self.p_out, 0.0, 1.0, hi_open=True)
+        check_range(o, "facing_limit_rad", self.facing_limit_rad, 0.0, math.pi)
+        check_range(o, "look_time_s", self.look_time_s, 0.0, 1e6, lo_open=True)
+        check_range(o, "saliency_time_s", self.saliency_time_s, 0.0, 1e6)
+        check_range(o, "pan_time_s_per_rad", self.pan_time_s_per_rad, 0.0, 1e6)
+        check_range(o, "tilt_time_s_per_rad", self.tilt_time_s_per_rad, 0.0, 1e6)
+        check_range(o, "speed_m_per_s", self.speed_m_per_s, 0.0, 100.0, lo_open=True)
+
+    def replace(self, **changes: Any) -> Params:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def params_to_dict(params: Params) -> dict[str, Any]:
+    """Plain nested dict of a concrete Params (for JSON records)."""
+
+    def conv(x: Any) -> Any:
+        if dataclasses.is_dataclass(x):
+            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x)}
+        arr = np.asarray(x)
+        return arr.item() if arr.ndim == 0 else arr.tolist()
+
+    return conv(params)
+
+
+def params_from_dict(raw: dict[str, Any]) -> Params:
+    """The Params of :func:`params_to_dict`'s output; unknown fields raise ConfigError."""
+    nested = {"model": DetectionProfile, "truth": DetectionProfile, "attention": AttentionParams}
+
+    def build(cls, values: dict[str, Any], where: str):
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ConfigError(f"unknown {where} field(s) {unknown}")
+        return cls(**values)
+
+    parts = {k: build(nested[k], v, f"Params.{k}") if k in nested else v for k, v in raw.items()}
+    return build(Params, parts, "Params")
+
+
+def canonical_params(params: Params) -> Params:
+    """Params with every leaf a concrete f32 (bool for switches) array, so that new values of any
+    Python or NumPy type reuse the same compilation."""
+
+    def conv(x):
+        if isinstance(x, (bool, np.bool_)) or np.dtype(getattr(x, "dtype", float)) == np.bool_:
+            return jnp.asarray(x, bool)
+        return jnp.asarray(x, jnp.float32)
+
+    return jax.tree.map(conv, params)

@@ -1,0 +1,53 @@
+"""Policies: where to look or move next, as a pure, jit/vmap-able object with ``decide``.
+
+A policy is a frozen (hashable) dataclass with a ``name`` and a method
+
+    decide(state, scores, world, config, params) -> jaxsearch.sim.Action
+
+for one episode (the search loop vmaps it): ``state`` is the episode's
+:class:`~jaxsearch.sim.EpisodeState`, ``scores`` its :class:`~jaxsearch.planner.Scores` at the
+current position (P_Psi(f) and the cover of every view, the union mass of every position).  The
+loop then observes the chosen look and applies the action (:func:`jaxsearch.sim.apply`), the same
+for every policy.  Pass a policy to :func:`jaxsearch.sim.run_episodes` (``policy=``) or
+``jaxsearch run --policy NAME``.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.planner import Scores
+from jaxsearch.policies.greedy import Greedy
+from jaxsearch.types import Action, EpisodeState
+from jaxsearch.world import World
+
+__all__ = ["GREEDY", "POLICIES", "Greedy", "Policy", "by_name"]
+
+
+class Policy(Protocol):
+    """What the search loop needs of a policy (see the module docstring)."""
+
+    name: str
+
+    def decide(
+        self,
+        state: EpisodeState,
+        scores: Scores,
+        world: World,
+        config: StaticConfig,
+        params: Params,
+    ) -> Action: ...
+
+
+GREEDY = Greedy()
+"""The paper's policy and the default everywhere."""
+
+POLICIES: dict[str, Policy] = {GREEDY.name: GREEDY}
+
+
+def by_name(name: str) -> Policy:
+    """The policy called ``name`` (ConfigError listing the names otherwise)."""
+    if name not in POLICIES:
+        raise ConfigError(f"policy = {name!r}; allowed {', '.join(repr(n) for n in POLICIES)}")
+    return POLICIES[name]

@@ -1,0 +1,240 @@
+"""Entry points: many randomized episodes in one jitted call, and what they need (view tables,
+checks of the arguments)."""
+
+from __future__ import annotations
+
+import collections
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import planner
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig, check_compatible
+from jaxsearch.params import canonical_params
+from jaxsearch.policies import GREEDY, Policy
+from jaxsearch.sim.draws import draw_ids
+from jaxsearch.sim.loop import run_batch
+from jaxsearch.sim.stream import run_stream
+from jaxsearch.types import Draws, EpisodeResult, EpisodeState, result_of
+from jaxsearch.world import World
+
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "check_abstract_run",
+    "check_episodes",
+    "check_policy",
+    "check_run",
+    "run_episode",
+    "run_episodes",
+    "run_traced",
+    "run_with_tables",
+    "table_layout",
+    "view_tables",
+]
+
+DEFAULT_OPTIONS = ExecOptions()
+
+
+@functools.partial(jax.jit, static_argnames=("config", "options", "policy", "observe"))
+def run_with_tables(
+    key: jax.Array,
+    world: World,
+    tables: planner.Tables,
+    params: Params,
+    episodes: jax.Array,
+    config: StaticConfig,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+    candidates: jax.Array | None = None,
+    observe=None,
+) -> EpisodeResult:
+    """Episodes numbered ``episodes`` (i32[N]) of the run with base key ``key``, streamed through
+    ``options.slots`` slots (:func:`jaxsearch.sim.stream.run_stream`), given the view tables.
+    ``candidates`` (i32[K] admissible indices) restricts where targets are drawn; ``observe``
+    is the observer (None: the abstract truth)."""
+    num = episodes.shape[0]
+    chunk = min(options.slots, num)
+    num_chunks = -(-num // chunk)
+    padded = jnp.concatenate([episodes, jnp.zeros((num_chunks * chunk - num,), jnp.int32)])
+    drawn = jax.lax.map(  # in chunks: a placement's draw has temporaries of its own
+        lambda ids: draw_ids(key, world, config, params, ids, candidates),
+        padded.reshape(num_chunks, chunk),
+    )
+    draws = jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], drawn)
+    final = run_stream(draws, world, tables, config, params, options, policy, observe)
+    return jax.vmap(result_of)(episodes, draws, final)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "options", "policy"))
+def run_traced(
+    key: jax.Array,
+    world: World,
+    params: Params,
+    episodes: jax.Array,
+    config: StaticConfig,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+) -> EpisodeResult:
+    """Dense view tables and episodes in one traced function, so that the whole run can be
+    vmapped (parameter sweeps) or differentiated over ``params``, the model profile included."""
+    tables = planner.build_view_tables(world, config, params.model)
+    return run_with_tables(key, world, tables, params, episodes, config, options, policy)
+
+
+def run_episode(
+    draws: Draws,
+    world: World,
+    tables: planner.Tables,
+    config: StaticConfig,
+    params: Params,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+    prior: tuple[jax.Array, jax.Array] | None = None,
+) -> EpisodeState:
+    """Run one episode (unbatched ``draws``) to the end: a batch of one of ``run_batch``."""
+    batched = jax.tree.map(lambda x: x[None], draws)
+    prior_b = None if prior is None else tuple(jnp.asarray(x)[None] for x in prior)
+    final = run_batch(batched, world, tables, config, params, options, policy, prior_b)
+    return jax.tree.map(lambda x: x[0], final)
+
+
+_build_dense = jax.jit(planner.build_view_tables, static_argnames=("config",))
+_TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
+
+
+def table_layout(world: World, config: StaticConfig, options: ExecOptions) -> str:
+    """The view-table layout ``options.view_layout`` resolves to for ``world``: "auto" is
+    "dense" while the dense blocks (P x (2V + P + 1) x A f32) fit
+    ``options.dense_tables_max_bytes``, and always "dense" for a Pallas scoring kernel."""
+    if options.score_kernel != "xla":  # the options refuse "sparse" with it
+        return "dense"
+    if options.view_layout != "auto":
+        return options.view_layout
+    num_p, num_v = world.num_positions, config.num_views
+    dense_bytes = 4 * num_p * (2 * num_v + num_p + 1) * world.num_admissible
+    return "dense" if dense_bytes <= options.dense_tables_max_bytes else "sparse"
+
+
+def view_tables(
+    world: World, config: StaticConfig, params: Params, options: ExecOptions = DEFAULT_OPTIONS
+) -> planner.Tables:
+    """The view tables of (world, config, params.model) in the layout of
+    :func:`table_layout` (:func:`jaxsearch.viewtables.build_sparse_view_tables` or
+    :func:`jaxsearch.viewtables.build_view_tables`), cached for the last few combinations.
+
+    The key is the world object's identity (the cache keeps it alive), the config, the layout
+    and the model profile's values, so repeated small calls do not rebuild the tables.
+    """
+    model = canonical_params(params).model
+    values = tuple(float(x) for x in jax.tree.leaves(model))
+    layout = table_layout(world, config, options)
+    key = (id(world), config, layout, values)
+    hit = _TABLE_CACHE.get(key)
+    if hit is not None and hit[0] is world:
+        _TABLE_CACHE.move_to_end(key)
+        return hit[1]
+    if layout == "dense":
+        tables = _build_dense(world, config=config, profile=model)
+    else:
+        tables = planner.build_sparse_view_tables(world, config, model)
+    _TABLE_CACHE[key] = (world, tables)
+    while len(_TABLE_CACHE) > 4:
+        _TABLE_CACHE.popitem(last=False)
+    return tables
+
+
+def check_policy(policy) -> None:
+    """ConfigError unless ``policy`` is usable by the loop: a hashable object with ``decide``."""
+    if not callable(getattr(policy, "decide", None)):
+        raise ConfigError(f"policy must have a decide method, got {type(policy).__name__}")
+    try:
+        hash(policy)
+    except TypeError as exc:
+        raise ConfigError(
+            f"policy {type(policy).__name__} must be hashable (a frozen dataclass)"
+        ) from exc
+
+
+def check_run(
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+) -> None:
+    """The checks of a run's arguments (ConfigError naming the field)."""
+    for name, value, cls in (
+        ("config", config, StaticConfig),
+        ("params", params, Params),
+        ("options", options, ExecOptions),
+    ):
+        if not isinstance(value, cls):
+            raise ConfigError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
+    for name, built in world.built_with:
+        now = getattr(config, name)
+        if built != now:
+            raise ConfigError(
+                f"the world was built with StaticConfig.{name} = {built!r} but the run uses "
+                f"{now!r}; build the world with the same config"
+            )
+    check_compatible(config, params)
+    check_policy(policy)
+    planner.check_score_kernel(options.score_kernel)  # first: a kernel off a GPU says so
+    planner.check_score_precision(options.score_precision)
+
+
+def check_episodes(num_episodes, first_episode) -> None:
+    """ConfigError unless ``num_episodes`` >= 1 and ``first_episode`` >= 0 are ints."""
+    if not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
+        raise ConfigError(f"num_episodes = {num_episodes!r} must be an int >= 1")
+    if not isinstance(first_episode, (int, np.integer)) or first_episode < 0:
+        raise ConfigError(f"first_episode = {first_episode!r} must be an int >= 0")
+
+
+def check_abstract_run(
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    num_episodes,
+    first_episode,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+) -> None:
+    """The checks of an abstract-mode run's arguments (ConfigError naming the field)."""
+    check_run(world, config, params, options, policy)
+    check_episodes(num_episodes, first_episode)
+    enabled = params.attention.enabled
+    if not isinstance(enabled, jax.core.Tracer) and bool(np.any(enabled)):
+        raise ConfigError(
+            "Params.attention.enabled = True needs frames: abstract episodes have no images; "
+            "run rendered episodes (jaxsearch.rendered.RenderedSearch, or jaxsearch run "
+            "--mode rendered --attention)"
+        )
+
+
+def run_episodes(
+    key: jax.Array,
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    num_episodes: int,
+    first_episode: int = 0,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    policy: Policy = GREEDY,
+) -> EpisodeResult:
+    """Run ``num_episodes`` independent randomized episodes in one call (abstract mode).
+
+    Episode i (counting from ``first_episode``) uses ``fold_in(key, i)``, so splitting a run into
+    chunks with the matching ``first_episode`` gives exactly the same episodes, and so do all
+    ``options``.  Compiles once per (world shapes, config, options, policy, num_episodes); new
+    keys, params and first_episode reuse the compilation.
+
+    Returns an :class:`EpisodeResult` whose fields have a leading axis of length ``num_episodes``.
+    """
+    check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
+    episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
+    params = canonical_params(params)
+    tables = view_tables(world, config, params, options)
+    return run_with_tables(key, world, tables, params, episodes, config, options, policy)

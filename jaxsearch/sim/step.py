@@ -1,0 +1,148 @@
+"""One decision of one episode: the initial state, and what an action and its observation do.
+
+``apply`` is the model's side of a step, the same for every policy and every observer: a move
+drives to the chosen position (travel time over the free-space path), a look costs t(f) and,
+when it misses, takes eq. (2) (:meth:`jaxsearch.viewtables.ViewTables.after_miss`) and, with a
+frame and attention on, the saliency update (:func:`jaxsearch.belief.saliency_update`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxsearch import belief, planner, sensor
+from jaxsearch.config import Params, StaticConfig
+from jaxsearch.types import Action, Draws, EpisodeState, Look, Observation, replace
+from jaxsearch.world import World
+
+__all__ = ["apply", "look_of", "reset_from_draws", "widen"]
+
+
+def reset_from_draws(
+    draws: Draws,
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    prior: tuple[jax.Array, jax.Array] | None = None,
+) -> EpisodeState:
+    """Initial state: the prior (default uniform over admissible voxels with ``params.p_out``
+    outside; or ``prior = (p: f32[A], p_out: f32[])``), robot at its start looking ahead."""
+    if prior is None:
+        p, p_out = belief.uniform_prior(world.num_admissible, params.p_out)
+    else:
+        p, p_out = (jnp.asarray(x, jnp.float32) for x in prior)
+    empty = jnp.full((config.max_actions,), -1, jnp.int32)
+    zero_f, zero_i = jnp.float32(0.0), jnp.int32(0)
+    return EpisodeState(
+        p=p,
+        p_out=p_out,
+        position=draws.start_position,
+        pan=zero_f,
+        tilt=zero_f,
+        found=jnp.bool_(False),
+        done=jnp.bool_(False),
+        just_moved=jnp.bool_(False),
+        actions=zero_i,
+        moves=zero_i,
+        time_s=zero_f,
+        distance_m=zero_f,
+        view_log=empty,
+        position_log=empty,
+        pending_view=jnp.int32(-1),
+        pending_norm=jnp.float32(1.0),
+    )
+
+
+def look_of(state: EpisodeState, action: Action, config: StaticConfig) -> Look:
+    """The look an action takes from the state's position (meaningful when it is no move)."""
+    angles = jnp.asarray(config.view_angles())
+    return Look(state.position, angles[action.view, 0], angles[action.view, 1], state.actions)
+
+
+def widen(x: jax.Array, width: int) -> jax.Array:
+    """``x`` (..., A) padded with zeros along its last axis to ``width`` voxels."""
+    extra = width - x.shape[-1]
+    return x if extra == 0 else jnp.pad(x, [(0, 0)] * (x.ndim - 1) + [(0, extra)])
+
+
+def apply(
+    state: EpisodeState,
+    action: Action,
+    obs: Observation,
+    world: World,
+    tables,
+    config: StaticConfig,
+    params: Params,
+    norm: jax.Array | None = None,
+    defer_update: bool = False,
+) -> EpisodeState:
+    """The state after ``action`` and, for a look, its observation ``obs``.
+
+    A move adds the travel over free space and leaves the belief; a look adds its t(f), logs its
+    view and position, and on a miss updates the belief by eq. (2) and, when ``obs`` carries a
+    saliency and ``params.attention.enabled``, by the saliency update.  The episode is done when
+    found or when the action budget is spent.  A finished episode is returned unchanged.
+
+    Args:
+        tables: the view tables (``jaxsearch.sim.view_tables``).
+        norm: f32[] eq. (2)'s normalizer of this look when the caller has it (the loop reads it
+            off the scores: ``jaxsearch.sim.scoring.miss_normalizers``); otherwise it is summed
+            over the belief.
+        defer_update: (static; needs ``norm`` and no saliency) the search loop of the Pallas
+            kernel: ``p`` stays as it is and the miss is recorded in ``pending_view`` /
+            ``pending_norm`` for the next scoring pass to apply; p_out takes its update at once.
+    """
+    here = state.position
+    dist = world.travel_distance_m[here, action.position]
+    moved = replace(
+        state,
+        position=action.position,
+        just_moved=jnp.bool_(True),
+        moves=state.moves + 1,
+        time_s=state.time_s + sensor.travel_time(dist, params),
+        distance_m=state.distance_m + dist,
+    )
+    looked = _after_look(state, action.view, obs, tables, config, params, norm, defer_update)
+    nxt = jax.tree.map(lambda m, lk: jnp.where(action.move, m, lk), moved, looked)
+    return jax.tree.map(lambda old, new: jnp.where(state.done, old, new), state, nxt)
+
+
+def _after_look(state, view, obs, tables, config, params, norm, defer_update) -> EpisodeState:
+    """The state after a look with ``view`` that observed ``obs`` (see :func:`apply`)."""
+    angles = jnp.asarray(config.view_angles())
+    here, found, saliency = state.position, obs.found, obs.saliency
+    cost = planner.look_costs(state.pan, state.tilt, config, params)
+    deferred = {}
+    if defer_update:
+        if norm is None or saliency is not None:
+            raise ValueError("defer_update needs norm and takes no saliency")
+        p_new, p_out_new = None, state.p_out / norm  # p waits for the next scoring pass
+        deferred = {
+            "pending_view": jnp.where(found, state.pending_view, view),
+            "pending_norm": jnp.where(found, state.pending_norm, norm),
+        }
+    else:
+        p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view, norm)
+    if saliency is not None:
+        saliency = widen(saliency, p_new.shape[-1])  # the loop's beliefs may be padded
+        raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
+        on = params.attention.enabled
+        p_new = jnp.where(on, raised[0], p_new)
+        p_out_new = jnp.where(on, raised[1], p_out_new)
+    actions = state.actions + 1
+    return replace(
+        state,
+        p=state.p if defer_update else jnp.where(found, state.p, p_new),
+        p_out=jnp.where(found, state.p_out, p_out_new),
+        pan=angles[view, 0],
+        tilt=angles[view, 1],
+        found=found,
+        done=found | (actions >= config.max_actions),
+        just_moved=jnp.bool_(False),
+        actions=actions,
+        time_s=state.time_s + cost[view],
+        view_log=state.view_log.at[state.actions].set(view),
+        position_log=state.position_log.at[state.actions].set(here),
+        **deferred,
+    )

@@ -1,0 +1,127 @@
+"""Streaming: N episodes through S concurrent slots, each slot refilled as its episode ends."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxsearch import planner
+from jaxsearch.config import ExecOptions, Params, StaticConfig
+from jaxsearch.policies import Policy
+from jaxsearch.sim.loop import bcast, iteration
+from jaxsearch.sim.scoring import loop_state, loop_tables
+from jaxsearch.sim.step import reset_from_draws
+from jaxsearch.types import Draws, EpisodeState, replace
+from jaxsearch.world import World
+
+__all__ = ["refill_rows", "run_stream"]
+
+
+def _on_cpu() -> bool:
+    return jax.default_backend() == "cpu"
+
+
+def run_stream(
+    draws: Draws,
+    world: World,
+    tables: planner.Tables,
+    config: StaticConfig,
+    params: Params,
+    options: ExecOptions,
+    policy: Policy,
+    observe=None,
+) -> EpisodeState:
+    """Run N episodes (leading axis N on every ``draws`` field) through ``options.slots`` (S)
+    concurrent slots, refilling each slot with the next episode as soon as its episode ends.
+
+    The same as :func:`jaxsearch.sim.loop.run_batch` on all N at once, episode by episode (each
+    episode's decisions are a pure function of its draws), but the loop keeps S episodes busy
+    until the last S: a fixed batch runs until its longest episode ends, with finished slots
+    idle.  Memory is that of S episodes plus the N final states (without beliefs).
+
+    Ended episodes are collected, and their slots refilled, under a ``lax.cond`` on whether any
+    ended when ``options.collect_when_ended`` (default: on the CPU), else in every iteration (on
+    a GPU the cond's predicate is a device-to-host copy per iteration).  Both give the same
+    results.
+
+    Returns:
+        The final EpisodeState of each episode, leading axis N, in the order of ``draws``,
+        without the beliefs (``p`` is f32[N, 0]: N final beliefs need not fit in memory).
+    """
+    num = draws.start_position.shape[0]
+    s_num = min(options.slots, num)
+    when_ended = options.collect_when_ended
+    collect_under_cond = _on_cpu() if when_ended is None else when_ended
+    reset = jax.vmap(lambda d: loop_state(reset_from_draws(d, world, config, params), options))
+    tables = loop_tables(tables, world.num_admissible, options)
+    iterate = iteration(world, tables, config, params, options, policy, observe)
+    take = lambda tree, idx: jax.tree.map(lambda x: x[idx], tree)  # noqa: E731
+    src = jnp.arange(s_num, dtype=jnp.int32)
+    slot_draws = take(draws, src)
+    state = reset(slot_draws)
+    kept = lambda st: replace(st, p=st.p[:, :0])  # noqa: E731
+    final = jax.tree.map(lambda x: jnp.zeros((num + 1,) + x.shape[1:], x.dtype), kept(state))
+    prior_row = state.p[0]  # every episode starts from the same uniform prior
+
+    def body(carry):
+        s, d, src, nxt, final = carry
+        s = iterate(s, d)
+        ended = s.done & (src < num)
+
+        def collect(args):
+            s, d, src, nxt, final = args
+            final = jax.tree.map(
+                lambda f, x: f.at[jnp.where(ended, src, num)].set(x), final, kept(s)
+            )
+            new_src = jnp.where(ended, nxt + jnp.cumsum(ended) - 1, src)
+            new_src = jnp.where(ended & (new_src >= num), num, new_src)
+            nxt = nxt + jnp.sum(ended, dtype=jnp.int32)
+            refill = ended & (new_src < num)
+            fresh_d = take(draws, jnp.minimum(new_src, num - 1))
+            fresh = kept(reset(fresh_d))  # the beliefs apart: only refilled rows are written
+            pick = lambda new, old: jnp.where(bcast(refill, old), new, old)  # noqa: E731
+            p = refill_rows(s.p, refill, prior_row, options.refill_rows)
+            return (
+                replace(jax.tree.map(pick, fresh, kept(s)), p=p),
+                jax.tree.map(pick, fresh_d, d),
+                new_src,
+                nxt,
+                final,
+            )
+
+        args = (s, d, src, nxt, final)
+        if not collect_under_cond:  # a collect with nothing ended changes nothing
+            return collect(args)
+        return jax.lax.cond(jnp.any(ended), collect, lambda a: a, args)
+
+    carry = (state, slot_draws, src, jnp.int32(s_num), final)
+    out = jax.lax.while_loop(lambda c: jnp.any(c[2] < num), body, carry)
+    return jax.tree.map(lambda x: x[:num], out[4])
+
+
+def refill_rows(
+    p: jax.Array, refill: jax.Array, row: jax.Array, rows_at_once: int | None = None
+) -> jax.Array:
+    """``p`` (f32[S, A]) with ``row`` (f32[A]) written into the rows where ``refill`` (bool[S]).
+
+    The refilled rows are written ``rows_at_once`` at a time, in as many scatters as they need,
+    so that the cost is that of the refilled rows; 0 selects over all S rows instead.  None
+    (``ExecOptions.refill_rows``' default) is 0 on the CPU, where XLA fuses the select and its
+    scatter pays for the dropped rows, and 256 elsewhere, where the select would read and write
+    every belief whenever any episode ended."""
+    if rows_at_once is None:
+        rows_at_once = 0 if _on_cpu() else 256
+    if rows_at_once == 0:
+        return jnp.where(refill[:, None], row[None], p)
+    num_s = p.shape[0]
+    chunk = max(1, min(rows_at_once, num_s))
+    padded = -(-num_s // chunk) * chunk
+    idx = jnp.nonzero(refill, size=padded, fill_value=num_s)[0].astype(jnp.int32)
+    block = jnp.broadcast_to(row, (chunk,) + row.shape)
+
+    def scatter(j, q):
+        rows = jax.lax.dynamic_slice_in_dim(idx, j * chunk, chunk)
+        return q.at[rows].set(block, mode="drop")  # num_s (no row) is dropped
+
+    todo = -(-jnp.sum(refill, dtype=jnp.int32) // chunk)
+    return jax.lax.fori_loop(0, todo, scatter, p)
