@@ -1,7 +1,7 @@
 """Rendered-mode episodes: every look renders a frame and the recognizer's verdict decides.
 
 The planner, the view tables and the belief update are the abstract mode's
-(:mod:`jaxsearch.episode`); only the observation differs.  A look renders the robot camera's
+(:mod:`jaxsearch.sim`); only the observer differs.  A look renders the robot camera's
 RGB-D frame at the episode's position and view with the target cube placed at the drawn voxel
 centre and yaw (:class:`jaxsearch.render.Renderer`), and the target is found when the
 recognizer (:class:`jaxsearch.recognizer.Recognizer`) fires on it.  Targets are drawn only

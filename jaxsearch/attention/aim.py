@@ -45,7 +45,7 @@ def responses(images: jax.Array, filters: jax.Array) -> jax.Array:
     image reflect-padded by P // 2 (so the output keeps H x W).
 
     Computed by FFT (the correlation of the padded image with each filter; the cropped part has
-    no wrap-around), about 5x faster on a CPU than ``lax.conv`` with 3 input channels.
+    no wrap-around), which is faster on a CPU than ``lax.conv`` with 3 input channels.
     """
     p = filters.shape[1]
     pad = p // 2

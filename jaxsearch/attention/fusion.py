@@ -76,9 +76,8 @@ def order_statistic(x: jax.Array, k: jax.Array) -> jax.Array:
     element selected.
 
     On a CPU by bisection on the order-preserving u32 keys of the values: 32 rounds of counting
-    the keys at or below the midpoint, exact, O(32 N), 6-8x faster than XLA's sort of a 160 x 120
-    frame on the 2-core VM.  Elsewhere by sorting, which was faster on the H200 (1.6 against
-    2.8 us per frame, ``experiments/profile_look.py``).  Both give the same value."""
+    the keys at or below the midpoint, exact, O(32 N), faster there than XLA's sort of a frame.
+    Elsewhere by sorting, which is faster on a GPU.  Both give the same value."""
     n = x.shape[-1]
     k = jnp.broadcast_to(jnp.clip(jnp.asarray(k, jnp.int32), 0, n - 1), x.shape[:-1])
     return _order_statistics(x, k[..., None])[..., 0]
