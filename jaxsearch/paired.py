@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxsearch.results import _fmt, mean_ci95, wilson_ci95
+from jaxsearch.results import format_ci, mean_ci95, wilson_ci95
 
 # Rasouli & Tsotsos, Table I: 106 searches on a Pioneer 3 in three offices
 PAPER_TABLE1 = {
@@ -115,19 +115,21 @@ def format_table1(summary: dict[str, Any], title: str = "") -> str:
         )
         for metric, factor, scale in METRICS:
             key = "time_min" if metric == "time_s" else metric
-            cells = [f"{_fmt(cond[g][metric], scale)} (paper {paper[g][key]:.2f})" for g in GROUPS]
+            cells = [
+                f"{format_ci(cond[g][metric], scale)} (paper {paper[g][key]:.2f})" for g in GROUPS
+            ]
             lines.append(f"| | {factor} | " + " | ".join(cells) + " |")
     pr = summary["paired"]
     fewer = pr["fewer_actions_with_attention"]
     lines += [
         "",
         f"Paired placements found in both conditions: {pr['found_in_both']} of "
-        f"{pr['placements']}. Attention needed fewer actions in {_fmt(fewer, 100)} % of them "
+        f"{pr['placements']}. Attention needed fewer actions in {format_ci(fewer, 100)} % of them "
         f"(paper: {100 * summary['paper']['fewer_actions_with_attention']:.0f} %), the same "
-        f"number in {_fmt(pr['same_actions'], 100)} %, more in "
-        f"{_fmt(pr['more_actions_with_attention'], 100)} %. No-Move in both: "
+        f"number in {format_ci(pr['same_actions'], 100)} %, more in "
+        f"{format_ci(pr['more_actions_with_attention'], 100)} %. No-Move in both: "
         f"{pr['no_move_in_both']}, identical actions in "
-        f"{_fmt(pr['no_move_identical_actions'], 100)} % (paper: identical).",
+        f"{format_ci(pr['no_move_identical_actions'], 100)} % (paper: identical).",
     ]
     return "\n".join(lines)
 

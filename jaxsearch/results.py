@@ -202,7 +202,8 @@ def summarize(columns: dict[str, np.ndarray]) -> dict[str, Any]:
     return out
 
 
-def _fmt(ci: tuple[float, float, float], scale: float = 1.0) -> str:
+def format_ci(ci: tuple[float, float, float], scale: float = 1.0) -> str:
+    """``mean [lo, hi]`` of a (mean, lo, hi) interval times ``scale``, 2 decimals ("-" for NaN)."""
     m, lo, hi = (v * scale for v in ci)
     if math.isnan(m):
         return "-"
@@ -218,7 +219,7 @@ def format_summary(summary: dict[str, Any], title: str = "") -> str:
     if title:
         lines.append(f"### {title}")
     lines.append(
-        f"episodes: {summary['episodes']}, found within budget: {_fmt(rate, 100.0)} % "
+        f"episodes: {summary['episodes']}, found within budget: {format_ci(rate, 100.0)} % "
         "(95% Wilson interval); metrics over found episodes, mean [95% CI]"
     )
     lines.append("")
@@ -234,6 +235,6 @@ def format_summary(summary: dict[str, Any], title: str = "") -> str:
         ("distance_m", "distance (m)", 1.0),
         ("moves", "moves", 1.0),
     ):
-        cells = [_fmt(groups[g][metric], scale) for g in ("NM", "M", "overall")]
+        cells = [format_ci(groups[g][metric], scale) for g in ("NM", "M", "overall")]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -26,8 +26,9 @@ def import_graph() -> dict[str, set[str]]:
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                base = node.module
-                targets = [f"{base}.{a.name}" for a in node.names] + [base]
+                base = node.module  # `from pkg import mod` depends on mod, else on base
+                subs = [f"{base}.{a.name}" for a in node.names]
+                targets = [t for t in subs if t in modules] or [base]
             else:
                 continue
             deps |= {t for t in targets if t in modules and t != name}
@@ -55,7 +56,7 @@ def test_the_import_graph_has_no_cycle():
 
 def test_the_core_imports_nothing_from_the_edge():
     graph = import_graph()
-    core = [m for m in graph if m.split(".")[1] in CORE]
+    core = [m for m in graph if m.count(".") and m.split(".")[1] in CORE]
     assert len(core) > 10
     seen, todo = set(), list(core)
     while todo:  # everything the core reaches, transitively

@@ -26,7 +26,7 @@ def cache_env():
 
 
 def table1(out: Path, env, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, str(ROOT / "experiments" / "table1.py"), "--out", str(out), *ARGS]
+    cmd = [sys.executable, "-m", "jaxsearch.cli", "table1", "--out", str(out), *ARGS]
     return subprocess.Popen([*cmd, *extra], env=env, cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)  # fmt: skip
 

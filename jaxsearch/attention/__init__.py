@@ -102,7 +102,7 @@ class Attention:
         shape = template.shape
         if template.ndim != 3 or shape[2] != 3 or min(shape[:2]) < 4:
             raise ValueError(f"template has shape {shape}; expected (h, w, 3) with h, w >= 4")
-        _aim._check_unit_range("template", template)
+        _aim.check_unit_range("template", template)
         self.template = jnp.asarray(template, jnp.float32)
         self.filters = jnp.asarray(load_basis()[0] if filters is None else filters, jnp.float32)
         self.histogram = target_histogram(self.template, self.config.hb_bins)

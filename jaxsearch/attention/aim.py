@@ -183,13 +183,13 @@ def aim_saliency(
         raise ValueError(f"bins = {bins!r}; allowed int in [2, 4096]")
     if not 0.0 <= blur_sigma_px <= min(h, w) / 3:
         raise ValueError(f"blur_sigma_px = {blur_sigma_px!r}; allowed [0, {min(h, w) / 3:.1f}]")
-    _check_unit_range("rgb", rgb)
+    check_unit_range("rgb", rgb)
     batch = jnp.asarray(rgb, jnp.float32).reshape((-1, h, w, 3))
     out = aim_batch(batch, jnp.asarray(filters), bins, float(blur_sigma_px))
     return out[0] if len(shape) == 3 else out
 
 
-def _check_unit_range(name: str, x) -> None:
+def check_unit_range(name: str, x) -> None:
     """ValueError unless a concrete array is finite and within [0, 1]."""
     if isinstance(x, jax.core.Tracer):
         return

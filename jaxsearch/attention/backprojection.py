@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch.attention.aim import _check_unit_range
+from jaxsearch.attention.aim import check_unit_range
 
 DARK = 0.03  # R + G + B below this: no chromaticity
 DEFAULT_BINS = 16
@@ -136,7 +136,7 @@ def backproject(image, template, bins: int = DEFAULT_BINS, ratio: bool = False) 
         shape = tuple(np.shape(arr))
         if len(shape) != 3 or shape[-1] != 3 or min(shape[:2]) < 2:
             raise ValueError(f"{name} has shape {shape}; expected (H, W, 3) with H, W >= 2")
-        _check_unit_range(name, arr)
+        check_unit_range(name, arr)
     if not (isinstance(bins, int) and 2 <= bins <= 64):
         raise ValueError(f"bins = {bins!r}; allowed int in [2, 64]")
     return _backproject(

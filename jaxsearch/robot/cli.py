@@ -98,13 +98,14 @@ def cmd_replay(a: argparse.Namespace) -> int:
 
 def _scene(cfg: dict):
     from jaxsearch.scenes import resolve, scene_from_spec
-    from jaxsearch.scenes.procedural import SceneSpec, _box
+    from jaxsearch.scenes.procedural import SceneSpec, box_between
 
     if "room" in cfg:
         room = cfg["room"]
         try:
             size = tuple(float(v) for v in room["size_m"])
-            boxes = tuple(_box(o["lo"], o["hi"], "furniture") for o in room.get("obstacles", []))
+            obstacles = room.get("obstacles", [])
+            boxes = tuple(box_between(o["lo"], o["hi"], "furniture") for o in obstacles)
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(
                 f"robot config 'room': {exc!r}; expected size_m and obstacles"

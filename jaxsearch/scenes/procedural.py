@@ -51,7 +51,7 @@ class SceneSpec:
     boxes: tuple[Box, ...]
 
 
-def _box(lo, hi, kind: str, rgba=(0.85, 0.85, 0.8, 1.0)) -> Box:
+def box_between(lo, hi, kind: str, rgba=(0.85, 0.85, 0.8, 1.0)) -> Box:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     return Box(tuple((lo + hi) / 2), tuple((hi - lo) / 2), kind, tuple(rgba))
 
@@ -83,10 +83,10 @@ def random_office(
     t = WALL_THICKNESS_M
     h = height_m
     walls = [
-        _box((0, 0, 0), (t, d, h), "wall"),
-        _box((w - t, 0, 0), (w, d, h), "wall"),
-        _box((t, 0, 0), (w - t, t, h), "wall"),
-        _box((t, d - t, 0), (w - t, d, h), "wall"),
+        box_between((0, 0, 0), (t, d, h), "wall"),
+        box_between((w - t, 0, 0), (w, d, h), "wall"),
+        box_between((t, 0, 0), (w - t, t, h), "wall"),
+        box_between((t, d - t, 0), (w - t, d, h), "wall"),
     ]
     keepout: list[Box] = []
     if w >= 5.0 and rng.random() < 0.7:
@@ -94,9 +94,9 @@ def random_office(
         xw = float(rng.uniform(0.4, 0.6) * w)
         door_c = float(rng.uniform(t + 0.2 + DOOR_WIDTH_M / 2, d - t - 0.2 - DOOR_WIDTH_M / 2))
         y0, y1 = door_c - DOOR_WIDTH_M / 2, door_c + DOOR_WIDTH_M / 2
-        walls.append(_box((xw - t / 2, t, 0), (xw + t / 2, y0, h), "wall"))
-        walls.append(_box((xw - t / 2, y1, 0), (xw + t / 2, d - t, h), "wall"))
-        keepout.append(_box((xw - 1.0, y0, 0), (xw + 1.0, y1, h), "keepout"))
+        walls.append(box_between((xw - t / 2, t, 0), (xw + t / 2, y0, h), "wall"))
+        walls.append(box_between((xw - t / 2, y1, 0), (xw + t / 2, d - t, h), "wall"))
+        keepout.append(box_between((xw - 1.0, y0, 0), (xw + 1.0, y1, h), "keepout"))
     boxes: list[Box] = list(walls)
     area = w * d
     n_items = int(rng.integers(3, 5) + area // 8)
@@ -128,7 +128,7 @@ def random_office(
             continue
         if any(_overlaps(lo, hi, b, -1e-6) for b in boxes if b.kind == "wall"):
             continue
-        boxes.append(_box(lo, hi, kind, rgba))
+        boxes.append(box_between(lo, hi, kind, rgba))
         placed += 1
     boxes += _distractors(rng, [b for b in boxes if b.kind in ("desk", "table", "cabinet")])
     return SceneSpec(name or f"random:{seed}", (w, d, h), tuple(boxes))
@@ -161,7 +161,7 @@ def _distractors(rng: np.random.Generator, tops: list[Box]) -> list[Box]:
                 continue
             palette = SALIENT if rng.random() < 0.25 else MUTED
             rgba = palette[int(rng.integers(len(palette)))]
-            out.append(_box(blo, bhi, "distractor", rgba))
+            out.append(box_between(blo, bhi, "distractor", rgba))
     return out
 
 
@@ -178,14 +178,14 @@ def hall() -> SceneSpec:
     4 - 5 m from the near end: beyond the recognizer's 3 m, within the stereo camera's 5 m."""
     w, d, h, t = 6.5, 3.0, 2.0, WALL_THICKNESS_M
     boxes = [
-        _box((0, 0, 0), (t, d, h), "wall"),
-        _box((w - t, 0, 0), (w, d, h), "wall"),
-        _box((t, 0, 0), (w - t, t, h), "wall"),
-        _box((t, d - t, 0), (w - t, d, h), "wall"),
-        _box((5.0, 1.05, 0), (5.9, 1.95, 0.72), "table", FURNITURE["table"][1]),
-        _box((1.0, t, 0), (1.5, t + 0.5, 1.0), "cabinet", FURNITURE["cabinet"][1]),
-        _box((2.6, d - t - 0.7, 0), (4.0, d - t, 0.75), "desk", FURNITURE["desk"][1]),
-        _box((3.2, t, 0), (3.7, t + 0.5, 1.0), "cabinet", FURNITURE["cabinet"][1]),
+        box_between((0, 0, 0), (t, d, h), "wall"),
+        box_between((w - t, 0, 0), (w, d, h), "wall"),
+        box_between((t, 0, 0), (w - t, t, h), "wall"),
+        box_between((t, d - t, 0), (w - t, d, h), "wall"),
+        box_between((5.0, 1.05, 0), (5.9, 1.95, 0.72), "table", FURNITURE["table"][1]),
+        box_between((1.0, t, 0), (1.5, t + 0.5, 1.0), "cabinet", FURNITURE["cabinet"][1]),
+        box_between((2.6, d - t - 0.7, 0), (4.0, d - t, 0.75), "desk", FURNITURE["desk"][1]),
+        box_between((3.2, t, 0), (3.7, t + 0.5, 1.0), "cabinet", FURNITURE["cabinet"][1]),
     ]
     return SceneSpec("hall", (w, d, h), tuple(boxes))
 
