@@ -270,16 +270,15 @@ def bench_rendered(search, params, batch: int, key) -> dict:
 
 
 def main_rendered(a, key, device) -> list[dict]:
-    from jaxsearch import recognizer
     from jaxsearch.attention import AttentionConfig
     from jaxsearch.calibration import rendered_params
     from jaxsearch.config import AttentionParams
+    from jaxsearch.recognizer import RecognizerConfig
     from jaxsearch.rendered import RenderedSearch
     from jaxsearch.scenes import load
 
     params = rendered_params()
-    if a.template_unroll is not None:
-        recognizer.TEMPLATE_UNROLL = a.template_unroll
+    recognizer_config = RecognizerConfig(template_unroll=a.template_unroll)
     records = []
     for name in a.scenes:
         for batch in a.batches:
@@ -290,6 +289,7 @@ def main_rendered(a, key, device) -> list[dict]:
             search = RenderedSearch(
                 load(name),
                 cfg,
+                recognizer_config,
                 options=options,
                 attention_config=AttentionConfig(aim_histogram=a.aim_histogram),
             )
@@ -311,7 +311,7 @@ def main_rendered(a, key, device) -> list[dict]:
                 "image": f"{cfg.image_width}x{cfg.image_height}",
                 "templates": len(search.recognizer.bank),
                 "aim_histogram": a.aim_histogram,
-                "template_unroll": recognizer.TEMPLATE_UNROLL,
+                "template_unroll": a.template_unroll,
             }
             rec = bench_rendered(search, params, batch, key)
             records.append({**common, "mode": "rendered", **rec})
@@ -386,8 +386,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--template-unroll",
         type=int,
-        default=None,
-        help="rendered: recognizer.TEMPLATE_UNROLL (templates per traced loop step)",
+        default=1,
+        help="rendered: RecognizerConfig.template_unroll (templates per traced loop step)",
     )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(

@@ -39,41 +39,41 @@ Everything is jit- and vmap-able; the bank is static (Python ints).
 from __future__ import annotations
 
 import dataclasses
-import math
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.errors import ConfigError, check_range
-from jaxsearch.params import pytree_dataclass
-
-TARGET_EDGE_M = 0.3
-CODE = (
-    (1, -1, -1, 1),
-    (1, -1, -1, 1),
-    (-1, 1, 1, -1),
-    (-1, 1, 1, -1),
+from jaxsearch.ncc import (
+    FrameSums,
+    Template,
+    TemplateGroup,
+    box_sums,
+    gray,
+    height_groups,
+    integral,
+    ncc_map,
+    ncc_scores,
+    read_block,
+    template_bank,
 )
-LUMA = (0.299, 0.587, 0.114)
-TEMPLATE_UNROLL = 1
-"""Templates per traced loop step (``fori_loop``'s unroll; read at trace time).  More compiles
-longer and lets XLA fuse neighbouring templates' reads."""
+from jaxsearch.params import pytree_dataclass
+from jaxsearch.target import CODE, TARGET_EDGE_M, face_code
 
-ROW_BAND_RATIO = 0.8
-"""Templates of neighbouring heights share one traced loop body (a band) while their window
-rows (H - h + 1) stay within this fraction of the band's first.  The band scores its first
-template's rows for all of them (invalid rows masked): on the default 160 x 120 bank 6 bodies
-instead of 16 (one per height), for 12% more windows."""
-
-
-def face_code(u: jax.Array, v: jax.Array) -> jax.Array:
-    """The front face's pattern, +1 (bright) or -1 (dark), at face coordinates u (right) and
-    v (up), both in [-1, 1] as seen by a camera facing the front.  Any broadcastable shapes."""
-    col = jnp.clip(jnp.floor((u + 1.0) * 2.0), 0, 3).astype(jnp.int32)
-    row = jnp.clip(jnp.floor((1.0 - v) * 2.0), 0, 3).astype(jnp.int32)
-    return jnp.asarray(CODE, jnp.float32)[row, col]
+__all__ = [
+    "CODE",
+    "TARGET_EDGE_M",
+    "Recognition",
+    "Recognizer",
+    "RecognizerConfig",
+    "Template",
+    "face_code",
+    "gray",
+    "map_frames",
+    "ncc_map",
+    "template_bank",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +99,8 @@ class RecognizerConfig:
         max_depth_spread_m: a match's middle 2 x 2 cells must lie on one surface: the standard
             deviation of their depth at most this (m).  The face turned by 45 degrees spreads
             about 0.03 m there; junctions of furniture, floor and walls spread far more.
+        template_unroll: templates per traced loop step (``fori_loop``'s unroll): more
+            compiles longer and lets XLA fuse neighbouring templates' reads; no result changes.
     """
 
     threshold: float = 0.6
@@ -113,6 +115,7 @@ class RecognizerConfig:
     min_contrast: float = 0.02
     min_relative_contrast: float = 0.4
     max_depth_spread_m: float = 0.08
+    template_unroll: int = 1
 
     def __post_init__(self) -> None:
         o = "RecognizerConfig"
@@ -132,214 +135,7 @@ class RecognizerConfig:
         check_range(o, "min_contrast", self.min_contrast, 0.0, 1.0)
         check_range(o, "min_relative_contrast", self.min_relative_contrast, 0.0, 10.0)
         check_range(o, "max_depth_spread_m", self.max_depth_spread_m, 0.0, 100.0, lo_open=True)
-
-
-@dataclasses.dataclass(frozen=True)
-class Template:
-    """One template of the bank: w x h pixels, cell boundaries (px) along x and y."""
-
-    width: int
-    height: int
-    col_edges: tuple[int, ...]  # 5 boundaries 0 .. width
-    row_edges: tuple[int, ...]  # 5 boundaries 0 .. height
-
-    def image(self) -> np.ndarray:
-        """The template as f32[h, w] of +1 / -1 (for people and for OpenCV's matchTemplate)."""
-        code = np.asarray(CODE, np.float32)
-        return np.repeat(np.repeat(code, np.diff(self.row_edges), 0), np.diff(self.col_edges), 1)
-
-
-def _edges(size: int) -> tuple[int, ...]:
-    return tuple(int(math.floor(k * size / 4 + 0.5)) for k in range(5))
-
-
-def template_bank(
-    config: RecognizerConfig, focal_px: float, width: int, height: int
-) -> tuple[Template, ...]:
-    """Templates covering every (width, height) a target in range can show in a frame of
-    ``width`` x ``height`` pixels with focal length ``focal_px``: sizes on a geometric grid of
-    ratio ``scale_step`` from the smallest (target at d_max, most foreshortened) to the largest
-    (target at d_min), pairs with width / height in [min_width_ratio, max_size_ratio /
-    min_height_ratio]."""
-    half = 0.5 * config.edge_m  # the face is half an edge nearer than the target's centre
-    s_far = focal_px * config.edge_m / max(config.d_max_m - half, 1e-3)
-    s_near = focal_px * config.edge_m / max(config.d_min_m - half, 1e-3)
-    lo = max(config.min_size_px, min(config.min_width_ratio, config.min_height_ratio) * s_far)
-    hi = min(min(width, height), config.max_size_ratio * s_near)
-    if s_far < config.min_size_px or lo > hi:
-        raise ConfigError(
-            f"RecognizerConfig: a target of edge {config.edge_m} m spans "
-            f"{s_far:.1f} px at d_max_m = {config.d_max_m} m, below min_size_px = "
-            f"{config.min_size_px}; shorten the range or enlarge the frame"
-        )
-    n = int(math.floor(math.log(hi / lo) / math.log(config.scale_step))) + 1
-    sizes = sorted({int(round(lo * config.scale_step**k)) for k in range(n)} | {int(hi)})
-    # a face is narrowed by turning it (down to min_width_ratio) but never made taller than
-    # wide: templates narrower than min_width_ratio of their height would only match
-    # junctions and edges (the false alarms seen in office1 were 12 x 24 px windows)
-    aspect_lo = config.min_width_ratio
-    aspect_hi = config.max_size_ratio / config.min_height_ratio
-    return tuple(
-        Template(w, h, _edges(w), _edges(h))
-        for h in sizes
-        for w in sizes
-        if aspect_lo <= w / h <= aspect_hi
-    )
-
-
-def gray(rgb: jax.Array) -> jax.Array:
-    """Luma f32[..., H, W] of rgb f32[..., H, W, 3]."""
-    return rgb @ jnp.asarray(LUMA, jnp.float32)
-
-
-def _integral(image: jax.Array) -> jax.Array:
-    """Zero-padded integral image f32[H + 1, W + 1] of f32[H, W]."""
-    s = jnp.cumsum(jnp.cumsum(image, axis=0), axis=1)
-    return jnp.pad(s, ((1, 0), (1, 0)))
-
-
-def _read(a: jax.Array, r, c, ny: int, nx: int) -> jax.Array:
-    """a[r + y, c + x] for y < ny, x < nx; ``r``, ``c`` ints or traced i32 (the block must lie
-    inside ``a``: a dynamic slice past the edge would be moved back in)."""
-    return jax.lax.dynamic_slice(a, (r, c), (ny, nx))
-
-
-def _box(s: jax.Array, r0, r1, c0, c1, ny: int, nx: int) -> jax.Array:
-    """Sums of the window rows [y + r0, y + r1) x cols [x + c0, x + c1) for all ny x nx (y, x),
-    from an integral image ``s``; the bounds may be traced."""
-    return (
-        _read(s, r1, c1, ny, nx)
-        - _read(s, r0, c1, ny, nx)
-        - (_read(s, r1, c0, ny, nx) - _read(s, r0, c0, ny, nx))
-    )
-
-
-def _corner_weights() -> np.ndarray:
-    """f64[5, 5] weights of the cell corners in sum_cells code_ij * box_ij: corner (m, n) gets
-    c[m-1, n-1] - c[m-1, n] - c[m, n-1] + c[m, n] (c = 0 outside the code)."""
-    c = np.pad(np.asarray(CODE, np.float64), 1)
-    return c[:-1, :-1] - c[:-1, 1:] - c[1:, :-1] + c[1:, 1:]
-
-
-def _ncc(s, s2, offset, rows, cols, h, w, ny: int, nx: int, t_mean, t_energy, floor, min_relative):
-    """Zero-mean NCC f32[ny, nx] of a +-1 code template (cell edges ``rows``, ``cols``: 5 ints
-    or i32[5]; height ``h`` and width ``w`` ints or traced) at the windows
-    whose top-left pixel is (y, x), from the integral images ``s``, ``s2`` of the gray image minus
-    ``offset`` and of its square.  ``t_mean``, ``t_energy``: the template's mean and sum of
-    squared deviations; windows with energy at most ``floor`` or below ``min_relative`` times
-    their mean gray level (as a standard deviation) score 0."""
-    # sum(T * I) as a weighted sum of integral-image reads at the cell corners
-    cross = jnp.zeros((ny, nx), jnp.float32)
-    for (m, k), weight in np.ndenumerate(_corner_weights()):
-        if weight != 0.0:
-            cross = cross + float(weight) * _read(s, rows[m], cols[k], ny, nx)
-    n = jnp.asarray(h, jnp.float32) * jnp.asarray(w, jnp.float32)
-    total = _box(s, 0, h, 0, w, ny, nx)
-    energy = _box(s2, 0, h, 0, w, ny, nx) - total * total / n
-    numerator = cross - t_mean * total
-    mean = total / n + offset
-    ok = (energy > floor) & (energy >= n * (min_relative * mean) ** 2)
-    score = numerator / jnp.sqrt(jnp.maximum(energy, floor) * t_energy)
-    return jnp.where(ok, jnp.clip(score, -1.0, 1.0), 0.0)
-
-
-def _template_stats(template: Template, min_contrast: float) -> tuple[np.float32, ...]:
-    """(mean, sum of squared deviations, smallest counting window energy) of a template."""
-    t_img = template.image()
-    n = template.height * template.width
-    return (
-        np.float32(t_img.mean()),
-        np.float32(((t_img - t_img.mean()) ** 2).sum()),
-        np.float32(max(min_contrast**2 * n, 1e-12 * n)),
-    )
-
-
-def ncc_map(
-    image: jax.Array, template: Template, min_contrast: float = 0.0, min_relative: float = 0.0
-) -> jax.Array:
-    """Zero-mean NCC of ``template`` at every placement of a gray image f32[H, W]:
-    f32[H - h + 1, W - w + 1], entry (y, x) for the window whose top-left pixel is (y, x).
-    Equal to OpenCV's ``matchTemplate(image, template.image(), TM_CCOEFF_NORMED)``, except that
-    windows with gray standard deviation below ``min_contrast`` or below ``min_relative`` times
-    their mean gray level score 0."""
-    h, w = template.height, template.width
-    big_h, big_w = image.shape
-    offset = jnp.mean(image)
-    centred = image - offset  # smaller sums, less cancellation in float32
-    t_mean, t_energy, floor = _template_stats(template, min_contrast)
-    return _ncc(
-        _integral(centred), _integral(centred * centred), offset, template.row_edges,
-        template.col_edges, h, w, big_h - h + 1, big_w - w + 1, t_mean, t_energy, floor,
-        min_relative,
-    )  # fmt: skip
-
-
-class _TemplateGroup(NamedTuple):
-    """A run of the bank's templates (a band of neighbouring heights), with their per-template
-    values as arrays (one traced body scores them all: :meth:`Recognizer._group_best`)."""
-
-    count: int
-    rows: int  # window rows scored: H - (lowest height) + 1
-    columns: int  # window columns scored: W - (narrowest width) + 1
-    height: np.ndarray  # i32[n]
-    row_edges: np.ndarray  # i32[n, 5]
-    width: np.ndarray  # i32[n]
-    col_edges: np.ndarray  # i32[n, 5]
-    t_mean: np.ndarray  # f32[n] mean of the +-1 template
-    t_energy: np.ndarray  # f32[n] sum of its squared deviations
-    floor: np.ndarray  # f32[n] the smallest window energy that counts (min_contrast)
-
-
-def _height_groups(
-    bank: tuple[Template, ...], config: RecognizerConfig, frame_width: int, frame_height: int
-) -> list[_TemplateGroup]:
-    """The bank split into runs (bands) in bank order, so that ties break as in a loop over the
-    bank: a template joins the current band while its window rows are at least
-    :data:`ROW_BAND_RATIO` times the band's most rows."""
-    groups: list[list[Template]] = []
-    for t in bank:
-        most = frame_height - min(x.height for x in groups[-1]) + 1 if groups else 0
-        if groups and frame_height - t.height + 1 >= ROW_BAND_RATIO * most:
-            groups[-1].append(t)
-        else:
-            groups.append([t])
-    out = []
-    for ts in groups:
-        stats = np.array([_template_stats(t, config.min_contrast) for t in ts], np.float32)
-        out.append(
-            _TemplateGroup(
-                count=len(ts),
-                rows=frame_height - min(t.height for t in ts) + 1,
-                columns=frame_width - min(t.width for t in ts) + 1,
-                height=np.array([t.height for t in ts], np.int32),
-                row_edges=np.array([t.row_edges for t in ts], np.int32),
-                width=np.array([t.width for t in ts], np.int32),
-                col_edges=np.array([t.col_edges for t in ts], np.int32),
-                t_mean=stats[:, 0],
-                t_energy=stats[:, 1],
-                floor=stats[:, 2],
-            )
-        )
-    return out
-
-
-class _FrameSums(NamedTuple):
-    """What every template reads off one frame, zero-padded to 2 H (+ 1) rows and 2 W (+ 1)
-    columns so that a band's window rows and columns (at most H and W) read from any template
-    cell edge stay in range.
-
-    s, s2: integral images f32[2 H + 1, 2 W + 1] of the gray image minus its mean (offset) and
-    of its square; sz, sz2: the same of the clipped depth minus its mean; expected:
-    f32[2 H, 2 W] upright face size at each pixel's depth; in_range: bool[2 H, 2 W];
-    offset: f32[]."""
-
-    s: jax.Array
-    s2: jax.Array
-    sz: jax.Array
-    sz2: jax.Array
-    expected: jax.Array
-    in_range: jax.Array
-    offset: jax.Array
+        check_range(o, "template_unroll", self.template_unroll, 1, 64)
 
 
 @pytree_dataclass
@@ -380,7 +176,7 @@ class Recognizer:
         self.intrinsics = np.asarray(intrinsics, np.float32)
         self.width, self.height = int(width), int(height)
         self.bank = template_bank(config, float(self.intrinsics[0]), self.width, self.height)
-        self._groups = _height_groups(self.bank, config, self.width, self.height)
+        self._groups = height_groups(self.bank, config, self.width, self.height)
         fx, fy, cx, cy = self.intrinsics
         u, v = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
         self._ray_norm = np.sqrt(1.0 + ((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2).astype(
@@ -405,8 +201,8 @@ class Recognizer:
         # float32 integral images exact enough for a variance of 0.08 m squared
         z_far = jnp.where(z > 0, jnp.minimum(z, c.d_max_m + 1.0), c.d_max_m + 1.0)
         z_offset = jnp.mean(z_far)
-        sz = _integral(z_far - z_offset)
-        sz2 = _integral((z_far - z_offset) ** 2)
+        sz = integral(z_far - z_offset)
+        sz2 = integral((z_far - z_offset) ** 2)
         best = jnp.float32(-1.0)
         best_pix = jnp.int32(0)
         best_size = jnp.zeros(2, jnp.int32)
@@ -414,9 +210,9 @@ class Recognizer:
         centred = image - offset  # smaller sums, less cancellation in float32
         h, w = self.height, self.width
         pad = lambda a: jnp.pad(a, ((0, h), (0, w)))  # noqa: E731
-        maps = _FrameSums(
-            s=pad(_integral(centred)),
-            s2=pad(_integral(centred * centred)),
+        maps = FrameSums(
+            s=pad(integral(centred)),
+            s2=pad(integral(centred * centred)),
             sz=pad(sz),
             sz2=pad(sz2),
             expected=pad(expected),
@@ -439,7 +235,7 @@ class Recognizer:
             height=jnp.where(found_any, best_size[1], 0),
         )
 
-    def _template_best(self, maps: _FrameSums, g: _TemplateGroup, i: jax.Array):
+    def _template_best(self, maps: FrameSums, g: TemplateGroup, i: jax.Array):
         """(best counting score or -1, its centre pixel, [w, h]) of template i of group g:
         the same arithmetic as :func:`ncc_map`, on the group's ``rows`` x ``columns`` windows
         (those past the frame's edge for a taller or wider template masked)."""
@@ -449,21 +245,22 @@ class Recognizer:
         w = jnp.asarray(g.width)[i]
         rows = jnp.asarray(g.row_edges)[i]
         cols = jnp.asarray(g.col_edges)[i]
-        ncc = _ncc(
+        ncc = ncc_scores(
             maps.s, maps.s2, maps.offset, rows, cols, h, w, ny, nx, jnp.asarray(g.t_mean)[i],
             jnp.asarray(g.t_energy)[i], jnp.asarray(g.floor)[i], c.min_relative_contrast,
         )  # fmt: skip
 
         r0, c0 = h // 2, w // 2  # centre pixel of each window
-        e = _read(maps.expected, r0, c0, ny, nx)
+        e = read_block(maps.expected, r0, c0, ny, nx)
         m_n = (rows[3] - rows[1]).astype(jnp.float32) * (cols[3] - cols[1]).astype(jnp.float32)
-        m_sum = _box(maps.sz, rows[1], rows[3], cols[1], cols[3], ny, nx)
+        m_sum = box_sums(maps.sz, rows[1], rows[3], cols[1], cols[3], ny, nx)
         m_var = (
-            _box(maps.sz2, rows[1], rows[3], cols[1], cols[3], ny, nx) / m_n - (m_sum / m_n) ** 2
+            box_sums(maps.sz2, rows[1], rows[3], cols[1], cols[3], ny, nx) / m_n
+            - (m_sum / m_n) ** 2
         )
         wf, hf = w.astype(jnp.float32), h.astype(jnp.float32)
         counts = (
-            _read(maps.in_range, r0, c0, ny, nx)
+            read_block(maps.in_range, r0, c0, ny, nx)
             & (m_var <= c.max_depth_spread_m**2)
             & (wf >= c.min_width_ratio * e)
             & (hf >= c.min_height_ratio * e)
@@ -477,7 +274,7 @@ class Recognizer:
         pix = (flat // nx + r0) * big_w + (flat % nx + c0)
         return masked.reshape(-1)[flat], pix, jnp.stack([w, h])
 
-    def _group_best(self, maps: _FrameSums, g: _TemplateGroup, carry):
+    def _group_best(self, maps: FrameSums, g: TemplateGroup, carry):
         """The best so far (score, centre pixel, size) after group g's templates, each taken
         when strictly better than all before it (bank order)."""
 
@@ -491,7 +288,9 @@ class Recognizer:
                 jnp.where(better, size, best_size),
             )
 
-        return jax.lax.fori_loop(0, g.count, one, carry, unroll=min(TEMPLATE_UNROLL, g.count))
+        return jax.lax.fori_loop(
+            0, g.count, one, carry, unroll=min(self.config.template_unroll, g.count)
+        )
 
 
 def map_frames(fn, xs):

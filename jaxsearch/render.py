@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.frame import Frame, intrinsics_for, pixel_rays
-from jaxsearch.recognizer import face_code
 from jaxsearch.scenes.mjcf import Scene, with_movable_target
 from jaxsearch.scenes.robot import RobotKinematics
+from jaxsearch.target import face_code
 
 KINDS = ("plain", "floor", "wall", "wood", "fine", "target")
 _KIND_OF = {

@@ -177,12 +177,12 @@ def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
 def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
     """Every model flag's default is its field's default (in the flag's unit), and a value
     given on the command line reaches exactly that field."""
-    from jaxsearch.cli import MODEL_FLAGS, _config_and_params, build_parser
+    from jaxsearch.cli import MODEL_FLAGS, build_parser, config_and_params
     from jaxsearch.config import DetectionProfile, Params, StaticConfig
 
     parser = build_parser()
     defaults = parser.parse_args(["run"])
-    config, params, options = _config_and_params(defaults)
+    config, params, options = config_and_params(defaults)
     assert config == StaticConfig() and options == ExecOptions()
     assert jax.tree.map(float, params) == jax.tree.map(float, Params())
     rng = np.random.default_rng()
@@ -193,7 +193,7 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
         base = getattr(defaults, dest)
         value = base + 1 if isinstance(base, int) else round(base * rng.uniform(0.9, 1.0), 6)
         args = parser.parse_args(["run", f.flag, str(value)])
-        config, params, _ = _config_and_params(args)
+        config, params, _ = config_and_params(args)
         got = getattr(owners[f.owner](config, params), f.field)
         want = {"mm": value / 1000.0, "deg": np.radians(value)}.get(f.unit, value)
         assert float(got) == pytest.approx(want, rel=1e-12), f.flag

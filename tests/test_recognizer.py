@@ -15,12 +15,12 @@ from hypothesis import strategies as st
 from jaxsearch import calibration as cal
 from jaxsearch import reference
 from jaxsearch.config import ConfigError, StaticConfig
+from jaxsearch.ncc import cell_edges
 from jaxsearch.recognizer import (
     CODE,
     Recognizer,
     RecognizerConfig,
     Template,
-    _edges,
     face_code,
     gray,
     ncc_map,
@@ -44,7 +44,7 @@ def test_ncc_map_equals_exact_ncc_and_opencv_tm_ccoeff_normed(seed, w, h, smooth
     image = rng.random((48, 64)).astype(np.float32)
     if smooth:  # low-contrast, correlated images stress the float32 sums
         image = cv2.GaussianBlur(image, (0, 0), 3.0) * 0.2 + 0.5
-    t = Template(w, h, _edges(w), _edges(h))
+    t = Template(w, h, cell_edges(w), cell_edges(h))
     ours = np.asarray(ncc_map(jnp.asarray(image), t))
     # exact float64 oracle: every window, brute force
     windows = np.lib.stride_tricks.sliding_window_view(image.astype(np.float64), (h, w))
@@ -63,7 +63,7 @@ def test_face_code_is_the_code_and_templates_paint_it():
     v = (1.5 - np.arange(4)) / 2  # top to bottom
     grid = np.asarray(face_code(jnp.asarray(u)[None, :], jnp.asarray(v)[:, None]))
     np.testing.assert_array_equal(grid, np.asarray(CODE))
-    t = Template(8, 12, _edges(8), _edges(12))
+    t = Template(8, 12, cell_edges(8), cell_edges(12))
     np.testing.assert_array_equal(t.image()[::3, ::2], np.asarray(CODE))
 
 

@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxsearch.errors import SceneError
-from jaxsearch.recognizer import TARGET_EDGE_M
 from jaxsearch.scenes.procedural import SceneSpec
+from jaxsearch.target import TARGET_EDGE_M
 
 SUPPORTED = ("plane", "sphere", "capsule", "ellipsoid", "box")
 TARGET_HALF_M = TARGET_EDGE_M / 2  # the target cube (jaxsearch.recognizer)

@@ -33,7 +33,7 @@ from jaxsearch.sim.truth import abstract_observation
 from jaxsearch.types import Draws, EpisodeState, Look, Observation, replace
 from jaxsearch.world import World
 
-__all__ = ["bcast", "iteration", "run_batch"]
+__all__ = ["bcast", "iteration", "observe_served", "run_batch"]
 
 
 def bcast(mask: jax.Array, like: jax.Array) -> jax.Array:
@@ -86,48 +86,12 @@ def iteration(
             obs = jax.vmap(look_fn, in_axes=(0, 0, None))(draws, looks, params)
             return advance(s, action, obs, norm)
         looking = ~s.done & ~action.move
-        found, sal, served = _observe_served(s, action, draws, looking, look_fn, params, options)
+        found, sal, served = observe_served(
+            s, action, draws, looking, look_fn, world, config, params, options
+        )
         new = advance(s, action, Observation(found, sal), norm)
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(bcast(wait, old), old, nw), s, new)
-
-    def _observe_served(s, action, draws, looking, look_fn, params, options):
-        """(found bool[E], saliency f32[E, A] or None, served bool[E]) of the served lookers."""
-        num_e = s.p.shape[0]
-        k = min(options.frames_per_iteration, num_e)
-        c = min(options.frames_per_batch or k, k)
-        served = looking & (jnp.cumsum(looking) <= k)
-        num_chunks = -(-k // c)
-        slots = jnp.nonzero(served, size=num_chunks * c, fill_value=0)[0]
-        valid = jnp.arange(num_chunks * c) < jnp.sum(served)
-        angles = jnp.asarray(config.view_angles())
-
-        def observe_at(idx):
-            view = action.view[idx]
-            look = Look(s.position[idx], angles[view, 0], angles[view, 1], s.actions[idx])
-            sub = jax.tree.map(lambda x: x[idx], draws)
-            return jax.vmap(look_fn, in_axes=(0, 0, None))(sub, look, params)
-
-        probe = jax.eval_shape(observe_at, slots[:c])
-        has_saliency = probe.saliency is not None
-
-        def observe_chunk(j, acc):
-            """Observe the j-th c served episodes; padding repeats episode 0 and is dropped."""
-            idx = jax.lax.dynamic_slice_in_dim(slots, j * c, c)
-            ok = jax.lax.dynamic_slice_in_dim(valid, j * c, c)
-            obs = observe_at(idx)
-            found_acc = acc[0].at[idx].max((obs.found & ok).astype(jnp.int32))
-            if not has_saliency:
-                return found_acc, acc[1]
-            # saliency is >= 0, so a max keeps the served value over the padding's zeros
-            return found_acc, acc[1].at[idx].max(jnp.where(ok[:, None], obs.saliency, 0.0))
-
-        # the frames' saliency is over the A voxels (apply widens it to padded beliefs)
-        width = world.num_admissible if has_saliency else 0
-        acc0 = (jnp.zeros(num_e, jnp.int32), jnp.zeros((num_e, width), jnp.float32))
-        todo = -(-jnp.sum(served) // c)  # the chunks that hold a served episode
-        found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk, acc0)
-        return found_i > 0, (sal_acc if has_saliency else None), served
 
     return iterate
 
@@ -162,3 +126,44 @@ def run_batch(
     if defers_update(options, observe):  # the last misses
         final = apply_pending(tables, final)
     return replace(final, p=final.p[:, :num_a])
+
+
+def observe_served(s, action, draws, looking, look_fn, world, config, params, options):
+    """(found bool[E], saliency f32[E, A] or None, served bool[E]): the observations of the
+    first ``options.frames_per_iteration`` lookers (``looking``, bool[E]), made
+    ``options.frames_per_batch`` at a time in a loop over the chunks that hold one."""
+    num_e = s.p.shape[0]
+    k = min(options.frames_per_iteration, num_e)
+    c = min(options.frames_per_batch or k, k)
+    served = looking & (jnp.cumsum(looking) <= k)
+    num_chunks = -(-k // c)
+    slots = jnp.nonzero(served, size=num_chunks * c, fill_value=0)[0]
+    valid = jnp.arange(num_chunks * c) < jnp.sum(served)
+    angles = jnp.asarray(config.view_angles())
+
+    def observe_at(idx):
+        view = action.view[idx]
+        look = Look(s.position[idx], angles[view, 0], angles[view, 1], s.actions[idx])
+        sub = jax.tree.map(lambda x: x[idx], draws)
+        return jax.vmap(look_fn, in_axes=(0, 0, None))(sub, look, params)
+
+    probe = jax.eval_shape(observe_at, slots[:c])
+    has_saliency = probe.saliency is not None
+
+    def observe_chunk(j, acc):
+        """Observe the j-th c served episodes; padding repeats episode 0 and is dropped."""
+        idx = jax.lax.dynamic_slice_in_dim(slots, j * c, c)
+        ok = jax.lax.dynamic_slice_in_dim(valid, j * c, c)
+        obs = observe_at(idx)
+        found_acc = acc[0].at[idx].max((obs.found & ok).astype(jnp.int32))
+        if not has_saliency:
+            return found_acc, acc[1]
+        # saliency is >= 0, so a max keeps the served value over the padding's zeros
+        return found_acc, acc[1].at[idx].max(jnp.where(ok[:, None], obs.saliency, 0.0))
+
+    # the frames' saliency is over the A voxels (apply widens it to padded beliefs)
+    width = world.num_admissible if has_saliency else 0
+    acc0 = (jnp.zeros(num_e, jnp.int32), jnp.zeros((num_e, width), jnp.float32))
+    todo = -(-jnp.sum(served) // c)  # the chunks that hold a served episode
+    found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk, acc0)
+    return found_i > 0, (sal_acc if has_saliency else None), served

@@ -5,6 +5,10 @@ researcher would (per-position tables computed once per scene, one matrix-vector
 decision), with Python loops only over steps.  It shares no code with the JAX implementation except
 the input :class:`~jaxsearch.world.World` grids and the episode :class:`~jaxsearch.sim.Draws`,
 so that agreement between the two is evidence that both are right.
+
+This module is the search (greedy look-move, eq. (2), travel by Dijkstra, line of sight by
+ray marching); :mod:`~jaxsearch.reference.attention` and :mod:`~jaxsearch.reference.recognizer`
+hold the attention pipeline and the recognizer, written the same way.
 """
 
 from __future__ import annotations
@@ -16,6 +20,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from jaxsearch.config import DetectionProfile, Params, StaticConfig
+
+__all__ = [
+    "EpisodeOutcome",
+    "ReferenceSearch",
+    "camera_axes",
+    "detection",
+    "dijkstra",
+    "faces",
+    "first_best",
+    "line_of_sight",
+]
 
 
 def camera_axes(yaw: float, pan: float, tilt: float) -> np.ndarray:
@@ -259,181 +274,3 @@ class ReferenceSearch:
                 break
             p, p_out = self.after_miss(p, p_out, pos, view)
         return EpisodeOutcome(found, len(views), time_s, distance, moves, views, positions, p_out)
-
-
-# --------------------------------------------------------------------------------------------
-# Attention (AIM, backprojection, fusion, projection, saliency update), written directly
-# --------------------------------------------------------------------------------------------
-
-
-def correlate(image: np.ndarray, filters: np.ndarray) -> np.ndarray:
-    """Responses f64[H, W, K] of an image f[H, W, 3] to filters f[K, P, P, 3], the image
-    reflect-padded by P // 2: a direct sum over the window at every pixel."""
-    k, p = filters.shape[:2]
-    pad = p // 2
-    padded = np.pad(
-        image.astype(np.float64), ((pad, p - 1 - pad), (pad, p - 1 - pad), (0, 0)), "reflect"
-    )
-    windows = np.lib.stride_tricks.sliding_window_view(padded, (p, p, 3))[:, :, 0]
-    return np.einsum("hwijc,kijc->hwk", windows, filters.astype(np.float64))
-
-
-def aim(image: np.ndarray, filters: np.ndarray, bins: int, blur_sigma_px: float) -> np.ndarray:
-    """AIM's self-information f64[H, W] (nats), blurred: np.histogram density per filter."""
-    resp = correlate(image, filters)
-    h, w, k = resp.shape
-    info = np.zeros((h, w))
-    for f in range(k):
-        v = resp[..., f]
-        counts, edges = np.histogram(v, bins=bins, range=(v.min(), v.max()))
-        idx = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
-        info -= np.log(counts[idx] / v.size)
-    return blur(info, blur_sigma_px)
-
-
-def blur(m: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian blur (reflect padding, radius ceil(3 sigma)) of a 2D map."""
-    r = max(1, int(np.ceil(3 * sigma)))
-    g = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    g /= g.sum()
-    padded = np.pad(m, r, "reflect")
-    rows = np.apply_along_axis(lambda x: np.convolve(x, g, "valid"), 1, padded)
-    return np.apply_along_axis(lambda x: np.convolve(x, g, "valid"), 0, rows)
-
-
-def chroma_bins(image: np.ndarray, bins: int, dark: float) -> tuple[np.ndarray, np.ndarray]:
-    """(i64[H, W, 3] per-channel bins of the normalized rgb, bool[H, W] valid (not dark))."""
-    s = image.sum(axis=-1)
-    valid = s >= dark
-    chroma = image / np.where(valid, s, 1.0)[..., None]
-    return np.clip(np.floor(chroma * bins).astype(np.int64), 0, bins - 1), valid
-
-
-def backproject(image: np.ndarray, hist: np.ndarray, dark: float) -> np.ndarray:
-    """Eq. (5) by indexing: hist[r, g, b] of each pixel's chromaticity bins, 0 on dark pixels."""
-    idx, valid = chroma_bins(image, hist.shape[0], dark)
-    return np.where(valid, hist[idx[..., 0], idx[..., 1], idx[..., 2]], 0.0)
-
-
-def fuse(aim_map: np.ndarray, hb: np.ndarray, quantile: float, w_aim: float, w_hb: float):
-    """(conspicuity, hard mask, salient) of one frame, written out."""
-    a = (aim_map - aim_map.min()) / max(aim_map.max() - aim_map.min(), 1e-12)
-    mask = (a > np.quantile(a, quantile)).astype(float)
-    consp = w_aim * a + w_hb * hb * mask
-    return consp, mask, consp * mask
-
-
-def voxel_saliency(
-    rgb_shape: tuple[int, int],
-    depth: np.ndarray,
-    intrinsics: np.ndarray,
-    cam_pos: np.ndarray,
-    cam_axes: np.ndarray,
-    salient: np.ndarray,
-    occupancy_shape: tuple[int, int, int],
-    origin: np.ndarray,
-    voxel_size: float,
-    admissible_index: np.ndarray,
-    d_max_m: float,
-    max_range_m: float,
-) -> np.ndarray:
-    """Voxel saliency f64[A], one pixel at a time (the projection's definition, looped)."""
-    fx, fy, cx, cy = intrinsics
-    lookup = {int(f): i for i, f in enumerate(admissible_index)}
-    out = np.zeros(len(admissible_index))
-    for v in range(rgb_shape[0]):
-        for u in range(rgb_shape[1]):
-            z = depth[v, u]
-            if not np.isfinite(z):
-                continue
-            ray = np.array([(u + 0.5 - cx) / fx, -(v + 0.5 - cy) / fy, 1.0])
-            point = cam_pos + z * ray @ cam_axes
-            if np.linalg.norm(point - cam_pos) > max_range_m:
-                continue
-            ijk = np.floor((point - origin) / voxel_size).astype(int)
-            if np.any(ijk < 0) or np.any(ijk >= occupancy_shape):
-                continue
-            a = lookup.get(int(np.ravel_multi_index(tuple(ijk), occupancy_shape)))
-            if a is None:
-                continue
-            centre = origin + (ijk + 0.5) * voxel_size
-            if np.linalg.norm(centre - cam_pos) > d_max_m:
-                out[a] = max(out[a], salient[v, u])
-    return out
-
-
-def saliency_update(p: np.ndarray, p_out: float, s: np.ndarray, kappa: float):
-    """p(c)(1 + kappa s(c)) renormalized with p_out."""
-    raised = p * (1 + kappa * s)
-    z = p_out + raised.sum()
-    return raised / z, p_out / z
-
-
-# --------------------------------------------------------------------------------------------
-# The recognizer, written directly (float64, one template and one window sum at a time)
-# --------------------------------------------------------------------------------------------
-
-
-def recognize(gray: np.ndarray, depth: np.ndarray, bank, config, fx: float, ray_norm: np.ndarray):
-    """(best counting NCC or -1, centre row, centre col, template width, height) of a gray image
-    f[H, W] and z-depth f[H, W] (NaN for none) against ``bank`` (recognizer Templates), with
-    ``config`` a RecognizerConfig: the recognizer's rules, module docstring of
-    :mod:`jaxsearch.recognizer`, with window sums of float64 cumulative sums.  Ties go to the
-    first template of the bank, then the first window in row-major order."""
-    img = np.asarray(gray, np.float64)
-    img_h, img_w = img.shape
-    z = np.where(np.isfinite(depth), depth, -1.0).astype(np.float64)
-    dist = z * ray_norm + 0.5 * config.edge_m
-    expected = fx * config.edge_m / np.maximum(z, 1e-6)
-    in_range = (z > 0) & (dist >= config.d_min_m) & (dist <= config.d_max_m)
-    z_far = np.where(z > 0, np.minimum(z, config.d_max_m + 1.0), config.d_max_m + 1.0)
-
-    def sums(a):
-        return np.pad(a.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
-
-    def window_sums(s, r0, r1, c0, c1, ny, nx):
-        return (
-            s[r1 : r1 + ny, c1 : c1 + nx]
-            - s[r0 : r0 + ny, c1 : c1 + nx]
-            - (s[r1 : r1 + ny, c0 : c0 + nx] - s[r0 : r0 + ny, c0 : c0 + nx])
-        )
-
-    s, s2, sz, sz2 = sums(img), sums(img * img), sums(z_far), sums(z_far * z_far)
-    best = (-1.0, 0, 0, 0, 0)
-    for t in bank:
-        h, w = t.height, t.width
-        ny, nx = img_h - h + 1, img_w - w + 1
-        tz = t.image().astype(np.float64)
-        tz = tz - tz.mean()
-        cross = np.zeros((ny, nx))
-        for a in range(4):  # sum over the template's cells of its value times the window's sum
-            for b in range(4):
-                r0, r1 = t.row_edges[a], t.row_edges[a + 1]
-                c0, c1 = t.col_edges[b], t.col_edges[b + 1]
-                cross += tz[r0, c0] * window_sums(s, r0, r1, c0, c1, ny, nx)
-        n = h * w
-        total = window_sums(s, 0, h, 0, w, ny, nx)
-        energy = window_sums(s2, 0, h, 0, w, ny, nx) - total**2 / n
-        floor = max(config.min_contrast**2 * n, 1e-12 * n)
-        ok = (energy > floor) & (energy >= n * (config.min_relative_contrast * total / n) ** 2)
-        score = np.where(
-            ok, np.clip(cross / np.sqrt(np.maximum(energy, floor) * (tz**2).sum()), -1, 1), 0.0
-        )
-        rm, cm = (t.row_edges[1], t.row_edges[3]), (t.col_edges[1], t.col_edges[3])
-        m_n = (rm[1] - rm[0]) * (cm[1] - cm[0])
-        m_mean = window_sums(sz, rm[0], rm[1], cm[0], cm[1], ny, nx) / m_n
-        m_var = window_sums(sz2, rm[0], rm[1], cm[0], cm[1], ny, nx) / m_n - m_mean**2
-        e = expected[h // 2 : h // 2 + ny, w // 2 : w // 2 + nx]
-        counts = (
-            in_range[h // 2 : h // 2 + ny, w // 2 : w // 2 + nx]
-            & (m_var <= config.max_depth_spread_m**2)
-            & (w >= config.min_width_ratio * e)
-            & (h >= config.min_height_ratio * e)
-            & (w <= config.max_size_ratio * e)
-            & (h <= config.max_size_ratio * e)
-        )
-        masked = np.where(counts, score, -1.0)
-        y, x = np.unravel_index(np.argmax(masked), masked.shape)
-        if masked[y, x] > best[0]:
-            best = (float(masked[y, x]), int(y + h // 2), int(x + w // 2), w, h)
-    return best

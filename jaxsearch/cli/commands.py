@@ -1,0 +1,75 @@
+"""``jaxsearch table1``, ``jaxsearch merge`` and ``jaxsearch render``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from jaxsearch.config import ConfigError
+
+__all__ = ["cmd_merge", "cmd_render", "cmd_table1"]
+
+
+def cmd_table1(a: argparse.Namespace) -> int:
+    from jaxsearch import paired
+    from jaxsearch.table1 import run_table1
+
+    t0 = time.perf_counter()
+    summary = run_table1(
+        a.out,
+        a.episodes,
+        tuple(a.scenes),
+        seed=a.seed,
+        chunk=a.chunk,
+        max_actions=a.max_actions,
+        kappa=a.kappa,
+        theta_move=a.theta_move,
+        position_spacing_m=a.position_spacing,
+        resume=a.resume,
+        progress=not a.quiet,
+    )
+    title = f"Table I: {a.episodes} placements x {len(a.scenes)} scenes, seed {a.seed}"
+    print(paired.format_table1(summary, title))
+    print(
+        f"\nwrote {a.out}/ (episodes.parquet, summary.json, table1.md, PNGs) in "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
+    return 0
+
+
+def cmd_merge(a: argparse.Namespace) -> int:
+    from jaxsearch import parallel
+
+    cols = parallel.merge_parts(a.parts, a.out)
+    print(f"merged {len(a.parts)} parts, {len(cols['episode'])} episodes, into {a.out}")
+    return 0
+
+
+def cmd_render(a: argparse.Namespace) -> int:
+    import cv2
+    import numpy as np
+
+    from jaxsearch.render import Renderer, frame_images
+    from jaxsearch.scenes import resolve
+
+    scene = resolve(a.scene)
+    if a.pose is None:
+        lo, hi = np.array(scene.region_lo), np.array(scene.region_hi)
+        x, y, yaw = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0
+    else:
+        x, y, yaw = a.pose[0], a.pose[1], math.radians(a.pose[2])
+    if a.width < 8 or a.height < 8:
+        raise ConfigError(f"--size {a.width} {a.height}: width and height must be >= 8 pixels")
+    renderer = Renderer(scene, a.width, a.height)
+    frame = renderer.render(x, y, yaw, math.radians(a.pan), math.radians(a.tilt))
+    color, depth = frame_images(frame)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    depth_path = out.with_name(out.stem + "_depth" + out.suffix)
+    if not (cv2.imwrite(str(out), color) and cv2.imwrite(str(depth_path), depth)):
+        raise ConfigError(f"--out {out}: could not write the image (use .png)")
+    print(f"wrote {out} and {depth_path} (camera at x={x:.2f} y={y:.2f} m)", file=sys.stderr)
+    return 0

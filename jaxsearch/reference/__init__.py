@@ -1,0 +1,45 @@
+"""The NumPy oracle: the same algorithms as jaxsearch, one episode or frame at a time, in
+float64, sharing no code with the JAX implementation.  Tests compare the two; benchmarks quote
+speed against :class:`ReferenceSearch`."""
+
+from jaxsearch.reference.attention import (
+    aim,
+    backproject,
+    blur,
+    chroma_bins,
+    correlate,
+    fuse,
+    saliency_update,
+    voxel_saliency,
+)
+from jaxsearch.reference.recognizer import recognize
+from jaxsearch.reference.search import (
+    EpisodeOutcome,
+    ReferenceSearch,
+    camera_axes,
+    detection,
+    dijkstra,
+    faces,
+    first_best,
+    line_of_sight,
+)
+
+__all__ = [
+    "EpisodeOutcome",
+    "ReferenceSearch",
+    "aim",
+    "backproject",
+    "blur",
+    "camera_axes",
+    "chroma_bins",
+    "correlate",
+    "detection",
+    "dijkstra",
+    "faces",
+    "first_best",
+    "fuse",
+    "line_of_sight",
+    "recognize",
+    "saliency_update",
+    "voxel_saliency",
+]

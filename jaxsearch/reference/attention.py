@@ -1,0 +1,121 @@
+"""The attention pipeline in plain NumPy, float64, written directly: AIM (the ICA filters'
+correlation, histogram self-information, blur), the chromaticity backprojection, the fusion with
+the percentile mask, the projection of salient pixels to voxels, the saliency update."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "aim",
+    "backproject",
+    "blur",
+    "chroma_bins",
+    "correlate",
+    "fuse",
+    "saliency_update",
+    "voxel_saliency",
+]
+
+
+def correlate(image: np.ndarray, filters: np.ndarray) -> np.ndarray:
+    """Responses f64[H, W, K] of an image f[H, W, 3] to filters f[K, P, P, 3], the image
+    reflect-padded by P // 2: a direct sum over the window at every pixel."""
+    k, p = filters.shape[:2]
+    pad = p // 2
+    padded = np.pad(
+        image.astype(np.float64), ((pad, p - 1 - pad), (pad, p - 1 - pad), (0, 0)), "reflect"
+    )
+    windows = np.lib.stride_tricks.sliding_window_view(padded, (p, p, 3))[:, :, 0]
+    return np.einsum("hwijc,kijc->hwk", windows, filters.astype(np.float64))
+
+
+def aim(image: np.ndarray, filters: np.ndarray, bins: int, blur_sigma_px: float) -> np.ndarray:
+    """AIM's self-information f64[H, W] (nats), blurred: np.histogram density per filter."""
+    resp = correlate(image, filters)
+    h, w, k = resp.shape
+    info = np.zeros((h, w))
+    for f in range(k):
+        v = resp[..., f]
+        counts, edges = np.histogram(v, bins=bins, range=(v.min(), v.max()))
+        idx = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
+        info -= np.log(counts[idx] / v.size)
+    return blur(info, blur_sigma_px)
+
+
+def blur(m: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur (reflect padding, radius ceil(3 sigma)) of a 2D map."""
+    r = max(1, int(np.ceil(3 * sigma)))
+    g = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    g /= g.sum()
+    padded = np.pad(m, r, "reflect")
+    rows = np.apply_along_axis(lambda x: np.convolve(x, g, "valid"), 1, padded)
+    return np.apply_along_axis(lambda x: np.convolve(x, g, "valid"), 0, rows)
+
+
+def chroma_bins(image: np.ndarray, bins: int, dark: float) -> tuple[np.ndarray, np.ndarray]:
+    """(i64[H, W, 3] per-channel bins of the normalized rgb, bool[H, W] valid (not dark))."""
+    s = image.sum(axis=-1)
+    valid = s >= dark
+    chroma = image / np.where(valid, s, 1.0)[..., None]
+    return np.clip(np.floor(chroma * bins).astype(np.int64), 0, bins - 1), valid
+
+
+def backproject(image: np.ndarray, hist: np.ndarray, dark: float) -> np.ndarray:
+    """Eq. (5) by indexing: hist[r, g, b] of each pixel's chromaticity bins, 0 on dark pixels."""
+    idx, valid = chroma_bins(image, hist.shape[0], dark)
+    return np.where(valid, hist[idx[..., 0], idx[..., 1], idx[..., 2]], 0.0)
+
+
+def fuse(aim_map: np.ndarray, hb: np.ndarray, quantile: float, w_aim: float, w_hb: float):
+    """(conspicuity, hard mask, salient) of one frame, written out."""
+    a = (aim_map - aim_map.min()) / max(aim_map.max() - aim_map.min(), 1e-12)
+    mask = (a > np.quantile(a, quantile)).astype(float)
+    consp = w_aim * a + w_hb * hb * mask
+    return consp, mask, consp * mask
+
+
+def voxel_saliency(
+    rgb_shape: tuple[int, int],
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    cam_pos: np.ndarray,
+    cam_axes: np.ndarray,
+    salient: np.ndarray,
+    occupancy_shape: tuple[int, int, int],
+    origin: np.ndarray,
+    voxel_size: float,
+    admissible_index: np.ndarray,
+    d_max_m: float,
+    max_range_m: float,
+) -> np.ndarray:
+    """Voxel saliency f64[A], one pixel at a time (the projection's definition, looped)."""
+    fx, fy, cx, cy = intrinsics
+    lookup = {int(f): i for i, f in enumerate(admissible_index)}
+    out = np.zeros(len(admissible_index))
+    for v in range(rgb_shape[0]):
+        for u in range(rgb_shape[1]):
+            z = depth[v, u]
+            if not np.isfinite(z):
+                continue
+            ray = np.array([(u + 0.5 - cx) / fx, -(v + 0.5 - cy) / fy, 1.0])
+            point = cam_pos + z * ray @ cam_axes
+            if np.linalg.norm(point - cam_pos) > max_range_m:
+                continue
+            ijk = np.floor((point - origin) / voxel_size).astype(int)
+            if np.any(ijk < 0) or np.any(ijk >= occupancy_shape):
+                continue
+            a = lookup.get(int(np.ravel_multi_index(tuple(ijk), occupancy_shape)))
+            if a is None:
+                continue
+            centre = origin + (ijk + 0.5) * voxel_size
+            if np.linalg.norm(centre - cam_pos) > d_max_m:
+                out[a] = max(out[a], salient[v, u])
+    return out
+
+
+def saliency_update(p: np.ndarray, p_out: float, s: np.ndarray, kappa: float):
+    """p(c)(1 + kappa s(c)) renormalized with p_out."""
+    raised = p * (1 + kappa * s)
+    z = p_out + raised.sum()
+    return raised / z, p_out / z
