@@ -35,6 +35,7 @@ from jaxsearch.params import (
 
 __all__ = [
     "AttentionParams",
+    "DEFAULT_OPTIONS",
     "ConfigError",
     "DetectionProfile",
     "ExecOptions",
@@ -260,6 +261,10 @@ class ExecOptions:
     def replace(self, **changes: Any) -> ExecOptions:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+DEFAULT_OPTIONS = ExecOptions()
+"""How runs execute unless told otherwise: XLA in float32, every backend."""
 
 
 def check_compatible(config: StaticConfig, params: Params) -> None:

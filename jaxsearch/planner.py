@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import sensor, tile_kernel
-from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
     SparseViewTables,
     ViewTables,
@@ -26,7 +26,6 @@ from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's ta
 )
 
 Tables = ViewTables | SparseViewTables
-DEFAULT_OPTIONS = ExecOptions()
 
 
 class Scores(NamedTuple):

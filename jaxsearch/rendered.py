@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import sim
-from jaxsearch.attention import Attention, AttentionConfig
+from jaxsearch.attention import Attention, AttentionConfig, look_saliency
 from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.errors import SceneError
 from jaxsearch.params import canonical_params
@@ -284,27 +284,6 @@ class RenderedSearch:
             return rec, geoms[rec.row, rec.col] == target
 
         return jax.vmap(one)(result)
-
-
-def look_saliency(
-    attention: Attention, frame: Frame, world: World, params: Params, config: StaticConfig
-) -> jax.Array:
-    """Voxel saliency f32[A] of a look's frame for the saliency update: the attention pipeline
-    beyond the model's recognition range, within the stereo range (``config.max_range_m``);
-    zeros, without computing it, when ``params.attention.enabled`` is False.  Rendered
-    episodes and real-robot sessions (``jaxsearch.robot.session``) both call this."""
-
-    def on(fr):
-        return attention.frame_saliency(
-            fr, world, params.attention, params.model.d_max_m, config.max_range_m
-        )
-
-    return jax.lax.cond(
-        params.attention.enabled,
-        on,
-        lambda fr: jnp.zeros((world.num_admissible,), jnp.float32),
-        frame,
-    )
 
 
 def target_template(

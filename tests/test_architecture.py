@@ -79,7 +79,7 @@ def test_the_core_runs_where_mujoco_cannot_be_imported():
         "from jaxsearch.config import StaticConfig, Params\n"
         "from jaxsearch.world import build_world_from_grid\n"
         "import numpy as np\n"
-        "occ = np.zeros((40, 30, 20), bool); occ[:, :, 0] = False\n"
+        "occ = np.zeros((40, 30, 20), bool)\n"
         "cfg = StaticConfig(voxel_size_m=0.1, max_actions=5)\n"
         "w = build_world_from_grid(occ, np.zeros(3), 0.1, cfg, 'box')\n"
         "r = sim.run_episodes(jax.random.PRNGKey(0), w, cfg, Params(), 4)\n"

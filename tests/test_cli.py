@@ -178,7 +178,7 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
     """Every model flag's default is its field's default (in the flag's unit), and a value
     given on the command line reaches exactly that field."""
     from jaxsearch.cli import MODEL_FLAGS, build_parser, config_and_params
-    from jaxsearch.config import DetectionProfile, Params, StaticConfig
+    from jaxsearch.config import Params, StaticConfig
 
     parser = build_parser()
     defaults = parser.parse_args(["run"])
@@ -199,4 +199,3 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
         assert float(got) == pytest.approx(want, rel=1e-12), f.flag
         if f.owner == "profile":
             assert params.truth == params.model  # one profile for both
-    assert isinstance(DetectionProfile(), DetectionProfile)

@@ -26,7 +26,7 @@ from jaxsearch.attention.backprojection import backproject, target_histogram
 from jaxsearch.attention.basis import load_basis
 from jaxsearch.attention.fusion import fuse
 from jaxsearch.attention.projection import pixel_voxels, voxel_saliency
-from jaxsearch.config import AttentionParams
+from jaxsearch.config import AttentionParams, Params, StaticConfig
 from jaxsearch.frame import Frame
 from jaxsearch.world import World
 
@@ -134,6 +134,27 @@ class Attention:
         return voxel_saliency(frame, salient, world, d_max_m, max_range_m)
 
 
+def look_saliency(
+    attention: Attention, frame: Frame, world: World, params: Params, config: StaticConfig
+) -> jax.Array:
+    """Voxel saliency f32[A] of a look's frame for the saliency update: the attention pipeline
+    beyond the model's recognition range, within the stereo range (``config.max_range_m``);
+    zeros, without computing it, when ``params.attention.enabled`` is False.  Rendered
+    episodes and real-robot sessions (``jaxsearch.robot.session``) both call this."""
+
+    def on(fr):
+        return attention.frame_saliency(
+            fr, world, params.attention, params.model.d_max_m, config.max_range_m
+        )
+
+    return jax.lax.cond(
+        params.attention.enabled,
+        on,
+        lambda fr: jnp.zeros((world.num_admissible,), jnp.float32),
+        frame,
+    )
+
+
 __all__ = [
     "Attention",
     "AttentionConfig",
@@ -143,6 +164,7 @@ __all__ = [
     "backproject",
     "fuse",
     "load_basis",
+    "look_saliency",
     "pixel_voxels",
     "target_histogram",
     "voxel_saliency",

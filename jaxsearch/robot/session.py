@@ -2,7 +2,7 @@
 
 :class:`Searcher` binds, for one world, exactly the functions a rendered simulation uses:
 ``planner.score_position`` + the policy's ``decide`` (where to look or go next), the
-recognizer's verdict and :func:`jaxsearch.rendered.look_saliency` on a frame (an
+recognizer's verdict and :func:`jaxsearch.attention.look_saliency` on a frame (an
 :class:`~jaxsearch.sim.Observation`), and :func:`jaxsearch.sim.apply` (the belief update,
 eq. (2), and the saliency update).  :func:`run_session` loops: decide, command
 the driver (point the pan-tilt or move the base), take a frame, perceive, update, log.
@@ -28,13 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import geometry, sim
+from jaxsearch.attention import look_saliency
 from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.frame import Frame
 from jaxsearch.params import canonical_params
 from jaxsearch.planner import score_position
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.recognizer import map_frames
-from jaxsearch.rendered import look_saliency
 from jaxsearch.world import World
 
 

@@ -11,7 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import planner
-from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig, check_compatible
+from jaxsearch.config import (
+    DEFAULT_OPTIONS,
+    ConfigError,
+    ExecOptions,
+    Params,
+    StaticConfig,
+    check_compatible,
+)
 from jaxsearch.params import canonical_params
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.sim.draws import draw_ids
@@ -33,8 +40,6 @@ __all__ = [
     "table_layout",
     "view_tables",
 ]
-
-DEFAULT_OPTIONS = ExecOptions()
 
 
 @functools.partial(jax.jit, static_argnames=("config", "options", "policy", "observe"))
