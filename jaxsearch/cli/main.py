@@ -8,7 +8,7 @@ import sys
 from jaxsearch.cli.commands import cmd_merge, cmd_render, cmd_table1
 from jaxsearch.cli.flags import add_model_args, flag_default, model_flag
 from jaxsearch.cli.run import cmd_run
-from jaxsearch.config import SCORE_KERNELS, SCORE_PRECISIONS, ConfigError
+from jaxsearch.config import DEFAULT_OPTIONS, SCORE_KERNELS, SCORE_PRECISIONS, ConfigError
 from jaxsearch.policies import GREEDY, POLICIES
 from jaxsearch.robot.cli import add_parser as add_robot_parser
 from jaxsearch.robot.session import SessionError
@@ -48,8 +48,9 @@ def _add_run(sub) -> None:
     run.add_argument(
         "--chunk",
         type=int,
-        default=256,
-        help="episodes per device call / checkpoint; 0: as many as fit in half the device memory",
+        default=DEFAULT_OPTIONS.slots,
+        help="episodes per device call / checkpoint (ExecOptions.slots); 0: as many as fit in "
+        f"half the device memory (default {DEFAULT_OPTIONS.slots})",
     )
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
     par = run.add_argument_group("devices and processes (jaxsearch.parallel)")
