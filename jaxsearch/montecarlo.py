@@ -20,7 +20,7 @@ from jaxsearch import results
 from jaxsearch.config import ExecOptions, Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.parallel import run_episodes_sharded
 from jaxsearch.policies import GREEDY, Policy
-from jaxsearch.sim import DEFAULT_OPTIONS, run_episodes
+from jaxsearch.sim import DEFAULT_OPTIONS, run_episodes, run_key
 from jaxsearch.world import World
 
 
@@ -74,7 +74,7 @@ def run_monte_carlo(
     if num_episodes < 1:
         raise ValueError(f"num_episodes = {num_episodes} must be >= 1")
     chunk = max(1, min(int(chunk), int(num_episodes)))
-    key = jax.random.PRNGKey(seed)
+    key = run_key(seed)
     mode = "abstract" if search is None else "rendered"
     fingerprint = run_fingerprint(world, config, params, seed, chunk, mode, policy)
     fingerprint["first_episode"] = int(first_episode)

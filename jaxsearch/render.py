@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.frame import Frame, intrinsics_for, pixel_rays
-from jaxsearch.scenes.mjcf import Scene, with_movable_target
+from jaxsearch.scenes.mjcf import Scene, mjx_module, with_movable_target
 from jaxsearch.scenes.robot import RobotKinematics
 from jaxsearch.target import face_code
 
@@ -93,8 +93,7 @@ class Renderer:
         self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None
     ) -> tuple[Frame, jax.Array]:
         """:meth:`render` plus the geom id hit by each pixel, i32[H, W] (-1 for none)."""
-        from mujoco import mjx
-
+        mjx = mjx_module()
         if (target_pos is None) != (target_yaw is None):
             raise ValueError("give both target_pos and target_yaw, or neither")
         d = self.kin.data(x, y, yaw, pan, tilt, target_pos, target_yaw)

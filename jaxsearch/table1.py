@@ -34,13 +34,14 @@ from jaxsearch.config import (
     options_to_dict,
     params_to_dict,
 )
+from jaxsearch.sim import check_seed, run_key
 
 DEFAULT_SCENES = ("office1", "office2", "office3")
 
 
 def scene_key(seed: int, scene: str) -> jax.Array:
     """The base key of a scene's placements: independent of the scene list's order."""
-    return jax.random.fold_in(jax.random.PRNGKey(seed), zlib.crc32(scene.encode()) & 0x7FFFFFFF)
+    return jax.random.fold_in(run_key(seed), zlib.crc32(scene.encode()) & 0x7FFFFFFF)
 
 
 def condition_params(base: Params, attention: bool, kappa: float) -> Params:
@@ -74,6 +75,10 @@ def run_table1(
         raise ValueError(f"episodes = {episodes} must be >= 1 (placements per scene)")
     if chunk < 1:
         raise ValueError(f"chunk = {chunk} must be >= 1")
+    repeated = sorted({s for s in scenes if list(scenes).count(s) > 1})
+    if repeated:  # the same placements again: every pair would count twice
+        raise ValueError(f"scenes: {', '.join(repeated)} given more than once; name each once")
+    check_seed(seed)  # the seed's range, before any work
     out = Path(out_dir)
     chunk = min(chunk, episodes)
     config = StaticConfig(max_actions=max_actions, position_spacing_m=position_spacing_m)

@@ -23,6 +23,7 @@ from jaxsearch.config import (
 from jaxsearch.montecarlo import run_monte_carlo
 from jaxsearch.policies import Policy
 from jaxsearch.scene_world import load_world
+from jaxsearch.sim import check_seed
 from jaxsearch.world import World
 
 __all__ = ["RunSetup", "cmd_run", "set_up_run"]
@@ -92,6 +93,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     out = Path(a.out)
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
+    check_seed(a.seed)  # the seed's range, before any work
     # before anything touches a JAX backend (jax.distributed requires it)
     rank, procs = parallel.initialize_distributed(a.coordinator, a.num_processes, a.process_id)
     run = set_up_run(a)

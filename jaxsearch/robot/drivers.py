@@ -151,7 +151,7 @@ def record_sim(
     params = params or rendered_params()
     search, searcher = searcher_for(scene, config, params)
     draws = sim.draw_ids(
-        jax.random.PRNGKey(seed),
+        sim.run_key(seed),
         search.world,
         config,
         canonical_params(params),

@@ -18,6 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch.scenes.mjcf import mjx_module
+
 CAMERA_HEIGHT_M = 0.72
 BASELINE_M = 0.1195
 ROBOT_BODIES = ("robot", "mast", "pan_link", "tilt_link")
@@ -64,8 +66,8 @@ class RobotKinematics:
 
     def __init__(self, scene_xml: str):
         import mujoco
-        from mujoco import mjx
 
+        mjx = mjx_module()
         self.mj_model = mujoco.MjModel.from_xml_string(with_robot(scene_xml))
         self.model = mjx.put_model(self.mj_model)
         self._data = mjx.make_data(self.mj_model)
@@ -86,8 +88,7 @@ class RobotKinematics:
 
         ``target_pos`` (f32[3], m) and ``target_yaw`` (rad) move a mocap ``target`` body (see
         :func:`jaxsearch.scenes.mjcf.with_movable_target`); None keeps its default pose."""
-        from mujoco import mjx
-
+        mjx = mjx_module()
         qpos = self._data.qpos.at[jnp.asarray(self._qadr)].set(
             jnp.stack([jnp.asarray(v, jnp.float32) for v in (x, y, yaw, pan, tilt)])
         )

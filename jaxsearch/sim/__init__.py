@@ -14,11 +14,14 @@ Modules, bottom up: :mod:`~jaxsearch.types` (the pytrees), :mod:`~jaxsearch.sim.
 """
 
 from jaxsearch.sim.draws import (
+    MAX_SEED,
+    check_seed,
     draw_episode,
     draw_episodes,
     draw_ids,
     episode_key,
     placement_draws,
+    run_key,
 )
 from jaxsearch.sim.loop import iteration, run_batch
 from jaxsearch.sim.run import (
@@ -58,6 +61,7 @@ from jaxsearch.types import (
 
 __all__ = [
     "DEFAULT_OPTIONS",
+    "MAX_SEED",
     "Action",
     "Draws",
     "EpisodeResult",
@@ -69,6 +73,7 @@ __all__ = [
     "apply_pending",
     "check_abstract_run",
     "check_episodes",
+    "check_seed",
     "check_policy",
     "check_run",
     "defers_update",
@@ -88,6 +93,7 @@ __all__ = [
     "run_batch",
     "run_episode",
     "run_episodes",
+    "run_key",
     "run_stream",
     "run_traced",
     "run_with_tables",

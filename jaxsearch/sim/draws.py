@@ -11,6 +11,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.params import canonical_params
@@ -18,7 +19,16 @@ from jaxsearch.sim.truth import target_detectability
 from jaxsearch.types import Draws
 from jaxsearch.world import World
 
-__all__ = ["draw_episode", "draw_episodes", "draw_ids", "episode_key", "placement_draws"]
+__all__ = [
+    "MAX_SEED",
+    "check_seed",
+    "draw_episode",
+    "draw_episodes",
+    "draw_ids",
+    "episode_key",
+    "placement_draws",
+    "run_key",
+]
 
 
 def draw_episode(
@@ -93,6 +103,24 @@ def placement_draws(
         findable=findable,
         detect_u=jax.random.uniform(key, (n, config.max_actions), jnp.float32),
     )
+
+
+MAX_SEED = (1 << 32) - 1
+
+
+def check_seed(seed) -> int:
+    """``seed`` as an int, or ConfigError unless it is an int in [0, 2^32 - 1]: all the bits a
+    key takes from a seed (a larger or negative seed would alias a smaller one).  Touches no
+    JAX backend."""
+    is_int = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+    if not is_int or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"seed = {seed!r}; allowed an int in [0, {MAX_SEED}]")
+    return int(seed)
+
+
+def run_key(seed: int) -> jax.Array:
+    """The base key of the run with seed ``seed`` (:func:`check_seed`)."""
+    return jax.random.PRNGKey(check_seed(seed))
 
 
 def episode_key(key: jax.Array, episode: jax.Array) -> jax.Array:

@@ -1,0 +1,45 @@
+"""Bad input gets a one-line error naming what is wrong (exit 2 from the command), never a
+silently wrong result (issue 23's catalogue; more cases join as they are fixed)."""
+
+import jax
+import numpy as np
+import pytest
+
+from jaxsearch import sim
+from jaxsearch.cli import main
+from jaxsearch.config import ConfigError
+
+
+def run_cli(args, capsys) -> tuple[int, str]:
+    code = main(args)
+    err = capsys.readouterr().err
+    return code, err
+
+
+@pytest.mark.parametrize("seed", [-1, 1 << 32, (1 << 63) - 1, 1 << 64, 2.5, True])
+def test_seeds_beyond_the_keys_32_bits_are_refused_not_aliased(seed):
+    with pytest.raises(ConfigError, match=r"seed = .*; allowed an int in \[0, 4294967295\]"):
+        sim.run_key(seed)
+
+
+def test_the_largest_seed_has_its_own_key():
+    top = np.asarray(jax.random.key_data(sim.run_key(sim.MAX_SEED)))
+    zero = np.asarray(jax.random.key_data(sim.run_key(0)))
+    assert not np.array_equal(top, zero)
+
+
+@pytest.mark.parametrize("command", ["run --scene room --voxel-mm 100 --episodes 2", "table1"])
+def test_the_commands_refuse_an_aliasing_seed(command, capsys, tmp_path):
+    args = command.split() + ["--seed", str(1 << 32), "--out", str(tmp_path / "o.parquet")]
+    if command == "table1":
+        args[-1] = str(tmp_path / "t1")
+    code, err = run_cli(args, capsys)
+    assert code == 2 and "seed = 4294967296; allowed an int in [0, 4294967295]" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_table1_refuses_a_scene_named_twice(capsys, tmp_path):
+    args = ["table1", "--scenes", "office1", "office1", "--out", str(tmp_path / "t1")]
+    code, err = run_cli(args, capsys)
+    assert code == 2 and "office1 given more than once" in err
+    assert not (tmp_path / "t1").exists()  # refused before any work
