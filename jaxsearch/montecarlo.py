@@ -9,6 +9,7 @@ re-chunked run gives exactly the rows of an uninterrupted one.
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,15 @@ from jaxsearch.sim import DEFAULT_OPTIONS, run_episodes, run_key
 from jaxsearch.world import World
 
 
+def world_digest(world: World) -> str:
+    """sha256 of a world's grids and metadata: a checkpoint is reused only for the same scene
+    content, not merely the same name."""
+    h = hashlib.sha256(repr((world.name, world.voxel_size, world.built_with)).encode())
+    for leaf in jax.tree.leaves(world):
+        h.update(np.ascontiguousarray(np.asarray(leaf)).tobytes())
+    return h.hexdigest()
+
+
 def run_fingerprint(
     world: World,
     config: StaticConfig,
@@ -37,6 +47,8 @@ def run_fingerprint(
     result, so they need not)."""
     return {
         "scene": world.name,
+        "scene_digest": world_digest(world),
+        "version": results.package_version(),
         "mode": mode,
         "policy": policy.name,
         "grid": list(world.shape),
@@ -78,6 +90,7 @@ def run_monte_carlo(
     mode = "abstract" if search is None else "rendered"
     fingerprint = run_fingerprint(world, config, params, seed, chunk, mode, policy)
     fingerprint["first_episode"] = int(first_episode)
+    fingerprint["episodes"] = int(num_episodes)
     if search is not None and devices not in (1, None):
         raise ValueError(f"devices = {devices}: rendered mode runs on one device")
     if checkpoint_dir is not None:
@@ -91,9 +104,9 @@ def run_monte_carlo(
         n = min(chunk, num_episodes - offset)
         start = first_episode + offset
         path = None if checkpoint_dir is None else checkpoint_dir / f"chunk-{start:09d}.parquet"
-        if path is not None and path.exists():
-            cols = results.read_table(path)
-        else:
+        ids = np.arange(start, start + n, dtype=np.int64)
+        cols = results.read_chunk(path, ids) if path is not None and path.exists() else None
+        if cols is None:
             if search is not None:
                 res = search.run(key, params, chunk, first_episode=start)
             elif devices == 1:
@@ -108,7 +121,7 @@ def run_monte_carlo(
             cols["attention"] = np.full(len(cols["episode"]), bool(params.attention.enabled))
             cols = {k: v[:n] for k, v in cols.items()}
             if path is not None:
-                results.write_parquet(cols, path)
+                results.write_chunk(cols, path)
         parts.append(cols)
         bar.update(n)
     bar.close()

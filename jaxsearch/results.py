@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import platform
+import sys
 import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
@@ -97,6 +99,61 @@ def write_json(obj: Any, path: Path) -> None:
     _atomic_write(path, w)
 
 
+CHECKSUM_KEY = b"jaxsearch.sha256"
+
+
+def columns_digest(columns: dict[str, np.ndarray]) -> str:
+    """sha256 of the columns (names, dtypes and values, in name order)."""
+    h = hashlib.sha256()
+    for name in sorted(columns):
+        arr = np.ascontiguousarray(np.asarray(columns[name]))
+        h.update(name.encode() + b"\0" + str(arr.dtype).encode() + b"\0")
+        h.update(arr.tobytes() if arr.dtype != object else repr(arr.tolist()).encode())
+    return h.hexdigest()
+
+
+def _table_columns(table: pa.Table) -> dict[str, np.ndarray]:
+    return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def write_chunk(columns: dict[str, np.ndarray], path: Path) -> None:
+    """A checkpoint chunk: Parquet (atomic) with the columns' sha256 in its metadata."""
+    table = pa.table(columns)
+    digest = columns_digest(_table_columns(table))  # as they read back
+    table = table.replace_schema_metadata({CHECKSUM_KEY: digest.encode()})
+    _atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def read_chunk(path: Path, episodes: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The columns of a checkpoint chunk that holds exactly ``episodes`` (i64[n], the episode
+    column in row order) with an intact checksum; None (after saying why on stderr) for a chunk
+    that is unreadable, truncated, rewritten or of other episodes, so that it is recomputed."""
+    try:
+        table = pq.read_table(path)
+        cols = _table_columns(table)
+        stored = (table.schema.metadata or {}).get(CHECKSUM_KEY, b"").decode()
+        if stored != columns_digest(cols):
+            why = "its checksum does not match its rows"
+        elif not np.array_equal(np.asarray(cols.get("episode")), np.asarray(episodes)):
+            why = f"it does not hold episodes {int(episodes[0])}..{int(episodes[-1])}"
+        else:
+            return cols
+    except (OSError, pa.ArrowException) as exc:
+        why = f"it cannot be read ({exc})"
+    print(f"jaxsearch: checkpoint {path} is damaged ({why}): computing it again", file=sys.stderr)
+    return None
+
+
+def package_version() -> str:
+    """The installed jaxsearch version ("unknown" when run from a source tree)."""
+    try:
+        from importlib.metadata import version
+
+        return version("jaxsearch")
+    except Exception:  # pragma: no cover - not installed as a package
+        return "unknown"
+
+
 def read_table(path: Path) -> dict[str, np.ndarray]:
     """Columns of a results Parquet or CSV file."""
     path = Path(path)
@@ -106,7 +163,7 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
         table = pacsv.read_csv(path)
     else:
         table = pq.read_table(path)
-    return {name: table.column(name).to_numpy() for name in table.column_names}
+    return _table_columns(table)
 
 
 def run_metadata(**extra: Any) -> dict[str, Any]:
@@ -121,12 +178,7 @@ def run_metadata(**extra: Any) -> dict[str, Any]:
         "numpy": np.__version__,
         "devices": [str(d) for d in jax.devices()],
     }
-    try:
-        from importlib.metadata import version
-
-        meta["jaxsearch"] = version("jaxsearch")
-    except Exception:  # pragma: no cover - not installed as a package
-        meta["jaxsearch"] = "unknown"
+    meta["jaxsearch"] = package_version()
     meta.update(extra)
     return meta
 
@@ -140,6 +192,11 @@ def open_checkpoints(folder: Path, fingerprint: dict[str, Any], resume: bool) ->
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     fp_path = folder / "run.json"
+    if not fp_path.exists() and any(folder.glob("*.parquet")):
+        raise FileExistsError(
+            f"{folder} holds chunk files but no run.json: they may be of another run; "
+            "choose another output or remove the folder"
+        )
     if fp_path.exists():
         old = json.loads(fp_path.read_text())
         if not resume:
@@ -147,10 +204,12 @@ def open_checkpoints(folder: Path, fingerprint: dict[str, Any], resume: bool) ->
                 f"{folder} holds chunks of an earlier run; pass --resume to continue "
                 "or choose another output"
             )
-        if old != json.loads(json.dumps(fingerprint)):
+        new = json.loads(json.dumps(fingerprint, default=str))
+        if old != new:
+            differ = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
             raise ValueError(
-                f"cannot resume: {fp_path} was written by a run with other scene/seed/config/"
-                "params/chunk; use a fresh output"
+                f"cannot resume: {fp_path} was written by a run with other "
+                f"{', '.join(differ)}; use a fresh output"
             )
     else:
         write_json(fingerprint, fp_path)

@@ -86,6 +86,7 @@ def run_table1(
     base = rendered_params().replace(theta_move=theta_move)
     fingerprint = {
         "experiment": "table1",
+        "version": results.package_version(),
         "scenes": list(scenes),
         "episodes": episodes,
         "seed": seed,
@@ -104,8 +105,10 @@ def run_table1(
         for start in range(0, episodes, chunk):
             path = chunks / f"{scene}-{start:09d}.parquet"
             n = min(chunk, episodes - start)
-            if path.exists():
-                parts.append(results.read_table(path))
+            ids = np.tile(np.arange(start, start + n, dtype=np.int64), 2)  # off, then on
+            done = results.read_chunk(path, ids) if path.exists() else None
+            if done is not None:
+                parts.append(done)
                 bar.update(2 * n)
                 continue
             if search is None:
@@ -121,7 +124,7 @@ def run_table1(
                 rows.append({k: v[:n] for k, v in cols.items()})
                 bar.update(n)
             part = results.concat_columns(rows)
-            results.write_parquet(part, path)
+            results.write_chunk(part, path)
             parts.append(part)
     bar.close()
     cols = results.concat_columns(parts)

@@ -43,3 +43,45 @@ def test_table1_refuses_a_scene_named_twice(capsys, tmp_path):
     code, err = run_cli(args, capsys)
     assert code == 2 and "office1 given more than once" in err
     assert not (tmp_path / "t1").exists()  # refused before any work
+
+
+def _run(world, config, n, folder, resume=False, seed=0):
+    from jaxsearch.config import Params
+    from jaxsearch.montecarlo import run_monte_carlo
+
+    return run_monte_carlo(
+        world, config, Params(), n, seed, chunk=4, checkpoint_dir=folder, resume=resume,
+        progress=False,
+    )  # fmt: skip
+
+
+def test_resume_refuses_another_episode_count_and_names_it(coarse_room, coarse_config, tmp_path):
+    _run(coarse_room, coarse_config, 6, tmp_path / "c")
+    with pytest.raises(ValueError, match=r"cannot resume: .* other episodes; use a fresh"):
+        _run(coarse_room, coarse_config, 8, tmp_path / "c", resume=True)
+
+
+def test_a_damaged_chunk_is_computed_again_not_trusted(
+    coarse_room, coarse_config, tmp_path, capsys
+):
+    from jaxsearch import results
+
+    want = _run(coarse_room, coarse_config, 12, tmp_path / "c")
+    chunk = tmp_path / "c" / "chunk-000000004.parquet"
+    cols = results.read_table(chunk)
+    results.write_parquet({k: v[:2] for k, v in cols.items()}, chunk)  # 2 of its 4 rows
+    (tmp_path / "c" / "chunk-000000008.parquet").write_bytes(b"not parquet")
+    capsys.readouterr()
+    got = _run(coarse_room, coarse_config, 12, tmp_path / "c", resume=True)
+    err = capsys.readouterr().err
+    assert "chunk-000000004.parquet is damaged (its checksum" in err
+    assert "chunk-000000008.parquet is damaged (it cannot be read" in err
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
+def test_chunks_without_their_run_record_are_not_reused(coarse_room, coarse_config, tmp_path):
+    _run(coarse_room, coarse_config, 8, tmp_path / "c", seed=1)
+    (tmp_path / "c" / "run.json").unlink()
+    with pytest.raises(FileExistsError, match="chunk files but no run.json"):
+        _run(coarse_room, coarse_config, 8, tmp_path / "c", seed=2)
