@@ -23,7 +23,11 @@ Launching several processes, e.g. under SLURM (one task per host)::
 from __future__ import annotations
 
 import functools
+import json
 import os
+import socket
+import sys
+import time
 from pathlib import Path
 
 import jax
@@ -97,12 +101,20 @@ def initialize_distributed(
     coordinator: str | None = None,
     num_processes: int | None = None,
     process_id: int | None = None,
+    timeout_s: int = 120,
 ) -> tuple[int, int]:
     """``jax.distributed.initialize`` from arguments or the ``JAXSEARCH_COORDINATOR`` /
     ``JAXSEARCH_NUM_PROCESSES`` / ``JAXSEARCH_PROCESS_ID`` variables; returns (process id,
-    process count).  Without a coordinator it does nothing and returns (0, 1)."""
+    process count).  Without a coordinator it does nothing and returns (0, 1), and a process
+    count or id given without one is refused.  It says on stderr what it waits for, and gives
+    up after ``timeout_s`` seconds with an error naming the coordinator."""
     coordinator = coordinator or os.environ.get("JAXSEARCH_COORDINATOR")
     if not coordinator:
+        if num_processes is not None or process_id is not None:
+            raise ConfigError(
+                "--num-processes / --process-id need --coordinator host:port (process 0's "
+                "address); without one the run is a single process"
+            )
         return 0, 1
     try:
         n = int(
@@ -111,10 +123,43 @@ def initialize_distributed(
         k = int(process_id if process_id is not None else os.environ["JAXSEARCH_PROCESS_ID"])
     except KeyError as exc:
         raise ConfigError(f"a coordinator is set but {exc.args[0]} is not") from exc
-    if not 0 <= k < n:
+    if n < 1 or not 0 <= k < n:
         raise ConfigError(f"process id {k} not in [0, {n - 1}] for {n} processes")
-    jax.distributed.initialize(coordinator_address=coordinator, num_processes=n, process_id=k)
+    print(
+        f"process {k} of {n}: waiting for all {n} processes at the coordinator {coordinator} "
+        f"(up to {timeout_s} s)",
+        file=sys.stderr,
+        flush=True,
+    )
+    if k > 0:  # JAX aborts the process when it cannot reach the coordinator: look first
+        _wait_for_coordinator(coordinator, timeout_s)
+    jax.distributed.initialize(
+        coordinator_address=coordinator,
+        num_processes=n,
+        process_id=k,
+        initialization_timeout=timeout_s,
+    )
     return jax.process_index(), jax.process_count()
+
+
+def _wait_for_coordinator(address: str, timeout_s: float) -> None:
+    """Return once a TCP connection to ``address`` (host:port) opens; ConfigError naming it
+    after ``timeout_s`` seconds of refusals."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(f"--coordinator {address!r}: give host:port")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            socket.create_connection((host, int(port)), timeout=1.0).close()
+            return
+        except OSError as exc:
+            if time.monotonic() >= deadline:
+                raise ConfigError(
+                    f"the coordinator {address} did not answer within {timeout_s} s ({exc}); "
+                    "start process 0 there first, or check the address"
+                ) from exc
+            time.sleep(0.5)
 
 
 def process_slice(num_episodes: int, process_id: int, num_processes: int) -> tuple[int, int]:
@@ -129,25 +174,64 @@ def part_path(out: str | Path, process_id: int, num_processes: int) -> Path:
     return out.with_name(f"{out.stem}.part-{process_id:05d}-of-{num_processes:05d}{out.suffix}")
 
 
+# what must be equal in every part's record for the parts to be one run
+RUN_IDENTITY = ("command", "mode", "scene", "episodes", "seed", "config", "params", "policy")
+
+
+def _part_record(part: Path) -> dict:
+    """The JSON record ``jaxsearch run`` wrote beside a part (ConfigError naming what lacks)."""
+    if not part.is_file():
+        raise ConfigError(f"merge: {part} not found")
+    record = part.with_suffix(".json")
+    try:
+        meta = json.loads(record.read_text())
+        meta["process"]["id"], meta["process"]["count"]  # noqa: B018 (present)
+        return meta
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(
+            f"merge: {part} has no readable run record {record.name} beside it ({exc}); merge "
+            "takes the part files of one jaxsearch run with --num-processes"
+        ) from exc
+
+
 def merge_parts(parts: list[str | Path], out: str | Path) -> dict[str, np.ndarray]:
-    """Join per-process result files into one, in episode order; checks that no episode is
-    missing or repeated."""
+    """Join the per-process result files of one multi-process run into one, in episode order.
+
+    Refused (ConfigError) unless every part of the run is given once, the parts' records agree
+    on what determines the rows (:data:`RUN_IDENTITY`), and each part holds exactly its own
+    episodes."""
+    out = Path(out)
+    if out.suffix not in (".parquet", ".csv"):
+        raise ConfigError(f"merge: --out {out}: use a .parquet or .csv file name")
     if not parts:
         raise ConfigError("merge: no part files given")
-    cols = results.concat_columns([results.read_table(p) for p in sorted(map(Path, parts))])
+    paths = [Path(p) for p in parts]
+    metas = [_part_record(p) for p in paths]
+    count = metas[0]["process"]["count"]
+    for path, meta in zip(paths, metas, strict=True):
+        differ = [k for k in RUN_IDENTITY if meta.get(k) != metas[0].get(k)]
+        if differ or meta["process"]["count"] != count:
+            what = ", ".join(differ) or "process count"
+            raise ConfigError(f"merge: {path} is of another run than {paths[0]} (its {what})")
+    ids = sorted(m["process"]["id"] for m in metas)
+    if ids != list(range(count)):
+        missing = sorted(set(range(count)) - set(ids))
+        twice = sorted({i for i in ids if ids.count(i) > 1})
+        raise ConfigError(
+            f"merge: the run has {count} parts; missing {missing or 'none'}, "
+            f"given more than once {twice or 'none'}"
+        )
+    tables = []
+    for path, meta in zip(paths, metas, strict=True):
+        cols = results.read_table(path)
+        first, n = meta["process"]["first_episode"], meta["process"]["episodes"]
+        if not np.array_equal(cols.get("episode"), np.arange(first, first + n)):
+            raise ConfigError(f"merge: {path} does not hold its episodes {first}..{first + n - 1}")
+        tables.append(cols)
+    cols = results.concat_columns(tables)
     order = np.argsort(cols["episode"], kind="stable")
     cols = {k: v[order] for k, v in cols.items()}
-    ep = cols["episode"]
-    if len(ep) and (np.any(np.diff(ep) != 1)):
-        raise ConfigError(
-            f"merge: the parts do not hold one contiguous run of episodes ({len(ep)} rows, "
-            f"episodes {ep.min()}..{ep.max()})"
-        )
-    out = Path(out)
-    if out.suffix == ".csv":
-        results.write_csv(cols, out)
-    else:
-        results.write_parquet(cols, out)
+    (results.write_csv if out.suffix == ".csv" else results.write_parquet)(cols, out)
     return cols
 
 

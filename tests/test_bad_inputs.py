@@ -85,3 +85,27 @@ def test_chunks_without_their_run_record_are_not_reused(coarse_room, coarse_conf
     (tmp_path / "c" / "run.json").unlink()
     with pytest.raises(FileExistsError, match="chunk files but no run.json"):
         _run(coarse_room, coarse_config, 8, tmp_path / "c", seed=2)
+
+
+def test_process_flags_without_a_coordinator_are_refused(capsys, tmp_path):
+    args = ["run", "--scene", "room", "--num-processes", "2", "--process-id", "1"]
+    code, err = run_cli(args + ["--out", str(tmp_path / "o.parquet")], capsys)
+    assert code == 2 and "need --coordinator" in err
+
+
+def test_an_unreachable_coordinator_fails_with_its_address_not_a_hang(tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cmd = [sys.executable, "-m", "jaxsearch.cli", "run", "--scene", "room", "--voxel-mm", "100",
+           "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", "1",
+           "--coordinator-timeout", "5", "--out", str(tmp_path / "o.parquet")]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert f"waiting for all 2 processes at the coordinator 127.0.0.1:{port}" in proc.stderr
+    assert f"the coordinator 127.0.0.1:{port} did not answer within 5 s" in proc.stderr
+    assert "Traceback" not in proc.stderr

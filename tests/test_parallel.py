@@ -138,8 +138,16 @@ def test_two_process_distributed_run_merges_to_the_one_process_result(tmp_path):
     assert set(one) == set(merged)
     for k in one:
         np.testing.assert_array_equal(one[k], merged[k], err_msg=k)
-    with pytest.raises(ConfigError, match="contiguous"):
+    with pytest.raises(ConfigError, match=r"missing \[1\], given more than once \[0\]"):
         parallel.merge_parts([parts[0], parts[0]], tmp_path / "bad.parquet")
+    with pytest.raises(ConfigError, match=r"missing \[1\]"):
+        parallel.merge_parts([parts[0]], tmp_path / "bad.parquet")
+    with pytest.raises(ConfigError, match="use a .parquet or .csv"):
+        parallel.merge_parts(parts, tmp_path / "merged.txt")
+    with pytest.raises(ConfigError, match="not found"):
+        parallel.merge_parts([tmp_path / "nothing.parquet"], tmp_path / "bad.parquet")
+    with pytest.raises(ConfigError, match=r"is of another run .*\(its process count\)"):
+        parallel.merge_parts([parts[0], single], tmp_path / "bad.parquet")
 
 
 def test_slots_for_memory_grows_with_the_budget():

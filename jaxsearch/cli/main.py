@@ -58,6 +58,12 @@ def _add_run(sub) -> None:
         "--devices", type=int, default=None, help="local devices to split episodes over (all)"
     )
     par.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process)")
+    par.add_argument(
+        "--coordinator-timeout",
+        type=int,
+        default=120,
+        help="seconds to wait for every process at the coordinator (default 120)",
+    )
     par.add_argument("--num-processes", type=int, default=None)
     par.add_argument("--process-id", type=int, default=None)
     speed = run.add_argument_group("scoring (speed; the same decisions up to rounding)")

@@ -95,7 +95,9 @@ def cmd_run(a: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
     check_seed(a.seed)  # the seed's range, before any work
     # before anything touches a JAX backend (jax.distributed requires it)
-    rank, procs = parallel.initialize_distributed(a.coordinator, a.num_processes, a.process_id)
+    rank, procs = parallel.initialize_distributed(
+        a.coordinator, a.num_processes, a.process_id, a.coordinator_timeout
+    )
     run = set_up_run(a)
     world, config = run.world, run.config
     print(
