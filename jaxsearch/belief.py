@@ -6,12 +6,46 @@ probability, so storing it would only cost bandwidth.  :func:`to_grid` scatters 
 grid for display.  ``bayes_update`` works on any shape.
 
 Invariant: p >= 0, p_out >= 0, sum(p) + p_out = 1.
+
+Called eagerly on concrete arrays, the updates check their arguments on the host (shapes,
+ranges, a normalizer above zero) and raise :class:`~jaxsearch.errors.ConfigError` naming the
+argument; under ``jit`` (the search loop) they check nothing and cost nothing extra.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch.errors import ConfigError
+
+
+def _concrete(*xs) -> bool:
+    return not any(isinstance(x, jax.core.Tracer) for x in xs)
+
+
+def _check_values(fn: str, name: str, x, lo: float, hi: float | None = None) -> None:
+    """ConfigError unless every value of concrete ``x`` is finite and in [lo, hi]."""
+    a = np.asarray(x, np.float64)
+    top = np.inf if hi is None else hi
+    if a.size and (not np.all(np.isfinite(a)) or a.min() < lo or a.max() > top):
+        span = f"[{np.nanmin(a):.4g}, {np.nanmax(a):.4g}]" if np.any(np.isfinite(a)) else "NaN"
+        allowed = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+        raise ConfigError(f"{fn}: {name} spans {span}; allowed finite values in {allowed}")
+
+
+def _check_update(fn: str, p, p_out, other, other_name: str, hi: float | None) -> None:
+    """The host-side checks of an eager update (see the module docstring)."""
+    if np.shape(other) != np.shape(p):
+        raise ConfigError(
+            f"{fn}: {other_name} has shape {np.shape(other)}, p {np.shape(p)}; they must match"
+        )
+    if np.ndim(p_out) != 0:
+        raise ConfigError(f"{fn}: p_out must be a scalar, got shape {np.shape(p_out)}")
+    _check_values(fn, "p", p, 0.0)
+    _check_values(fn, "p_out", p_out, 0.0, 1.0)
+    _check_values(fn, other_name, other, 0.0, hi)
 
 
 def uniform_prior(num_voxels: int, p_out: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -41,8 +75,16 @@ def bayes_update(
     Returns:
         (p', p'_out) with the shapes of the inputs.
     """
+    eager = _concrete(p, p_out, b, norm)
+    if eager:
+        _check_update("bayes_update", p, p_out, b, "b", 1.0)
     miss = p * (1.0 - b)
     norm = miss_normalizer(p, p_out, b) if norm is None else norm
+    if eager and not float(norm) > 0.0:
+        raise ConfigError(
+            "bayes_update: the look leaves no mass (p_out + sum p (1 - b) = 0: b = 1 wherever "
+            "p > 0 and p_out = 0), so eq. (2) is 0 / 0"
+        )
     return miss / norm, p_out / norm
 
 
@@ -93,6 +135,9 @@ def saliency_update(
         p: f32[...] belief; p_out: f32[]; saliency: f32[...] (shape of p) s(c) in [0, 1];
         kappa: f32[] >= 0.  kappa = 0 or s = 0 everywhere leaves the belief unchanged.
     """
+    if _concrete(p, p_out, saliency, kappa):
+        _check_update("saliency_update", p, p_out, saliency, "saliency", 1.0)
+        _check_values("saliency_update", "kappa", kappa, 0.0)
     raised = p * (1.0 + kappa * saliency)
     norm = p_out + jnp.sum(raised)
     return raised / norm, p_out / norm
@@ -111,8 +156,6 @@ def total_mass(p: jax.Array, p_out: jax.Array) -> jax.Array:
 
 def check_belief(p: jax.Array, p_out: jax.Array, atol: float = 1e-4) -> None:
     """Raise ValueError (host side) when a concrete belief breaks the invariants."""
-    import numpy as np
-
     p_h, po_h = np.asarray(p), float(np.asarray(p_out))
     if not (np.all(np.isfinite(p_h)) and np.isfinite(po_h)):
         raise ValueError("belief contains NaN or inf")

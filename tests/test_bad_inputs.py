@@ -109,3 +109,32 @@ def test_an_unreachable_coordinator_fails_with_its_address_not_a_hang(tmp_path):
     assert f"waiting for all 2 processes at the coordinator 127.0.0.1:{port}" in proc.stderr
     assert f"the coordinator 127.0.0.1:{port} did not answer within 5 s" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "p, p_out, b, match",
+    [
+        ([0.5, 0.4], 0.1, [1.2, 0.0], r"bayes_update: b spans \[0, 1.2\]; allowed finite values"),
+        ([0.5, -0.1], 0.6, [0.2, 0.0], r"bayes_update: p spans \[-0.1, 0.5\]"),
+        ([0.5, np.nan], 0.1, [0.2, 0.0], r"bayes_update: p spans .*allowed finite"),
+        ([0.5, 0.4], 0.1, [[0.2], [0.1]], r"b has shape \(2, 1\), p \(2,\); they must match"),
+        ([0.5, 0.5], 0.0, [1.0, 1.0], r"the look leaves no mass .* 0 / 0"),
+        ([0.5, 0.4], [0.1], [0.2, 0.1], r"p_out must be a scalar"),
+    ],
+)
+def test_an_eager_bayes_update_checks_its_arguments(p, p_out, b, match):
+    from jaxsearch.belief import bayes_update
+
+    with pytest.raises(ConfigError, match=match):
+        bayes_update(np.asarray(p, np.float32), np.asarray(p_out, np.float32), np.asarray(b))
+
+
+def test_a_jitted_update_checks_nothing_and_an_eager_valid_one_agrees():
+    from jaxsearch.belief import bayes_update, saliency_update
+
+    p, b = np.array([0.5, 0.4], np.float32), np.array([0.2, 0.0], np.float32)
+    eager = bayes_update(p, np.float32(0.1), b)
+    jitted = jax.jit(bayes_update)(p, np.float32(0.1), b)
+    np.testing.assert_allclose(eager[0], jitted[0], rtol=1e-6)
+    with pytest.raises(ConfigError, match="saliency_update: kappa spans"):
+        saliency_update(p, np.float32(0.1), np.zeros(2, np.float32), np.float32(-1.0))
