@@ -526,3 +526,22 @@ def test_order_statistic_gradient_goes_to_the_element_selected():
         want = np.zeros(50)
         want[int(np.argsort(np.asarray(x))[37])] = 1.0
         np.testing.assert_array_equal(g, want)
+
+
+@pytest.mark.parametrize("gray", [0.0, 0.37, 1.0])
+def test_a_featureless_frame_has_no_salient_pixels(gray):
+    """A constant frame's responses differ only by rounding: AIM is flat (JAX and the NumPy
+    reference), and no pixel is salient; one bright square in it is."""
+    filters = load_basis()[0]
+    frame = np.full((40, 48, 3), gray, np.float32)
+    aim = np.asarray(aim_saliency(frame, filters))
+    assert np.ptp(aim) == 0.0
+    assert np.ptp(reference.aim(frame.astype(np.float64), filters, 64, 3.0)) == 0.0
+    att = Attention(np.full((8, 8, 3), [0.8, 0.1, 0.1], np.float32))
+    maps = att.maps(jnp.asarray(frame)[None], AttentionParams())
+    assert not np.asarray(maps.salient).any() and not np.asarray(maps.mask).any()
+    square = frame.copy()
+    square[16:24, 20:28] = 1.0 - gray if gray != 0.37 else 0.9
+    salient = np.asarray(att.maps(jnp.asarray(square)[None], AttentionParams()).salient[0])
+    ys, xs = np.nonzero(salient > 0)
+    assert len(ys) and 8 <= ys.mean() <= 32 and 12 <= xs.mean() <= 36  # around the square

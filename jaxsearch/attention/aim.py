@@ -70,12 +70,24 @@ PACKED_RUN = 240
 """Pixels per run of the "packed" histogram: a run's count of one bin must fit 8 bits."""
 
 
+FLAT_RTOL, FLAT_ATOL = 1e-4, 1e-6
+"""A set of values whose spread is at most FLAT_RTOL (|min| + |max|) + FLAT_ATOL counts as
+constant: a featureless image's responses (and AIM maps) differ only by rounding, which the
+histogram and the min-max normalization would otherwise stretch into "structure"."""
+
+
+def is_flat(lo, hi):
+    """Whether values spanning [lo, hi] count as constant (:data:`FLAT_RTOL`)."""
+    return hi - lo <= FLAT_RTOL * (jnp.abs(lo) + jnp.abs(hi)) + FLAT_ATOL
+
+
 def _bin_index(resp: jax.Array, bins: int) -> jax.Array:
     """i32[N, K]: the bin of each response f32[N, K] in its filter's ``bins`` equal bins from
-    the minimum to the maximum."""
+    the minimum to the maximum (all in bin 0 for a filter whose responses are flat)."""
     lo, hi = resp.min(axis=0), resp.max(axis=0)
     span = jnp.maximum(hi - lo, 1e-12)
-    return jnp.clip(jnp.floor((resp - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+    idx = jnp.clip(jnp.floor((resp - lo) / span * bins).astype(jnp.int32), 0, bins - 1)
+    return jnp.where(is_flat(lo, hi), 0, idx)
 
 
 def _counts_scatter(idx: jax.Array, bins: int) -> jax.Array:

@@ -26,14 +26,17 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxsearch.attention.aim import is_flat
 from jaxsearch.config import AttentionParams
 
 
 def normalize(maps: jax.Array) -> jax.Array:
-    """Min-max normalization of each f32[..., H, W] map to [0, 1] (a constant map gives 0)."""
+    """Min-max normalization of each f32[..., H, W] map to [0, 1]; a flat map (rounding only,
+    :func:`jaxsearch.attention.aim.is_flat`) gives 0, not its rounding noise stretched."""
     lo = jnp.min(maps, axis=(-2, -1), keepdims=True)
     hi = jnp.max(maps, axis=(-2, -1), keepdims=True)
-    return (maps - lo) / jnp.maximum(hi - lo, 1e-12)
+    out = (maps - lo) / jnp.maximum(hi - lo, 1e-12)
+    return jnp.where(is_flat(lo, hi), 0.0, out)
 
 
 def _sortable(x: jax.Array) -> jax.Array:

@@ -30,6 +30,11 @@ def correlate(image: np.ndarray, filters: np.ndarray) -> np.ndarray:
     return np.einsum("hwijc,kijc->hwk", windows, filters.astype(np.float64))
 
 
+def flat(lo: float, hi: float) -> bool:
+    """Values spanning [lo, hi] count as constant: spread <= 1e-4 (|lo| + |hi|) + 1e-6."""
+    return hi - lo <= 1e-4 * (abs(lo) + abs(hi)) + 1e-6
+
+
 def aim(image: np.ndarray, filters: np.ndarray, bins: int, blur_sigma_px: float) -> np.ndarray:
     """AIM's self-information f64[H, W] (nats), blurred: np.histogram density per filter."""
     resp = correlate(image, filters)
@@ -37,6 +42,8 @@ def aim(image: np.ndarray, filters: np.ndarray, bins: int, blur_sigma_px: float)
     info = np.zeros((h, w))
     for f in range(k):
         v = resp[..., f]
+        if flat(v.min(), v.max()):  # one bin: no information
+            continue
         counts, edges = np.histogram(v, bins=bins, range=(v.min(), v.max()))
         idx = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
         info -= np.log(counts[idx] / v.size)
@@ -69,7 +76,8 @@ def backproject(image: np.ndarray, hist: np.ndarray, dark: float) -> np.ndarray:
 
 def fuse(aim_map: np.ndarray, hb: np.ndarray, quantile: float, w_aim: float, w_hb: float):
     """(conspicuity, hard mask, salient) of one frame, written out."""
-    a = (aim_map - aim_map.min()) / max(aim_map.max() - aim_map.min(), 1e-12)
+    lo, hi = aim_map.min(), aim_map.max()
+    a = np.zeros_like(aim_map) if flat(lo, hi) else (aim_map - lo) / max(hi - lo, 1e-12)
     mask = (a > np.quantile(a, quantile)).astype(float)
     consp = w_aim * a + w_hb * hb * mask
     return consp, mask, consp * mask
