@@ -138,3 +138,24 @@ def test_a_jitted_update_checks_nothing_and_an_eager_valid_one_agrees():
     np.testing.assert_allclose(eager[0], jitted[0], rtol=1e-6)
     with pytest.raises(ConfigError, match="saliency_update: kappa spans"):
         saliency_update(p, np.float32(0.1), np.zeros(2, np.float32), np.float32(-1.0))
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--pose", "nan", "nan", "nan"], "--pose: nan is not a finite number"),
+        (["--pan", "inf"], "--pan: inf is not a finite number"),
+        (["--pose", "50", "1", "0"], "--pose 50.0 1.0: outside the scene's region"),
+        (["--size", "4", "4"], "--size 4 4: width and height must be >= 8"),
+    ],
+)
+def test_render_refuses_a_pose_it_cannot_render(extra, message, capsys, tmp_path):
+    code, err = run_cli(
+        ["render", "--scene", "room", "--out", str(tmp_path / "f.png"), *extra], capsys
+    )
+    assert code == 2 and message in err and not (tmp_path / "f.png").exists()
+
+
+def test_render_refuses_an_output_it_cannot_write_before_rendering(capsys, tmp_path):
+    code, err = run_cli(["render", "--scene", "room", "--out", str(tmp_path / "f.txt")], capsys)
+    assert code == 2 and "use a .png file name" in err

@@ -55,18 +55,31 @@ def cmd_render(a: argparse.Namespace) -> int:
     from jaxsearch.render import Renderer, frame_images
     from jaxsearch.scenes import resolve
 
+    out = Path(a.out)
+    if out.suffix.lower() != ".png":
+        raise ConfigError(f"--out {out}: use a .png file name (the depth is a 16-bit PNG)")
+    values = [("--pan", a.pan), ("--tilt", a.tilt)] + [("--pose", v) for v in a.pose or ()]
+    for flag, v in values:
+        if not math.isfinite(v):
+            raise ConfigError(f"{flag}: {v} is not a finite number")
+    if a.width < 8 or a.height < 8:
+        raise ConfigError(f"--size {a.width} {a.height}: width and height must be >= 8 pixels")
     scene = resolve(a.scene)
+    if a.pose is not None:
+        lo, hi = scene.region_lo, scene.region_hi
+        if not (lo[0] <= a.pose[0] <= hi[0] and lo[1] <= a.pose[1] <= hi[1]):
+            raise ConfigError(
+                f"--pose {a.pose[0]} {a.pose[1]}: outside the scene's region x in "
+                f"[{lo[0]}, {hi[0]}], y in [{lo[1]}, {hi[1]}] m"
+            )
     if a.pose is None:
         lo, hi = np.array(scene.region_lo), np.array(scene.region_hi)
         x, y, yaw = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0
     else:
         x, y, yaw = a.pose[0], a.pose[1], math.radians(a.pose[2])
-    if a.width < 8 or a.height < 8:
-        raise ConfigError(f"--size {a.width} {a.height}: width and height must be >= 8 pixels")
     renderer = Renderer(scene, a.width, a.height)
     frame = renderer.render(x, y, yaw, math.radians(a.pan), math.radians(a.tilt))
     color, depth = frame_images(frame)
-    out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     depth_path = out.with_name(out.stem + "_depth" + out.suffix)
     if not (cv2.imwrite(str(out), color) and cv2.imwrite(str(depth_path), depth)):
