@@ -203,6 +203,7 @@ def merge_parts(parts: list[str | Path], out: str | Path) -> dict[str, np.ndarra
     out = Path(out)
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"merge: --out {out}: use a .parquet or .csv file name")
+    results.check_writable(out)
     if not parts:
         raise ConfigError("merge: no part files given")
     paths = [Path(p) for p in parts]

@@ -79,6 +79,9 @@ def run_table1(
     if repeated:  # the same placements again: every pair would count twice
         raise ValueError(f"scenes: {', '.join(repeated)} given more than once; name each once")
     check_seed(seed)  # the seed's range, before any work
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise ValueError(f"--out {out_dir}: is a file; give a folder")
+    results.check_writable(Path(out_dir) / "episodes.parquet")
     out = Path(out_dir)
     chunk = min(chunk, episodes)
     config = StaticConfig(max_actions=max_actions, position_spacing_m=position_spacing_m)

@@ -159,3 +159,27 @@ def test_render_refuses_a_pose_it_cannot_render(extra, message, capsys, tmp_path
 def test_render_refuses_an_output_it_cannot_write_before_rendering(capsys, tmp_path):
     code, err = run_cli(["render", "--scene", "room", "--out", str(tmp_path / "f.txt")], capsys)
     assert code == 2 and "use a .png file name" in err
+
+
+@pytest.mark.parametrize("where", ["under_a_file", "a_directory"])
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(where, capsys, tmp_path):
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "dir.parquet").mkdir()
+    out = tmp_path / "file" / "o.parquet" if where == "under_a_file" else tmp_path / "dir.parquet"
+    args = ["run", "--scene", "room", "--voxel-mm", "100", "--episodes", "2", "--out", str(out)]
+    code, err = run_cli(args, capsys)
+    assert code == 2 and ("is a file, not a folder" in err or "is a directory" in err)
+    assert "scene room" not in err  # refused before the world was built
+
+
+def test_results_are_written_with_the_users_umask(tmp_path):
+    import os
+
+    from jaxsearch import results
+
+    old = os.umask(0o022)
+    try:
+        results.write_json({"a": 1}, tmp_path / "r.json")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "r.json").stat().st_mode & 0o777 == 0o644

@@ -58,6 +58,9 @@ def cmd_render(a: argparse.Namespace) -> int:
     out = Path(a.out)
     if out.suffix.lower() != ".png":
         raise ConfigError(f"--out {out}: use a .png file name (the depth is a 16-bit PNG)")
+    from jaxsearch.results import check_writable
+
+    check_writable(out)
     values = [("--pan", a.pan), ("--tilt", a.tilt)] + [("--pose", v) for v in a.pose or ()]
     for flag, v in values:
         if not math.isfinite(v):

@@ -94,6 +94,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
     check_seed(a.seed)  # the seed's range, before any work
+    results.check_writable(out)
     # before anything touches a JAX backend (jax.distributed requires it)
     rank, procs = parallel.initialize_distributed(
         a.coordinator, a.num_processes, a.process_id, a.coordinator_timeout
