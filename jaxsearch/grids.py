@@ -16,20 +16,26 @@ from jaxsearch.config import StaticConfig
 __all__ = ["admissible_mask", "floor_map", "inflate", "lattice_cells"]
 
 
-def admissible_mask(occupancy: np.ndarray, voxel_size: float, config: StaticConfig) -> np.ndarray:
-    """Target-admissible voxels bool[X, Y, Z]: free, centre within the height band, and resting
-    on a supporting surface (occupied voxel or the floor) at most ``support_band_m`` below."""
+def admissible_mask(
+    occupancy: np.ndarray, voxel_size: float, config: StaticConfig, origin_z: float = 0.0
+) -> np.ndarray:
+    """Target-admissible voxels bool[X, Y, Z]: free, centre above the floor and within the
+    height band, and resting on a supporting surface (an occupied voxel, or the floor at world
+    z = 0) at most ``support_band_m`` below.  ``origin_z`` (m) is the world height of the grid's
+    bottom face: a region may start below the floor, whose voxels then hold no target."""
     _, _, nz = occupancy.shape
     z_idx = np.arange(nz)
-    # highest occupied index strictly below each voxel (-1 = the floor)
+    # highest occupied index strictly below each voxel (-1 = none: the floor)
     occ_idx = np.where(occupancy, z_idx[None, None, :], -1)
     below = np.maximum.accumulate(occ_idx, axis=2)
     below = np.concatenate([np.full(below.shape[:2] + (1,), -1), below[:, :, :-1]], axis=2)
-    support_top = (below + 1) * voxel_size  # height of the surface under each voxel
-    center_z = (z_idx + 0.5) * voxel_size
+    # height of the surface under each voxel: the highest obstacle top below it, or the floor
+    # (z = 0) when that is higher (nothing under the floor holds a target up)
+    support_top = np.maximum(np.where(below >= 0, origin_z + (below + 1) * voxel_size, 0.0), 0.0)
+    center_z = origin_z + (z_idx + 0.5) * voxel_size
     gap = center_z[None, None, :] - support_top
     lo, hi = config.target_height_band_m
-    band = (center_z >= lo) & (center_z <= hi)
+    band = (center_z >= lo) & (center_z <= hi) & (center_z > 0.0)
     return ~occupancy & (gap <= config.support_band_m + 1e-9) & band[None, None, :]
 
 
@@ -48,14 +54,16 @@ def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
 
 
 def floor_map(
-    occupancy: np.ndarray, voxel_size: float, config: StaticConfig
+    occupancy: np.ndarray, voxel_size: float, config: StaticConfig, origin_z: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """(free bool[X, Y], lattice cells i32[P, 2]): floor cells where the robot's centre may stand
-    and the candidate cells.  A cell is free when no occupied voxel below ``robot_height_m`` has
-    its centre within ``robot_radius_m`` plus half a voxel, so the robot's disc clears every
-    obstacle to within half a voxel (checked analytically in ``scenes.validate``)."""
-    low = int(math.ceil(config.robot_height_m / voxel_size))
-    blocked = occupancy[:, :, :low].any(axis=2)
+    and the candidate cells.  A cell is free when no occupied voxel between the floor (world
+    z = 0; the grid's bottom is at ``origin_z``) and ``robot_height_m`` has its centre within
+    ``robot_radius_m`` plus half a voxel, so the robot's disc clears every obstacle to within
+    half a voxel (checked analytically in ``scenes.validate``)."""
+    first = max(0, int(math.floor(-origin_z / voxel_size + 1e-9)))
+    low = int(math.ceil((config.robot_height_m - origin_z) / voxel_size))
+    blocked = occupancy[:, :, first:low].any(axis=2)
     free = ~inflate(blocked, config.robot_radius_m / voxel_size + 0.5)
     return free, lattice_cells(free, voxel_size, config.position_spacing_m)
 

@@ -105,14 +105,14 @@ def build_world_from_grid(
             f"scene voxel size {voxel_size} m differs from StaticConfig.voxel_size_m = "
             f"{config.voxel_size_m} m"
         )
-    adm = admissible_mask(occupancy, voxel_size, config)
+    adm = admissible_mask(occupancy, voxel_size, config, float(origin[2]))
     adm_index = np.flatnonzero(adm.ravel()).astype(np.int32)
     if adm_index.size == 0:
         raise SceneError(f"scene {name!r} has no target-admissible voxels")
     ijk = np.stack(np.unravel_index(adm_index, occupancy.shape), axis=-1)
     adm_centers = (origin + (ijk + 0.5) * voxel_size).astype(np.float32)
 
-    free, cells = floor_map(occupancy, voxel_size, config)
+    free, cells = floor_map(occupancy, voxel_size, config, float(origin[2]))
     if len(cells) == 0:
         raise SceneError(
             f"scene {name!r} has no free floor for the robot (radius {config.robot_radius_m} m)"

@@ -183,3 +183,24 @@ def test_results_are_written_with_the_users_umask(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "r.json").stat().st_mode & 0o777 == 0o644
+
+
+def test_a_region_that_starts_below_the_floor_places_targets_on_the_floor():
+    """The floor is at world z = 0 whatever the region's bottom: targets rest on it (or on an
+    obstacle), never in the air below it; the robot's floor map ignores what lies below."""
+    from jaxsearch.config import StaticConfig
+    from jaxsearch.world import build_world_from_grid
+
+    cfg = StaticConfig(voxel_size_m=0.1)
+    occ = np.zeros((30, 30, 25), bool)  # z from -0.5 to 2.0 m
+    occ[10:14, 10:14, 5:9] = True  # a 0.4 m box standing on the floor (z 0 .. 0.4)
+    occ[:, :, 0] = True  # solid ground under the floor, 0.4 m down: blocks nothing
+    world = build_world_from_grid(occ, np.array([0.0, 0.0, -0.5]), 0.1, cfg, "pit")
+    z = np.asarray(world.admissible_centers)[:, 2]
+    assert z.min() >= cfg.target_height_band_m[0] - 1e-6 and z.min() > 0
+    on_box = z > 0.4  # the others rest on the floor
+    assert np.all(z[~on_box] <= cfg.support_band_m + 1e-6)
+    assert np.all(z[on_box] <= 0.4 + cfg.support_band_m + 1e-6)
+    assert world.num_positions > 4  # the ground below the floor did not block the robot
+    same = build_world_from_grid(occ[:, :, 5:], np.zeros(3), 0.1, cfg, "flat")
+    np.testing.assert_allclose(np.sort(z), np.sort(np.asarray(same.admissible_centers)[:, 2]))

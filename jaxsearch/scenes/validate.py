@@ -48,7 +48,7 @@ def check_office(
     below = np.array([[x, y, bottom - 0.01]])
     supported = bottom < 1e-6 or any(signed_distance(g, below)[0] < 0 for g in scene.obstacles)
     occ, origin = occupancy_grid(scene, config.voxel_size_m)
-    _, cells = floor_map(occ, config.voxel_size_m, config)
+    _, cells = floor_map(occ, config.voxel_size_m, config, float(origin[2]))
     pos = origin[:2] + (cells + 0.5) * config.voxel_size_m
     heights = np.linspace(0.0, config.robot_height_m, 6)
     clear = []
