@@ -204,3 +204,53 @@ def test_a_region_that_starts_below_the_floor_places_targets_on_the_floor():
     assert world.num_positions > 4  # the ground below the floor did not block the robot
     same = build_world_from_grid(occ[:, :, 5:], np.zeros(3), 0.1, cfg, "flat")
     np.testing.assert_allclose(np.sort(z), np.sort(np.asarray(same.admissible_centers)[:, 2]))
+
+
+@pytest.mark.parametrize(
+    "cfg, message",
+    [
+        ({"scene": "room", "attention": "false", "camera": {"kind": "rgbd"}},
+         "attention: expected bool, got 'false'"),
+        ({"scene": "room", "start_positon": 1, "camera": {"kind": "rgbd"}},
+         "start_positon: unknown key"),
+        ({"scene": "room", "start_position": 1.7, "camera": {"kind": "rgbd"}},
+         "start_position: expected int, got 1.7"),
+        ({"scene": "room", "start_position": -1, "camera": {"kind": "rgbd"}},
+         "start_position = -1; allowed an int >= 0"),
+        ({"scene": "room", "camera": {"kind": "stereo", "left": "0"}},
+         "camera.left: expected int or NoneType, got '0'"),
+        ({"scene": "room", "camera": {"kind": "rgbd", "intrinsics": [500, 500, 80]}},
+         "camera.intrinsics = [500, 500, 80]; expected [fx, fy, cx, cy]"),
+        ({"scene": "room", "camera": {"kind": "usb"}}, "camera.kind = 'usb'; allowed"),
+        ({"camera": {"kind": "rgbd"}}, "needs one of 'scene'"),
+        ([1, 2], "expected an object"),
+    ],
+)  # fmt: skip
+def test_robot_json_is_checked_against_its_schema(cfg, message, capsys, tmp_path):
+    import json
+
+    path = tmp_path / "robot.json"
+    path.write_text(json.dumps(cfg))
+    code, err = run_cli(["robot", "run", "--config", str(path)], capsys)
+    assert code == 2 and message in err, err
+
+
+def test_replay_of_an_empty_session_is_not_a_success(capsys, tmp_path):
+    import json
+
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "session.json").write_text(json.dumps({"scene": "office1"}))
+    (folder / "decisions.jsonl").write_text("")
+    code, err = run_cli(["robot", "replay", str(folder)], capsys)
+    assert code == 2 and "holds no decision: nothing to replay" in err
+
+
+def test_a_session_folder_left_by_a_failed_start_can_be_used_again(tmp_path):
+    from jaxsearch.robot.session import SessionError, SessionLog
+
+    SessionLog(tmp_path / "s", {"scene": "room"})  # failed before its first decision
+    log = SessionLog(tmp_path / "s", {"scene": "room"})  # the retry takes the folder
+    (log.folder / "decisions.jsonl").write_text('{"step": 0}\n')
+    with pytest.raises(SessionError, match="already holds a session"):
+        SessionLog(tmp_path / "s", {"scene": "room"})

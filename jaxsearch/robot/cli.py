@@ -93,7 +93,72 @@ def cmd_replay(a: argparse.Namespace) -> int:
     for step, logged, replayed in report["mismatches"]:
         print(f"step {step}: logged {logged}, replayed {replayed}")
     print(f"{report['matching']} of {report['steps']} decisions match")
+    if report["torn_line"] is not None:
+        print(
+            "the log's last line was torn by an interruption and is not replayed: "
+            f"{report['torn_line'][:120]!r}; the session is incomplete"
+        )
+        return 1
     return 0 if report["matching"] == report["steps"] else 1
+
+
+_NUMBER = (int, float)
+_TOP = {
+    "scene": str,
+    "room": dict,
+    "out": str,
+    "start_position": int,
+    "max_actions": int,
+    "attention": bool,
+    "camera": dict,
+}
+_CAMERA = {
+    "stereo": {
+        "kind": str,
+        "calibration": str,
+        "left": (int, type(None)),
+        "right": (int, type(None)),
+        "side_by_side": (int, type(None)),
+        "max_disparity": int,
+    },
+    "rgbd": {"kind": str, "folder": str, "intrinsics": list, "depth_scale_m": _NUMBER},
+}
+
+
+def _check_fields(where: str, values: dict, schema: dict) -> None:
+    """ConfigError naming the key for an unknown key or a value of the wrong type (a bool is
+    not an int here, nor a string a bool)."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"robot config {where}: expected an object, got {values!r}")
+    for key, value in values.items():
+        if key not in schema:
+            allowed = ", ".join(sorted(schema))
+            raise ConfigError(f"robot config {where}{key}: unknown key; allowed {allowed}")
+        want = schema[key]
+        wrong = not isinstance(value, want) or (want is not bool and isinstance(value, bool))
+        if wrong:
+            name = " or ".join(t.__name__ for t in (want if isinstance(want, tuple) else (want,)))
+            raise ConfigError(f"robot config {where}{key}: expected {name}, got {value!r}")
+
+
+def check_robot_config(cfg) -> dict:
+    """``robot.json``'s values checked against its schema (the module docstring): unknown keys,
+    types and ranges named in a ConfigError; returns ``cfg``."""
+    _check_fields("", cfg, _TOP)
+    if ("scene" in cfg) == ("room" in cfg):
+        raise ConfigError("robot config needs one of 'scene' (name or MJCF path) or 'room'")
+    for key, lo in (("start_position", 0), ("max_actions", 1)):
+        if key in cfg and cfg[key] < lo:
+            raise ConfigError(f"robot config {key} = {cfg[key]}; allowed an int >= {lo}")
+    camera = cfg.get("camera", {})
+    if not isinstance(camera, dict) or camera.get("kind") not in _CAMERA:
+        kind = camera.get("kind") if isinstance(camera, dict) else camera
+        raise ConfigError(f"robot config camera.kind = {kind!r}; allowed 'stereo', 'rgbd'")
+    _check_fields("camera.", camera, _CAMERA[camera["kind"]])
+    intr = camera.get("intrinsics")
+    if intr is not None and (len(intr) != 4 or not all(isinstance(v, _NUMBER) for v in intr)):
+        raise ConfigError(f"robot config camera.intrinsics = {intr!r}; expected [fx, fy, cx, cy]")
+    return cfg
 
 
 def _scene(cfg: dict):
@@ -168,15 +233,16 @@ def cmd_run(a: argparse.Namespace) -> int:
         cfg = json.loads(Path(a.config).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"robot config {a.config}: {exc}") from exc
-    config = StaticConfig(max_actions=int(cfg.get("max_actions", 60)))
-    params = _params(bool(cfg.get("attention", True)))
+    check_robot_config(cfg)
+    config = StaticConfig(max_actions=cfg.get("max_actions", 60))
+    params = _params(cfg.get("attention", True))
     world = voxelize(_scene(cfg), config)
     source = _Primed(_camera(cfg.get("camera", {})))
     rgb, _, intr = source.first  # the first frame fixes the recognizer's size and focal length
     recognizer = Recognizer(RecognizerConfig(), intr, rgb.shape[1], rgb.shape[0])
     attention = Attention(np.load(TEMPLATE_PATH))
     searcher = Searcher(world, config, params, recognizer, attention)
-    start = int(cfg.get("start_position", 0))
+    start = cfg.get("start_position", 0)
     meta = session_meta(
         cfg.get("scene", "room"), config, params, start, driver="console",
         intrinsics=[float(v) for v in intr], robot_config=cfg,

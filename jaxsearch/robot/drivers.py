@@ -212,11 +212,14 @@ def replay(folder: str | Path, progress=None) -> dict[str, Any]:
     """Re-run a recorded session from its stored frames through :func:`run_session` (the
     recording's own loop, with a :class:`ReplayDriver` and no log) and compare every decision
     with the logged one.  Returns {"steps", "matching", "mismatches": [(step, logged,
-    replayed), ...]} (None for a decision one side lacks).  Frames missing or corrupt raise
+    replayed), ...], "torn_line"} (None for a decision one side lacks; the torn last line of an
+    interrupted log, or None).  A log with no decision, and frames missing or corrupt, raise
     SessionError naming the file."""
     log = SessionLog(folder)
     meta = log.meta
     logged = log.decisions()
+    if not logged:
+        raise SessionError(f"{log.folder / 'decisions.jsonl'} holds no decision: nothing to replay")
     try:
         config = config_from_dict(meta["config"])
         params = params_from_dict(meta["params"])
@@ -238,4 +241,5 @@ def replay(folder: str | Path, progress=None) -> dict[str, Any]:
         "steps": len(logged),
         "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
         "mismatches": mismatches,
+        "torn_line": log.torn_line,
     }

@@ -180,8 +180,10 @@ class SessionLog:
     def __init__(self, folder: str | Path, meta: dict[str, Any] | None = None):
         self.folder = Path(folder)
         if meta is not None:
-            if (self.folder / "decisions.jsonl").exists():
+            logged = self.folder / "decisions.jsonl"
+            if logged.exists() and logged.stat().st_size > 0:
                 raise SessionError(f"{self.folder} already holds a session; choose a new folder")
+            # a folder whose session failed before its first decision is taken again
             (self.folder / "frames").mkdir(parents=True, exist_ok=True)
             (self.folder / "belief").mkdir(exist_ok=True)
             _atomic_write(self.folder / "session.json", json.dumps(meta, indent=2).encode())
@@ -242,18 +244,21 @@ class SessionLog:
             os.fsync(fh.fileno())
 
     def decisions(self) -> list[dict[str, Any]]:
-        """The logged decisions; a torn last line (an interrupted write) is dropped."""
+        """The logged decisions; a torn last line (an interrupted write) is dropped and kept in
+        ``self.torn_line`` (None when there is none)."""
         path = self.folder / "decisions.jsonl"
         if not path.exists():
             raise SessionError(f"{path} is missing: not a session folder")
         out = []
+        self.torn_line = None
         lines = path.read_text().splitlines()
         for i, line in enumerate(lines):
             try:
                 out.append(json.loads(line))
             except json.JSONDecodeError as exc:
                 if i == len(lines) - 1:
-                    break  # torn by an interruption
+                    self.torn_line = line  # torn by an interruption: kept for the report
+                    break
                 raise SessionError(f"{path} line {i + 1} is not valid JSON: {exc}") from exc
         return out
 
