@@ -254,3 +254,21 @@ def test_a_session_folder_left_by_a_failed_start_can_be_used_again(tmp_path):
     (log.folder / "decisions.jsonl").write_text('{"step": 0}\n')
     with pytest.raises(SessionError, match="already holds a session"):
         SessionLog(tmp_path / "s", {"scene": "room"})
+
+
+def test_a_region_too_large_for_the_machine_is_refused_with_its_numbers():
+    from jaxsearch.errors import SceneError
+    from jaxsearch.scenes import resolve
+    from jaxsearch.scenes.mjcf import check_grid_size
+
+    scene = resolve("room")  # 4 x 3 x 2 m: 192 000 voxels at 50 mm
+    assert check_grid_size(scene, 0.05) == 192_000
+    with pytest.raises(SceneError, match=r"4 x 3 x 2 m region at 50 mm voxels is 1.92e\+05 voxels"):
+        check_grid_size(scene, 0.05, memory_bytes=1 << 20)
+
+
+def test_more_episodes_than_their_rows_fit_are_refused_before_any_work(capsys, tmp_path):
+    code, err = run_cli(
+        ["run", "--episodes", str(10**12), "--out", str(tmp_path / "o.parquet")], capsys
+    )
+    assert code == 2 and "--episodes = 1000000000000: their rows take about" in err

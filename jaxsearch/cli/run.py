@@ -22,11 +22,16 @@ from jaxsearch.config import (
 )
 from jaxsearch.montecarlo import run_monte_carlo
 from jaxsearch.policies import Policy
-from jaxsearch.scene_world import load_world
+from jaxsearch.scene_world import voxelize
+from jaxsearch.scenes import resolve
+from jaxsearch.scenes.mjcf import check_grid_size, physical_memory_bytes
 from jaxsearch.sim import check_seed
 from jaxsearch.world import World
 
-__all__ = ["RunSetup", "cmd_run", "set_up_run"]
+__all__ = ["LARGE_GRID", "RunSetup", "cmd_run", "set_up_run"]
+
+LARGE_GRID = 20_000_000
+"""Voxels above which ``jaxsearch run`` says that building the world can take minutes."""
 
 # the run's params that a rendered run keeps (the model is the profile calibrated to the pixel
 # recognizer, which decides the looks)
@@ -62,13 +67,21 @@ def set_up_run(a: argparse.Namespace) -> RunSetup:
     if a.mode == "rendered":
         from jaxsearch.calibration import rendered_params
         from jaxsearch.rendered import RenderedSearch
-        from jaxsearch.scenes import resolve
 
         params = rendered_params(**{k: getattr(params, k) for k in _RENDERED_KEEPS})
         search = RenderedSearch(resolve(a.scene), config, options=options, policy=policy)
         world = search.world
     else:
-        world = load_world(a.scene, config)
+        scene = resolve(a.scene)
+        voxels = check_grid_size(scene, config.voxel_size_m)
+        if voxels > LARGE_GRID:
+            print(
+                f"scene {scene.name}: {voxels:.3g} voxels; building its world (line of sight "
+                "from every candidate position) can take minutes",
+                file=sys.stderr,
+                flush=True,
+            )
+        world = voxelize(scene, config)
     options = fit_scoring(a, world, config, options)
     if a.chunk == 0:  # sized from the device's memory and the per-episode footprint
         slots = parallel.slots_for_memory(world, config, params, options)
@@ -94,6 +107,14 @@ def cmd_run(a: argparse.Namespace) -> int:
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
     check_seed(a.seed)  # the seed's range, before any work
+    row_bytes = 8 * (2 * a.max_actions + 24)  # one result row, its logs included
+    if a.episodes * row_bytes > physical_memory_bytes() // 2:
+        raise ConfigError(
+            f"--episodes = {a.episodes}: their rows take about "
+            f"{a.episodes * row_bytes / 2**30:.0f} GiB, more than half of this machine's memory; "
+            "run fewer per call (the rows of seed s, episodes i.. are those of any split: "
+            "several runs with --num-processes, or jaxsearch.montecarlo in parts)"
+        )
     results.check_writable(out)
     # before anything touches a JAX backend (jax.distributed requires it)
     rank, procs = parallel.initialize_distributed(

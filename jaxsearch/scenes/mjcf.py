@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -230,8 +231,41 @@ def grid_shape(scene: Scene, voxel_size: float) -> tuple[int, int, int]:
     return tuple(int(round(e)) if abs(e - round(e)) < 1e-6 else int(math.ceil(e)) for e in ext)
 
 
+BYTES_PER_VOXEL = 48
+"""Host memory that building a World takes per voxel of its grid (the occupancy, the
+admissible mask's int64 temporaries, the geoms' distance blocks), an upper estimate."""
+
+
+def physical_memory_bytes() -> int:
+    """This machine's physical memory (bytes)."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_grid_size(scene: Scene, voxel_size: float, memory_bytes: int | None = None) -> int:
+    """The grid's voxel count; SceneError with the numbers and what to change when building
+    its World would take more than half of ``memory_bytes`` (default this machine's memory),
+    instead of a MemoryError minutes later."""
+    shape = grid_shape(scene, voxel_size)
+    voxels = math.prod(shape)
+    need = voxels * BYTES_PER_VOXEL
+    limit = (memory_bytes or physical_memory_bytes()) // 2
+    if need > limit:
+        size = " x ".join(
+            f"{h - lo:g}" for lo, h in zip(scene.region_lo, scene.region_hi, strict=True)
+        )
+        raise SceneError(
+            f"scene {scene.name!r}: its {size} m region at {voxel_size * 1000:g} mm voxels is "
+            f"{voxels:.3g} voxels, about {need / 2**30:.1f} GiB to build, more than half of this "
+            f"machine's {2 * limit / 2**30:.1f} GiB; use coarser voxels (--voxel-mm) or a "
+            "smaller region"
+        )
+    return voxels
+
+
 def occupancy_grid(scene: Scene, voxel_size: float) -> tuple[np.ndarray, np.ndarray]:
-    """(occupancy bool[X, Y, Z], origin f64[3]) of the scene's obstacles over its search region."""
+    """(occupancy bool[X, Y, Z], origin f64[3]) of the scene's obstacles over its search region
+    (refused first when it would not fit: :func:`check_grid_size`)."""
+    check_grid_size(scene, voxel_size)
     shape = grid_shape(scene, voxel_size)
     origin = np.array(scene.region_lo, np.float64)
     axes = [origin[a] + (np.arange(shape[a]) + 0.5) * voxel_size for a in range(3)]
