@@ -49,7 +49,9 @@ def local_mesh(devices: int | None = None) -> jax.sharding.Mesh:
     local = jax.local_devices()
     n = len(local) if devices is None else devices
     if not isinstance(n, (int, np.integer)) or not 1 <= n <= len(local):
-        raise ConfigError(f"devices = {devices!r}: this process has {len(local)}; allowed 1..")
+        raise ConfigError(
+            f"devices = {devices!r}: this process has {len(local)}; allowed 1..{len(local)}"
+        )
     return jax.sharding.Mesh(np.asarray(local[:n]), (AXIS,))
 
 

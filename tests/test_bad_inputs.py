@@ -272,3 +272,19 @@ def test_more_episodes_than_their_rows_fit_are_refused_before_any_work(capsys, t
         ["run", "--episodes", str(10**12), "--out", str(tmp_path / "o.parquet")], capsys
     )
     assert code == 2 and "--episodes = 1000000000000: their rows take about" in err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--facing-deg", "200"], "--facing-deg = 200.0: Params.facing_limit_rad"),
+        (["--voxel-mm", "2"], "--voxel-mm = 2.0: StaticConfig.voxel_size_m"),
+        (["--d-max", "9"], "--d-max = 9.0: "),
+        (["--scene", "random:1:nanxnan"], "width and depth nan x nan m; allowed finite"),
+        (["--scene", "nowhere"], "built-in scenes: floor, hall, office, office1, office2"),
+    ],
+)
+def test_run_errors_name_the_flag_and_its_unit(args, message, capsys, tmp_path):
+    code, err = run_cli(["run", *args, "--out", str(tmp_path / "o.parquet")], capsys)
+    assert code == 2 and message in err, err
+    assert len(err.strip().splitlines()) == 1

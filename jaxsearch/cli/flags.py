@@ -16,6 +16,7 @@ from jaxsearch.config import (
     ExecOptions,
     Params,
     StaticConfig,
+    check_compatible,
 )
 
 __all__ = [
@@ -171,15 +172,25 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
     values: dict[str, dict] = {owner: {} for owner in _DEFAULTS}
     for f in MODEL_FLAGS:
         values[f.owner][f.field] = _UNITS[f.unit][0](getattr(a, _dest(f)))
-    config = StaticConfig(placement=a.placement, **values["config"])
-    profile = DetectionProfile(**values["profile"])
-    params = Params(
-        model=profile,
-        truth=profile,
-        move_by_cost=a.move_by_cost,
-        attention=AttentionParams(enabled=a.attention, **values["attention"]),
-        **values["params"],
-    )
+    try:
+        config = StaticConfig(placement=a.placement, **values["config"])
+        profile = DetectionProfile(**values["profile"])
+        params = Params(
+            model=profile,
+            truth=profile,
+            move_by_cost=a.move_by_cost,
+            attention=AttentionParams(enabled=a.attention, **values["attention"]),
+            **values["params"],
+        )
+        check_compatible(config, params)
+    except ConfigError as exc:  # name the flag the user typed, in the user's unit
+        for f in MODEL_FLAGS:
+            if f".{f.field} " in str(exc):
+                unit = {"mm": " (the flag is in mm)", "deg": " (the flag is in degrees)"}
+                raise ConfigError(
+                    f"{f.flag} = {getattr(a, _dest(f))}: {exc}{unit.get(f.unit, '')}"
+                ) from exc
+        raise
     if a.attention and getattr(a, "mode", "rendered") != "rendered":
         raise ConfigError("--attention needs frames: use it with --mode rendered")
     kernel, precision = scoring_choice(a.score_kernel, a.score_precision, jax.default_backend())

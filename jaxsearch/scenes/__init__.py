@@ -29,7 +29,11 @@ def resolve(name: str) -> Scene:
         return scene_from_spec(builtin_scene(name))
     if builtin_mjcf_path(name) is not None or name.endswith(".xml"):
         return load(name)
-    return scene_from_spec(builtin_scene(name))  # raises the unknown-scene error
+    known = ", ".join(sorted([*BUILTIN, "hall", *builtin_mjcf_names()]))
+    raise SceneError(
+        f"unknown scene {name!r}; built-in scenes: {known}, random:SEED[:WxD], or an MJCF "
+        "file (.xml)"
+    )
 
 
 __all__ = [

@@ -8,6 +8,7 @@ is a static obstacle; supporting surfaces are the floor and the tops of boxes.  
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -231,6 +232,11 @@ def builtin_scene(name: str) -> SceneSpec:
                 size = (float(wx), float(dy))
         except (ValueError, IndexError) as exc:
             raise ValueError(f"scene {name!r}: expected random:SEED or random:SEED:WxD") from exc
+        if not all(math.isfinite(v) and 2.0 <= v <= 200.0 for v in size):
+            raise ValueError(
+                f"scene {name!r}: width and depth {size[0]} x {size[1]} m; allowed finite "
+                "values in [2, 200] m"
+            )
         return random_office(seed, size, name=name)
     known = ", ".join(sorted([*BUILTIN, "hall"]))
-    raise ValueError(f"unknown scene {name!r}; built-in scenes: {known}, random:SEED[:WxD]")
+    raise ValueError(f"unknown scene {name!r}; procedural scenes: {known}, random:SEED[:WxD]")
