@@ -230,6 +230,8 @@ def merge_parts(parts: list[str | Path], out: str | Path) -> dict[str, np.ndarra
         first, n = meta["process"]["first_episode"], meta["process"]["episodes"]
         if not np.array_equal(cols.get("episode"), np.arange(first, first + n)):
             raise ConfigError(f"merge: {path} does not hold its episodes {first}..{first + n - 1}")
+        if set(cols) != set(tables[0] if tables else cols):
+            raise ConfigError(f"merge: {path} has other columns than {paths[0]}")
         tables.append(cols)
     cols = results.concat_columns(tables)
     order = np.argsort(cols["episode"], kind="stable")

@@ -288,3 +288,20 @@ def test_run_errors_name_the_flag_and_its_unit(args, message, capsys, tmp_path):
     code, err = run_cli(["run", *args, "--out", str(tmp_path / "o.parquet")], capsys)
     assert code == 2 and message in err, err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_full_disk_is_one_line_and_the_finished_chunks_stay(monkeypatch, capsys, tmp_path):
+    import errno
+
+    from jaxsearch import results
+
+    def full(cols, path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(results, "write_parquet", full)
+    out = tmp_path / "o.parquet"
+    args = ["run", "--scene", "room", "--voxel-mm", "100", "--episodes", "4", "--chunk", "2",
+            "--quiet", "--out", str(out)]  # fmt: skip
+    code, err = run_cli(args, capsys)
+    assert code == 2 and "No space left on device" in err and "Traceback" not in err
+    assert len(list((tmp_path / "o.parquet.chunks").glob("chunk-*.parquet"))) == 2

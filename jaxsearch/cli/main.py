@@ -160,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         args.width, args.height = args.size
     try:
         return args.func(args)
-    except (ConfigError, ValueError, FileExistsError, SessionError, CameraError) as exc:
+    except (ConfigError, ValueError, OSError, SessionError, CameraError) as exc:
+        # OSError: a full disk, a folder that vanished; finished chunks stay for --resume
         print(f"jaxsearch: error: {exc}", file=sys.stderr)
         return 2
