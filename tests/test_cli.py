@@ -199,3 +199,24 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
         assert float(got) == pytest.approx(want, rel=1e-12), f.flag
         if f.owner == "profile":
             assert params.truth == params.model  # one profile for both
+
+
+def test_runs_share_a_persistent_compilation_cache_in_the_users_cache_folder(tmp_path):
+    """The second run loads the compiled program from ``$XDG_CACHE_HOME/jaxsearch/jit``;
+    JAXSEARCH_NO_CACHE=1 leaves no cache."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    args = "run --scene room --voxel-mm 100 --episodes 8 --max-actions 9 --quiet".split()
+    cmd = [sys.executable, "-m", "jaxsearch.cli", *args]
+    subprocess.run([*cmd, "--out", str(tmp_path / "a.parquet")], env=env, check=True,
+                   capture_output=True, timeout=600)  # fmt: skip
+    jit = tmp_path / "cache" / "jaxsearch" / "jit"
+    assert any(jit.iterdir())
+    off = {**env, "JAXSEARCH_NO_CACHE": "1", "XDG_CACHE_HOME": str(tmp_path / "none")}
+    subprocess.run([*cmd, "--out", str(tmp_path / "b.parquet")], env=off, check=True,
+                   capture_output=True, timeout=600)  # fmt: skip
+    assert not (tmp_path / "none").exists()
+    a, b = (results.read_table(tmp_path / f"{n}.parquet") for n in "ab")
+    assert a["actions"].tolist() == b["actions"].tolist()

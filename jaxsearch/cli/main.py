@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from jaxsearch.cli.commands import cmd_merge, cmd_render, cmd_table1
@@ -151,6 +152,28 @@ def _add_render(sub) -> None:
     ren.set_defaults(func=cmd_render)
 
 
+def use_compilation_cache() -> str | None:
+    """Point JAX's persistent compilation cache at the user's cache folder
+    (``$XDG_CACHE_HOME/jaxsearch/jit``, default ``~/.cache/jaxsearch/jit``), so that a second run
+    loads its programs instead of compiling them.  ``JAXSEARCH_NO_CACHE=1`` turns it off; a
+    ``JAX_COMPILATION_CACHE_DIR`` already set is kept.  Returns the folder, or None."""
+    if os.environ.get("JAXSEARCH_NO_CACHE") == "1":
+        return None
+    folder = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if not folder:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        folder = os.path.join(base, "jaxsearch", "jit")
+    import jax
+
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None  # an unwritable home: run without the cache
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return folder
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command of ``argv`` (default the process's); 2 with a one-line error for bad
     input."""
@@ -158,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "size", None) is not None:
         args.width, args.height = args.size
+    use_compilation_cache()
     try:
         return args.func(args)
     except (ConfigError, ValueError, OSError, SessionError, CameraError) as exc:
