@@ -305,3 +305,19 @@ def test_a_full_disk_is_one_line_and_the_finished_chunks_stay(monkeypatch, capsy
     code, err = run_cli(args, capsys)
     assert code == 2 and "No space left on device" in err and "Traceback" not in err
     assert len(list((tmp_path / "o.parquet.chunks").glob("chunk-*.parquet"))) == 2
+
+
+def test_a_user_mjcf_whose_target_sits_inside_an_obstacle_is_refused():
+    from jaxsearch.errors import SceneError
+    from jaxsearch.scenes import scene_from_xml
+
+    xml = """<mujoco><asset><material name="m" rgba="1 1 1 1"/></asset><worldbody>
+      <geom name="floor" type="plane" size="5 5 0.1" material="m"/>
+      <geom name="desk" type="box" pos="2 2 0.4" size="0.5 0.5 0.4" material="m"/>
+      <body name="target" pos="2 2 0.5"><geom type="box" size="0.15 0.15 0.15" material="m"
+        contype="0" conaffinity="0"/></body>
+    </worldbody></mujoco>"""
+    with pytest.raises(SceneError, match=r"the target cube at \(2.0, 2.0, 0.5\) reaches into desk"):
+        scene_from_xml(xml, "bad")
+    ok = xml.replace('pos="2 2 0.5"', 'pos="2 2 0.95"')
+    assert scene_from_xml(ok, "good").target_pos == pytest.approx((2.0, 2.0, 0.95))

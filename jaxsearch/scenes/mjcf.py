@@ -147,6 +147,13 @@ def scene_from_xml(xml: str, name: str, base_dir: Path | None = None) -> Scene:
         target_pos = tuple(float(x) for x in data.body("target").xpos)
         xmat = np.array(data.body("target").xmat).reshape(3, 3)
         target_yaw = float(math.atan2(xmat[1, 0], xmat[0, 0]))
+        centre = np.array([target_pos])
+        inside = [g.name for g in obstacles if signed_distance(g, centre)[0] < TARGET_HALF_M - 1e-6]
+        if inside:
+            raise SceneError(
+                f"scene {name!r}: the target cube at {tuple(round(v, 3) for v in target_pos)} "
+                f"reaches into {', '.join(inside)}; move it clear of obstacles"
+            )
     lo_t, hi_t = tuple(float(x) for x in lo), tuple(float(x) for x in hi)
     return Scene(name, xml, tuple(obstacles), lo_t, hi_t, target_pos, target_yaw)
 
