@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Every GPU figure of BENCHMARKS.md (about 15 minutes on an H100, in parts that fit one device
-# command each):
+# Every GPU figure of BENCHMARKS.md (not yet timed as a whole; run it in parts, each of which
+# should fit one 10-minute device command):
 #   bash experiments/gpu.sh OUT_DIR [check floor rendered cli]   (default: all four)
 # check: decisions against the NumPy reference and the GPU-only tests; floor: the abstract
 # office at 16384 slots, XLA float32 and the Pallas kernel in bf16x3, against the bandwidth
