@@ -66,6 +66,7 @@ MODULE_SECONDS = {
     "test_attention.py": 40,
     "test_render.py": 30,
     "test_robot_stereo.py": 24,
+    "test_bad_inputs.py": 60,
     "test_belief.py": 16,
 }
 
