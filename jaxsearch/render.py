@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.frame import Frame, intrinsics_for, pixel_rays
-from jaxsearch.scenes.mjcf import Scene, mjx_module, with_movable_target
-from jaxsearch.scenes.robot import RobotKinematics
+from jaxsearch.scenes.mjcf import Scene, with_movable_target
+from jaxsearch.scenes.robot import RobotKinematics, mjx_module
 from jaxsearch.target import face_code
 
 KINDS = ("plain", "floor", "wall", "wood", "fine", "target")

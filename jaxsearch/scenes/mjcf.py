@@ -69,24 +69,6 @@ def _mj():
     return mujoco
 
 
-def mjx_module():
-    """``mujoco.mjx``, imported without the two "Failed to import warp" lines that mujoco-mjx
-    prints to stdout where the optional MuJoCo Warp is absent (other output passes through)."""
-    import contextlib
-    import io
-    import sys
-
-    if "mujoco.mjx" not in sys.modules:
-        caught = io.StringIO()
-        with contextlib.redirect_stdout(caught):
-            import mujoco.mjx  # noqa: F401
-        kept = [x for x in caught.getvalue().splitlines() if "import warp" not in x and
-                "import mujoco_warp" not in x]  # fmt: skip
-        if kept:
-            print("\n".join(kept))
-    return sys.modules["mujoco.mjx"]
-
-
 def _is_floor(type_name: str, pos: np.ndarray, rot: np.ndarray) -> bool:
     return type_name == "plane" and abs(pos[2]) < 1e-9 and np.allclose(rot[:, 2], [0, 0, 1])
 

@@ -18,7 +18,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch.scenes.mjcf import mjx_module
+
+def mjx_module():
+    """``mujoco.mjx``, imported without the two "Failed to import warp" lines that mujoco-mjx
+    prints to stdout where the optional MuJoCo Warp is absent (other output passes through)."""
+    import contextlib
+    import io
+    import sys
+
+    if "mujoco.mjx" not in sys.modules:
+        caught = io.StringIO()
+        with contextlib.redirect_stdout(caught):
+            import mujoco.mjx  # noqa: F401
+        kept = [x for x in caught.getvalue().splitlines() if "import warp" not in x and
+                "import mujoco_warp" not in x]  # fmt: skip
+        if kept:
+            print("\n".join(kept))
+    return sys.modules["mujoco.mjx"]
+
 
 CAMERA_HEIGHT_M = 0.72
 BASELINE_M = 0.1195
