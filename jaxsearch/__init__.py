@@ -13,33 +13,40 @@ The subpackages hold the rest: :mod:`jaxsearch.sim` (draws, decide/observe/apply
 :mod:`jaxsearch.scenes`.  ``docs/architecture.md`` maps the layers.
 """
 
-from jaxsearch.config import (
-    AttentionParams,
-    DetectionProfile,
-    ExecOptions,
-    Params,
-    StaticConfig,
-)
-from jaxsearch.errors import ConfigError, SceneError
-from jaxsearch.policies import GREEDY, Policy
-from jaxsearch.scene_world import load_world, voxelize
-from jaxsearch.sim import (
-    Action,
-    Draws,
-    EpisodeResult,
-    EpisodeState,
-    Look,
-    Observation,
-    apply,
-    draw_episodes,
-    placement_draws,
-    run_episodes,
-    run_traced,
-)
-from jaxsearch.world import World
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+# name -> the module that defines it.  The names load on first use (PEP 562), so that
+# ``import jaxsearch.cli`` (``jaxsearch --help``) does not import JAX.
+_HOMES = {
+    "AttentionParams": "jaxsearch.config",
+    "DetectionProfile": "jaxsearch.config",
+    "ExecOptions": "jaxsearch.config",
+    "Params": "jaxsearch.config",
+    "StaticConfig": "jaxsearch.config",
+    "ConfigError": "jaxsearch.errors",
+    "SceneError": "jaxsearch.errors",
+    "GREEDY": "jaxsearch.policies",
+    "Policy": "jaxsearch.policies",
+    "load_world": "jaxsearch.scene_world",
+    "voxelize": "jaxsearch.scene_world",
+    "Action": "jaxsearch.sim",
+    "Draws": "jaxsearch.sim",
+    "EpisodeResult": "jaxsearch.sim",
+    "EpisodeState": "jaxsearch.sim",
+    "Look": "jaxsearch.sim",
+    "Observation": "jaxsearch.sim",
+    "apply": "jaxsearch.sim",
+    "draw_episodes": "jaxsearch.sim",
+    "placement_draws": "jaxsearch.sim",
+    "run_episodes": "jaxsearch.sim",
+    "run_traced": "jaxsearch.sim",
+    "World": "jaxsearch.world",
+}
 
 __all__ = [
-    "GREEDY",
     "Action",
     "AttentionParams",
     "ConfigError",
@@ -48,6 +55,7 @@ __all__ = [
     "EpisodeResult",
     "EpisodeState",
     "ExecOptions",
+    "GREEDY",
     "Look",
     "Observation",
     "Params",
@@ -63,3 +71,43 @@ __all__ = [
     "run_traced",
     "voxelize",
 ]
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'jaxsearch' has no attribute {name!r}")
+    value = getattr(importlib.import_module(home), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_HOMES))
+
+
+if TYPE_CHECKING:
+    from jaxsearch.config import (
+        AttentionParams,
+        DetectionProfile,
+        ExecOptions,
+        Params,
+        StaticConfig,
+    )
+    from jaxsearch.errors import ConfigError, SceneError
+    from jaxsearch.policies import GREEDY, Policy
+    from jaxsearch.scene_world import load_world, voxelize
+    from jaxsearch.sim import (
+        Action,
+        Draws,
+        EpisodeResult,
+        EpisodeState,
+        Look,
+        Observation,
+        apply,
+        draw_episodes,
+        placement_draws,
+        run_episodes,
+        run_traced,
+    )
+    from jaxsearch.world import World

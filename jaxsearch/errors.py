@@ -1,17 +1,16 @@
 """The errors jaxsearch raises for bad input, and the range check that names the field.
 
-A leaf module (it imports no other part of jaxsearch), so that every layer, the scenes included,
-can raise the same errors.
+A leaf module (it imports no other part of jaxsearch, and JAX only when a value is checked), so
+that every layer, the scenes and the command line included, can raise and catch the same errors.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import jax
 import numpy as np
 
-__all__ = ["ConfigError", "SceneError", "check_range", "is_concrete"]
+__all__ = ["CameraError", "ConfigError", "SceneError", "SessionError", "check_range", "is_concrete"]
 
 
 class ConfigError(ValueError):
@@ -22,8 +21,18 @@ class SceneError(ValueError):
     """A scene that cannot be loaded or searched; the message names the file or the scene."""
 
 
+class SessionError(RuntimeError):
+    """A robot session log that cannot be read or continued; the message names the file."""
+
+
+class CameraError(RuntimeError):
+    """A camera or image source that cannot deliver a usable frame; names the source."""
+
+
 def is_concrete(value: Any) -> bool:
     """True for host numbers / arrays whose value can be checked (not tracers, not sentinels)."""
+    import jax
+
     if isinstance(value, jax.core.Tracer):
         return False
     return isinstance(value, (bool, int, float, np.ndarray, np.generic, jax.Array))

@@ -1,6 +1,8 @@
-"""Shared fixtures: small worlds built once per session (CI runs on 2 CPU cores)."""
+"""Shared fixtures: small worlds built once per session (CI runs on 2 CPU cores), and the fresh
+seeds of the tests that draw random inputs (printed when such a test fails)."""
 
 import os
+import secrets
 
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
 # one persistent compilation cache for the session, shared with the subprocesses and notebook
@@ -20,6 +22,41 @@ from jaxsearch.scene_world import load_world  # noqa: E402
 
 settings.register_profile("ci", deadline=None, max_examples=40, derandomize=False)
 settings.load_profile("ci")
+
+
+SEED_VARIABLE = "JAXSEARCH_TEST_SEED"
+
+
+def _draw_seed() -> int:
+    """A fresh seed in [0, 2^30), or ``$JAXSEARCH_TEST_SEED`` to replay a failure."""
+    given = os.environ.get(SEED_VARIABLE)
+    return int(given) if given else secrets.randbits(30)
+
+
+@pytest.fixture
+def fresh_seed() -> int:
+    """A new seed for each test that draws random inputs; a failure prints it (see
+    :func:`pytest_runtest_makereport`) with the command that replays the case."""
+    return _draw_seed()
+
+
+@pytest.fixture(scope="module")
+def module_seed() -> int:
+    """:func:`fresh_seed` for module-scoped fixtures (one draw per module)."""
+    return _draw_seed()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed test that used a fresh seed reports it and how to replay it."""
+    report = yield
+    if report.failed:
+        funcargs = getattr(item, "funcargs", {})
+        for name in ("fresh_seed", "module_seed"):
+            if name in funcargs:
+                replay = f"{SEED_VARIABLE}={funcargs[name]} python -m pytest '{item.nodeid}'"
+                report.sections.append((f"{name} {funcargs[name]}", f"replay: {replay}"))
+    return report
 
 
 @pytest.fixture(scope="session")
@@ -71,9 +108,23 @@ MODULE_SECONDS = {
 }
 
 
+def pytest_addoption(parser):
+    parser.addoption(
+        "--fresh-seeds-only",
+        action="store_true",
+        help="run only the tests that draw fresh random inputs (for repeated flake runs: "
+        "experiments/flake_runs.sh)",
+    )
+
+
 def pytest_collection_modifyitems(session, config, items):
     """Order the modules by MODULE_SECONDS, largest first (others after, as collected); the
-    tests inside a module keep their order."""
+    tests inside a module keep their order.  ``--fresh-seeds-only`` keeps only the tests that
+    use a fresh seed."""
+    if config.getoption("--fresh-seeds-only"):
+        fresh = [it for it in items if {"fresh_seed", "module_seed"} & set(it.fixturenames)]
+        config.hook.pytest_deselected(items=[it for it in items if it not in fresh])
+        items[:] = fresh
     rank = {}
     for item in items:
         rank.setdefault(item.path.name, len(rank))

@@ -30,17 +30,15 @@ from jaxsearch.geometry import camera_axes
 from jaxsearch.world import build_world_from_grid
 
 
-def fresh_rng():
-    seed = int(np.random.default_rng().integers(1 << 31))
-    print("seed", seed)
-    return np.random.default_rng(seed)
+@pytest.fixture
+def rng(fresh_seed):
+    return np.random.default_rng(fresh_seed)
 
 
 # ---------------------------------------------------------------- AIM
 
 
-def test_responses_equal_a_direct_correlation():
-    rng = fresh_rng()
+def test_responses_equal_a_direct_correlation(rng):
     img = rng.uniform(0, 1, (2, 23, 31, 3)).astype(np.float32)
     filters = rng.normal(size=(4, 7, 7, 3)).astype(np.float32)
     got = np.asarray(aim_mod.responses(jnp.asarray(img), jnp.asarray(filters)))
@@ -49,10 +47,9 @@ def test_responses_equal_a_direct_correlation():
         np.testing.assert_allclose(got[b], want, atol=2e-4)
 
 
-def test_aim_matches_the_numpy_reference_on_a_real_photo_crop():
+def test_aim_matches_the_numpy_reference_on_a_real_photo_crop(rng):
     import skimage.data
 
-    rng = fresh_rng()
     photo = skimage.data.chelsea().astype(np.float32) / 255
     r, c = rng.integers(0, 300 - 60), rng.integers(0, 451 - 80)
     img = photo[r : r + 60, c : c + 80]
@@ -66,8 +63,7 @@ def test_aim_matches_the_numpy_reference_on_a_real_photo_crop():
 
 
 @pytest.mark.parametrize("kind", search_arrays.KINDS)
-def test_singletons_pop_out_in_at_least_95_percent_of_arrays(kind):
-    rng = fresh_rng()
+def test_singletons_pop_out_in_at_least_95_percent_of_arrays(kind, rng):
     arrays = [search_arrays.search_array(rng, kind) for _ in range(60)]
     maps = np.asarray(aim_saliency(np.stack([a[0] for a in arrays])))
     hits = [
@@ -89,8 +85,7 @@ def test_aim_runs_on_real_photographs_batched_and_single():
     assert (np.abs(single - batch[1]) <= 1e-3 * batch[1].max()).mean() > 0.999
 
 
-def test_aim_compiles_once_for_new_images():
-    rng = fresh_rng()
+def test_aim_compiles_once_for_new_images(rng):
     aim_mod.aim_batch.clear_cache()
     for _ in range(3):
         aim_saliency(rng.uniform(0, 1, (2, 40, 48, 3)).astype(np.float32))
@@ -163,8 +158,7 @@ def test_shipped_basis_is_what_its_metadata_says_and_relearning_reproduces_it():
 # ---------------------------------------------------------------- backprojection
 
 
-def test_backprojection_agrees_with_opencv_on_the_same_histogram():
-    rng = fresh_rng()
+def test_backprojection_agrees_with_opencv_on_the_same_histogram(rng):
     img = rng.uniform(0.02, 1, (50, 70, 3)).astype(np.float32)
     template = rng.uniform(0.02, 1, (20, 24, 3)).astype(np.float32)
     hist = np.asarray(bp.target_histogram(jnp.asarray(template), 16), np.float32)
@@ -181,8 +175,7 @@ def test_backprojection_agrees_with_opencv_on_the_same_histogram():
     np.testing.assert_allclose(ours, reference.backproject(img, hist, bp.DARK), atol=1e-6)
 
 
-def test_em_separates_a_template_foreground_from_its_background():
-    rng = fresh_rng()
+def test_em_separates_a_template_foreground_from_its_background(rng):
     h, w = 40, 52
     fg_col, bg_col = rng.uniform(0.1, 0.9, 3), rng.uniform(0.1, 0.9, 3)
     while np.linalg.norm(fg_col - bg_col) < 0.3:
@@ -211,8 +204,7 @@ def test_a_template_from_a_real_photo_backprojects_higher_on_the_object():
     assert ratio.min() >= 0 and ratio.max() <= 1 and np.isfinite(ratio).all()
 
 
-def test_backprojection_is_blind_to_illumination_intensity():
-    rng = fresh_rng()
+def test_backprojection_is_blind_to_illumination_intensity(rng):
     img = rng.uniform(0.1, 1, (30, 40, 3)).astype(np.float32)
     template = rng.uniform(0.1, 1, (16, 16, 3)).astype(np.float32)
     scale = rng.uniform(0.4, 0.9)
@@ -233,8 +225,7 @@ def test_backproject_rejects_bad_input():
 # ---------------------------------------------------------------- fusion
 
 
-def test_fusion_matches_the_reference_and_masks_the_top_fifth():
-    rng = fresh_rng()
+def test_fusion_matches_the_reference_and_masks_the_top_fifth(rng):
     aim = rng.gamma(2.0, 3.0, (2, 30, 40)).astype(np.float32)
     hb = rng.uniform(0, 1, (2, 30, 40)).astype(np.float32)
     params = AttentionParams()
@@ -248,8 +239,7 @@ def test_fusion_matches_the_reference_and_masks_the_top_fifth():
     assert consp.min() >= 0 and consp.max() <= 1 + 1e-6
 
 
-def test_fusion_is_differentiable_in_weights_and_quantile():
-    rng = fresh_rng()
+def test_fusion_is_differentiable_in_weights_and_quantile(rng):
     aim = jnp.asarray(rng.gamma(2.0, 3.0, (30, 40)), jnp.float32)
     hb = jnp.asarray(rng.uniform(0, 1, (30, 40)), jnp.float32)
 
@@ -316,9 +306,8 @@ def _frame(depth: np.ndarray, cam, yaw, pan, tilt) -> Frame:
     return Frame.from_arrays(rgb, depth, [f, f, w / 2, h / 2], cam, axes)
 
 
-def test_a_far_salient_blob_raises_exactly_its_voxels_and_near_ones_are_ignored(open_floor):
+def test_a_far_salient_blob_raises_exactly_its_voxels_and_near_ones_are_ignored(open_floor, rng):
     world, config = open_floor
-    rng = fresh_rng()
     h, w = 60, 80
     cam = np.array([0.5, 1.5, 0.72])
     tilt = -math.atan2(0.72 - 0.15, 4.0)  # the optical axis meets z = 0.15 m 4 m ahead
@@ -364,8 +353,7 @@ def test_a_far_salient_blob_raises_exactly_its_voxels_and_near_ones_are_ignored(
     assert np.ptp(ratio[others]) < 1e-5 and ratio[raised].min() > ratio[others].max()
 
 
-def test_frame_from_camera_arrays_equals_the_float_frame():
-    rng = fresh_rng()
+def test_frame_from_camera_arrays_equals_the_float_frame(rng):
     rgb8 = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
     depth_mm = rng.integers(0, 6000, (12, 16)).astype(np.uint16)
     axes = np.asarray(camera_axes(jnp.float32(0.3), jnp.float32(0.0), jnp.float32(0.0)))
@@ -393,9 +381,8 @@ def test_frame_from_camera_arrays_equals_the_float_frame():
             Frame.from_arrays(**args)
 
 
-def test_the_pipeline_runs_jitted_and_vmapped_on_frames(open_floor):
+def test_the_pipeline_runs_jitted_and_vmapped_on_frames(open_floor, rng):
     world, _ = open_floor
-    rng = fresh_rng()
     template = np.full((20, 20, 3), 0.7, np.float32)
     template[5:15, 5:15] = (0.9, 0.1, 0.1)
     att = Attention(template)
@@ -488,10 +475,9 @@ def test_every_histogram_way_gives_numpys_bin_counts(shape, seed, crowded):
         np.testing.assert_array_equal(got, want, err_msg=way)
 
 
-def test_histogram_ways_count_a_whole_frame_in_one_bin():
+def test_histogram_ways_count_a_whole_frame_in_one_bin(rng):
     """160 x 120 responses all in one bin (80 full packed runs) and a frame split in two."""
     n, bins = 19200, 64
-    rng = fresh_rng()
     for idx in (
         np.full((n, 3), rng.integers(0, bins), np.int32),
         np.where(rng.uniform(size=(n, 3)) < 0.5, 0, bins - 1).astype(np.int32),
@@ -502,8 +488,7 @@ def test_histogram_ways_count_a_whole_frame_in_one_bin():
             np.testing.assert_array_equal(got, want, err_msg=way)
 
 
-def test_aim_is_the_same_with_every_histogram_way():
-    rng = fresh_rng()
+def test_aim_is_the_same_with_every_histogram_way(rng):
     img = rng.uniform(0, 1, (2, 30, 40, 3)).astype(np.float32)
     filters = jnp.asarray(load_basis()[0])
     maps = [
@@ -518,8 +503,8 @@ def test_aim_is_the_same_with_every_histogram_way():
         aim_mod.bin_counts(jnp.zeros((4, 2), jnp.int32), 8, "sort")
 
 
-def test_order_statistic_gradient_goes_to_the_element_selected():
-    x = jnp.asarray(fresh_rng().permutation(50).astype(np.float32))
+def test_order_statistic_gradient_goes_to_the_element_selected(rng):
+    x = jnp.asarray(rng.permutation(50).astype(np.float32))
     k = jnp.int32(37)
     for method in (fusion._order_statistics_by_bisection, fusion._order_statistics_by_sort):
         g = np.asarray(jax.grad(lambda v, m=method: m(v, k[None])[0])(x))

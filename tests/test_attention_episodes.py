@@ -21,8 +21,8 @@ def hall():
     return RenderedSearch(resolve("hall"), config, options=ExecOptions(slots=16))
 
 
-def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
-    seed = int(np.random.default_rng().integers(1 << 30))
+def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall, fresh_seed):
+    seed = fresh_seed
     print("seed", seed)
     rng = np.random.default_rng(seed)
     params = rendered_params()
@@ -41,9 +41,9 @@ def test_attention_needs_fewer_actions_on_paired_far_target_episodes(hall):
     assert hall._run_draws._cache_size() == 1  # the switch is traced: on and off share a compile
 
 
-def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall):
+def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall, fresh_seed):
     w = hall.world
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     params = canonical_params(rendered_params().replace(attention=AttentionParams(enabled=True)))
     cams = np.column_stack([np.asarray(w.positions), np.full(w.num_positions, 0.72)])
     # a camera 3.9-4.4 m from the target: beyond the recognizer, within the stereo range, in
@@ -118,11 +118,11 @@ def test_the_shipped_template_splits_into_the_red_cube_and_the_hall():
     assert (fg == red).mean() > 0.95 and 0.2 < fg.mean() < 0.6
 
 
-def test_rendered_attention_episodes_with_the_kernel_equal_xla_episodes(hall):
+def test_rendered_attention_episodes_with_the_kernel_equal_xla_episodes(hall, fresh_seed):
     """The Pallas scoring kernel (interpreted) in a rendered loop with attention on: the loop's
     padded beliefs take each frame's saliency over the A voxels, and the episodes are the same
     as with XLA's scoring."""
-    seed = int(np.random.default_rng().integers(1 << 30))
+    seed = fresh_seed
     print("seed", seed)
     params = rendered_params().replace(attention=AttentionParams(enabled=True))
     start, target, yaw = hall_far_placements(

@@ -28,8 +28,8 @@ def random_belief(rng, shape, p_out):
     return p.astype(np.float32)
 
 
-def test_eq2_matches_float64_formula_on_random_grids():
-    rng = np.random.default_rng()
+def test_eq2_matches_float64_formula_on_random_grids(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
     for shape in [(7,), (5, 4, 3), (20, 15, 8), (1000,)]:
         p_out = float(rng.uniform(0, 0.5))
         p = random_belief(rng, shape, p_out)
@@ -41,9 +41,9 @@ def test_eq2_matches_float64_formula_on_random_grids():
         np.testing.assert_allclose(float(got_out), want_out, rtol=2e-5)
 
 
-def test_eq2_from_nonzero_entries_matches_the_dense_formula():
+def test_eq2_from_nonzero_entries_matches_the_dense_formula(fresh_seed):
     """The sparse tables' update: b given as (index, value) entries, padding indices >= A."""
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     for n in (1, 30, 5000):
         p_out = float(rng.uniform(0, 0.5))
         p = random_belief(rng, (n,), p_out)
@@ -63,8 +63,8 @@ def test_eq2_from_nonzero_entries_matches_the_dense_formula():
         np.testing.assert_allclose(float(got_out), want_out, rtol=2e-5)
 
 
-def test_eq2_is_jittable_and_vmappable():
-    rng = np.random.default_rng()
+def test_eq2_is_jittable_and_vmappable(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
     p = np.stack([random_belief(rng, (50,), 0.1) for _ in range(4)])
     b = rng.random((4, 50)).astype(np.float32)
     po = np.full(4, 0.1, np.float32)

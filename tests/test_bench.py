@@ -80,7 +80,7 @@ def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
         assert proc.returncode != 0 and message in proc.stderr
 
 
-def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path):
+def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path, fresh_seed):
     """Two result tables of fresh random episodes, the second shuffled and changed in known
     rows (one decision column each, and one final_p_out beyond the tolerance)."""
     from jaxsearch import results
@@ -89,7 +89,7 @@ def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path):
                  "start_position", "target_voxel_i", "target_voxel_j", "target_voxel_k",
                  "target_yaw_rad")  # fmt: skip
 
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     n = 40
     a = {"episode": np.arange(n, dtype=np.int64), "final_p_out": rng.uniform(0.05, 1, n)}
     for name in decisions:

@@ -174,7 +174,7 @@ def test_scoring_options_reach_the_run_and_its_record(tmp_path, capsys):
         assert "ExecOptions.score_kernel = 'pallas' needs a GPU" in capsys.readouterr().err
 
 
-def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
+def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields(fresh_seed):
     """Every model flag's default is its field's default (in the flag's unit), and a value
     given on the command line reaches exactly that field."""
     from jaxsearch.cli import MODEL_FLAGS, build_parser, config_and_params
@@ -185,7 +185,7 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
     config, params, options = config_and_params(defaults)
     assert config == StaticConfig() and options == ExecOptions()
     assert jax.tree.map(float, params) == jax.tree.map(float, Params())
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     owners = {"config": lambda c, p: c, "params": lambda c, p: p,
               "profile": lambda c, p: p.model, "attention": lambda c, p: p.attention}  # fmt: skip
     for f in MODEL_FLAGS:
@@ -199,6 +199,47 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields():
         assert float(got) == pytest.approx(want, rel=1e-12), f.flag
         if f.owner == "profile":
             assert params.truth == params.model  # one profile for both
+
+
+def test_the_parsers_defaults_and_choices_are_the_librarys():
+    """The parser is built from jaxsearch.cli.spec without JAX; each value there mirrors the
+    dataclass field or the library list it stands for."""
+    from jaxsearch import config
+    from jaxsearch.cli import MODEL_FLAGS, field_default, spec
+    from jaxsearch.policies import GREEDY, POLICIES
+
+    for f in MODEL_FLAGS:
+        assert f.default == field_default(f), f.flag
+        assert type(f.default) is type(field_default(f)), f.flag
+    assert spec.SCORE_KERNELS == config.SCORE_KERNELS
+    assert spec.SCORE_PRECISIONS == config.SCORE_PRECISIONS
+    assert spec.POLICY_NAMES == tuple(POLICIES) and spec.DEFAULT_POLICY == GREEDY.name
+    assert spec.DEFAULT_SLOTS == ExecOptions().slots
+    assert spec.DEFAULT_PLACEMENT == config.StaticConfig().placement
+    for placement in spec.PLACEMENTS:
+        config.StaticConfig(placement=placement)
+    with pytest.raises(config.ConfigError, match="placement"):
+        config.StaticConfig(placement="anywhere")
+
+
+@pytest.mark.parametrize(
+    "argv, code",
+    [(["--help"], 0), (["run", "--help"], 0), (["table1", "--help"], 0),
+     (["robot", "replay", "--help"], 0), (["run", "--episodes", "x"], 2), (["nope"], 2)],
+)  # fmt: skip
+def test_help_and_argument_errors_answer_without_importing_jax(argv, code):
+    """``jaxsearch --help`` and argparse's errors never import JAX (which takes seconds)."""
+    script = (
+        "import sys\n"
+        "from jaxsearch.cli import main\n"
+        "try:\n"
+        f"    main({argv!r})\n"
+        "except SystemExit as exc:\n"
+        "    print('exit', exc.code, sorted({m.split('.')[0] for m in sys.modules} & "
+        "{'jax', 'jaxlib', 'cv2', 'mujoco'}))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip().splitlines()[-1] == f"exit {code} []", out.stdout + out.stderr
 
 
 def test_runs_share_a_persistent_compilation_cache_in_the_users_cache_folder(tmp_path):

@@ -99,12 +99,12 @@ def test_refill_rows_writes_the_row_into_exactly_the_refilled_rows(rows, rows_at
 
 
 def test_streamed_run_is_the_same_when_refills_take_several_scatters(
-    coarse_room, coarse_config, params
+    coarse_room, coarse_config, params, fresh_seed
 ):
     """With one row per scatter (many scatters per refill) and the collection in every
     iteration (no cond), a streamed run equals the default (on the CPU, the select over every
     row, under a cond)."""
-    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    key = jax.random.PRNGKey(fresh_seed)
     options = ExecOptions(slots=8)
     whole = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 40, 0, options))
     scatters = options.replace(refill_rows=1, collect_when_ended=False)
@@ -113,8 +113,10 @@ def test_streamed_run_is_the_same_when_refills_take_several_scatters(
         assert whole[k].tobytes() == one_row[k].tobytes(), k
 
 
-def test_sparse_and_dense_view_layouts_take_the_same_decisions(coarse_room, coarse_config, params):
-    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+def test_sparse_and_dense_view_layouts_take_the_same_decisions(
+    coarse_room, coarse_config, params, fresh_seed
+):
+    key = jax.random.PRNGKey(fresh_seed)
     cfg = coarse_config
     sparse_opt, dense_opt = ExecOptions(view_layout="sparse"), ExecOptions(view_layout="dense")
     sparse = as_np(sim.run_episodes(key, coarse_room, cfg, params, 48, options=sparse_opt))
@@ -208,14 +210,14 @@ def test_parameter_sweep_by_vmap(coarse_room, coarse_config):
     assert np.array_equal(single["moves"], moves[2])
 
 
-def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, params):
+def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, params, fresh_seed):
     """Prior concentrated around the target (a 0.3 m box), target in range, unoccluded and facing
     the camera: the first look must find it in >= 90% of such episodes."""
     cfg = default_config
     tables = planner.build_view_tables(room, cfg, params.model)
     centers = np.asarray(room.admissible_centers)
     cams = np.asarray(planner.camera_positions(room, cfg))
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     draws, priors = [], []
     while len(draws) < 1000:
         j = int(rng.integers(room.num_positions))
@@ -282,11 +284,13 @@ def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params
         assert np.array_equal(np.asarray(final.view_log), batch["view_log"][i])
 
 
-def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config, params):
+def test_slotted_observation_gives_identical_episodes(
+    coarse_room, coarse_config, params, fresh_seed
+):
     """run_batch with at most K observations per iteration (others wait), c at a time, equals
     the plain loop, with and without a saliency returned by the observation."""
     world, config = coarse_room, coarse_config
-    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    key = jax.random.PRNGKey(fresh_seed)
     prm = canonical_params(params)
     tables = sim.view_tables(world, config, prm)
     ids = jnp.arange(12, dtype=jnp.int32)
@@ -327,14 +331,14 @@ def test_slotted_observation_gives_identical_episodes(coarse_room, coarse_config
 
 
 @pytest.mark.parametrize("layout", ["dense", "sparse"])
-def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, layout):
+def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, layout, fresh_seed):
     """Eq. (2)'s normalizer from the scores (p_out + sum p - P_Psi(f)) against the direct sum in
     float64; with p_out = 0 and beliefs on the voxels a view sees with b = 1, the normalizer is
     tiny against sum p and the batch falls back to the direct sums."""
     params = Params(model=DetectionProfile(b_max=1.0))
     config = coarse_config
     tables = sim.view_tables(coarse_room, config, params, ExecOptions(view_layout=layout))
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     num_e, a = 24, coarse_room.num_admissible
     every_b = np.asarray(jax.vmap(tables.b_position)(jnp.arange(tables.num_positions)))
     pos = rng.integers(0, tables.num_positions, num_e).astype(np.int32)
@@ -379,11 +383,11 @@ def test_miss_normalizers_match_direct_float64_sums(coarse_room, coarse_config, 
 
 
 def test_decide_and_apply_take_the_references_decision_and_update_on_random_states(
-    room, default_config, params
+    room, default_config, params, fresh_seed
 ):
     """The greedy policy's decide and apply, on random beliefs, positions, pan/tilt and
     just-moved flags, against the NumPy reference's decision rules and eq. (2) in float64."""
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     cfg, prm = default_config, canonical_params(params)
     tables = sim.view_tables(room, cfg, prm)
     ref = ReferenceSearch(room, cfg, params)
@@ -449,9 +453,9 @@ class SweepInOrder:
 
 
 def test_a_policy_written_outside_the_library_plugs_into_run_episodes(
-    coarse_room, coarse_config, params
+    coarse_room, coarse_config, params, fresh_seed
 ):
-    key = jax.random.PRNGKey(int(np.random.default_rng().integers(1 << 30)))
+    key = jax.random.PRNGKey(fresh_seed)
     res = as_np(
         sim.run_episodes(key, coarse_room, coarse_config, params, 24, policy=SweepInOrder())
     )

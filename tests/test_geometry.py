@@ -56,8 +56,8 @@ def random_scene(rng, shape=(24, 20, 10)):
     return occ
 
 
-def test_line_of_sight_matches_reference_on_random_scenes():
-    rng = np.random.default_rng()
+def test_line_of_sight_matches_reference_on_random_scenes(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
     vs = 0.1
     for _ in range(3):
         occ = random_scene(rng)

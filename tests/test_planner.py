@@ -13,8 +13,8 @@ def opts(tile: int, precision: str = "highest", kernel: str = "xla") -> ExecOpti
     return ExecOptions(score_tile=tile, score_precision=precision, score_kernel=kernel)
 
 
-def test_geodesic_distance_matches_dijkstra_on_random_maps():
-    rng = np.random.default_rng()
+def test_geodesic_distance_matches_dijkstra_on_random_maps(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
     for _ in range(3):
         free = rng.random((30, 25)) > 0.25
         src = np.argwhere(free)[rng.choice(free.sum(), 3, replace=False)]
@@ -43,7 +43,9 @@ def _tables(kind, world, config, params):
     return build[kind](world, config, params.model)
 
 
-def test_sparse_tables_hold_exactly_the_dense_entries(coarse_room, coarse_config, params):
+def test_sparse_tables_hold_exactly_the_dense_entries(
+    coarse_room, coarse_config, params, fresh_seed
+):
     dense = planner.build_view_tables(coarse_room, coarse_config, params.model)
     sparse = planner.build_sparse_view_tables(coarse_room, coarse_config, params.model)
     a, v = coarse_room.num_admissible, dense.num_views
@@ -63,7 +65,7 @@ def test_sparse_tables_hold_exactly_the_dense_entries(coarse_room, coarse_config
             assert len(np.unique(mine)) == len(mine)
             want = np.flatnonzero(np.asarray(dense.b(j, view)) > 0)
             np.testing.assert_array_equal(np.sort(mine), want)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     p = rng.random(a).astype(np.float32)
     p *= 0.9 / p.sum()
     for j, view in zip(rng.integers(0, dense.num_positions, 5), rng.integers(0, v, 5), strict=True):
@@ -74,9 +76,9 @@ def test_sparse_tables_hold_exactly_the_dense_entries(coarse_room, coarse_config
 
 
 @pytest.mark.parametrize("kind", ["dense", "sparse"])
-def test_scores_match_brute_force(coarse_room, coarse_config, params, kind):
+def test_scores_match_brute_force(coarse_room, coarse_config, params, kind, fresh_seed):
     tables = _tables(kind, coarse_room, coarse_config, params)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     a = coarse_room.num_admissible
     p = rng.random(a).astype(np.float32)
     p /= p.sum()
@@ -98,10 +100,12 @@ def test_scores_match_brute_force(coarse_room, coarse_config, params, kind):
 
 
 @pytest.mark.parametrize("kind", ["dense", "sparse"])
-def test_grouped_scoring_matches_per_episode_products(coarse_room, coarse_config, params, kind):
+def test_grouped_scoring_matches_per_episode_products(
+    coarse_room, coarse_config, params, kind, fresh_seed
+):
     """Tiles of episodes sharing a position give each episode its own position's scores."""
     tables = _tables(kind, coarse_room, coarse_config, params)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     num_e, a = 37, coarse_room.num_admissible
     p = rng.random((num_e, a)).astype(np.float32)
     pos = rng.integers(0, tables.num_positions, num_e).astype(np.int32)
@@ -132,10 +136,10 @@ def test_split_score_precision_is_refused_off_a_gpu(coarse_room, coarse_config, 
 @pytest.mark.skipif(jax.default_backend() != "gpu", reason="the tensor-core splits need a GPU")
 @pytest.mark.parametrize("precision, rtol", [("bf16x3", 5e-5)])
 def test_split_score_precisions_match_float32_on_a_gpu(
-    coarse_room, coarse_config, params, precision, rtol
+    coarse_room, coarse_config, params, precision, rtol, fresh_seed
 ):
     tables = _tables("dense", coarse_room, coarse_config, params)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     num_e, a = 64, coarse_room.num_admissible
     p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
     pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
@@ -148,9 +152,11 @@ def test_split_score_precisions_match_float32_on_a_gpu(
 
 @pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled kernel needs a GPU")
 @pytest.mark.parametrize("precision, rtol", [("highest", 1e-5), ("bf16x3", 5e-5)])
-def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params, precision, rtol):
+def test_compiled_kernel_matches_xla_on_a_gpu(
+    coarse_room, coarse_config, params, precision, rtol, fresh_seed
+):
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     num_e, a = 64, coarse_room.num_admissible
     p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
     pos = jnp.asarray(rng.integers(0, tables.num_positions, num_e).astype(np.int32))
@@ -165,11 +171,13 @@ def test_compiled_kernel_matches_xla_on_a_gpu(coarse_room, coarse_config, params
 
 @pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled kernel needs a GPU")
 @pytest.mark.parametrize("splits", [1, 4])
-def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(coarse_room, coarse_config, params, splits):
+def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(
+    coarse_room, coarse_config, params, splits, fresh_seed
+):
     """The compiled kernel's eq. (2) update (and products after it) against XLA's update of the
     same beliefs, in float32; episodes without a miss keep their beliefs bit for bit."""
     tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     num_e, a = 64, coarse_room.num_admissible
     width = sim.loop_width(a, opts(16, kernel="pallas"))
     wide = planner.pad_voxels(tables, width)

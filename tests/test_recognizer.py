@@ -96,8 +96,8 @@ def _rates(conditions):
     return rows["detected"].astype(bool), rows
 
 
-def test_detection_rate_in_range_and_facing_is_at_least_90_percent():
-    seed = int(np.random.default_rng().integers(1 << 30))  # fresh conditions each run
+def test_detection_rate_in_range_and_facing_is_at_least_90_percent(fresh_seed):
+    seed = fresh_seed  # fresh conditions each run
     cond = cal.sample_conditions(
         seed, 128, distance_range_m=(0.55, 2.95), max_facing_rad=math.radians(45)
     )
@@ -108,8 +108,8 @@ def test_detection_rate_in_range_and_facing_is_at_least_90_percent():
     assert np.median(err) < 0.1, (seed, np.median(err))
 
 
-def test_about_zero_beyond_45_degrees_of_facing_or_beyond_range():
-    seed = int(np.random.default_rng().integers(1 << 30))
+def test_about_zero_beyond_45_degrees_of_facing_or_beyond_range(fresh_seed):
+    seed = fresh_seed
     turned = cal.sample_conditions(
         seed,
         64,
@@ -176,9 +176,9 @@ def test_recognizer_jit_vmap_per_frame_and_compile_once(hall):
     assert gray(frames.rgb).shape == (4, 120, 160)
 
 
-def test_recognizer_matches_the_numpy_reference_on_rendered_frames(hall):
+def test_recognizer_matches_the_numpy_reference_on_rendered_frames(hall, fresh_seed):
     renderer, rec = hall
-    seed = int(np.random.default_rng().integers(1 << 30))
+    seed = fresh_seed
     cond = cal.sample_conditions(seed, 10, distance_range_m=(0.4, 3.4), max_facing_rad=1.2)
     frames = jax.jit(jax.vmap(lambda *a: renderer.render(*a)))(
         *(jnp.asarray(getattr(cond, f)) for f in ("x", "y", "yaw")),
@@ -200,10 +200,10 @@ def test_recognizer_matches_the_numpy_reference_on_rendered_frames(hall):
             assert abs(int(ours.row[i]) - want[1]) <= 2 and abs(int(ours.col[i]) - want[2]) <= 2
 
 
-def test_fit_recovers_a_known_profile_from_bernoulli_draws():
+def test_fit_recovers_a_known_profile_from_bernoulli_draws(fresh_seed):
     """b_max within 0.06: over 30 seeds at 6000 draws its error had sd 0.028 (a 3% chance of
     failing the bound); at 24000 draws it had sd 0.017 over 12 seeds (the bound 3.5 sd)."""
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     n = 24000
     truth = {
         "b_max": 0.85,

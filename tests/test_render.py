@@ -52,10 +52,10 @@ def ray_box(origin, dirs, g: Geom):
     return np.where(hit, tmin, np.inf)
 
 
-def test_rendered_depth_matches_analytic_ray_box_distances(scene):
+def test_rendered_depth_matches_analytic_ray_box_distances(scene, fresh_seed):
     r = Renderer(scene, 64, 48)
     render = jax.jit(r.render)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     errs = []
     while len(errs) < 4:
         x, y = rng.uniform(0.6, 3.4, 2)
@@ -80,10 +80,10 @@ def test_rendered_depth_matches_analytic_ray_box_distances(scene):
     assert max(errs) < 1e-4, errs
 
 
-def test_camera_pose_from_mjx_kinematics_matches_the_sensor_model(scene):
+def test_camera_pose_from_mjx_kinematics_matches_the_sensor_model(scene, fresh_seed):
     kin = RobotKinematics(scene.xml)
     pose = jax.jit(kin.camera_pose)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     for _ in range(10):
         x, y = rng.uniform(0.5, 3.5, 2)
         yaw, pan, tilt = (

@@ -24,9 +24,9 @@ def search():
 
 
 @pytest.fixture(scope="module")
-def run(search):
+def run(search, module_seed):
     params = rendered_params()
-    key = jax.random.key(int(np.random.default_rng().integers(1 << 30)))
+    key = jax.random.key(module_seed)
     return key, params, search.run(key, params, 16)
 
 
@@ -66,7 +66,7 @@ def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
         assert abs(float(verdict.distance_m[i]) - dist) < 0.25
 
 
-def test_targets_are_drawn_where_the_cube_fits(search, run):
+def test_targets_are_drawn_where_the_cube_fits(search, run, fresh_seed):
     _, _, rendered = run
     fits = target_clearance(search.world, TARGET_EDGE_M / 2)
     assert fits[np.asarray(rendered.target_index)].all()
@@ -74,7 +74,7 @@ def test_targets_are_drawn_where_the_cube_fits(search, run):
     occ = np.asarray(search.world.occupancy)
     vs = search.world.voxel_size
     centres = np.stack(np.nonzero(occ), -1)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     half = TARGET_EDGE_M / 2
     for a in rng.choice(search.world.num_admissible, 200, replace=False):
         c = np.array(np.unravel_index(int(search.world.admissible_index[a]), occ.shape))

@@ -59,12 +59,12 @@ def test_unsupported_geom_is_a_clear_error():
         scene_from_xml("<mujoco><worldbody><geom type='box'/></worldbody>", "broken")
 
 
-def test_voxelization_agrees_with_analytic_geometry_away_from_boundaries():
+def test_voxelization_agrees_with_analytic_geometry_away_from_boundaries(fresh_seed):
     s = scene_from_xml(PRIMITIVES, "prims")
     vs = 0.05
     occ, origin = occupancy_grid(s, vs)
     assert occ.shape == (60, 40, 40) and np.allclose(origin, 0)
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     pts = rng.uniform([0, 0, 0], [3, 2, 2], (200_000, 3))
     sd = np.min([signed_distance(g, pts) for g in s.obstacles], axis=0)
     idx = np.floor((pts - origin) / vs).astype(int)

@@ -45,8 +45,8 @@ def test_detection_profile_hand_value():
         )
 
 
-def test_detection_matches_reference_on_random_points():
-    rng = np.random.default_rng()
+def test_detection_matches_reference_on_random_points(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
     prof = DetectionProfile(
         b_max=float(rng.uniform(0.5, 1)),
         d_plateau_m=float(rng.uniform(0.5, 2)),
@@ -65,8 +65,8 @@ def test_detection_matches_reference_on_random_points():
     assert both.sum() > 300
 
 
-def test_soft_detection_tends_to_hard_away_from_edges():
-    rng = np.random.default_rng()
+def test_soft_detection_tends_to_hard_away_from_edges(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
     prof = DetectionProfile()
     pts = rng.uniform(-3.5, 3.5, (4000, 3)).astype(np.float32)
     coords = jnp.asarray(pts)

@@ -140,10 +140,10 @@ def test_kernel_on_the_loops_tile_layout_with_empty_lane_groups(num_e, seed):
     assert not scores[~active].any()
 
 
-def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params):
+def test_kernel_gives_score_episodes_scores(coarse_room, coarse_config, params, fresh_seed):
     tables = sim.view_tables(coarse_room, coarse_config, params, ExecOptions(view_layout="dense"))
     e, tile = 12, 4
-    key = jax.random.split(jax.random.key(np.random.default_rng().integers(2**31)), 3)
+    key = jax.random.split(jax.random.key(fresh_seed), 3)
     p = jax.random.uniform(key[0], (e, coarse_room.num_admissible))
     position = jax.random.randint(key[1], (e,), 0, tables.num_positions)
     active = jax.random.bernoulli(key[2], 0.8, (e,))
@@ -186,10 +186,12 @@ def test_loop_width_pads_to_aligned_rows():
 KERNEL = ExecOptions(score_kernel="pallas_interpret", score_tile=8)
 
 
-def test_episodes_with_the_kernel_equal_xla_episodes(coarse_room, coarse_config, params):
+def test_episodes_with_the_kernel_equal_xla_episodes(
+    coarse_room, coarse_config, params, fresh_seed
+):
     """The interpreted kernel in the whole loop (padded beliefs and tables) takes the same
     decisions as XLA's scoring, episode by episode."""
-    key = jax.random.key(np.random.default_rng().integers(2**31))
+    key = jax.random.key(fresh_seed)
     want = sim.run_episodes(key, coarse_room, coarse_config, params, 16)
     got = sim.run_episodes(key, coarse_room, coarse_config, params, 16, options=KERNEL)
     for field in ("found", "actions", "moves", "view_log", "position_log"):
@@ -199,11 +201,13 @@ def test_episodes_with_the_kernel_equal_xla_episodes(coarse_room, coarse_config,
     np.testing.assert_allclose(np.asarray(got.final_p_out), np.asarray(want.final_p_out), rtol=1e-4)
 
 
-def test_run_batch_with_the_kernel_returns_unpadded_beliefs(coarse_room, coarse_config, params):
+def test_run_batch_with_the_kernel_returns_unpadded_beliefs(
+    coarse_room, coarse_config, params, fresh_seed
+):
     prm = canonical_params(params)
     draws = sim.draw_episodes(jax.random.key(5), coarse_room, coarse_config, prm, 6)
     a = coarse_room.num_admissible
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     p = rng.dirichlet(np.ones(a), 6).astype(np.float32) * 0.9
     prior = (jnp.asarray(p), jnp.full((6,), 0.1, jnp.float32))
     finals = []
@@ -220,7 +224,7 @@ def test_run_batch_with_the_kernel_returns_unpadded_beliefs(coarse_room, coarse_
     np.testing.assert_allclose(np.asarray(got.p), np.asarray(want.p), rtol=1e-4, atol=1e-9)
 
 
-def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, params):
+def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, params, fresh_seed):
     """Rendered looks give a saliency over the A voxels; the loop's padded beliefs take it."""
     config = coarse_config
     prm = canonical_params(params.replace(attention=AttentionParams(enabled=True)))
@@ -228,7 +232,9 @@ def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, pa
     d = jax.tree.map(lambda x: x[0], draws)
     state = sim.reset_from_draws(d, coarse_room, config, prm)
     tables = sim.view_tables(coarse_room, config, prm, KERNEL)
-    saliency = jnp.asarray(np.random.default_rng().random(coarse_room.num_admissible), jnp.float32)
+    saliency = jnp.asarray(
+        np.random.default_rng(fresh_seed).random(coarse_room.num_admissible), jnp.float32
+    )
     obs = sim.Observation(found=jnp.bool_(False), saliency=saliency)
 
     def applied(s, tabs):
@@ -251,7 +257,7 @@ def test_kernel_tiles_are_powers_of_two_of_at_least_16(tile):
     assert k % min(LANES, k) == 0  # the programs of a tile divide it
 
 
-def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, params):
+def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, params, fresh_seed):
     """A loop with the kernel defers each miss's update to the next scoring pass: the step then
     leaves p as it is and records the miss; applying it (in the kernel, or in XLA at a loop's
     end) gives the belief, p_out and next scores of the update at once."""
@@ -266,7 +272,7 @@ def test_a_deferred_miss_equals_the_update_at_once(coarse_room, coarse_config, p
         jax.vmap(lambda d: sim.reset_from_draws(d, coarse_room, config, prm))(draws),
         KERNEL,
     )
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(fresh_seed)
     p = np.zeros(state.p.shape, np.float32)
     p[:, : coarse_room.num_admissible] = rng.dirichlet(np.ones(coarse_room.num_admissible), e)
     pos = rng.integers(0, tables.num_positions, e).astype(np.int32)

@@ -1,14 +1,16 @@
-"""The model and scoring flags of ``jaxsearch run``: a table of flags, each setting one
-dataclass field with the field's default (in the user's unit: millimetres, degrees), and the
-StaticConfig / Params / ExecOptions they build."""
+"""The model and scoring flags of ``jaxsearch run``: the table of flags
+(:mod:`jaxsearch.cli.spec`, each setting one dataclass field with the field's default in the
+user's unit: millimetres, degrees), the parser groups they make, and the StaticConfig / Params /
+ExecOptions they build."""
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 
+from jaxsearch.cli.parser import flag_dest
+from jaxsearch.cli.spec import MODEL_FLAGS, ModelFlag, model_flag
 from jaxsearch.config import (
     AttentionParams,
     ConfigError,
@@ -22,28 +24,13 @@ from jaxsearch.config import (
 __all__ = [
     "MODEL_FLAGS",
     "ModelFlag",
-    "add_model_args",
     "config_and_params",
+    "field_default",
     "fit_scoring",
     "flag_default",
     "model_flag",
     "scoring_choice",
 ]
-
-
-@dataclasses.dataclass(frozen=True)
-class ModelFlag:
-    """A ``jaxsearch run`` flag that sets one model field: ``owner`` ("config", "params",
-    "profile": both model and truth detection profiles, "attention") and ``field`` name it, and
-    ``unit`` is the user's unit ("": the field's own SI unit, "mm" or "deg"); the flag's default
-    is the field's default in that unit."""
-
-    flag: str
-    owner: str
-    field: str
-    help: str
-    unit: str = ""
-    group: str = "model"
 
 
 # (to SI, from SI) of each user-facing unit
@@ -52,34 +39,6 @@ _UNITS = {
     "mm": (lambda v: v / 1000.0, lambda v: v * 1000.0),
     "deg": (math.radians, math.degrees),
 }
-
-
-MODEL_FLAGS = (
-    ModelFlag("--voxel-mm", "config", "voxel_size_m", "voxel edge in mm", "mm"),
-    ModelFlag("--max-actions", "config", "max_actions", "action budget per episode"),
-    ModelFlag("--theta-move", "params", "theta_move", "move threshold"),
-    ModelFlag("--p-out", "params", "p_out", "prior mass outside the region"),
-    ModelFlag("--d-min", "profile", "d_min_m", "recognizer range start (m)"),
-    ModelFlag("--d-max", "profile", "d_max_m", "recognizer range end (m)"),
-    ModelFlag(
-        "--facing-deg", "params", "facing_limit_rad", "recognizer facing limit (deg)", "deg"
-    ),  # fmt: skip
-    ModelFlag("--look-time", "params", "look_time_s", "capture+recognition per look (s)"),
-    ModelFlag("--speed", "params", "speed_m_per_s", "robot speed (m/s)"),
-    ModelFlag(
-        "--position-spacing", "config", "position_spacing_m", "candidate position lattice (m)"
-    ),  # fmt: skip
-    ModelFlag(
-        "--kappa", "attention", "kappa", "saliency update p(c)(1 + kappa s(c))", group="attention"
-    ),  # fmt: skip
-    ModelFlag(
-        "--saliency-time",
-        "params",
-        "saliency_time_s",
-        "extra time per look with attention (s)",
-        group="attention",
-    ),  # fmt: skip
-)
 
 _DEFAULTS = {
     "config": StaticConfig(),
@@ -90,43 +49,17 @@ _DEFAULTS = {
 
 
 def flag_default(f: ModelFlag):
-    """The default of a model flag: its field's default in the user's unit."""
+    """The default of a model flag as the parser shows it (:mod:`jaxsearch.cli.spec`)."""
+    return f.default
+
+
+def field_default(f: ModelFlag):
+    """The default of a model flag's field, in the flag's unit: what :func:`flag_default` must
+    equal (tested)."""
     value = getattr(_DEFAULTS[f.owner], f.field)
     if isinstance(value, int):
         return value
     return round(_UNITS[f.unit][1](value), 9)
-
-
-def _dest(f: ModelFlag) -> str:
-    return f.flag.lstrip("-").replace("-", "_")
-
-
-def add_model_args(p: argparse.ArgumentParser) -> None:
-    groups = {
-        "model": p.add_argument_group("model"),
-        "attention": p.add_argument_group("attention (rendered mode)"),
-    }
-    for f in MODEL_FLAGS:
-        default = flag_default(f)
-        groups[f.group].add_argument(
-            f.flag, type=type(default), default=default, help=f"{f.help} (default {default})"
-        )
-    groups["model"].add_argument(
-        "--move-by-cost",
-        action="store_true",
-        help="where-to-move divides probability by travel time (default: probability only)",
-    )
-    groups["model"].add_argument(
-        "--placement",
-        choices=("findable", "uniform"),
-        default=StaticConfig().placement,
-        help="target placement: detectable from some view (default) or any admissible voxel",
-    )
-    groups["attention"].add_argument(
-        "--attention",
-        action="store_true",
-        help="AIM saliency + backprojection raise far salient voxels after each failed look",
-    )
 
 
 def scoring_choice(kernel: str, precision: str, backend: str) -> tuple[str, str]:
@@ -171,7 +104,7 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
 
     values: dict[str, dict] = {owner: {} for owner in _DEFAULTS}
     for f in MODEL_FLAGS:
-        values[f.owner][f.field] = _UNITS[f.unit][0](getattr(a, _dest(f)))
+        values[f.owner][f.field] = _UNITS[f.unit][0](getattr(a, flag_dest(f)))
     try:
         config = StaticConfig(placement=a.placement, **values["config"])
         profile = DetectionProfile(**values["profile"])
@@ -188,7 +121,7 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
             if f".{f.field} " in str(exc):
                 unit = {"mm": " (the flag is in mm)", "deg": " (the flag is in degrees)"}
                 raise ConfigError(
-                    f"{f.flag} = {getattr(a, _dest(f))}: {exc}{unit.get(f.unit, '')}"
+                    f"{f.flag} = {getattr(a, flag_dest(f))}: {exc}{unit.get(f.unit, '')}"
                 ) from exc
         raise
     if a.attention and getattr(a, "mode", "rendered") != "rendered":
@@ -196,8 +129,3 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
     kernel, precision = scoring_choice(a.score_kernel, a.score_precision, jax.default_backend())
     options = ExecOptions(slots=max(a.chunk, 1), score_kernel=kernel, score_precision=precision)
     return config, params, options
-
-
-def model_flag(flag: str) -> ModelFlag:
-    """The entry of MODEL_FLAGS for ``flag`` (e.g. "--kappa")."""
-    return next(f for f in MODEL_FLAGS if f.flag == flag)

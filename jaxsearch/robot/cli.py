@@ -26,31 +26,7 @@ import argparse
 import json
 from pathlib import Path
 
-from jaxsearch.config import ConfigError, StaticConfig
-
-
-def add_parser(sub) -> None:
-    rob = sub.add_parser(
-        "robot",
-        help="real-robot sessions: run, record in the simulator, replay",
-        description="Sessions that drive a robot with the simulator's own functions.",
-    )
-    rsub = rob.add_subparsers(dest="robot_command", required=True)
-    run = rsub.add_parser("run", help="a session with the console driver and a camera")
-    run.add_argument("--config", required=True, help="session JSON (see jaxsearch.robot.cli)")
-    run.set_defaults(func=cmd_run)
-    rec = rsub.add_parser("record-sim", help="record a session with the simulator driver")
-    rec.add_argument("--scene", default="office1", help="built-in scene or MJCF path")
-    rec.add_argument("--steps", type=int, default=None, help="stop after N decisions")
-    rec.add_argument("--out", required=True, help="new session folder")
-    rec.add_argument("--seed", type=int, default=0)
-    rec.add_argument("--placement", type=int, default=0, help="episode number of the seed")
-    rec.add_argument("--max-actions", type=int, default=60)
-    rec.add_argument("--attention", action="store_true", help="saliency update after each look")
-    rec.set_defaults(func=cmd_record_sim)
-    rep = rsub.add_parser("replay", help="re-run a session's decisions from its frames")
-    rep.add_argument("folder")
-    rep.set_defaults(func=cmd_replay)
+from jaxsearch.errors import ConfigError
 
 
 def _print_decision(d) -> None:
@@ -70,6 +46,8 @@ def cmd_record_sim(a: argparse.Namespace) -> int:
 
     if a.steps is not None and a.steps < 1:
         raise ConfigError(f"--steps = {a.steps} must be >= 1")
+    from jaxsearch.config import StaticConfig
+
     config = StaticConfig(max_actions=a.max_actions)
     log, decisions = record_sim(
         a.scene,
@@ -234,6 +212,8 @@ def cmd_run(a: argparse.Namespace) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"robot config {a.config}: {exc}") from exc
     check_robot_config(cfg)
+    from jaxsearch.config import StaticConfig
+
     config = StaticConfig(max_actions=cfg.get("max_actions", 60))
     params = _params(cfg.get("attention", True))
     world = voxelize(_scene(cfg), config)

@@ -30,16 +30,13 @@ import numpy as np
 from jaxsearch import geometry, sim
 from jaxsearch.attention import look_saliency
 from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
+from jaxsearch.errors import SessionError
 from jaxsearch.frame import Frame
 from jaxsearch.params import canonical_params
 from jaxsearch.planner import score_position
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.recognizer import map_frames
 from jaxsearch.world import World
-
-
-class SessionError(RuntimeError):
-    """A session log that cannot be read or continued; the message names the file."""
 
 
 class Driver(Protocol):

@@ -19,11 +19,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from jaxsearch.errors import CameraError
 from jaxsearch.robot.stereo import StereoCalibration, StereoRectifier
-
-
-class CameraError(RuntimeError):
-    """A camera or image source that cannot deliver a usable frame; names the source."""
 
 
 def _open(device) -> cv2.VideoCapture:

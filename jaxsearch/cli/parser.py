@@ -1,0 +1,224 @@
+"""The ``jaxsearch`` parser, built without importing JAX: ``jaxsearch --help`` and argument
+errors answer at once.  A subcommand's function is imported when it runs
+(:func:`_command`); the flags' defaults and choices come from :mod:`jaxsearch.cli.spec`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from jaxsearch.cli.spec import (
+    DEFAULT_POLICY,
+    DEFAULT_SLOTS,
+    MODEL_FLAGS,
+    PLACEMENTS,
+    POLICY_NAMES,
+    SCORE_KERNELS,
+    SCORE_PRECISIONS,
+    ModelFlag,
+    model_flag,
+)
+
+__all__ = ["add_model_args", "build_parser", "flag_dest"]
+
+
+def _command(module: str, name: str):
+    """The subcommand ``module.name(args) -> int``, imported when it is called."""
+
+    def run(args: argparse.Namespace) -> int:
+        return getattr(importlib.import_module(module), name)(args)
+
+    run.__qualname__ = run.__name__ = name
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxsearch`` parser: run, table1, merge, render, robot."""
+    parser = argparse.ArgumentParser(
+        prog="jaxsearch",
+        description="Batch simulator for active visual search (Rasouli & Tsotsos; Ye & Tsotsos).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_run, _add_table1, _add_merge, _add_render, _add_robot):
+        add(sub)
+    return parser
+
+
+def _add_run(sub) -> None:
+    run = sub.add_parser(
+        "run",
+        help="run a Monte Carlo batch of search episodes",
+        description="Run randomized search episodes and write one row per episode.",
+    )
+    run.add_argument(
+        "--scene",
+        default="office",
+        help="room | office | floor | random:SEED[:WxD] | office1..3 | FILE.xml (default office)",
+    )
+    run.add_argument("--episodes", type=int, default=256, help="number of episodes (default 256)")
+    run.add_argument(
+        "--seed", type=int, default=0, help="base seed (episode i uses fold_in(seed, i))"
+    )
+    run.add_argument("--out", default="results/run.parquet", help="output .parquet or .csv")
+    run.add_argument(
+        "--chunk",
+        type=int,
+        default=DEFAULT_SLOTS,
+        help="episodes per device call / checkpoint (ExecOptions.slots); 0: as many as fit in "
+        f"half the device memory (default {DEFAULT_SLOTS})",
+    )
+    run.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    par = run.add_argument_group("devices and processes (jaxsearch.parallel)")
+    par.add_argument(
+        "--devices", type=int, default=None, help="local devices to split episodes over (all)"
+    )
+    par.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process)")
+    par.add_argument(
+        "--coordinator-timeout",
+        type=int,
+        default=120,
+        help="seconds to wait for every process at the coordinator (default 120)",
+    )
+    par.add_argument("--num-processes", type=int, default=None)
+    par.add_argument("--process-id", type=int, default=None)
+    speed = run.add_argument_group("scoring (speed; the same decisions up to rounding)")
+    speed.add_argument(
+        "--score-precision",
+        choices=("auto",) + SCORE_PRECISIONS,
+        default="auto",
+        help="the scoring products: float32 ('highest') or a GPU tensor-core split; auto "
+        "(default): bf16x3 with the Pallas kernel, float32 otherwise",
+    )
+    speed.add_argument(
+        "--score-kernel",
+        choices=("auto",) + SCORE_KERNELS,
+        default="auto",
+        help="XLA or the Pallas kernel (GPU only); auto (default): the Pallas kernel on a GPU "
+        "(the fastest), XLA elsewhere",
+    )
+    run.add_argument(
+        "--policy",
+        choices=POLICY_NAMES,
+        default=DEFAULT_POLICY,
+        help=f"where to look or move next (default {DEFAULT_POLICY}: the paper's)",
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--mode",
+        choices=("abstract", "rendered"),
+        default="abstract",
+        help="abstract: detection drawn from b (fast); rendered: each look renders a frame and "
+        "the pixel recognizer decides, with b calibrated to it (--d-min/--d-max/--facing-deg "
+        "do not apply)",
+    )
+    add_model_args(run)
+    run.set_defaults(func=_command("jaxsearch.cli.run", "cmd_run"))
+
+
+def _add_table1(sub) -> None:
+    t1 = sub.add_parser(
+        "table1",
+        help="the paper's Table I: paired rendered searches without and with attention",
+        description="Paired Monte Carlo reproduction of Table I in the built-in offices; "
+        "writes episodes.parquet, summary.json, table1.md and PNG plots into --out.",
+    )
+    t1.add_argument("--episodes", type=int, default=12, help="placements per scene (default 12)")
+    t1.add_argument("--out", default="results/table1-quick", help="output folder")
+    t1.add_argument(
+        "--scenes", nargs="+", default=["office1", "office2", "office3"], help="MJCF scenes"
+    )
+    t1.add_argument("--seed", type=int, default=0)
+    t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
+    for flag in ("--max-actions", "--kappa", "--theta-move", "--position-spacing"):
+        f = model_flag(flag)
+        default = f.default
+        t1.add_argument(flag, type=type(default), default=default, help=f"{f.help} ({default})")
+    t1.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    t1.add_argument("--quiet", action="store_true", help="no progress bar")
+    t1.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table1"))
+
+
+def _add_merge(sub) -> None:
+    mrg = sub.add_parser(
+        "merge",
+        help="join the per-process result files of a multi-process run",
+        description="Join *.part-K-of-N files of jaxsearch run (one per process) in episode order.",
+    )
+    mrg.add_argument("parts", nargs="+", help="part files (.parquet or .csv)")
+    mrg.add_argument("--out", required=True, help="merged .parquet or .csv")
+    mrg.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_merge"))
+
+
+def _add_render(sub) -> None:
+    ren = sub.add_parser(
+        "render",
+        help="render one RGB-D frame from the robot camera to PNG",
+        description="Render the robot camera's view; writes OUT (colour) and OUT_depth (depth).",
+    )
+    ren.add_argument("--scene", default="office1", help="scene name or MJCF path (default office1)")
+    ren.add_argument(
+        "--pose", type=float, nargs=3, metavar=("X", "Y", "YAW"), help="base pose: m, m, deg"
+    )
+    ren.add_argument("--pan", type=float, default=0.0, help="pan (deg)")
+    ren.add_argument("--tilt", type=float, default=0.0, help="tilt (deg)")
+    ren.add_argument("--size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"))
+    ren.add_argument("--out", default="frame.png", help="colour PNG; depth goes to *_depth.png")
+    ren.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_render"))
+
+
+def _add_robot(sub) -> None:
+    rob = sub.add_parser(
+        "robot",
+        help="real-robot sessions: run, record in the simulator, replay",
+        description="Sessions that drive a robot with the simulator's own functions.",
+    )
+    rsub = rob.add_subparsers(dest="robot_command", required=True)
+    run = rsub.add_parser("run", help="a session with the console driver and a camera")
+    run.add_argument("--config", required=True, help="session JSON (see jaxsearch.robot.cli)")
+    run.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_run"))
+    rec = rsub.add_parser("record-sim", help="record a session with the simulator driver")
+    rec.add_argument("--scene", default="office1", help="built-in scene or MJCF path")
+    rec.add_argument("--steps", type=int, default=None, help="stop after N decisions")
+    rec.add_argument("--out", required=True, help="new session folder")
+    rec.add_argument("--seed", type=int, default=0)
+    rec.add_argument("--placement", type=int, default=0, help="episode number of the seed")
+    rec.add_argument("--max-actions", type=int, default=60)
+    rec.add_argument("--attention", action="store_true", help="saliency update after each look")
+    rec.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_record_sim"))
+    rep = rsub.add_parser("replay", help="re-run a session's decisions from its frames")
+    rep.add_argument("folder")
+    rep.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_replay"))
+
+
+def flag_dest(f: ModelFlag) -> str:
+    """The argparse attribute of a model flag."""
+    return f.flag.lstrip("-").replace("-", "_")
+
+
+def add_model_args(p: argparse.ArgumentParser) -> None:
+    """The model and attention flags of :data:`MODEL_FLAGS` and the switches beside them."""
+    groups = {
+        "model": p.add_argument_group("model"),
+        "attention": p.add_argument_group("attention (rendered mode)"),
+    }
+    for f in MODEL_FLAGS:
+        default = f.default
+        groups[f.group].add_argument(
+            f.flag, type=type(default), default=default, help=f"{f.help} (default {default})"
+        )
+    groups["model"].add_argument(
+        "--move-by-cost",
+        action="store_true",
+        help="where-to-move divides probability by travel time (default: probability only)",
+    )
+    groups["model"].add_argument(
+        "--placement",
+        choices=PLACEMENTS,
+        default=PLACEMENTS[0],
+        help="target placement: detectable from some view (default) or any admissible voxel",
+    )
+    groups["attention"].add_argument(
+        "--attention",
+        action="store_true",
+        help="AIM saliency + backprojection raise far salient voxels after each failed look",
+    )
