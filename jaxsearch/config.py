@@ -201,8 +201,8 @@ class ExecOptions:
             device-to-host copy per iteration).
         frames_per_iteration: rendered mode: the most frames rendered per loop iteration (other
             lookers wait an iteration); None: every slot.
-        frames_per_batch: rendered mode: frames rendered together; None: 16 on a CPU, 128
-            elsewhere (at most ``frames_per_iteration``).
+        frames_per_batch: rendered mode: frames rendered together; None: 2 on a CPU, 128
+            elsewhere (at most ``frames_per_iteration``; ``jaxsearch.rendered.FRAMES_PER_BATCH``).
     """
 
     slots: int = 256

@@ -56,10 +56,12 @@ from jaxsearch.world import World, target_clearance
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
 
-FRAMES_PER_BATCH = {"cpu": 16, "default": 128}
+FRAMES_PER_BATCH = {"cpu": 2, "default": 128}
 """Default frames rendered together, by JAX backend (``ExecOptions.frames_per_batch`` None):
 an iteration in which few episodes look renders one batch, not every slot's frame; 128 frames
-fill a GPU, and on a CPU a smaller batch wastes fewer frames."""
+fill a GPU, and on a CPU, where a frame costs about the same alone or in a batch, 2 waste the
+fewest (the table1 job ran 3.2x faster than with 12 on the 2-core VM:
+``experiments/frames_per_batch.py``)."""
 
 
 def rendered_frames(options: ExecOptions) -> ExecOptions:

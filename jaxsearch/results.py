@@ -222,12 +222,18 @@ def open_checkpoints(folder: Path, fingerprint: dict[str, Any], resume: bool) ->
             "choose another output or remove the folder"
         )
     if fp_path.exists():
-        old = json.loads(fp_path.read_text())
         if not resume:
             raise FileExistsError(
                 f"{folder} holds chunks of an earlier run; pass --resume to continue "
                 "or choose another output"
             )
+        try:
+            old = json.loads(fp_path.read_text())
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise ValueError(
+                f"cannot resume: {fp_path} cannot be read ({exc}); its chunks cannot be "
+                "checked, use a fresh output"
+            ) from exc
         new = json.loads(json.dumps(fingerprint, default=str))
         if old != new:
             differ = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))

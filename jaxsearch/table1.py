@@ -34,6 +34,7 @@ from jaxsearch.config import (
     options_to_dict,
     params_to_dict,
 )
+from jaxsearch.errors import SceneError
 from jaxsearch.sim import check_seed, run_key
 
 DEFAULT_SCENES = ("office1", "office2", "office3")
@@ -68,8 +69,6 @@ def run_table1(
     1 m; they are exposed for the controlled runs of ``experiments/table1_sweep.py``.
     """
     from jaxsearch.calibration import rendered_params
-    from jaxsearch.rendered import RenderedSearch
-    from jaxsearch.scenes import load
 
     if episodes < 1:
         raise ValueError(f"episodes = {episodes} must be >= 1 (placements per scene)")
@@ -79,6 +78,11 @@ def run_table1(
     if repeated:  # the same placements again: every pair would count twice
         raise ValueError(f"scenes: {', '.join(repeated)} given more than once; name each once")
     check_seed(seed)  # the seed's range, before any work
+    from jaxsearch.scenes import builtin_mjcf_path
+
+    for scene in scenes:  # each scene exists, before any work
+        if builtin_mjcf_path(scene) is None and not Path(scene).is_file():
+            raise SceneError(f"scenes: no scene file or built-in MJCF scene named {scene!r}")
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise ValueError(f"--out {out_dir}: is a file; give a folder")
     results.check_writable(Path(out_dir) / "episodes.parquet")
@@ -100,38 +104,50 @@ def run_table1(
         "params": params_to_dict(condition_params(base, True, kappa)),
     }
     chunks = results.open_checkpoints(out / "chunks", fingerprint, resume)
-    bar = tqdm(total=2 * episodes * len(scenes), unit="ep", disable=not progress, desc="table1")
-    parts = []
-    for scene in scenes:
-        search = None
-        key = scene_key(seed, scene)
-        for start in range(0, episodes, chunk):
-            path = chunks / f"{scene}-{start:09d}.parquet"
-            n = min(chunk, episodes - start)
-            ids = np.tile(np.arange(start, start + n, dtype=np.int64), 2)  # off, then on
-            done = results.read_chunk(path, ids) if path.exists() else None
-            if done is not None:
-                parts.append(done)
-                bar.update(2 * n)
-                continue
-            if search is None:
-                search = RenderedSearch(load(scene), config, options=options)
-            rows = []
-            for attention in (False, True):
-                prm = condition_params(base, attention, kappa)
-                res = search.run(key, prm, chunk, first_episode=start)
-                cols = results.episode_rows(res, search.world, seed)
-                cols["false_alarm"] = search.false_alarms(res)
-                cols["placement"] = cols["episode"]
-                cols["attention"] = np.full(len(cols["episode"]), attention)
-                rows.append({k: v[:n] for k, v in cols.items()})
-                bar.update(n)
-            part = results.concat_columns(rows)
-            results.write_chunk(part, path)
-            parts.append(part)
-    bar.close()
+    total = 2 * episodes * len(scenes)
+    with tqdm(total=total, unit="ep", disable=not progress, desc="table1") as bar:
+        parts = [
+            part
+            for scene in scenes
+            for part in _scene_chunks(scene, chunks, episodes, chunk, seed, config, options,
+                                      base, kappa, bar)
+        ]  # fmt: skip
     cols = results.concat_columns(parts)
     return write_outputs(cols, out, fingerprint)
+
+
+def _scene_chunks(scene, chunks, episodes, chunk, seed, config, options, base, kappa, bar):
+    """The chunks of one scene's placements (each both conditions), read where a valid one is
+    on disk, else searched and written."""
+    from jaxsearch.rendered import RenderedSearch
+    from jaxsearch.scenes import load
+
+    search = None
+    key = scene_key(seed, scene)
+    for start in range(0, episodes, chunk):
+        path = chunks / f"{scene}-{start:09d}.parquet"
+        n = min(chunk, episodes - start)
+        ids = np.tile(np.arange(start, start + n, dtype=np.int64), 2)  # off, then on
+        done = results.read_chunk(path, ids) if path.exists() else None
+        if done is not None:
+            bar.update(2 * n)
+            yield done
+            continue
+        if search is None:
+            search = RenderedSearch(load(scene), config, options=options)
+        rows = []
+        for attention in (False, True):
+            prm = condition_params(base, attention, kappa)
+            res = search.run(key, prm, chunk, first_episode=start)
+            cols = results.episode_rows(res, search.world, seed)
+            cols["false_alarm"] = search.false_alarms(res)
+            cols["placement"] = cols["episode"]
+            cols["attention"] = np.full(len(cols["episode"]), attention)
+            rows.append({k: v[:n] for k, v in cols.items()})
+            bar.update(n)
+        part = results.concat_columns(rows)
+        results.write_chunk(part, path)
+        yield part
 
 
 def write_outputs(cols: dict[str, np.ndarray], out: Path, fingerprint: dict) -> dict[str, Any]:

@@ -321,3 +321,91 @@ def test_a_user_mjcf_whose_target_sits_inside_an_obstacle_is_refused():
         scene_from_xml(xml, "bad")
     ok = xml.replace('pos="2 2 0.5"', 'pos="2 2 0.95"')
     assert scene_from_xml(ok, "good").target_pos == pytest.approx((2.0, 2.0, 0.95))
+
+
+# ------------------------------------------------- more of the catalogue: commands and files
+
+
+def _files(tmp_path):
+    (tmp_path / "bad.xml").write_text("not xml")
+    (tmp_path / "empty.xml").write_text("")
+    (tmp_path / "badjson.json").write_text('{"scene": "office1", "out": ')
+
+
+@pytest.mark.parametrize(
+    "command, message",
+    [
+        ("run --episodes 0", "--episodes = 0"),
+        ("run --chunk -1 --episodes 4", "--chunk = -1"),
+        ("run --out {tmp}/r.txt --episodes 2", "r.txt: use a .parquet or .csv"),
+        ("run --scene {tmp}/nosuch.xml", "nosuch.xml"),
+        ("run --scene {tmp}/bad.xml", "bad.xml"),
+        ("run --scene {tmp}/empty.xml", "empty.xml"),
+        ("run --scene random:1:0x5", "random:1:0x5"),
+        ("run --max-actions 0", "--max-actions = 0"),
+        ("run --theta-move 1.5", "--theta-move = 1.5"),
+        ("run --voxel-mm 0", "--voxel-mm = 0.0"),
+        ("run --devices 0 --episodes 2 --voxel-mm 100 --scene room", "--devices = 0"),
+        ("table1 --episodes 0", "--episodes = 0"),
+        ("table1 --chunk 0", "--chunk = 0"),
+        ("table1 --scenes nosuch", "nosuch"),
+        ("robot replay {tmp}/nothere", "nothere"),
+        ("robot run --config {tmp}/missing.json", "missing.json"),
+        ("robot run --config {tmp}/badjson.json", "badjson.json"),
+        ("robot record-sim --steps 0 --out {tmp}/s1", "--steps = 0"),
+        ("merge {tmp}/nothere.parquet --out {tmp}/m.parquet", "nothere.parquet"),
+        ("render --size 4 4 --out {tmp}/f.png", "--size 4 4"),
+        ("render --scene {tmp}/bad.xml --out {tmp}/f.png", "bad.xml"),
+    ],
+)
+def test_a_command_with_bad_input_says_what_in_one_line(command, message, capsys, tmp_path):
+    _files(tmp_path)
+    args = command.format(tmp=tmp_path).split()
+    if args[0] in ("run", "table1") and "--out" not in args:
+        args += ["--out", str(tmp_path / ("t1" if args[0] == "table1" else "o.parquet"))]
+    code, err = run_cli(args, capsys)
+    assert code == 2, err
+    assert message in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_corrupt_run_record_is_named_when_resuming(coarse_room, coarse_config, tmp_path):
+    _run(coarse_room, coarse_config, 4, tmp_path / "c")
+    (tmp_path / "c" / "run.json").write_text('{"episodes": ')
+    with pytest.raises(ValueError, match=r"run\.json cannot be read .*use a fresh output"):
+        _run(coarse_room, coarse_config, 4, tmp_path / "c", resume=True)
+
+
+def test_a_stale_temporary_and_an_empty_chunk_do_not_change_the_resumed_rows(
+    coarse_room, coarse_config, tmp_path, capsys
+):
+    """What a killed write leaves (a temporary file, a zero-byte chunk) is ignored or computed
+    again; the resumed rows equal the uninterrupted run's."""
+    want = _run(coarse_room, coarse_config, 8, tmp_path / "c")
+    (tmp_path / "c" / "chunk-000000004.parquet").write_bytes(b"")
+    (tmp_path / "c" / "chunk-000000004.parquet.tmp").write_bytes(b"half a chunk")
+    got = _run(coarse_room, coarse_config, 8, tmp_path / "c", resume=True)
+    assert "chunk-000000004.parquet is damaged" in capsys.readouterr().err
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
+# ------------------------------------------------- more of the catalogue: the Python API
+
+
+def test_the_python_api_refuses_bad_arguments_naming_them(coarse_room, coarse_config):
+    from jaxsearch.config import Params
+
+    key = jax.random.key(0)
+    with pytest.raises(ConfigError, match=r"num_episodes = 0 must be an int >= 1"):
+        sim.run_episodes(key, coarse_room, coarse_config, Params(), 0)
+    with pytest.raises(ConfigError, match=r"first_episode = -1 must be an int >= 0"):
+        sim.run_episodes(key, coarse_room, coarse_config, Params(), 2, first_episode=-1)
+    with pytest.raises(ConfigError, match=r"Params\.theta_move = nan must be finite"):
+        Params(theta_move=float("nan"))
+    with pytest.raises(ConfigError, match="one value per episode"):
+        sim.placement_draws(key, coarse_room, coarse_config, Params(), [0, 1], [0], [0.0, 0.0])
+    with pytest.raises(ConfigError, match=r"start_position must lie in \[0, "):
+        sim.placement_draws(key, coarse_room, coarse_config, Params(), [10**6], [0], [0.0])
+    with pytest.raises(ConfigError, match="params must be a Params"):
+        sim.run_episodes(key, coarse_room, coarse_config, {"theta_move": 0.1}, 2)

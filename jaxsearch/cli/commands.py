@@ -17,6 +17,10 @@ def cmd_table1(a: argparse.Namespace) -> int:
     from jaxsearch import paired
     from jaxsearch.table1 import run_table1
 
+    if a.episodes < 1:
+        raise ConfigError(f"--episodes = {a.episodes} must be >= 1 (placements per scene)")
+    if a.chunk < 1:
+        raise ConfigError(f"--chunk = {a.chunk} must be >= 1 (placements per chunk)")
     t0 = time.perf_counter()
     summary = run_table1(
         a.out,

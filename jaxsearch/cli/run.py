@@ -120,6 +120,14 @@ def cmd_run(a: argparse.Namespace) -> int:
     rank, procs = parallel.initialize_distributed(
         a.coordinator, a.num_processes, a.process_id, a.coordinator_timeout
     )
+    if a.devices is not None:  # before the world is built
+        import jax
+
+        have = jax.local_device_count()
+        if not 1 <= a.devices <= have:
+            raise ConfigError(
+                f"--devices = {a.devices}: this process has {have}; allowed 1..{have}"
+            )
     run = set_up_run(a)
     world, config = run.world, run.config
     print(

@@ -73,13 +73,18 @@ def _is_floor(type_name: str, pos: np.ndarray, rot: np.ndarray) -> bool:
     return type_name == "plane" and abs(pos[2]) < 1e-9 and np.allclose(rot[:, 2], [0, 0, 1])
 
 
-def scene_from_xml(xml: str, name: str, base_dir: Path | None = None) -> Scene:
-    """Parse MJCF text with MuJoCo and extract obstacles, region and target (see module doc)."""
+def scene_from_xml(
+    xml: str, name: str, base_dir: Path | None = None, source: str | None = None
+) -> Scene:
+    """Parse MJCF text with MuJoCo and extract obstacles, region and target (see module doc).
+    ``source`` (the file, when there is one) is what an error names; default the name."""
     mujoco = _mj()
     try:
         model = mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise SceneError(f"scene {name!r}: MuJoCo could not load it: {exc}") from exc
+        what = source or repr(name)
+        detail = " ".join(str(exc).split())  # MuJoCo's message spans lines
+        raise SceneError(f"scene {what}: MuJoCo could not load it: {detail}") from exc
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     obstacles = []
@@ -188,7 +193,11 @@ def load(path_or_name: str | Path) -> Scene:
     path = builtin_mjcf_path(str(path_or_name)) or Path(path_or_name)
     if not path.exists():
         raise SceneError(f"no scene file or built-in scene named {str(path_or_name)!r}")
-    return scene_from_xml(path.read_text(), path.stem, path.parent)
+    try:
+        xml = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"scene {path}: cannot be read as MJCF text ({exc})") from exc
+    return scene_from_xml(xml, path.stem, path.parent, source=str(path))
 
 
 def signed_distance(geom: Geom, points: np.ndarray) -> np.ndarray:

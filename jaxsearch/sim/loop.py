@@ -141,6 +141,7 @@ def observe_served(s, action, draws, looking, look_fn, world, config, params, op
     valid = jnp.arange(num_chunks * c) < jnp.sum(served)
     angles = jnp.asarray(config.view_angles())
 
+    @jax.jit  # traced once: the probe below and the loop's body share the trace
     def observe_at(idx):
         view = action.view[idx]
         look = Look(s.position[idx], angles[view, 0], angles[view, 1], s.actions[idx])

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Repeat the tests that draw fresh random inputs, each time with new seeds, to show none flakes:
+#   bash experiments/flake_runs.sh [N=20] [LOG_DIR=flake-logs] [extra pytest args, e.g. -m "not slow"]
+# One line per repetition (its pytest summary); a failing repetition keeps its log, whose
+# report names each failed test's seed and the command that replays it (tests/conftest.py).
+set -u
+n=${1:-20}
+logs=${2:-flake-logs}
+shift 2 || shift $#
+mkdir -p "$logs"
+failed=0
+for i in $(seq 1 "$n"); do
+  log="$logs/run-$i.log"
+  python -m pytest -q -n 2 --dist loadscope --fresh-seeds-only -p no:cacheprovider "$@" \
+    tests >"$log" 2>&1
+  rc=$?
+  echo "repetition $i: exit $rc: $(tail -n 1 "$log")"
+  if [ "$rc" -ne 0 ]; then failed=$((failed + 1)); grep -h "replay:" "$log"; else rm "$log"; fi
+done
+echo "$failed of $n repetitions failed"
+[ "$failed" -eq 0 ]
