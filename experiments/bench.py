@@ -169,7 +169,7 @@ def bench_jax(world, config, options, params, batch: int, key, devices: int = 1)
     res, compile_s, run_s = timed_twice(run, key)
     eps = jnp.arange(batch, dtype=jnp.int32)
     prm = canonical_params(params)
-    tables = sim.view_tables(world, config, prm, options)  # the function timed above
+    tables = sim.view_tables(world, config, prm, options, min(options.slots, batch))  # as timed
     lowered = sim.run_with_tables.lower(key, world, tables, prm, eps, config, options)
     mem = lowered.compile().memory_analysis()
     peak = 0
@@ -347,7 +347,12 @@ def main(argv=None) -> int:
     ap.add_argument("--reference-episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=4096, help="ExecOptions.slots cap")
-    ap.add_argument("--tile", type=int, default=128, help="ExecOptions.score_tile")
+    ap.add_argument(
+        "--tile",
+        type=lambda v: v if v == "auto" else int(v),
+        default="auto",
+        help="ExecOptions.score_tile: an int or auto (default)",
+    )
     ap.add_argument(
         "--layout",
         choices=("auto", "sparse", "dense"),
@@ -445,7 +450,7 @@ def main(argv=None) -> int:
         for batch in a.batches:
             options = run_options(a, batch)
             rec = bench_jax(world, config, options, params, batch, key, a.devices)
-            layout = sim.table_layout(world, config, options)
+            layout = sim.table_layout(world, config, options, min(options.slots, batch))
             records.append({**common, **rec, "devices": a.devices, "layout": layout})
             write_records(a.json, records)
             print(

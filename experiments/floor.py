@@ -120,7 +120,7 @@ def iteration_times(world, config, options, params, slots: int, key) -> dict:
         state = sim.EpisodeState(
             **{**vars(state), "pending_view": jnp.where(missed, view, -1).astype(jnp.int32)}
         )
-    tile = min(options.score_tile, slots)
+    tile = planner.score_tile(options, slots, tables.num_positions)
     score = jax.jit(lambda s: sim.score_states(tables, s, options))  # no pending misses
     # donated, so that its beliefs are updated in place as in the loop (not copied first)
     iterate = jax.jit(sim.iteration(world, tables, config, prm, options, GREEDY), donate_argnums=0)

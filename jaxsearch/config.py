@@ -175,7 +175,9 @@ class ExecOptions:
     Attributes:
         slots: episodes in flight at once (``jaxsearch.sim.run_stream``): a finished slot takes
             the next episode.  Bounds the memory of a call (default 256).
-        score_tile: episodes per tile of the grouped scoring (``planner.score_episodes``).
+        score_tile: episodes per tile of the grouped scoring (``planner.score_episodes``), or
+            "auto" (default): chosen from the batch, the positions and the backend
+            (``planner.score_tile``: 8 or 32 on a CPU, 128 on a GPU; BENCHMARKS.md).
         view_layout: how the view tables are stored (``jaxsearch.sim.view_tables``): "dense"
             (P x (2V + P + 1) x A f32 blocks, one product per decision), "sparse" (only the
             voxels each view can see, 2-7% of them: far less memory, about the same speed on a
@@ -206,7 +208,7 @@ class ExecOptions:
     """
 
     slots: int = 256
-    score_tile: int = 128
+    score_tile: int | str = "auto"
     view_layout: str = "auto"
     dense_tables_max_bytes: int = 2 << 30
     score_kernel: str = "xla"
@@ -225,11 +227,13 @@ class ExecOptions:
         _check_ints(
             o,
             self,
-            ("slots", "score_tile", "dense_tables_max_bytes", "kernel_lanes")
+            ("slots", "dense_tables_max_bytes", "kernel_lanes")
             + ("kernel_voxel_splits", "kernel_num_stages"),
         )
         check_range(o, "slots", self.slots, 1, 1 << 20)
-        check_range(o, "score_tile", self.score_tile, 1, 4096)
+        if self.score_tile != "auto":
+            _check_ints(o, self, ("score_tile",))
+            check_range(o, "score_tile", self.score_tile, 1, 4096)
         _check_choice(o, "view_layout", self.view_layout, VIEW_LAYOUTS)
         check_range(o, "dense_tables_max_bytes", self.dense_tables_max_bytes, 0, 1 << 50)
         _check_choice(o, "score_kernel", self.score_kernel, SCORE_KERNELS)

@@ -164,6 +164,34 @@ def tile_layout(
     return tile_rows, tile_position
 
 
+CPU_TILE_SMALL, CPU_TILE_LARGE = 8, 32
+"""The "auto" score tiles of XLA's scoring on a CPU (:func:`score_tile`)."""
+CPU_TILE_SMALL_BELOW = 16
+"""Batches below this many episodes per candidate position take :data:`CPU_TILE_SMALL`."""
+GPU_TILE = 128
+
+
+def score_tile(options: ExecOptions, num_episodes: int, num_positions: int) -> int:
+    """The episodes per scoring tile of a batch of ``num_episodes`` over ``num_positions``
+    candidate positions (static ints): ``options.score_tile``, or for "auto" 128 on a GPU or
+    with the Pallas kernel (its measured setting), and on a CPU with XLA 8 while the batch has
+    fewer than 16 episodes per position, else 32.  A position's last tile is padding on
+    average half full, and the tiles are a loop whose trips cost on a CPU: the rule was fitted
+    to the fastest of 8, 32 and 128 in the built-in room, office and floor at batches
+    64-1024 and checked on a generated room (``experiments/scoring_rule.py``, BENCHMARKS.md).
+    Never more than ``num_episodes``.  The backend is read when the scoring is traced: a
+    compiled program is for one backend."""
+    tile = options.score_tile
+    if tile == "auto":
+        if options.score_kernel != "xla" or jax.default_backend() != "cpu":
+            tile = GPU_TILE
+        elif num_episodes < CPU_TILE_SMALL_BELOW * num_positions:
+            tile = CPU_TILE_SMALL
+        else:
+            tile = CPU_TILE_LARGE
+    return min(tile, num_episodes)
+
+
 def score_episodes(
     tables: Tables,
     position: jax.Array,
@@ -173,7 +201,7 @@ def score_episodes(
 ) -> Scores:
     """Scores of a batch of beliefs, each at its own position (grouped).
 
-    Episodes are sorted by position and packed into tiles of ``options.score_tile`` episodes
+    Episodes are sorted by position and packed into tiles of :func:`score_tile` episodes
     (at most E) that share one position; each tile reads its position's tables once and costs
     one gather (sparse) or one (tile x A) @ (A x (2V + P + 1)) product (dense), and empty tiles
     are skipped by a ``lax.cond``.  There are at most ``ceil(E / tile) + P`` tiles, so the work
@@ -193,7 +221,7 @@ def score_episodes(
     num_e = p.shape[0]
     num_p = tables.num_positions
     width = 2 * tables.num_views + num_p + 1
-    tile = min(options.score_tile, num_e)
+    tile = score_tile(options, num_e, num_p)
     if options.score_kernel != "xla":
         return _kernel_scores(tables, position, p, active, tile, options)
 
@@ -263,7 +291,7 @@ def score_episodes_after_misses(
     """
     if options.score_kernel == "xla":
         raise ValueError("score_episodes_after_misses needs a Pallas score_kernel")
-    tile = min(options.score_tile, p.shape[0])
+    tile = score_tile(options, p.shape[0], tables.num_positions)
     return _kernel_scores(tables, position, p, active, tile, options, (view, norm))
 
 

@@ -233,3 +233,37 @@ def test_move_rule_and_scores():
     # by cost: 0.3 / (1/0.35 + 64) beats 0.4 / (30/0.35 + 64)
     assert np.argmax(s) == 1
     np.testing.assert_allclose(s[1], 0.3 / (1 / 0.35 + 64.0), rtol=1e-6)
+
+
+def test_the_auto_score_tile_follows_the_batch_the_positions_and_the_backend():
+    auto = ExecOptions()
+    assert auto.score_tile == "auto"
+    if jax.default_backend() == "cpu":
+        assert planner.score_tile(auto, 64, 14) == 8  # fewer than 16 episodes per position
+        assert planner.score_tile(auto, 1024, 14) == 32
+    else:
+        assert planner.score_tile(auto, 1024, 14) == 128
+    assert planner.score_tile(auto, 4, 14) == 4  # never more than the batch
+    kernel = ExecOptions(score_kernel="pallas_interpret")
+    assert planner.score_tile(kernel, 1024, 14) == 128  # the kernel's measured setting
+    assert planner.score_tile(ExecOptions(score_tile=100), 1024, 14) == 100
+    assert planner.score_tile(ExecOptions(score_tile=100), 50, 14) == 50
+    for bad in ("big", 0, 5000, 2.5):
+        with pytest.raises(ConfigError, match="ExecOptions.score_tile"):
+            ExecOptions(score_tile=bad)
+
+
+def test_the_auto_layout_is_compact_for_small_batches_on_a_cpu(coarse_room, coarse_config):
+    """Dense while it fits, except XLA on a CPU with fewer than 16 episodes per position in
+    flight; a forced layout and the Pallas kernel keep theirs."""
+    auto, num_p = ExecOptions(), coarse_room.num_positions
+    assert sim.table_layout(coarse_room, coarse_config, auto) == "dense"
+    assert sim.table_layout(coarse_room, coarse_config, auto, 16 * num_p) == "dense"
+    small = sim.table_layout(coarse_room, coarse_config, auto, 16 * num_p - 1)
+    assert small == ("sparse" if jax.default_backend() == "cpu" else "dense")
+    dense = ExecOptions(view_layout="dense")
+    assert sim.table_layout(coarse_room, coarse_config, dense, 1) == "dense"
+    kernel = ExecOptions(score_kernel="pallas_interpret")
+    assert sim.table_layout(coarse_room, coarse_config, kernel, 1) == "dense"
+    tight = ExecOptions(dense_tables_max_bytes=0)
+    assert sim.table_layout(coarse_room, coarse_config, tight, 10**6) == "sparse"
