@@ -169,7 +169,7 @@ def bench_jax(world, config, options, params, batch: int, key, devices: int = 1)
     res, compile_s, run_s = timed_twice(run, key)
     eps = jnp.arange(batch, dtype=jnp.int32)
     prm = canonical_params(params)
-    tables = sim.view_tables(world, config, prm, options, min(options.slots, batch))  # as timed
+    tables = sim.view_tables(world, config, prm, options)  # the function timed above
     lowered = sim.run_with_tables.lower(key, world, tables, prm, eps, config, options)
     mem = lowered.compile().memory_analysis()
     peak = 0
@@ -450,7 +450,7 @@ def main(argv=None) -> int:
         for batch in a.batches:
             options = run_options(a, batch)
             rec = bench_jax(world, config, options, params, batch, key, a.devices)
-            layout = sim.table_layout(world, config, options, min(options.slots, batch))
+            layout = sim.table_layout(world, config, options)
             records.append({**common, **rec, "devices": a.devices, "layout": layout})
             write_records(a.json, records)
             print(

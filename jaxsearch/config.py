@@ -177,7 +177,9 @@ class ExecOptions:
             the next episode.  Bounds the memory of a call (default 256).
         score_tile: episodes per tile of the grouped scoring (``planner.score_episodes``), or
             "auto" (default): chosen from the batch, the positions and the backend
-            (``planner.score_tile``: 8 or 32 on a CPU, 128 on a GPU; BENCHMARKS.md).
+            (``planner.score_tile``: 8 or 32 on a CPU, 128 on a GPU; BENCHMARKS.md).  The
+            tile groups rows, each row's product is its own: the four-device test, whose
+            per-device batches take other tiles, checks that the rows keep their bits.
         view_layout: how the view tables are stored (``jaxsearch.sim.view_tables``): "dense"
             (P x (2V + P + 1) x A f32 blocks, one product per decision), "sparse" (only the
             voxels each view can see, 2-7% of them: far less memory, about the same speed on a

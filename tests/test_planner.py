@@ -251,19 +251,3 @@ def test_the_auto_score_tile_follows_the_batch_the_positions_and_the_backend():
     for bad in ("big", 0, 5000, 2.5):
         with pytest.raises(ConfigError, match="ExecOptions.score_tile"):
             ExecOptions(score_tile=bad)
-
-
-def test_the_auto_layout_is_compact_for_small_batches_on_a_cpu(coarse_room, coarse_config):
-    """Dense while it fits, except XLA on a CPU with fewer than 16 episodes per position in
-    flight; a forced layout and the Pallas kernel keep theirs."""
-    auto, num_p = ExecOptions(), coarse_room.num_positions
-    assert sim.table_layout(coarse_room, coarse_config, auto) == "dense"
-    assert sim.table_layout(coarse_room, coarse_config, auto, 16 * num_p) == "dense"
-    small = sim.table_layout(coarse_room, coarse_config, auto, 16 * num_p - 1)
-    assert small == ("sparse" if jax.default_backend() == "cpu" else "dense")
-    dense = ExecOptions(view_layout="dense")
-    assert sim.table_layout(coarse_room, coarse_config, dense, 1) == "dense"
-    kernel = ExecOptions(score_kernel="pallas_interpret")
-    assert sim.table_layout(coarse_room, coarse_config, kernel, 1) == "dense"
-    tight = ExecOptions(dense_tables_max_bytes=0)
-    assert sim.table_layout(coarse_room, coarse_config, tight, 10**6) == "sparse"

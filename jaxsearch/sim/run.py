@@ -109,38 +109,29 @@ _build_dense = jax.jit(planner.build_view_tables, static_argnames=("config",))
 _TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
 
 
-def table_layout(
-    world: World, config: StaticConfig, options: ExecOptions, batch: int | None = None
-) -> str:
-    """The view-table layout ``options.view_layout`` resolves to for ``world`` and a batch of
-    ``batch`` episodes in flight (None: unknown).  "auto" is "dense" while the dense blocks
-    (P x (2V + P + 1) x A f32) fit ``options.dense_tables_max_bytes``, except for XLA's scoring
-    on a CPU with fewer than 16 episodes per position in flight (the small-tile regime of
-    :func:`jaxsearch.planner.score_tile`), where the compact tables were faster (up to 1.45x
-    in the floor and a generated room: ``experiments/scoring_rule.py``).  Always "dense" for
-    a Pallas scoring kernel."""
+def table_layout(world: World, config: StaticConfig, options: ExecOptions) -> str:
+    """The view-table layout ``options.view_layout`` resolves to for ``world``: "auto" is
+    "dense" while the dense blocks (P x (2V + P + 1) x A f32) fit
+    ``options.dense_tables_max_bytes``, and always "dense" for a Pallas scoring kernel.
+
+    It depends on nothing else (not on the batch): the two layouts sum in different orders, so
+    a layout that changed with the number of episodes in a call would make a chunked run, or a
+    run over several devices, differ from one call in the last bits (compact tables were up to
+    1.6x faster for small batches in large scenes on a CPU: BENCHMARKS.md)."""
     if options.score_kernel != "xla":  # the options refuse "sparse" with it
         return "dense"
     if options.view_layout != "auto":
         return options.view_layout
     num_p, num_v = world.num_positions, config.num_views
     dense_bytes = 4 * num_p * (2 * num_v + num_p + 1) * world.num_admissible
-    if dense_bytes > options.dense_tables_max_bytes:
-        return "sparse"
-    small = batch is not None and batch < planner.CPU_TILE_SMALL_BELOW * num_p
-    return "sparse" if small and jax.default_backend() == "cpu" else "dense"
+    return "dense" if dense_bytes <= options.dense_tables_max_bytes else "sparse"
 
 
 def view_tables(
-    world: World,
-    config: StaticConfig,
-    params: Params,
-    options: ExecOptions = DEFAULT_OPTIONS,
-    batch: int | None = None,
+    world: World, config: StaticConfig, params: Params, options: ExecOptions = DEFAULT_OPTIONS
 ) -> planner.Tables:
     """The view tables of (world, config, params.model) in the layout of
-    :func:`table_layout` for ``batch`` episodes in flight
-    (:func:`jaxsearch.viewtables.build_sparse_view_tables` or
+    :func:`table_layout` (:func:`jaxsearch.viewtables.build_sparse_view_tables` or
     :func:`jaxsearch.viewtables.build_view_tables`), cached for the last few combinations.
 
     The key is the world object's identity (the cache keeps it alive), the config, the layout
@@ -148,7 +139,7 @@ def view_tables(
     """
     model = canonical_params(params).model
     values = tuple(float(x) for x in jax.tree.leaves(model))
-    layout = table_layout(world, config, options, batch)
+    layout = table_layout(world, config, options)
     key = (id(world), config, layout, values)
     hit = _TABLE_CACHE.get(key)
     if hit is not None and hit[0] is world:
@@ -255,5 +246,5 @@ def run_episodes(
     check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)
-    tables = view_tables(world, config, params, options, min(options.slots, num_episodes))
+    tables = view_tables(world, config, params, options)
     return run_with_tables(key, world, tables, params, episodes, config, options, policy)
