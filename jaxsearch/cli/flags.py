@@ -1,7 +1,7 @@
-"""The model and scoring flags of ``jaxsearch run``: the table of flags
-(:mod:`jaxsearch.cli.spec`, each setting one dataclass field with the field's default in the
-user's unit: millimetres, degrees), the parser groups they make, and the StaticConfig / Params /
-ExecOptions they build."""
+"""What the flags of ``jaxsearch run`` build: the StaticConfig / Params / ExecOptions of a
+parsed command line (the flags themselves, each setting one dataclass field with the field's
+default in the user's unit, are :mod:`jaxsearch.cli.spec`; the parser is
+:mod:`jaxsearch.cli.parser`), and the check that each flag's default is its field's."""
 
 from __future__ import annotations
 
