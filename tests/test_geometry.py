@@ -56,16 +56,30 @@ def random_scene(rng, shape=(24, 20, 10)):
     return occ
 
 
+def occluding_view(rng, occ, origin, vs, tries=50):
+    """A camera in free space and 500 free target voxels of which the reference sees 5-95 %.
+
+    A random camera can be boxed in by its neighbours (a few % visible) or stand in a clearing;
+    such draws test little, so they are redrawn. The choice uses the reference alone, so the
+    comparison with JAX below can still fail.
+    """
+    free = np.argwhere(~occ)
+    for _ in range(tries):
+        cam = origin + (free[rng.integers(len(free))] + rng.uniform(0.2, 0.8, 3)) * vs
+        tgt = origin + (free[rng.choice(len(free), 500)] + 0.5) * vs
+        want = reference.line_of_sight(occ, origin, vs, cam, tgt, 80)
+        if 0.05 < want.mean() < 0.95:
+            return cam, tgt, want
+    raise AssertionError(f"no occluding view in {tries} draws")
+
+
 def test_line_of_sight_matches_reference_on_random_scenes(fresh_seed):
     rng = np.random.default_rng(fresh_seed)
     vs = 0.1
+    origin = np.array([-0.3, 0.2, 0.0])
     for _ in range(3):
         occ = random_scene(rng)
-        origin = np.array([-0.3, 0.2, 0.0])
-        free = np.argwhere(~occ)
-        cam_idx = free[rng.integers(len(free))]
-        cam = origin + (cam_idx + rng.uniform(0.2, 0.8, 3)) * vs
-        tgt = origin + (free[rng.choice(len(free), 500)] + 0.5) * vs
+        cam, tgt, want = occluding_view(rng, occ, origin, vs)
         got = np.asarray(
             geometry.line_of_sight(
                 jnp.asarray(occ),
@@ -76,9 +90,7 @@ def test_line_of_sight_matches_reference_on_random_scenes(fresh_seed):
                 80,
             )
         )
-        want = reference.line_of_sight(occ, origin, vs, cam, tgt, 80)
         assert (got != want).mean() < 0.01  # float32 vs float64 at voxel faces only
-        assert 0.05 < want.mean() < 0.95  # the scenes do occlude
 
 
 def wall_scene(with_wall: bool):
