@@ -1,9 +1,12 @@
-"""Batched RGB-D frames from the robot's camera by ray casting with ``mjx.ray``.
+"""Batched RGB-D frames from the robot's camera by ray casting MuJoCo primitives.
 
-Each pixel casts one ray from the optical centre of camera ``eye`` (pose from MJX forward
-kinematics, :class:`jaxsearch.scenes.robot.RobotKinematics`).  The robot's own bodies are excluded.
-``mjx.ray`` gives the distance and geom id of the first hit.  Colour is computed from the hit
-point in the hit geom's own frame:
+Each pixel casts one ray from the optical centre of the robot's camera ``eye``, whose pose is
+the sensor model's (:meth:`Renderer.camera_pose`; MJX forward kinematics of the robot's MJCF
+give the same, :class:`jaxsearch.scenes.robot.RobotKinematics`, tested).  The robot's own geoms
+are excluded.  :func:`jaxsearch.raycast.cast` gives the distance and geom id of the first hit,
+as ``mjx.ray`` does (tested pixel by pixel), but on plain arrays: it traces and compiles in a
+fraction of ``mjx.ray``'s time and runs faster (``experiments/raycast_speed.py``).  Colour is
+computed from the hit point in the hit geom's own frame:
 
 * the geom's material colour times a procedural texture that depends on its kind (read off the geom
   name): floor tiles, wall plaster, wood grain on desks, tables and shelves, and a fine pattern on
@@ -19,13 +22,16 @@ functions of (x, y, yaw, pan, tilt, target position, target yaw): jit- and vmap-
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch import geometry, raycast
 from jaxsearch.frame import Frame, intrinsics_for, pixel_rays
-from jaxsearch.scenes.mjcf import Scene, with_movable_target
-from jaxsearch.scenes.robot import RobotKinematics, mjx_module
+from jaxsearch.scenes.mjcf import SUPPORTED, Scene, with_movable_target
+from jaxsearch.scenes.robot import ROBOT_BODIES, with_robot
 from jaxsearch.target import face_code
 
 KINDS = ("plain", "floor", "wall", "wood", "fine", "target")
@@ -49,15 +55,30 @@ def _kind(name: str) -> int:
 
 
 class Renderer:
-    """Ray-cast RGB-D frames of a scene with the robot in it."""
+    """Ray-cast RGB-D frames of a scene with the robot in it.
+
+    The scene's MJCF is compiled by MuJoCo once, with the robot and a movable target added;
+    its geoms' poses at the default configuration become :class:`jaxsearch.raycast.Primitives`
+    (the robot's geoms left out: no ray hits the robot).  A frame then needs only the camera
+    pose, which is the sensor model's (:func:`jaxsearch.geometry.camera_axes` at the eye's
+    height; MJX forward kinematics of the robot give the same, as a test checks), and the
+    target's pose.
+    """
 
     def __init__(
         self, scene: Scene, width: int = 160, height: int = 120, fov_h: float = np.radians(66)
     ):
-        self.kin = RobotKinematics(
-            with_movable_target(scene.xml, scene.target_pos, scene.target_yaw)
-        )
-        m = self.kin.mj_model
+        import mujoco
+
+        xml = with_robot(with_movable_target(scene.xml, scene.target_pos, scene.target_yaw))
+        m = mujoco.MjModel.from_xml_string(xml)
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+        eye = m.camera("eye").id
+        if np.abs(d.cam_xpos[eye, :2]).max() > 1e-9:
+            raise ValueError("the robot's eye camera must sit on its pan axis")
+        self.eye_height_m = float(d.cam_xpos[eye, 2])
         self.width, self.height = width, height
         self.intrinsics = intrinsics_for(width, height, fov_h)
         self._rays = jnp.asarray(pixel_rays(width, height, self.intrinsics).reshape(-1, 3))
@@ -76,6 +97,17 @@ class Renderer:
                 rgba[g] = m.mat_rgba[m.geom_matid[g]]
         self._rgba = jnp.asarray(rgba)
         self.geom_names = names
+        self._target = names.index("target_box")
+        self._xpos = jnp.asarray(d.geom_xpos, jnp.float32)
+        self._xmat = jnp.asarray(d.geom_xmat.reshape(-1, 3, 3), jnp.float32)
+        robot = {m.body(n).id for n in ROBOT_BODIES}
+        # every geom but the robot's and the transparent ones (mjx.ray skips those too)
+        cast_ids = [
+            g for g in range(m.ngeom) if int(m.geom_bodyid[g]) not in robot and rgba[g, 3] != 0
+        ]
+        self.primitives = scene_primitives(m, d, cast_ids)
+        box = next(g for g in self.primitives if g.kind == raycast.BOX)
+        self._target_slot = int(np.flatnonzero(np.asarray(box.ids) == self._target)[0])
 
     def render(self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None) -> Frame:
         """One frame for base pose (x, y, yaw) and pan, tilt (rad); traceable (jit/vmap).
@@ -87,33 +119,38 @@ class Renderer:
     @property
     def target_geom(self) -> int:
         """Geom id of the target cube."""
-        return self.geom_names.index("target_box")
+        return self._target
+
+    def camera_pose(self, x, y, yaw, pan, tilt) -> tuple[jax.Array, jax.Array]:
+        """Optical centre f32[3] (m) and axes f32[3, 3] (rows right, up, forward) of the eye."""
+        f32 = jnp.float32
+        cam = jnp.stack([jnp.asarray(x, f32), jnp.asarray(y, f32), f32(self.eye_height_m)])
+        return cam, geometry.camera_axes(
+            jnp.asarray(yaw, f32), jnp.asarray(pan, f32), jnp.asarray(tilt, f32)
+        )
 
     def render_with_geoms(
         self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None
     ) -> tuple[Frame, jax.Array]:
         """:meth:`render` plus the geom id hit by each pixel, i32[H, W] (-1 for none)."""
-        mjx = mjx_module()
         if (target_pos is None) != (target_yaw is None):
             raise ValueError("give both target_pos and target_yaw, or neither")
-        d = self.kin.data(x, y, yaw, pan, tilt, target_pos, target_yaw)
-        cam = d.cam_xpos[self.kin.eye_id]
-        xmat = d.cam_xmat[self.kin.eye_id]
-        axes = jnp.stack([xmat[:, 0], xmat[:, 1], -xmat[:, 2]])
+        cam, axes = self.camera_pose(x, y, yaw, pan, tilt)
+        prims, xpos, xmat = self.primitives, self._xpos, self._xmat
+        if target_pos is not None:
+            pos = jnp.asarray(target_pos, jnp.float32)
+            rot = _yaw_matrix(jnp.asarray(target_yaw, jnp.float32))
+            prims = tuple(_place(g, self._target_slot, pos, rot) for g in prims)
+            xpos = xpos.at[self._target].set(pos)
+            xmat = xmat.at[self._target].set(rot)
         world_dirs = jnp.matmul(self._rays, axes, precision=HIGH)  # (N, 3), camera z = 1
         unit = world_dirs / jnp.linalg.norm(world_dirs, axis=-1, keepdims=True)
-        exclude = self.kin.robot_body_ids
-
-        def cast(v):
-            dist, geom = mjx.ray(self.kin.model, d, cam, v, bodyexclude=exclude)
-            return jnp.asarray(dist, jnp.float32), jnp.asarray(geom, jnp.int32)
-
-        dist, geom = jax.vmap(cast)(unit)
-        hit = (geom >= 0) & (dist >= 0)
+        dist, geom = raycast.cast(prims, cam, unit)
+        hit = geom >= 0
         g = jnp.maximum(geom, 0)
         point = cam + unit * dist[:, None]
-        rot = d.geom_xmat[g].reshape(-1, 3, 3)
-        local = jnp.einsum("nj,nji->ni", point - d.geom_xpos[g], rot, precision=HIGH)
+        rot = xmat[g]
+        local = jnp.einsum("nj,nji->ni", point - xpos[g], rot, precision=HIGH)
         normal_local = _normals(self._type[g], self._size[g], local)
         normal = jnp.einsum("nij,nj->ni", rot, normal_local, precision=HIGH)
         normal = jnp.where(jnp.sum(normal * unit, -1, keepdims=True) > 0, -normal, normal)
@@ -132,6 +169,42 @@ class Renderer:
             cam_axes=axes,
         )
         return frame, jnp.where(hit, geom, -1).reshape(h, w)
+
+
+def scene_primitives(m, d, geom_ids: list[int]) -> raycast.Primitives:
+    """The geoms ``geom_ids`` of MuJoCo model ``m`` at the poses of data ``d`` (after
+    kinematics), one :class:`jaxsearch.raycast.Group` per type in MuJoCo's type order."""
+    from jaxsearch.errors import SceneError
+
+    out = []
+    for kind in raycast.TYPES:
+        ids = [g for g in geom_ids if int(m.geom_type[g]) == kind]
+        if ids:
+            out.append(
+                raycast.group(
+                    kind, ids, m.geom_size[ids], d.geom_xpos[ids],
+                    d.geom_xmat[ids].reshape(-1, 3, 3),
+                )
+            )  # fmt: skip
+    unsupported = [m.geom(g).name for g in geom_ids if int(m.geom_type[g]) not in raycast.TYPES]
+    if unsupported:
+        raise SceneError(f"geoms {unsupported}: only {SUPPORTED} can be rendered")
+    return tuple(out)
+
+
+def _yaw_matrix(yaw: jax.Array) -> jax.Array:
+    """f32[3, 3] rotation by ``yaw`` (rad) about +z (columns: the turned frame's axes)."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    zero, one = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]),
+                      jnp.stack([zero, zero, one])])  # fmt: skip
+
+
+def _place(g: raycast.Group, slot: int, pos: jax.Array, rot: jax.Array) -> raycast.Group:
+    """The box group with its ``slot``-th geom (the target) moved to ``pos``, ``rot``."""
+    if g.kind != raycast.BOX:
+        return g
+    return dataclasses.replace(g, pos=g.pos.at[slot].set(pos), rot=g.rot.at[slot].set(rot))
 
 
 def _normals(gtype: jax.Array, size: jax.Array, local: jax.Array) -> jax.Array:

@@ -80,9 +80,12 @@ def test_rendered_depth_matches_analytic_ray_box_distances(scene, fresh_seed):
     assert max(errs) < 1e-4, errs
 
 
-def test_camera_pose_from_mjx_kinematics_matches_the_sensor_model(scene, fresh_seed):
+def test_camera_pose_from_mjx_kinematics_matches_the_sensor_model_and_the_renderer(
+    scene, fresh_seed
+):
     kin = RobotKinematics(scene.xml)
     pose = jax.jit(kin.camera_pose)
+    rendered = jax.jit(Renderer(scene, 32, 24).camera_pose)
     rng = np.random.default_rng(fresh_seed)
     for _ in range(10):
         x, y = rng.uniform(0.5, 3.5, 2)
@@ -96,6 +99,9 @@ def test_camera_pose_from_mjx_kinematics_matches_the_sensor_model(scene, fresh_s
         np.testing.assert_allclose(
             np.asarray(axes), np.asarray(geometry.camera_axes(yaw, pan, tilt)), atol=1e-5
         )
+        r_pos, r_axes = rendered(x, y, yaw, pan, tilt)
+        np.testing.assert_allclose(np.asarray(r_pos), np.asarray(pos), atol=1e-5)
+        np.testing.assert_allclose(np.asarray(r_axes), np.asarray(axes), atol=1e-5)
 
 
 def test_frames_batch_and_exclude_the_robot(scene):
