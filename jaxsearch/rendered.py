@@ -9,8 +9,9 @@ where the cube fits (:func:`jaxsearch.world.target_clearance`).
 
 The robot's model should be the calibrated profile (:func:`jaxsearch.calibration.rendered_params`),
 so that what it believes a look can see matches what the pixels do.  A recognizer can fire on
-something that is not the target: :meth:`RenderedSearch.false_alarms` re-renders each
-episode's last look and reports the episodes whose match was not on the target.
+something that is not the target: each look also checks whether the best match's centre pixel
+shows the target cube, and the search records a detection that did not as a false alarm
+(:attr:`jaxsearch.sim.EpisodeResult.false_alarm`, :meth:`RenderedSearch.false_alarms`).
 
 Attention (``params.attention.enabled``): after every look the frame also goes through the
 attention pipeline (:class:`jaxsearch.attention.Attention`: AIM, backprojection of the target's
@@ -46,7 +47,6 @@ from jaxsearch.recognizer import (
     Recognition,
     Recognizer,
     RecognizerConfig,
-    map_frames,
 )
 from jaxsearch.render import Frame, Renderer
 from jaxsearch.scene_world import voxelize
@@ -161,9 +161,14 @@ class RenderedSearch:
 
     def observe(self, draws: Draws, look: Look, params: Params) -> Observation:
         """The search loop's observer: the recognizer's verdict on the look's rendered frame,
-        and the frame's voxel saliency f32[A] (zeros when attention is off)."""
-        frame = self.frame(look.position, look.pan, look.tilt, draws.target_index, draws.target_yaw)
-        return Observation(self.recognize(frame).detected, self.saliency(frame, params))
+        whether its best match is on the target (the match's centre pixel shows the cube), and
+        the frame's voxel saliency f32[A] (zeros when attention is off)."""
+        frame, geoms = self._frame(
+            look.position, look.pan, look.tilt, draws.target_index, draws.target_yaw
+        )
+        rec = self.recognize(frame)
+        on_target = geoms[rec.row, rec.col] == self.renderer.target_geom
+        return Observation(rec.detected, self.saliency(frame, params), on_target)
 
     def saliency(self, frame: Frame, params: Params) -> jax.Array:
         """Voxel saliency f32[A] of a frame (:func:`look_saliency`)."""
@@ -245,27 +250,21 @@ class RenderedSearch:
         obs = self.observe(draws, sim.look_of(state, action, self.config), params)
         sal = jnp.where(action.move, 0.0, obs.saliency)
         new = sim.apply(
-            state, action, Observation(obs.found, sal), self.world, tables, self.config, params
+            state,
+            action,
+            Observation(obs.found, sal, obs.on_target),
+            self.world,
+            tables,
+            self.config,
+            params,
         )
         return new, sal, action.move
 
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:
         """bool[E]: found episodes whose final detection matched something other than the
-        target (the best match's centre pixel does not show the target cube)."""
-        return ~np.asarray(self._on_target(result)) & np.asarray(result.found)
-
-    @functools.partial(jax.jit, static_argnums=0)
-    def _on_target(self, result: EpisodeResult) -> jax.Array:
-        """bool[E]: the best match of each episode's re-rendered last look is on the target.
-        Only that is computed: XLA compiles it in about a fifth of :meth:`last_look`'s time."""
-        target = self.renderer.target_geom
-
-        def one(r):
-            frame, geoms = self._frame(*self._last_view(r), r.target_index, r.target_yaw)
-            rec = self.recognize(frame)
-            return geoms[rec.row, rec.col] == target
-
-        return map_frames(one, result)
+        target (the best match's centre pixel did not show the target cube), as the search
+        recorded them (:attr:`EpisodeResult.false_alarm`)."""
+        return np.asarray(result.false_alarm) & np.asarray(result.found)
 
     def _last_view(self, r):
         """(position, pan, tilt) of an episode result's last look."""

@@ -57,6 +57,8 @@ class EpisodeState:
             f32[] the costs so far.
         just_moved: bool[] the last decision was a move (the next one is a look).
         view_log, position_log: i32[max_actions] view / position of each look (-1 unused).
+        false_alarm: bool[] the detection that ended the episode was not on the target (only
+            observers that can tell set it: :attr:`Observation.on_target`).
         pending_view: i32[] a missed look whose eq. (2) update ``p`` still awaits (-1: none);
             pending_norm: f32[] its normalizer.  Only the loop that fuses the update into the
             Pallas scoring kernel defers it (``jaxsearch.sim.scoring.defers_update``); p_out
@@ -77,6 +79,7 @@ class EpisodeState:
     distance_m: jax.Array
     view_log: jax.Array
     position_log: jax.Array
+    false_alarm: jax.Array
     pending_view: jax.Array
     pending_norm: jax.Array
 
@@ -121,10 +124,14 @@ class Observation:
         found: bool[] the recognizer detected the target.
         saliency: f32[A] voxel saliency of the look's frame for the saliency update, or None
             (no frame: abstract mode).
+        on_target: bool[] the detection was on the target (rendered mode: the best match's
+            centre pixel shows the target cube), or None where the observer cannot tell (the
+            abstract truth detects only the target; a real camera has no ground truth).
     """
 
     found: jax.Array
     saliency: jax.Array | None = None
+    on_target: jax.Array | None = None
 
 
 @pytree_dataclass
@@ -132,6 +139,8 @@ class EpisodeResult:
     """Per-episode outcome (each field has a leading episode axis when batched).
 
     ``moved`` is the paper's split: False = No Move (found or stopped before any move).
+    ``false_alarm``: found, but the detection was not on the target (rendered mode; False
+    where the observer cannot tell).
     """
 
     episode: jax.Array
@@ -148,6 +157,7 @@ class EpisodeResult:
     final_p_out: jax.Array
     view_log: jax.Array
     position_log: jax.Array
+    false_alarm: jax.Array
 
 
 def result_of(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeResult:
@@ -167,4 +177,5 @@ def result_of(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeR
         final_p_out=final.p_out,
         view_log=final.view_log,
         position_log=final.position_log,
+        false_alarm=final.false_alarm,
     )

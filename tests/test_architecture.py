@@ -6,7 +6,17 @@ import sys
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "jaxsearch"
-CORE = ("belief", "geometry", "sensor", "planner", "viewtables", "world", "attention", "sim")
+CORE = (
+    "belief",
+    "geometry",
+    "raycast",
+    "sensor",
+    "planner",
+    "viewtables",
+    "world",
+    "attention",
+    "sim",
+)
 EDGE = ("jaxsearch.scenes", "jaxsearch.render", "jaxsearch.rendered", "jaxsearch.robot")
 
 

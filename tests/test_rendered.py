@@ -11,7 +11,7 @@ from jaxsearch import rendered, sim
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import ConfigError, ExecOptions, StaticConfig
 from jaxsearch.params import canonical_params
-from jaxsearch.recognizer import TARGET_EDGE_M
+from jaxsearch.recognizer import TARGET_EDGE_M, RecognizerConfig
 from jaxsearch.rendered import RenderedSearch
 from jaxsearch.scenes import load
 from jaxsearch.world import target_clearance
@@ -64,6 +64,24 @@ def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
         cam = np.asarray(search.world.positions[rendered.position_log[i, look]])
         dist = np.linalg.norm(centre - np.r_[cam, search.config.camera_height_m])
         assert abs(float(verdict.distance_m[i]) - dist) < 0.25
+
+
+def test_the_search_records_false_alarms_as_a_re_rendered_last_look_sees_them(fresh_seed):
+    """A recognizer lax enough to fire on office textures: each detection that the search
+    records as a false alarm is one whose re-rendered last look is not on the target."""
+    lax = RecognizerConfig(threshold=0.3, min_relative_contrast=0.0, max_depth_spread_m=1.0)
+    search = RenderedSearch(
+        load("office1"), StaticConfig(max_actions=4), recognizer_config=lax,
+        options=ExecOptions(slots=8),
+    )  # fmt: skip
+    res = search.run(jax.random.key(fresh_seed), rendered_params(), 8)
+    verdict, on_target = search.last_look(res)
+    found = np.asarray(res.found)
+    assert found.sum() >= 6  # a look that sees any texture fires
+    np.testing.assert_array_equal(np.asarray(verdict.detected)[found], True)
+    want = found & ~np.asarray(on_target)
+    np.testing.assert_array_equal(search.false_alarms(res), want)
+    assert want.any()  # most of these detections are of textures, not of the target
 
 
 def test_targets_are_drawn_where_the_cube_fits(search, run, fresh_seed):

@@ -30,7 +30,7 @@ from jaxsearch.sim.scoring import (
 )
 from jaxsearch.sim.step import apply, look_of, reset_from_draws
 from jaxsearch.sim.truth import abstract_observation
-from jaxsearch.types import Draws, EpisodeState, Look, Observation, replace
+from jaxsearch.types import Draws, EpisodeState, Look, replace
 from jaxsearch.world import World
 
 __all__ = ["bcast", "iteration", "observe_served", "run_batch"]
@@ -86,10 +86,8 @@ def iteration(
             obs = jax.vmap(look_fn, in_axes=(0, 0, None))(draws, looks, params)
             return advance(s, action, obs, norm)
         looking = ~s.done & ~action.move
-        found, sal, served = observe_served(
-            s, action, draws, looking, look_fn, world, config, params, options
-        )
-        new = advance(s, action, Observation(found, sal), norm)
+        obs, served = observe_served(s, action, draws, looking, look_fn, config, params, options)
+        new = advance(s, action, obs, norm)
         wait = looking & ~served
         return jax.tree.map(lambda old, nw: jnp.where(bcast(wait, old), old, nw), s, new)
 
@@ -128,10 +126,12 @@ def run_batch(
     return replace(final, p=final.p[:, :num_a])
 
 
-def observe_served(s, action, draws, looking, look_fn, world, config, params, options):
-    """(found bool[E], saliency f32[E, A] or None, served bool[E]): the observations of the
+def observe_served(s, action, draws, looking, look_fn, config, params, options):
+    """(observations, served bool[E]): the observations (:class:`Observation` with a leading
+    axis E; saliency f32[E, A] and on_target bool[E] where the observer gives them) of the
     first ``options.frames_per_iteration`` lookers (``looking``, bool[E]), made
-    ``options.frames_per_batch`` at a time in a loop over the chunks that hold one."""
+    ``options.frames_per_batch`` at a time in a loop over the chunks that hold one.  Episodes
+    not served get found False (and are held back by the caller)."""
     num_e = s.p.shape[0]
     k = min(options.frames_per_iteration, num_e)
     c = min(options.frames_per_batch or k, k)
@@ -148,23 +148,25 @@ def observe_served(s, action, draws, looking, look_fn, world, config, params, op
         sub = jax.tree.map(lambda x: x[idx], draws)
         return jax.vmap(look_fn, in_axes=(0, 0, None))(sub, look, params)
 
-    probe = jax.eval_shape(observe_at, slots[:c])
-    has_saliency = probe.saliency is not None
+    probe = jax.eval_shape(observe_at, slots[:c])  # its saliency is over the A voxels
+
+    def empty(x):
+        """Zeros for every episode, bools as int32: the fields are accumulated with a max
+        (scatter has none for bools), and all are >= 0, so a served value wins over the
+        padding's zeros."""
+        return jnp.zeros((num_e, *x.shape[1:]), jnp.int32 if x.dtype == bool else x.dtype)
 
     def observe_chunk(j, acc):
         """Observe the j-th c served episodes; padding repeats episode 0 and is dropped."""
         idx = jax.lax.dynamic_slice_in_dim(slots, j * c, c)
         ok = jax.lax.dynamic_slice_in_dim(valid, j * c, c)
-        obs = observe_at(idx)
-        found_acc = acc[0].at[idx].max((obs.found & ok).astype(jnp.int32))
-        if not has_saliency:
-            return found_acc, acc[1]
-        # saliency is >= 0, so a max keeps the served value over the padding's zeros
-        return found_acc, acc[1].at[idx].max(jnp.where(ok[:, None], obs.saliency, 0.0))
 
-    # the frames' saliency is over the A voxels (apply widens it to padded beliefs)
-    width = world.num_admissible if has_saliency else 0
-    acc0 = (jnp.zeros(num_e, jnp.int32), jnp.zeros((num_e, width), jnp.float32))
+        def put(total, got):
+            mask = ok.reshape(ok.shape + (1,) * (got.ndim - 1))
+            return total.at[idx].max(jnp.where(mask, got, 0).astype(total.dtype))
+
+        return jax.tree.map(put, acc, observe_at(idx))
+
     todo = -(-jnp.sum(served) // c)  # the chunks that hold a served episode
-    found_i, sal_acc = jax.lax.fori_loop(0, todo, observe_chunk, acc0)
-    return found_i > 0, (sal_acc if has_saliency else None), served
+    acc = jax.lax.fori_loop(0, todo, observe_chunk, jax.tree.map(empty, probe))
+    return jax.tree.map(lambda t, x: t.astype(x.dtype), acc, probe), served

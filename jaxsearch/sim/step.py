@@ -49,6 +49,7 @@ def reset_from_draws(
         distance_m=zero_f,
         view_log=empty,
         position_log=empty,
+        false_alarm=jnp.bool_(False),
         pending_view=jnp.int32(-1),
         pending_norm=jnp.float32(1.0),
     )
@@ -131,6 +132,7 @@ def _after_look(state, view, obs, tables, config, params, norm, defer_update) ->
         p_new = jnp.where(on, raised[0], p_new)
         p_out_new = jnp.where(on, raised[1], p_out_new)
     actions = state.actions + 1
+    false_alarm = state.false_alarm if obs.on_target is None else found & ~obs.on_target
     return replace(
         state,
         p=state.p if defer_update else jnp.where(found, state.p, p_new),
@@ -138,6 +140,7 @@ def _after_look(state, view, obs, tables, config, params, norm, defer_update) ->
         pan=angles[view, 0],
         tilt=angles[view, 1],
         found=found,
+        false_alarm=false_alarm,
         done=found | (actions >= config.max_actions),
         just_moved=jnp.bool_(False),
         actions=actions,
