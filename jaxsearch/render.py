@@ -98,6 +98,9 @@ class Renderer:
         self._rgba = jnp.asarray(rgba)
         self.geom_names = names
         self._target = names.index("target_box")
+        t = self._target  # placed per frame at its body's pose, where with_movable_target puts it
+        if np.abs(m.geom_pos[t]).max() > 1e-9 or not np.allclose(m.geom_quat[t], [1, 0, 0, 0]):
+            raise ValueError("the target cube must sit at its body's origin, unrotated")
         self._xpos = jnp.asarray(d.geom_xpos, jnp.float32)
         self._xmat = jnp.asarray(d.geom_xmat.reshape(-1, 3, 3), jnp.float32)
         robot = {m.body(n).id for n in ROBOT_BODIES}
