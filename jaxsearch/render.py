@@ -179,19 +179,15 @@ def scene_primitives(m, d, geom_ids: list[int]) -> raycast.Primitives:
     kinematics), one :class:`jaxsearch.raycast.Group` per type in MuJoCo's type order."""
     from jaxsearch.errors import SceneError
 
+    unsupported = [m.geom(g).name for g in geom_ids if int(m.geom_type[g]) not in raycast.TYPES]
+    if unsupported:
+        raise SceneError(f"geoms {unsupported}: only {SUPPORTED} can be rendered")
     out = []
     for kind in raycast.TYPES:
         ids = [g for g in geom_ids if int(m.geom_type[g]) == kind]
         if ids:
-            out.append(
-                raycast.group(
-                    kind, ids, m.geom_size[ids], d.geom_xpos[ids],
-                    d.geom_xmat[ids].reshape(-1, 3, 3),
-                )
-            )  # fmt: skip
-    unsupported = [m.geom(g).name for g in geom_ids if int(m.geom_type[g]) not in raycast.TYPES]
-    if unsupported:
-        raise SceneError(f"geoms {unsupported}: only {SUPPORTED} can be rendered")
+            rot = d.geom_xmat[ids].reshape(-1, 3, 3)
+            out.append(raycast.group(kind, ids, m.geom_size[ids], d.geom_xpos[ids], rot))
     return tuple(out)
 
 

@@ -263,8 +263,8 @@ class RenderedSearch:
     def false_alarms(self, result: EpisodeResult) -> np.ndarray:
         """bool[E]: found episodes whose final detection matched something other than the
         target (the best match's centre pixel did not show the target cube), as the search
-        recorded them (:attr:`EpisodeResult.false_alarm`)."""
-        return np.asarray(result.false_alarm) & np.asarray(result.found)
+        recorded them (:attr:`EpisodeResult.false_alarm`, set only with a detection)."""
+        return np.asarray(result.false_alarm)
 
     def _last_view(self, r):
         """(position, pan, tilt) of an episode result's last look."""
