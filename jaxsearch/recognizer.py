@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.errors import ConfigError, check_range
+from jaxsearch.extrema import first_max
 from jaxsearch.ncc import (
     FrameSums,
     Template,
@@ -269,10 +270,9 @@ class Recognizer:
             & (jnp.arange(ny) <= big_h - h)[:, None]  # the window inside the frame
             & (jnp.arange(nx) <= big_w - w)[None, :]
         )
-        masked = jnp.where(counts, ncc, -1.0)
-        flat = jnp.argmax(masked)
+        top, flat = first_max(jnp.where(counts, ncc, -1.0).reshape(-1))
         pix = (flat // nx + r0) * big_w + (flat % nx + c0)
-        return masked.reshape(-1)[flat], pix, jnp.stack([w, h])
+        return top, pix, jnp.stack([w, h])
 
     def _group_best(self, maps: FrameSums, g: TemplateGroup, carry):
         """The best so far (score, centre pixel, size) after group g's templates, each taken
