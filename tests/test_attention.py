@@ -47,6 +47,24 @@ def test_responses_equal_a_direct_correlation(rng):
         np.testing.assert_allclose(got[b], want, atol=2e-4)
 
 
+def test_a_frozen_filter_spectrum_gives_the_same_responses_and_no_fft_per_frame(rng):
+    """The filters' FFT computed once (``frozen_spectrum``, also while the caller is traced)
+    gives the responses bit for bit, and the traced pipeline then runs only the frame's two
+    FFTs (forward and inverse), not a third of the constant filters."""
+    img = jnp.asarray(rng.uniform(0, 1, (2, 23, 31, 3)).astype(np.float32))
+    filters = jnp.asarray(rng.normal(size=(4, 7, 7, 3)).astype(np.float32))
+    spectrum = aim_mod.frozen_spectrum(filters, 23, 31)
+    assert spectrum.shape == (4, 23 + 6, (31 + 6) // 2 + 1, 3)
+    plain = np.asarray(aim_mod.responses(img, filters))
+    frozen = np.asarray(aim_mod.responses(img, filters, spectrum))
+    assert plain.tobytes() == frozen.tobytes()
+    att = Attention(rng.uniform(0, 1, (12, 12, 3)).astype(np.float32), filters=filters)
+    hlo = jax.jit(lambda x: att.maps(x, AttentionParams()).salient).lower(img).as_text()
+    assert hlo.count("stablehlo.fft") == 2, hlo.count("stablehlo.fft")
+    unfrozen = jax.jit(lambda x: aim_mod.responses(x, filters)).lower(img).as_text()
+    assert unfrozen.count("stablehlo.fft") == 3
+
+
 def test_aim_matches_the_numpy_reference_on_a_real_photo_crop(rng):
     import skimage.data
 

@@ -110,7 +110,10 @@ class Attention:
     def maps(self, rgb: jax.Array, params: AttentionParams) -> Maps:
         """The maps of frames f32[B, H, W, 3] (leading batch axis); traceable."""
         c = self.config
-        aim = _aim.aim_batch(rgb, self.filters, c.aim_bins, c.blur_sigma_px, c.aim_histogram)
+        spectrum = _aim.frozen_spectrum(self.filters, rgb.shape[1], rgb.shape[2])
+        aim = _aim.aim_batch(
+            rgb, self.filters, c.aim_bins, c.blur_sigma_px, c.aim_histogram, spectrum
+        )
 
         def hb_one(img):
             hist = _bp.ratio_histogram(self.histogram, img) if c.ratio_histogram else self.histogram

@@ -39,20 +39,42 @@ def _shipped_filters() -> np.ndarray:
     return load_basis()[0]
 
 
-def responses(images: jax.Array, filters: jax.Array) -> jax.Array:
+def filter_spectrum(filters: jax.Array, height: int, width: int) -> jax.Array:
+    """The filters' FFT at the padded size of ``height`` x ``width`` images: complex64
+    [K, height + P - 1, (width + P - 1) // 2 + 1, 3] of filters f32[K, P, P, 3] (flipped:
+    the product with an image's FFT correlates).  It depends only on the filters and the frame
+    size, so callers that search many frames compute it once (:func:`frozen_spectrum`)."""
+    p = filters.shape[1]
+    size = (height + p - 1, width + p - 1)
+    return jnp.fft.rfft2(filters[:, ::-1, ::-1, :], s=size, axes=(1, 2))
+
+
+def frozen_spectrum(filters: jax.Array, height: int, width: int) -> jax.Array:
+    """:func:`filter_spectrum` of concrete ``filters`` computed now, also while a caller is
+    being traced (a constant of the program, not an FFT it runs for every frame: XLA does not
+    fold it)."""
+    with jax.ensure_compile_time_eval():
+        return filter_spectrum(jnp.asarray(filters, jnp.float32), height, width)
+
+
+def responses(
+    images: jax.Array, filters: jax.Array, spectrum: jax.Array | None = None
+) -> jax.Array:
     """Filter responses f32[B, H, W, K] of images f32[B, H, W, 3] to filters f32[K, P, P, 3]:
     out[b, y, x, k] = sum_{i, j, c} padded[b, y + i, x + j, c] filters[k, i, j, c] with the
     image reflect-padded by P // 2 (so the output keeps H x W).
 
     Computed by FFT (the correlation of the padded image with each filter; the cropped part has
     no wrap-around), which is faster on a CPU than ``lax.conv`` with 3 input channels.
+    ``spectrum``: the filters' :func:`filter_spectrum` at this size, if the caller has it (the
+    same values; computed here when None).
     """
     p = filters.shape[1]
     pad = p // 2
     _, h, w, _ = images.shape
     padded = jnp.pad(images, ((0, 0), (pad, p - 1 - pad), (pad, p - 1 - pad), (0, 0)), "reflect")
     size = (h + p - 1, w + p - 1)
-    kernel_f = jnp.fft.rfft2(filters[:, ::-1, ::-1, :], s=size, axes=(1, 2))
+    kernel_f = filter_spectrum(filters, h, w) if spectrum is None else spectrum
     image_f = jnp.fft.rfft2(padded, axes=(1, 2))
     prod = jnp.einsum("bhwc,khwc->bhwk", image_f, kernel_f)
     full = jnp.fft.irfft2(prod, s=size, axes=(1, 2))
@@ -163,9 +185,11 @@ def aim_batch(
     bins: int,
     blur_sigma_px: float,
     histogram: str = "auto",
+    spectrum: jax.Array | None = None,
 ) -> jax.Array:
-    """AIM maps f32[B, H, W] (nats) of images f32[B, H, W, 3]; jitted, no input checks."""
-    resp = responses(images.astype(jnp.float32), filters.astype(jnp.float32))
+    """AIM maps f32[B, H, W] (nats) of images f32[B, H, W, 3]; jitted, no input checks.
+    ``spectrum``: the filters' :func:`filter_spectrum` at this size (None: computed here)."""
+    resp = responses(images.astype(jnp.float32), filters.astype(jnp.float32), spectrum)
     info = jax.vmap(lambda r: self_information(r, bins, histogram))(resp)
     return gaussian_blur(info, blur_sigma_px)
 
@@ -197,7 +221,8 @@ def aim_saliency(
         raise ValueError(f"blur_sigma_px = {blur_sigma_px!r}; allowed [0, {min(h, w) / 3:.1f}]")
     check_unit_range("rgb", rgb)
     batch = jnp.asarray(rgb, jnp.float32).reshape((-1, h, w, 3))
-    out = aim_batch(batch, jnp.asarray(filters), bins, float(blur_sigma_px))
+    spectrum = frozen_spectrum(filters, h, w)
+    out = aim_batch(batch, jnp.asarray(filters), bins, float(blur_sigma_px), spectrum=spectrum)
     return out[0] if len(shape) == 3 else out
 
 
