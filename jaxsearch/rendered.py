@@ -64,9 +64,16 @@ fewest (the table1 job ran 3.2x faster than with 12 on the 2-core VM:
 ``experiments/frames_per_batch.py``)."""
 
 
-def rendered_frames(options: ExecOptions) -> ExecOptions:
-    """``options`` with its rendered-mode frame counts resolved: ``frames_per_iteration``
-    None -> ``slots``, ``frames_per_batch`` None -> min(K, :func:`default_frames_per_batch`)."""
+def rendered_options(options: ExecOptions) -> ExecOptions:
+    """``options`` with rendered mode's defaults resolved: ``frames_per_iteration`` None ->
+    ``slots``, ``frames_per_batch`` None -> min(K, :func:`default_frames_per_batch`), and
+    ``view_layout`` "auto" -> "sparse" (compact tables) on a CPU with XLA's scoring.
+
+    A rendered search on a CPU has few episodes in flight per candidate position (a frame costs
+    milliseconds), and there a decision reads only the voxels its position's views see instead
+    of a whole dense block: the table1 job's scoring ran 1.6x faster in office3 and 5x in
+    office1 (BENCHMARKS.md).  The choice depends on the backend alone, not on ``slots``, so a
+    run's rows stay the same for every ``slots`` (``test_chunked_run_equals_one_call``)."""
     k = options.slots if options.frames_per_iteration is None else options.frames_per_iteration
     b = options.frames_per_batch
     b = min(k, default_frames_per_batch()) if b is None else b
@@ -74,7 +81,10 @@ def rendered_frames(options: ExecOptions) -> ExecOptions:
         raise ConfigError(
             f"ExecOptions.frames_per_batch = {b} must be <= {k}, the frames per iteration"
         )
-    return options.replace(frames_per_iteration=k, frames_per_batch=b)
+    layout = options.view_layout
+    if layout == "auto" and options.score_kernel == "xla" and jax.default_backend() == "cpu":
+        layout = "sparse"
+    return options.replace(frames_per_iteration=k, frames_per_batch=b, view_layout=layout)
 
 
 def default_frames_per_batch() -> int:
@@ -91,10 +101,11 @@ class RenderedSearch:
         recognizer_config: the recognizer's settings.
         world: the scene's World at ``config`` (built by voxelizing the scene when None).
         options: how runs execute; its ``frames_per_iteration`` (default ``slots``: every
-            episode that looks is served) and ``frames_per_batch`` (default min(K,
-            :func:`default_frames_per_batch`)) are resolved here (``self.options``).  Results
-            depend on neither, only the speed does (on a GPU up to float rounding, which can
-            differ with the batch shape).
+            episode that looks is served), ``frames_per_batch`` (default min(K,
+            :func:`default_frames_per_batch`)) and "auto" ``view_layout`` (compact tables on
+            a CPU) are resolved here (:func:`rendered_options`, ``self.options``).  Results
+            depend on none of the frame counts, only the speed does (on a GPU up to float
+            rounding, which can differ with the batch shape).
         attention_config: static settings of the attention pipeline.
         template: the target's template image f32[h, w, 3] for backprojection (default the
             shipped :func:`target_template` render, ``jaxsearch/data/target_template.npy``).
@@ -130,7 +141,7 @@ class RenderedSearch:
                 f"{TARGET_EDGE_M} m target cube"
             )
         self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
-        self.options = rendered_frames(options or ExecOptions())
+        self.options = rendered_options(options or ExecOptions())
         sim.check_policy(policy)
         self.policy = policy
         if template is None:

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import rendered, sim
+from jaxsearch import planner, rendered, sim
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import ConfigError, ExecOptions, StaticConfig
 from jaxsearch.params import canonical_params
@@ -129,3 +129,19 @@ def test_frame_counts_are_checked(search):
     )
     assert made.options.frames_per_batch == min(6, rendered.default_frames_per_batch())
     assert made.options.frames_per_iteration == 6
+
+
+def test_rendered_search_takes_compact_tables_on_a_cpu(search):
+    """On a CPU "auto" resolves to compact tables (few episodes per position in rendered mode),
+    whatever the slots; a given layout or a Pallas kernel's dense tables are kept.  The first
+    test of this file checks that the decisions are those of the abstract run on dense tables."""
+    on_cpu = jax.default_backend() == "cpu"
+    assert search.options.view_layout == ("sparse" if on_cpu else "auto")
+    tables = search._prepare(rendered_params())[1]
+    assert isinstance(tables, planner.SparseViewTables) == on_cpu
+    for slots in (1, 8, 4096):
+        got = rendered.rendered_options(ExecOptions(slots=slots))
+        assert got.view_layout == ("sparse" if on_cpu else "auto")
+    assert rendered.rendered_options(ExecOptions(view_layout="dense")).view_layout == "dense"
+    kernel = ExecOptions(score_kernel="pallas_interpret")
+    assert rendered.rendered_options(kernel).view_layout == "auto"

@@ -89,9 +89,9 @@ def set_up_run(a: argparse.Namespace) -> RunSetup:
         options = options.replace(slots=a.chunk)
         print(f"--chunk 0: {slots} episodes fit in half the device memory", file=sys.stderr)
     if search is not None:
-        from jaxsearch.rendered import RenderedSearch, rendered_frames
+        from jaxsearch.rendered import RenderedSearch, rendered_options
 
-        if search.options != rendered_frames(options):  # the scoring or the slots changed
+        if search.options != rendered_options(options):  # the scoring or the slots changed
             search = RenderedSearch(
                 search.scene, config, world=world, options=options, policy=policy
             )
