@@ -7,7 +7,8 @@ For each scene (default: the built-in room, office and floor and a generated 10 
 all at 100 mm voxels) it times the NumPy reference (one episode at a time) and then
 ``sim.run_episodes`` for every batch x layout x tile (a first call that compiles, then a second
 with a new key: run time only), all in one process, and prints looks/s as a ratio to the
-reference, the fastest setting of each (scene, batch), and what "auto" picks there.
+reference, the fastest setting of each (scene, batch), and what "auto" picks there
+(``--table-from FILE`` prints that table again from a saved ``--json``).
 """
 
 from __future__ import annotations
@@ -32,6 +33,36 @@ def _timed(sim, key, world, config, params, batch, options):
     return first, time.perf_counter() - t0, res
 
 
+def auto_choice(positions: int, batch: int) -> tuple[str, int]:
+    """(layout, tile) that "auto" picks on this backend for an abstract run of ``batch``
+    episodes over ``positions`` candidate positions whose dense tables fit their limit: dense
+    tables at every batch (a layout that followed the batch or the slots would change a run's
+    bits with ``--chunk``), the tile by the batch (:func:`jaxsearch.planner.score_tile`)."""
+    from jaxsearch import planner
+    from jaxsearch.config import ExecOptions
+
+    return "dense", planner.score_tile(ExecOptions(slots=batch), batch, positions)
+
+
+def print_table(rows: list[dict]) -> None:
+    """The fastest setting of each (scene, batch), what "auto" picks there, and the dense /
+    tile-128 setting that was the default before "auto"."""
+    print('\n| scene | A | P | batch | fastest | "auto" | former default (dense, 128) |')
+    print("| --- | ---: | ---: | ---: | --- | --- | ---: |")
+    keys = dict.fromkeys((r["scene"], r["batch"]) for r in rows)
+    for scene, batch in keys:
+        group = [r for r in rows if r["scene"] == scene and r["batch"] == batch]
+        best = max(group, key=lambda r: r["ratio"])
+        layout, tile = auto_choice(best["positions"], batch)
+        auto = [r for r in group if r["layout"] == layout and r["tile"] == tile]
+        auto_s = f"{layout} / {tile}: {auto[0]['ratio']:.2f}x" if auto else f"{layout} / {tile}: -"
+        base = [r for r in group if r["layout"] == "dense" and r["tile"] == min(128, batch)]
+        base_s = f"{base[0]['ratio']:.2f}x" if base and batch >= 128 else "-"
+        fastest = f"{best['layout']} / {best['tile']}: {best['ratio']:.2f}x"
+        print(f"| {scene} | {best['admissible']} | {best['positions']} | {batch} | {fastest} | "
+              f"{auto_s} | {base_s} |")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", nargs="+", default=["room", "office", "floor", "random:1:10x10"])
@@ -41,7 +72,14 @@ def main() -> None:
     ap.add_argument("--tiles", type=int, nargs="+", default=[8, 32, 128])
     ap.add_argument("--reference-episodes", type=int, default=60)
     ap.add_argument("--json", default=None)
+    ap.add_argument(
+        "--table-from", default=None, help="print the table of a saved --json file and exit"
+    )
     a = ap.parse_args()
+    if a.table_from:
+        with open(a.table_from) as f:
+            print_table(json.load(f)["rows"])
+        return
 
     from jaxsearch import sim
     from jaxsearch.config import ExecOptions, Params, StaticConfig
@@ -77,17 +115,7 @@ def main() -> None:
             if a.json:
                 with open(a.json, "w") as f:
                     json.dump({"backend": jax.default_backend(), "rows": rows}, f, indent=1)
-    print("\n| scene | A | P | batch | fastest | ratio | default dense/128 |")
-    print("| --- | ---: | ---: | ---: | --- | ---: | ---: |")
-    for scene, batch in itertools.product(a.scenes, a.batches):
-        group = [r for r in rows if r["scene"] == scene and r["batch"] == batch]
-        if not group:
-            continue
-        best = max(group, key=lambda r: r["ratio"])
-        base = [r for r in group if r["layout"] == "dense" and r["tile"] == min(128, batch)]
-        base_s = f"{base[0]['ratio']:.2f}x" if base else "-"
-        print(f"| {scene} | {best['admissible']} | {best['positions']} | {batch} | "
-              f"{best['layout']} / {best['tile']} | {best['ratio']:.2f}x | {base_s} |")  # fmt: skip
+    print_table(rows)
 
 
 if __name__ == "__main__":

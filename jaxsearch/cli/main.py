@@ -30,7 +30,7 @@ def use_compilation_cache() -> str | None:
     except OSError:
         return None  # an unwritable home: run without the cache
     jax.config.update("jax_compilation_cache_dir", folder)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return folder
 
 
