@@ -103,6 +103,19 @@ def test_aim_runs_on_real_photographs_batched_and_single():
     assert (np.abs(single - batch[1]) <= 1e-3 * batch[1].max()).mean() > 0.999
 
 
+def test_aim_saliency_under_jit_equals_the_eager_call(rng):
+    """Traced images or traced filters take the same path (the spectrum then is part of the
+    program); a concrete image inside a caller's trace is still range-checked on the host."""
+    img = jnp.asarray(rng.uniform(0, 1, (30, 40, 3)).astype(np.float32))
+    filters = jnp.asarray(load_basis()[0])
+    eager = np.asarray(aim_saliency(img))
+    assert np.array_equal(np.asarray(jax.jit(aim_saliency)(img)), eager)
+    assert np.array_equal(np.asarray(jax.jit(lambda f: aim_saliency(img, f))(filters)), eager)
+    bright = img + 2.0  # concrete, out of range
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        jax.jit(lambda f: aim_saliency(bright, f))(filters)
+
+
 def test_aim_compiles_once_for_new_images(rng):
     aim_mod.aim_batch.clear_cache()
     for _ in range(3):

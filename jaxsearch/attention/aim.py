@@ -230,6 +230,7 @@ def check_unit_range(name: str, x) -> None:
     """ValueError unless a concrete array is finite and within [0, 1]."""
     if isinstance(x, jax.core.Tracer):
         return
-    lo, hi = float(jnp.min(x)), float(jnp.max(x))
+    a = np.asarray(x)  # on the host: a concrete array, also while a caller is being traced
+    lo, hi = float(a.min()), float(a.max())
     if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0.0 or hi > 1.0:
         raise ValueError(f"{name} values span [{lo}, {hi}]; allowed finite values in [0, 1]")
