@@ -2,9 +2,9 @@
 
 ``jnp.argmax`` reduces (value, index) pairs, which XLA on a CPU runs element by element; a max
 followed by a min over the indices that hold it vectorizes, and gives the same index: the
-lowest.  In the recognizer (one per template and frame, over up to 17 000
-windows) this made a frame's recognition 3.4x faster on the 2-core VM (BENCHMARKS.md); over a
-short axis (the ray caster's few geoms per group) argmin is as fast or faster.
+lowest.  In the recognizer (one per template and frame, over up to 17 000 windows) this made a
+frame's recognition 2.6-5x faster on the 2-core VM (BENCHMARKS.md); over a short axis (the ray
+caster's few geoms per group) argmin was as fast or faster.
 """
 
 from __future__ import annotations

@@ -71,9 +71,10 @@ def rendered_options(options: ExecOptions) -> ExecOptions:
 
     A rendered search on a CPU has few episodes in flight per candidate position (a frame costs
     milliseconds), and there a decision reads only the voxels its position's views see instead
-    of a whole dense block: the table1 job's scoring ran 1.6x faster in office3 and 5x in
-    office1 (BENCHMARKS.md).  The choice depends on the backend alone, not on ``slots``, so a
-    run's rows stay the same for every ``slots`` (``test_chunked_run_equals_one_call``)."""
+    of a whole dense block: the table1 job's scoring ran 1.6x faster in office3, about as fast in
+    office1 (``experiments/rendered_layout.py``, BENCHMARKS.md).  The choice depends on the
+    backend alone, not on ``slots``, so a run's rows stay the same for every ``slots``
+    (``test_chunked_run_equals_one_call``)."""
     k = options.slots if options.frames_per_iteration is None else options.frames_per_iteration
     b = options.frames_per_batch
     b = min(k, default_frames_per_batch()) if b is None else b
