@@ -65,7 +65,11 @@ def responses(
     image reflect-padded by P // 2 (so the output keeps H x W).
 
     Computed by FFT (the correlation of the padded image with each filter; the cropped part has
-    no wrap-around), which is faster on a CPU than ``lax.conv`` with 3 input channels.
+    no wrap-around), which is faster on a CPU than ``lax.conv`` with 3 input channels.  The
+    product of the spectra is a broadcast multiply and a sum over the 3 colour channels, not an
+    ``einsum`` (XLA makes that 12 740 tiny complex matrix products: 7x slower on a CPU), and the
+    inverse FFT runs on filter-major maps (contiguous 2-D transforms: 2x faster than with the
+    filter axis last); ``python experiments/look_costs.py`` measures the frame's cost.
     ``spectrum``: the filters' :func:`filter_spectrum` at this size, if the caller has it (the
     same values; computed here when None).
     """
@@ -75,10 +79,11 @@ def responses(
     padded = jnp.pad(images, ((0, 0), (pad, p - 1 - pad), (pad, p - 1 - pad), (0, 0)), "reflect")
     size = (h + p - 1, w + p - 1)
     kernel_f = filter_spectrum(filters, h, w) if spectrum is None else spectrum
-    image_f = jnp.fft.rfft2(padded, axes=(1, 2))
-    prod = jnp.einsum("bhwc,khwc->bhwk", image_f, kernel_f)
-    full = jnp.fft.irfft2(prod, s=size, axes=(1, 2))
-    return full[:, p - 1 : p - 1 + h, p - 1 : p - 1 + w, :].astype(jnp.float32)
+    image_f = jnp.fft.rfft2(padded, axes=(1, 2))  # B, H', W'/2 + 1, 3
+    prod = jnp.sum(image_f[:, None] * kernel_f[None], axis=-1)  # B, K, H', W'/2 + 1
+    full = jnp.fft.irfft2(prod, s=size, axes=(2, 3))
+    crop = full[:, :, p - 1 : p - 1 + h, p - 1 : p - 1 + w]
+    return jnp.moveaxis(crop, 1, -1).astype(jnp.float32)
 
 
 HISTOGRAMS = ("auto", "scatter", "packed")
