@@ -5,7 +5,9 @@ The planner, the view tables and the belief update are the abstract mode's
 RGB-D frame at the episode's position and view with the target cube placed at the drawn voxel
 centre and yaw (:class:`jaxsearch.render.Renderer`), and the target is found when the
 recognizer (:class:`jaxsearch.recognizer.Recognizer`) fires on it.  Targets are drawn only
-where the cube fits (:func:`jaxsearch.world.target_clearance`).
+where the cube fits (:func:`target_support`), and the belief lives on the same voxels: the
+search's world (``RenderedSearch.world``) keeps only those as its admissible voxels, so that no
+prior, miss or saliency gives mass to a place the target cannot be.
 
 The robot's model should be the calibrated profile (:func:`jaxsearch.calibration.rendered_params`),
 so that what it believes a look can see matches what the pixels do.  A recognizer can fire on
@@ -52,7 +54,7 @@ from jaxsearch.render import Frame, Renderer
 from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import Scene, scene_from_xml
 from jaxsearch.sim import Draws, EpisodeResult, Look, Observation
-from jaxsearch.world import World, target_clearance
+from jaxsearch.world import World, restrict, target_clearance
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
 
@@ -62,6 +64,33 @@ an iteration in which few episodes look renders one batch, not every slot's fram
 fill a GPU, and on a CPU, where a frame costs about the same alone or in a batch, 2 waste the
 fewest (the table1 job ran 3.2x faster than with 12 on the 2-core VM:
 ``experiments/frames_per_batch.py``)."""
+
+
+SUPPORTS = ("target", "admissible")
+"""Where a rendered search's belief lives (``RenderedSearch(support=...)``)."""
+
+
+def target_support(world: World) -> np.ndarray:
+    """bool[A]: the admissible voxels of ``world`` where the target cube fits
+    (:func:`jaxsearch.world.target_clearance` at half its edge).  The one rule for both where
+    targets are drawn and where the belief lives; raises SceneError when there is none."""
+    fits = target_clearance(world, TARGET_EDGE_M / 2)
+    if not fits.any():
+        raise SceneError(
+            f"scene {world.name!r}: no admissible voxel has room for the "
+            f"{TARGET_EDGE_M} m target cube"
+        )
+    return fits
+
+
+def belief_world(world: World, support: str = "target") -> World:
+    """The world a rendered search's belief lives on (:data:`SUPPORTS`): ``world`` cut to the
+    voxels of :func:`target_support` ("target"), or ``world`` itself ("admissible").  The
+    simulator and a real robot's session (``jaxsearch robot run``) both build theirs here."""
+    if support not in SUPPORTS:
+        raise ConfigError(f"support = {support!r}; allowed {SUPPORTS}")
+    fits = target_support(world)
+    return restrict(world, fits) if support == "target" else world
 
 
 def rendered_options(options: ExecOptions) -> ExecOptions:
@@ -111,6 +140,12 @@ class RenderedSearch:
         template: the target's template image f32[h, w, 3] for backprojection (default the
             shipped :func:`target_template` render, ``jaxsearch/data/target_template.npy``).
         policy: where to look or move (default the paper's greedy policy).
+        support: where the belief lives (:data:`SUPPORTS`): "target" (default) the admissible
+            voxels where the target cube fits (:func:`target_support`, the rule that places
+            the truth's targets), so that the prior, eq. (2) and the saliency update never give
+            mass to a voxel that cannot hold the target; "admissible" every admissible voxel
+            (the model before, for ablations; targets are still drawn where the cube fits).
+            ``self.world`` is the world the belief lives on.
     """
 
     def __init__(
@@ -123,10 +158,13 @@ class RenderedSearch:
         attention_config: AttentionConfig | None = None,
         template=None,
         policy: Policy = GREEDY,
+        support: str = "target",
     ):
         self.scene = scene
         self.config = config or StaticConfig()
-        self.world = world if world is not None else voxelize(scene, self.config)
+        self.support = support
+        full = world if world is not None else voxelize(scene, self.config)
+        self.world = belief_world(full, support)
         c = self.config
         self.renderer = Renderer(scene, c.image_width, c.image_height, c.fov_h_rad)
         self.recognizer = Recognizer(
@@ -135,13 +173,7 @@ class RenderedSearch:
             c.image_width,
             c.image_height,
         )
-        fits = target_clearance(self.world, TARGET_EDGE_M / 2)
-        if not fits.any():
-            raise SceneError(
-                f"scene {scene.name!r}: no admissible voxel has room for the "
-                f"{TARGET_EDGE_M} m target cube"
-            )
-        self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
+        self.candidates = jnp.asarray(np.nonzero(target_support(self.world))[0], jnp.int32)
         self.options = rendered_options(options or ExecOptions())
         sim.check_policy(policy)
         self.policy = policy

@@ -178,6 +178,28 @@ def target_clearance(world: World, half_m: float) -> np.ndarray:
     return (count == 0) & above_floor
 
 
+def restrict(world: World, keep) -> World:
+    """The world whose admissible voxels are only those where ``keep`` (bool[A]) holds: the
+    belief, the targets drawn and the visibility table then cover those voxels alone (the
+    others hold no probability, so no update can ever give them any).  Indices into the result
+    are positions among the kept voxels, in the original order."""
+    keep = np.asarray(keep)
+    if keep.shape != (world.num_admissible,) or keep.dtype != bool:
+        raise ValueError(
+            f"keep has shape {keep.shape} and dtype {keep.dtype}; expected bool "
+            f"({world.num_admissible},), one per admissible voxel"
+        )
+    if not keep.any():
+        raise SceneError(f"scene {world.name!r}: no admissible voxel is kept")
+    idx = np.flatnonzero(keep)
+    return dataclasses.replace(
+        world,
+        admissible_index=world.admissible_index[idx],
+        admissible_centers=world.admissible_centers[idx],
+        visible=world.visible[:, idx],
+    )
+
+
 @functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
 def visibility_table(
     occupancy: jax.Array,

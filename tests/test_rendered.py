@@ -7,12 +7,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import planner, rendered, sim
+from jaxsearch import belief, planner, reference, rendered, sim
+from jaxsearch.attention.projection import voxel_saliency
 from jaxsearch.calibration import rendered_params
-from jaxsearch.config import ConfigError, ExecOptions, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, ExecOptions, StaticConfig
 from jaxsearch.params import canonical_params
 from jaxsearch.recognizer import TARGET_EDGE_M, RecognizerConfig
 from jaxsearch.rendered import RenderedSearch
+from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import load
 from jaxsearch.world import target_clearance
 
@@ -101,6 +103,103 @@ def test_targets_are_drawn_where_the_cube_fits(search, run, fresh_seed):
         near &= delta[:, 2] <= half + 1e-9
         z = float(search.world.admissible_centers[a, 2])
         assert fits[a] == (not near.any() and z >= half), a
+
+
+def test_the_belief_lives_only_where_the_target_fits(search, fresh_seed):
+    """The search's world keeps exactly the admissible voxels where the cube fits (the rule
+    that draws the targets), so no prior, miss or saliency update gives mass to any other
+    voxel: every state of a traced search with attention on, scattered onto the grid, is zero
+    off that set, and still sums to one with p_out."""
+    full = voxelize(search.scene, search.config)
+    fits = target_clearance(full, TARGET_EDGE_M / 2)
+    np.testing.assert_array_equal(search.world.admissible_index, full.admissible_index[fits])
+    np.testing.assert_array_equal(search.world.visible, full.visible[:, fits])
+    assert 0 < search.world.num_admissible < full.num_admissible
+    old = RenderedSearch(search.scene, search.config, world=full, support="admissible")
+    assert old.world.num_admissible == full.num_admissible  # the model before, for ablations
+    off = np.ones(int(np.prod(full.shape)), bool)
+    off[np.asarray(full.admissible_index)[fits]] = False
+    params = rendered_params().replace(attention=AttentionParams(enabled=True))
+    draws = sim.draw_ids(
+        jax.random.key(fresh_seed), search.world, search.config, canonical_params(params),
+        np.arange(1, dtype=np.int32), search.candidates,
+    )  # fmt: skip
+    trace = search.trace(jax.tree.map(lambda x: x[0], draws), params)
+    for state in trace:
+        grid = np.asarray(belief.to_grid(state["p"], search.world.admissible_index, full.shape))
+        assert grid.ravel()[off].max() == 0.0
+        assert abs(float(state["p"].sum()) + float(state["p_out"]) - 1.0) < 1e-4
+    with pytest.raises(ConfigError, match="support"):
+        RenderedSearch(search.scene, search.config, world=full, support="everywhere")
+
+
+def _look_at(search, target, min_pixels=100):
+    """A frame (and its geom ids) of ``target`` (admissible index) from the first candidate
+    position 1.5-4 m away whose view of it shows at least ``min_pixels`` of the cube."""
+    w, cz = search.world, search.config.camera_height_m
+    centre = np.asarray(w.admissible_centers[target])
+    for p in range(w.num_positions):
+        d = centre - np.r_[np.asarray(w.positions[p]), cz]
+        if not 1.5 < np.linalg.norm(d) < 4.0:
+            continue
+        pan = np.arctan2(d[1], d[0]) - float(w.position_yaw[p])
+        tilt = np.arctan2(d[2], np.hypot(d[0], d[1]))
+        frame, geoms = search._frame(
+            jnp.int32(p), jnp.float32(pan), jnp.float32(tilt), jnp.int32(target), jnp.float32(0.3)
+        )
+        mask = np.asarray(geoms) == search.renderer.target_geom
+        if mask.sum() >= min_pixels:
+            return frame, mask
+    return None
+
+
+@pytest.mark.parametrize("where", ["table", "floor"])
+def test_salient_target_pixels_raise_the_target_voxel_by_the_surface_rule(
+    search, where, fresh_seed
+):
+    """A rendered frame of the cube on a table top or on the floor, with exactly the cube's
+    pixels salient: the surface rule gives the target's own voxel (on the floor, where the
+    cube's faces sit between voxels, it or a neighbour) the saliency, where a pixel's own
+    voxel (the point rule) lands a face away from it; the JAX projection equals the NumPy
+    reference's on the frame with random saliency values."""
+    w = search.world
+    z = np.asarray(w.admissible_centers)[:, 2]
+    rng = np.random.default_rng(fresh_seed)
+    pool = np.flatnonzero(z > 0.5 if where == "table" else z < 0.3)
+    target, shot = next(
+        (int(t), s) for t in rng.permutation(pool)[:40] if (s := _look_at(search, int(t)))
+    )
+    frame, mask = shot
+    centres = np.asarray(w.admissible_centers)
+    salient = jnp.asarray(mask, jnp.float32)
+    near = {}
+    for rule, half in (("surface", TARGET_EDGE_M / 2), ("point", None)):
+        sal = np.asarray(voxel_saliency(frame, salient, w, 0.0, 5.0, half))
+        raised = np.flatnonzero(sal)
+        assert raised.size > 0
+        near[rule] = np.linalg.norm(centres[raised] - centres[target], axis=1).min()
+    tol = 1e-4 if where == "table" else w.voxel_size + 1e-4
+    assert near["surface"] <= tol, near
+    assert near["point"] > w.voxel_size * 1.5, near  # a face (3 voxels) from the centre
+    # against the NumPy reference, pixel by pixel, where float32 and float64 cannot disagree
+    # (a rendered wall or table face lies on a voxel boundary: those pixels are left out)
+    from jaxsearch.attention.projection import pixel_voxels
+
+    geo = (
+        np.asarray(frame.depth), np.asarray(frame.intrinsics),
+        np.asarray(frame.cam_pos, np.float64), np.asarray(frame.cam_axes, np.float64),
+        w.shape, np.asarray(w.origin, np.float64), w.voxel_size, np.asarray(w.admissible_index),
+    )  # fmt: skip
+    want, edge = reference.pixel_voxels(*geo, 5.0, TARGET_EDGE_M / 2)
+    got = np.asarray(pixel_voxels(frame, w, 5.0, TARGET_EDGE_M / 2))
+    assert (~edge).sum() > mask.size // 2
+    np.testing.assert_array_equal(got[~edge], want[~edge])
+    values = np.where(edge, 0.0, rng.uniform(0.0, 1.0, mask.shape)).astype(np.float32)
+    mine = np.asarray(voxel_saliency(frame, jnp.asarray(values), w, 1.0, 5.0, TARGET_EDGE_M / 2))
+    theirs = reference.voxel_saliency(
+        mask.shape, geo[0], *geo[1:4], values, *geo[4:], 1.0, 5.0, TARGET_EDGE_M / 2
+    )
+    np.testing.assert_allclose(mine, theirs, atol=1e-6)
 
 
 def test_rendered_run_rejects_bad_input(search):

@@ -23,6 +23,7 @@ from jaxsearch.robot import (
     disparity_errors,
     middlebury_motorcycle,
 )
+from jaxsearch.target import TARGET_EDGE_M
 from jaxsearch.world import build_world_from_grid
 
 
@@ -166,8 +167,10 @@ def test_middlebury_pair_flows_into_a_belief_grid(motorcycle):
     # the projection of this salient map is exactly the reference
     projected = np.asarray(voxel_saliency(frame, maps.salient[0], world, 2.0, 6.0))
     np.testing.assert_allclose(projected, expected, rtol=1e-6, atol=1e-7)
-    # the pipeline's own call recomputes the maps; float32 rounding may differ (1e-5 seen)
-    assert np.mean(np.abs(sal - projected) > 1e-3) < 1e-3
+    # the pipeline's own call (the surface rule, AttentionConfig's default) recomputes the maps;
+    # float32 rounding may differ (1e-5 seen)
+    surface = voxel_saliency(frame, maps.salient[0], world, 2.0, 6.0, TARGET_EDGE_M / 2)
+    assert np.mean(np.abs(sal - np.asarray(surface)) > 1e-3) < 1e-3
     p0 = jnp.full(world.num_admissible, 0.95 / world.num_admissible, jnp.float32)
     p1, out1 = belief.saliency_update(p0, jnp.float32(0.05), jnp.asarray(sal), 20.0)
     p1 = np.asarray(p1)

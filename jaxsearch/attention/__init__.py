@@ -28,7 +28,11 @@ from jaxsearch.attention.fusion import fuse
 from jaxsearch.attention.projection import pixel_voxels, voxel_saliency
 from jaxsearch.config import AttentionParams, Params, StaticConfig
 from jaxsearch.frame import Frame
+from jaxsearch.target import TARGET_EDGE_M
 from jaxsearch.world import World
+
+PROJECTIONS = ("surface", "point")
+"""Rules that give a salient pixel to a voxel (``AttentionConfig.projection``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +47,12 @@ class AttentionConfig:
             frame's own histogram, instead of the model histogram M.
         aim_histogram: how AIM counts its histograms (:data:`jaxsearch.attention.aim.HISTOGRAMS`;
             the same counts every way, only the speed differs).
+        projection: how a salient pixel's point finds its voxel (:data:`PROJECTIONS`):
+            "surface" (default) the voxel where a target touching the seen surface would be,
+            "point" the point's own voxel (the rule before; for ablations);
+            :mod:`jaxsearch.attention.projection`.
+        target_half_m: the target's half edge (m) for the "surface" rule (default the rendered
+            cube's, 0.15 m).
     """
 
     aim_bins: int = _aim.DEFAULT_BINS
@@ -50,8 +60,18 @@ class AttentionConfig:
     hb_bins: int = _bp.DEFAULT_BINS
     ratio_histogram: bool = False
     aim_histogram: str = "auto"
+    projection: str = "surface"
+    target_half_m: float = TARGET_EDGE_M / 2
 
     def __post_init__(self) -> None:
+        if self.projection not in PROJECTIONS:
+            raise ValueError(
+                f"AttentionConfig.projection = {self.projection!r}; allowed {PROJECTIONS}"
+            )
+        if not 0.01 <= self.target_half_m <= 1.0:
+            raise ValueError(
+                f"AttentionConfig.target_half_m = {self.target_half_m!r}; allowed [0.01, 1] m"
+            )
         if not (isinstance(self.aim_bins, int) and 2 <= self.aim_bins <= 4096):
             raise ValueError(f"AttentionConfig.aim_bins = {self.aim_bins!r}; allowed [2, 4096]")
         if not 0.0 <= self.blur_sigma_px <= 50.0:
@@ -134,7 +154,9 @@ class Attention:
         """Saliency f32[A] of the admissible voxels seen in one frame (beyond the recognizer's
         range ``d_max_m``, within the stereo range ``max_range_m``); traceable."""
         salient = self.maps(frame.rgb[None], params).salient[0]
-        return voxel_saliency(frame, salient, world, d_max_m, max_range_m)
+        c = self.config
+        half = c.target_half_m if c.projection == "surface" else None
+        return voxel_saliency(frame, salient, world, d_max_m, max_range_m, half)
 
 
 def look_saliency(
@@ -163,6 +185,7 @@ __all__ = [
     "AttentionConfig",
     "AttentionParams",
     "Maps",
+    "PROJECTIONS",
     "aim_saliency",
     "backproject",
     "fuse",

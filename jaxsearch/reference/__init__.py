@@ -9,6 +9,7 @@ from jaxsearch.reference.attention import (
     chroma_bins,
     correlate,
     fuse,
+    pixel_voxels,
     saliency_update,
     voxel_saliency,
 )
@@ -41,5 +42,6 @@ __all__ = [
     "line_of_sight",
     "recognize",
     "saliency_update",
+    "pixel_voxels",
     "voxel_saliency",
 ]

@@ -14,6 +14,7 @@ __all__ = [
     "correlate",
     "fuse",
     "saliency_update",
+    "pixel_voxels",
     "voxel_saliency",
 ]
 
@@ -83,6 +84,83 @@ def fuse(aim_map: np.ndarray, hb: np.ndarray, quantile: float, w_aim: float, w_h
     return consp, mask, consp * mask
 
 
+BOUNDARY_VOXELS = 1e-4
+"""A candidate point within this fraction of a voxel of a voxel face is "on a boundary": float32
+(the JAX projection) and float64 (here) may put it in different voxels."""
+
+
+def _admissible_at(frac, lookup, shape):
+    ijk = np.floor(frac).astype(int)
+    if np.any(ijk < 0) or np.any(ijk >= shape):
+        return None
+    return lookup.get(int(np.ravel_multi_index(tuple(ijk), shape)))
+
+
+def _ambiguous(frac, lookup, shape) -> bool:
+    """Whether moving ``frac`` (voxel units) by BOUNDARY_VOXELS across a nearby face changes
+    the admissible voxel it falls in."""
+    near = np.flatnonzero(np.abs(frac - np.round(frac)) < BOUNDARY_VOXELS)
+    if near.size == 0:
+        return False
+    seen = set()
+    for signs in np.ndindex(*(2,) * near.size):
+        moved = frac.copy()
+        moved[near] = np.round(frac[near]) + (np.array(signs) - 0.5) * BOUNDARY_VOXELS
+        seen.add(_admissible_at(moved, lookup, shape))
+    return len(seen) > 1
+
+
+def pixel_voxels(
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    cam_pos: np.ndarray,
+    cam_axes: np.ndarray,
+    occupancy_shape: tuple[int, int, int],
+    origin: np.ndarray,
+    voxel_size: float,
+    admissible_index: np.ndarray,
+    max_range_m: float,
+    target_half_m: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(i64[H, W] admissible index each pixel gives its saliency to, -1 for none; bool[H, W]
+    whether a candidate tried up to the chosen one lay on a voxel face where that changes its
+    voxel's admissibility: float32 may decide otherwise there), one pixel and one
+    candidate at a time (the projection's definition, looped; ``target_half_m``: the surface
+    rule's target half edge, None for the point's own voxel)."""
+    fx, fy, cx, cy = intrinsics
+    lookup = {int(f): i for i, f in enumerate(admissible_index)}
+    if target_half_m is None:
+        offsets = [(0.0, 0.0)]
+    else:  # (along the ray away from the camera, up): the target's centre behind the face,
+        # a target standing on the surface, the point, then half-voxel steps back
+        step = voxel_size / 2
+        steps = int(np.floor(2 * target_half_m * np.sqrt(2) / step))
+        offsets = [(target_half_m, 0.0), (0.0, target_half_m + step)]
+        offsets += [(-k * step, 0.0) for k in range(steps + 1)]
+    h, w = depth.shape
+    out = np.full((h, w), -1, np.int64)
+    edge = np.zeros((h, w), bool)
+    for v in range(h):
+        for u in range(w):
+            z = depth[v, u]
+            if not np.isfinite(z):
+                continue
+            ray = np.array([(u + 0.5 - cx) / fx, -(v + 0.5 - cy) / fy, 1.0])
+            point = cam_pos + z * ray @ cam_axes
+            dist = np.linalg.norm(point - cam_pos)
+            if dist > max_range_m:
+                continue
+            unit = (point - cam_pos) / max(dist, 1e-6)
+            for along, up in offsets:
+                frac = (point + along * unit + np.array([0.0, 0.0, up]) - origin) / voxel_size
+                edge[v, u] |= _ambiguous(frac, lookup, occupancy_shape)
+                a = _admissible_at(frac, lookup, occupancy_shape)
+                if a is not None:
+                    out[v, u] = a
+                    break
+    return out, edge
+
+
 def voxel_saliency(
     rgb_shape: tuple[int, int],
     depth: np.ndarray,
@@ -96,29 +174,22 @@ def voxel_saliency(
     admissible_index: np.ndarray,
     d_max_m: float,
     max_range_m: float,
+    target_half_m: float | None = None,
 ) -> np.ndarray:
-    """Voxel saliency f64[A], one pixel at a time (the projection's definition, looped)."""
-    fx, fy, cx, cy = intrinsics
-    lookup = {int(f): i for i, f in enumerate(admissible_index)}
+    """Voxel saliency f64[A]: each pixel's :func:`pixel_voxels` voxel takes the largest salient
+    value beyond ``d_max_m`` of the camera."""
+    vox, _ = pixel_voxels(
+        depth[: rgb_shape[0], : rgb_shape[1]], intrinsics, cam_pos, cam_axes, occupancy_shape,
+        origin, voxel_size, admissible_index, max_range_m, target_half_m,
+    )  # fmt: skip
     out = np.zeros(len(admissible_index))
-    for v in range(rgb_shape[0]):
-        for u in range(rgb_shape[1]):
-            z = depth[v, u]
-            if not np.isfinite(z):
-                continue
-            ray = np.array([(u + 0.5 - cx) / fx, -(v + 0.5 - cy) / fy, 1.0])
-            point = cam_pos + z * ray @ cam_axes
-            if np.linalg.norm(point - cam_pos) > max_range_m:
-                continue
-            ijk = np.floor((point - origin) / voxel_size).astype(int)
-            if np.any(ijk < 0) or np.any(ijk >= occupancy_shape):
-                continue
-            a = lookup.get(int(np.ravel_multi_index(tuple(ijk), occupancy_shape)))
-            if a is None:
-                continue
-            centre = origin + (ijk + 0.5) * voxel_size
-            if np.linalg.norm(centre - cam_pos) > d_max_m:
-                out[a] = max(out[a], salient[v, u])
+    for (v, u), a in np.ndenumerate(vox):
+        if a < 0:
+            continue
+        ijk = np.array(np.unravel_index(int(admissible_index[a]), occupancy_shape))
+        centre = origin + (ijk + 0.5) * voxel_size
+        if np.linalg.norm(centre - cam_pos) > d_max_m:
+            out[a] = max(out[a], salient[v, u])
     return out
 
 

@@ -202,7 +202,7 @@ def cmd_run(a: argparse.Namespace) -> int:
 
     from jaxsearch.attention import Attention
     from jaxsearch.recognizer import Recognizer, RecognizerConfig
-    from jaxsearch.rendered import TEMPLATE_PATH
+    from jaxsearch.rendered import TEMPLATE_PATH, belief_world
     from jaxsearch.robot.drivers import ConsoleDriver
     from jaxsearch.robot.session import Searcher, SessionLog, run_session, session_meta
     from jaxsearch.scene_world import voxelize
@@ -216,7 +216,7 @@ def cmd_run(a: argparse.Namespace) -> int:
 
     config = StaticConfig(max_actions=cfg.get("max_actions", 60))
     params = _params(cfg.get("attention", True))
-    world = voxelize(_scene(cfg), config)
+    world = belief_world(voxelize(_scene(cfg), config))  # the simulator's belief support
     source = _Primed(_camera(cfg.get("camera", {})))
     rgb, _, intr = source.first  # the first frame fixes the recognizer's size and focal length
     recognizer = Recognizer(RecognizerConfig(), intr, rgb.shape[1], rgb.shape[0])
