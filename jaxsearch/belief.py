@@ -143,6 +143,39 @@ def saliency_update(
     return raised / norm, p_out / norm
 
 
+def saliency_update_bounded(
+    p: jax.Array, p_out: jax.Array, saliency: jax.Array, seen: jax.Array, kappa: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Attention's update without compounding (``StaticConfig.saliency_rule`` "max"): each
+    voxel's evidence is the largest saliency any frame has given it, and a frame applies only
+    what it adds, as the likelihood ratio
+
+        r_i = (1 + kappa max(seen_i, s_i)) / (1 + kappa seen_i),
+        p'(c_i) = p(c_i) r_i / (p_out + sum_j p(c_j) r_j),   p'_out = p_out / (same),
+        seen'_i = max(seen_i, s_i).
+
+    Over a search a voxel is raised by 1 + kappa max_t s_t(c) in all, at most 1 + kappa: a
+    fully salient voxel seen once gains what :func:`saliency_update` gives it, and seeing the
+    same spot again raises it no further (the unbounded rule multiplies by 1 + kappa s on every
+    frame).
+
+    Args:
+        p: f32[...] belief; p_out: f32[]; saliency: f32[...] (shape of p) s(c) in [0, 1] of
+        this frame; seen: f32[...] (shape of p) in [0, 1], the evidence applied so far (zeros
+        at the start of a search); kappa: f32[] >= 0.
+    Returns:
+        (p', p'_out, seen').
+    """
+    if _concrete(p, p_out, saliency, seen, kappa):
+        _check_update("saliency_update_bounded", p, p_out, saliency, "saliency", 1.0)
+        _check_update("saliency_update_bounded", p, p_out, seen, "seen", 1.0)
+        _check_values("saliency_update_bounded", "kappa", kappa, 0.0)
+    new_seen = jnp.maximum(seen, saliency)
+    raised = p * ((1.0 + kappa * new_seen) / (1.0 + kappa * seen))
+    norm = p_out + jnp.sum(raised)
+    return raised / norm, p_out / norm, new_seen
+
+
 def to_grid(p: jax.Array, admissible_index: jax.Array, shape: tuple[int, int, int]) -> jax.Array:
     """Scatter a flat belief f32[A] onto the full grid f32[X, Y, Z] (zeros elsewhere)."""
     grid = jnp.zeros((shape[0] * shape[1] * shape[2],), p.dtype)

@@ -57,6 +57,10 @@ def _inclusive_range_deg(lo: float, hi: float, step: float) -> tuple[float, ...]
     return tuple(math.radians(lo + i * step) for i in range(n))
 
 
+SALIENCY_RULES = ("max", "product")
+"""How attention's saliency raises the belief over a search (``StaticConfig.saliency_rule``)."""
+
+
 def _check_ints(owner: str, obj: Any, names: tuple[str, ...]) -> None:
     for name in names:
         value = getattr(obj, name)
@@ -93,6 +97,13 @@ class StaticConfig:
             some position and view (as a person placing the target for a study would);
             "uniform": any admissible voxel and yaw.
         placement_tries: draws tried per episode for "findable" placement.
+        saliency_rule: how attention raises the belief over a search (:data:`SALIENCY_RULES`):
+            "max" (default) each voxel by the largest saliency any frame has given it, once
+            (:func:`jaxsearch.belief.saliency_update_bounded`: a spot seen again is not raised
+            again, so a voxel gains at most the factor 1 + kappa); "product" by every frame's
+            saliency again (:func:`jaxsearch.belief.saliency_update`, the rule before, whose
+            factors compound without bound; for ablations).  Static: "max" carries each
+            episode's f32[A] evidence in its state.
     """
 
     voxel_size_m: float = 0.05
@@ -112,6 +123,7 @@ class StaticConfig:
     image_height: int = 120
     placement: str = "findable"
     placement_tries: int = 32
+    saliency_rule: str = "max"
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -138,6 +150,7 @@ class StaticConfig:
         check_range(o, "image_height", self.image_height, 8, 8192)
         _check_choice(o, "placement", self.placement, ("findable", "uniform"))
         check_range(o, "placement_tries", self.placement_tries, 1, 4096)
+        _check_choice(o, "saliency_rule", self.saliency_rule, SALIENCY_RULES)
         _check_ints(o, self, ("max_actions", "image_width", "image_height", "placement_tries"))
 
     @property

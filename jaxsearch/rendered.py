@@ -272,7 +272,7 @@ class RenderedSearch:
         ``found`` and ``saliency`` f32[A] (the voxel saliency the look's frame gave; zeros for
         moves and with attention off).  The decisions are those of :meth:`run_draws`."""
         params, tables = self._prepare(params)
-        state = sim.reset_from_draws(draws, self.world, self.config, params)
+        state = sim.reset_from_draws(draws, self.world, self.config, params, None, True)
         out = []
         while not bool(state.done):
             state, sal, moved = self._trace_step(state, draws, tables, params)

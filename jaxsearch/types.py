@@ -63,6 +63,9 @@ class EpisodeState:
             pending_norm: f32[] its normalizer.  Only the loop that fuses the update into the
             Pallas scoring kernel defers it (``jaxsearch.sim.scoring.defers_update``); p_out
             is updated at once.
+        seen: f32[A] the saliency evidence each voxel has been raised by so far (the largest
+            saliency any frame gave it; ``StaticConfig.saliency_rule`` "max"), or f32[0] in
+            episodes without frames (abstract mode) and under the "product" rule.
     """
 
     p: jax.Array
@@ -82,6 +85,7 @@ class EpisodeState:
     false_alarm: jax.Array
     pending_view: jax.Array
     pending_norm: jax.Array
+    seen: jax.Array
 
 
 @pytree_dataclass

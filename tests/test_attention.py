@@ -318,6 +318,64 @@ def test_saliency_update_keeps_a_distribution_and_raises_salient_voxels(raw, p_o
     assert np.all(np.diff(ratio[order]) >= -1e-4 * ratio.max())
 
 
+@given(
+    st.lists(st.floats(0.0, 1.0), min_size=4, max_size=40),
+    st.floats(0.0, 0.9),
+    st.floats(0.0, 100.0),
+    st.integers(0, 2**31 - 1),
+)
+def test_bounded_saliency_update_equals_the_reference_and_applies_only_new_evidence(
+    raw, p_out, kappa, seed
+):
+    """``saliency_update_bounded`` against the NumPy reference on fresh evidence, and its
+    invariants: a distribution with p_out, what a frame applies is only what it adds (the same
+    saliency again changes nothing, two frames give what one frame of their maximum gives), and
+    from no evidence it is the one-frame update ``saliency_update``."""
+    rng = np.random.default_rng(seed)
+    p = np.asarray(raw, np.float64) + 1e-3
+    p = p / p.sum() * (1 - p_out)
+    s1, s2 = (rng.uniform(0, 1, len(p)) * (rng.uniform(size=len(p)) < 0.5) for _ in range(2))
+    seen = rng.uniform(0, 1, len(p)) * (rng.uniform(size=len(p)) < 0.5)
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    new, new_out, new_seen = belief.saliency_update_bounded(
+        f32(p), f32(p_out), f32(s1), f32(seen), kappa
+    )
+    assert np.asarray(new).min() >= 0 and float(new_out) >= 0
+    assert float(np.asarray(new, np.float64).sum()) + float(new_out) == pytest.approx(1, abs=1e-5)
+    ref, ref_out, ref_seen = reference.saliency_update_bounded(p, p_out, s1, seen, kappa)
+    np.testing.assert_allclose(np.asarray(new), ref, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(float(new_out), ref_out, rtol=1e-4, atol=1e-7)
+    np.testing.assert_array_equal(np.asarray(new_seen), f32(ref_seen))
+    again = belief.saliency_update_bounded(new, new_out, f32(s1), new_seen, kappa)
+    np.testing.assert_allclose(np.asarray(again[0]), np.asarray(new), rtol=1e-5, atol=1e-9)
+    zero = f32(np.zeros(len(p)))
+    a = belief.saliency_update_bounded(f32(p), f32(p_out), f32(s1), zero, kappa)
+    b = belief.saliency_update_bounded(a[0], a[1], f32(s2), a[2], kappa)
+    both = belief.saliency_update_bounded(f32(p), f32(p_out), f32(np.maximum(s1, s2)), zero, kappa)
+    np.testing.assert_allclose(np.asarray(b[0]), np.asarray(both[0]), rtol=1e-4, atol=1e-8)
+    once = belief.saliency_update(f32(p), f32(p_out), f32(s1), kappa)
+    np.testing.assert_allclose(np.asarray(a[0]), np.asarray(once[0]), rtol=1e-5, atol=1e-9)
+
+
+def test_looking_again_at_a_distractor_leaves_its_mass_bounded():
+    """Thirty frames that see the same salient spot: the unbounded rule multiplies its mass by
+    1 + kappa on every frame (until it holds nearly all of it), the bounded one raises it once."""
+    num, kappa = 1000, 20.0
+    p, p_out = belief.uniform_prior(num, 0.05)
+    s = jnp.zeros(num).at[:5].set(1.0)  # five voxels of one distractor
+    prod, prod_out = p, p_out
+    bounded, bounded_out, seen = p, p_out, jnp.zeros(num)
+    for _ in range(30):
+        prod, prod_out = belief.saliency_update(prod, prod_out, s, kappa)
+        bounded, bounded_out, seen = belief.saliency_update_bounded(
+            bounded, bounded_out, s, seen, kappa
+        )
+    each = 0.95 / num
+    once = 5 * (1 + kappa) * each / (0.05 + each * (995 + 5 * (1 + kappa)))
+    assert float(bounded[:5].sum()) == pytest.approx(once, rel=1e-5)  # 0.091: raised once
+    assert float(prod[:5].sum()) > 0.99 * (1 - float(prod_out))  # compounded: nearly all
+
+
 # ---------------------------------------------------------------- projection
 
 

@@ -81,6 +81,32 @@ def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall, 
     assert not off.any()  # attention off: no saliency at all
 
 
+def test_streamed_slots_reset_the_saliency_evidence(hall, fresh_seed):
+    """The bounded saliency rule keeps each episode's evidence in its state: a run streamed
+    through 2 slots (each refilled slot starts from no evidence) equals the same episodes run
+    8 at once, with attention on; and the rule's evidence is refused where the state has none."""
+    params = rendered_params().replace(attention=AttentionParams(enabled=True))
+    key = jax.random.key(fresh_seed)
+    two = RenderedSearch(hall.scene, hall.config, world=hall.world, options=ExecOptions(slots=2))
+    eight = RenderedSearch(hall.scene, hall.config, world=hall.world, options=ExecOptions(slots=8))
+    a, b = two.run(key, params, 8), eight.run(key, params, 8)
+    for name in ("actions", "found", "view_log", "position_log"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)))
+    # the frames' batched image operations round differently with the batch shape: p_out has
+    # taken at most 30 updates of about one float32 ulp (6e-8) of rounding each from that
+    np.testing.assert_allclose(np.asarray(a.final_p_out), np.asarray(b.final_p_out), rtol=1e-5)
+    prm = canonical_params(params)
+    drawn = sim.draw_ids(key, hall.world, hall.config, prm, jnp.arange(1))
+    draws = jax.tree.map(lambda x: x[0], drawn)
+    bare = sim.reset_from_draws(draws, hall.world, hall.config, params)  # no evidence: f32[0]
+    assert bare.seen.shape == (0,)
+    tables = sim.view_tables(hall.world, hall.config, params)
+    look = sim.Action(move=jnp.bool_(False), position=bare.position, view=jnp.int32(0))
+    obs = sim.Observation(jnp.bool_(False), jnp.zeros(hall.world.num_admissible))
+    with pytest.raises(ValueError, match="saliency_memory"):
+        sim.apply(bare, look, obs, hall.world, tables, hall.config, prm)
+
+
 def test_attention_adds_its_processing_time_to_every_look(hall):
     params = rendered_params()
     on = params.replace(attention=AttentionParams(enabled=True))

@@ -11,6 +11,7 @@ from jaxsearch.reference.attention import (
     fuse,
     pixel_voxels,
     saliency_update,
+    saliency_update_bounded,
     voxel_saliency,
 )
 from jaxsearch.reference.recognizer import recognize
@@ -42,6 +43,7 @@ __all__ = [
     "line_of_sight",
     "recognize",
     "saliency_update",
+    "saliency_update_bounded",
     "pixel_voxels",
     "voxel_saliency",
 ]

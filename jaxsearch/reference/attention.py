@@ -14,6 +14,7 @@ __all__ = [
     "correlate",
     "fuse",
     "saliency_update",
+    "saliency_update_bounded",
     "pixel_voxels",
     "voxel_saliency",
 ]
@@ -191,6 +192,18 @@ def voxel_saliency(
         if np.linalg.norm(centre - cam_pos) > d_max_m:
             out[a] = max(out[a], salient[v, u])
     return out
+
+
+def saliency_update_bounded(
+    p: np.ndarray, p_out: float, s: np.ndarray, seen: np.ndarray, kappa: float
+):
+    """p(c)(1 + kappa max(seen, s)) / (1 + kappa seen) renormalized with p_out, and the new
+    evidence max(seen, s), voxel by voxel."""
+    new_seen = np.array([max(a, b) for a, b in zip(seen, s, strict=True)])
+    raised = np.array([pi * (1 + kappa * n) / (1 + kappa * o)
+                       for pi, n, o in zip(p, new_seen, seen, strict=True)])  # fmt: skip
+    z = p_out + raised.sum()
+    return raised / z, p_out / z, new_seen
 
 
 def saliency_update(p: np.ndarray, p_out: float, s: np.ndarray, kappa: float):

@@ -131,7 +131,7 @@ class Searcher:
             findable=np.bool_(True),
             detect_u=np.zeros((0,), np.float32),
         )
-        return sim.reset_from_draws(draws, self.world, self.config, self.params)
+        return sim.reset_from_draws(draws, self.world, self.config, self.params, None, True)
 
     def decide(self, state) -> sim.Action:
         """The policy's action for the state (move, position, view)."""

@@ -113,7 +113,8 @@ def run_batch(
     A loop that defers its updates applies the last misses after it ends, so the returned
     beliefs are those of the update at once.
     """
-    reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr))
+    memory = observe is not None  # an observer with frames gives saliency
+    reset = jax.vmap(lambda d, pr: reset_from_draws(d, world, config, params, pr, memory))
     state = reset(draws, prior)
     if live is not None:
         state = replace(state, done=state.done | ~live)
@@ -123,7 +124,9 @@ def run_batch(
     final = jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
     if defers_update(options, observe):  # the last misses
         final = apply_pending(tables, final)
-    return replace(final, p=final.p[:, :num_a])
+    return replace(
+        final, p=final.p[:, :num_a], seen=final.seen[:, : min(num_a, final.seen.shape[-1])]
+    )
 
 
 def observe_served(s, action, draws, looking, look_fn, config, params, options):

@@ -104,7 +104,9 @@ def loop_tables(
 
 def loop_state(state: EpisodeState, options: ExecOptions) -> EpisodeState:
     """The state the search loop runs on: its beliefs widened to :func:`loop_width` voxels."""
-    return replace(state, p=widen(state.p, loop_width(state.p.shape[-1], options)))
+    width = loop_width(state.p.shape[-1], options)
+    seen = state.seen if state.seen.shape[-1] == 0 else widen(state.seen, width)
+    return replace(state, p=widen(state.p, width), seen=seen)
 
 
 def loop_inputs(

@@ -16,7 +16,7 @@ from jaxsearch.config import Params, StaticConfig
 from jaxsearch.types import Action, Draws, EpisodeState, Look, Observation, replace
 from jaxsearch.world import World
 
-__all__ = ["apply", "look_of", "reset_from_draws", "widen"]
+__all__ = ["apply", "keeps_evidence", "look_of", "reset_from_draws", "widen"]
 
 
 def reset_from_draws(
@@ -25,9 +25,13 @@ def reset_from_draws(
     config: StaticConfig,
     params: Params,
     prior: tuple[jax.Array, jax.Array] | None = None,
+    saliency_memory: bool = False,
 ) -> EpisodeState:
     """Initial state: the prior (default uniform over admissible voxels with ``params.p_out``
-    outside; or ``prior = (p: f32[A], p_out: f32[])``), robot at its start looking ahead."""
+    outside; or ``prior = (p: f32[A], p_out: f32[])``), robot at its start looking ahead.
+    ``saliency_memory`` (static): the episode's observer gives saliency, so that under
+    ``config.saliency_rule`` "max" the state carries its evidence ``seen`` (zeros f32[A]);
+    otherwise ``seen`` is f32[0]."""
     if prior is None:
         p, p_out = belief.uniform_prior(world.num_admissible, params.p_out)
     else:
@@ -52,7 +56,14 @@ def reset_from_draws(
         false_alarm=jnp.bool_(False),
         pending_view=jnp.int32(-1),
         pending_norm=jnp.float32(1.0),
+        seen=jnp.zeros((p.shape[-1] if keeps_evidence(config, saliency_memory) else 0,)),
     )
+
+
+def keeps_evidence(config: StaticConfig, saliency_memory: bool) -> bool:
+    """Whether an episode's state carries its saliency evidence ``seen`` (f32[A]): its observer
+    gives saliency and the rule is "max"."""
+    return bool(saliency_memory) and config.saliency_rule == "max"
 
 
 def look_of(state: EpisodeState, action: Action, config: StaticConfig) -> Look:
@@ -125,12 +136,25 @@ def _after_look(state, view, obs, tables, config, params, norm, defer_update) ->
         }
     else:
         p_new, p_out_new = tables.after_miss(state.p, state.p_out, here, view, norm)
+    seen = state.seen
     if saliency is not None:
         saliency = widen(saliency, p_new.shape[-1])  # the loop's beliefs may be padded
-        raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
+        if config.saliency_rule == "max":
+            if seen.shape[-1] != p_new.shape[-1]:
+                raise ValueError(
+                    "saliency_rule 'max' needs the state's evidence: reset the episode with "
+                    "reset_from_draws(..., saliency_memory=True)"
+                )
+            raised = belief.saliency_update_bounded(
+                p_new, p_out_new, saliency, seen, params.attention.kappa
+            )
+        else:
+            raised = belief.saliency_update(p_new, p_out_new, saliency, params.attention.kappa)
         on = params.attention.enabled
         p_new = jnp.where(on, raised[0], p_new)
         p_out_new = jnp.where(on, raised[1], p_out_new)
+        if config.saliency_rule == "max":
+            seen = jnp.where(on & ~found, raised[2], seen)
     actions = state.actions + 1
     false_alarm = state.false_alarm if obs.on_target is None else found & ~obs.on_target
     return replace(
@@ -147,5 +171,6 @@ def _after_look(state, view, obs, tables, config, params, norm, defer_update) ->
         time_s=state.time_s + cost[view],
         view_log=state.view_log.at[state.actions].set(view),
         position_log=state.position_log.at[state.actions].set(here),
+        seen=seen,
         **deferred,
     )

@@ -52,14 +52,17 @@ def run_stream(
     s_num = min(options.slots, num)
     when_ended = options.collect_when_ended
     collect_under_cond = _on_cpu() if when_ended is None else when_ended
-    reset = jax.vmap(lambda d: loop_state(reset_from_draws(d, world, config, params), options))
+    memory = observe is not None  # an observer with frames gives saliency
+    reset = jax.vmap(
+        lambda d: loop_state(reset_from_draws(d, world, config, params, None, memory), options)
+    )
     tables = loop_tables(tables, world.num_admissible, options)
     iterate = iteration(world, tables, config, params, options, policy, observe)
     take = lambda tree, idx: jax.tree.map(lambda x: x[idx], tree)  # noqa: E731
     src = jnp.arange(s_num, dtype=jnp.int32)
     slot_draws = take(draws, src)
     state = reset(slot_draws)
-    kept = lambda st: replace(st, p=st.p[:, :0])  # noqa: E731
+    kept = lambda st: replace(st, p=st.p[:, :0], seen=st.seen[:, :0])  # noqa: E731
     final = jax.tree.map(lambda x: jnp.zeros((num + 1,) + x.shape[1:], x.dtype), kept(state))
     prior_row = state.p[0]  # every episode starts from the same uniform prior
 
@@ -81,8 +84,9 @@ def run_stream(
             fresh = kept(reset(fresh_d))  # the beliefs apart: only refilled rows are written
             pick = lambda new, old: jnp.where(bcast(refill, old), new, old)  # noqa: E731
             p = refill_rows(s.p, refill, prior_row, options.refill_rows)
+            seen = refill_rows(s.seen, refill, jnp.zeros_like(s.seen[0]), options.refill_rows)
             return (
-                replace(jax.tree.map(pick, fresh, kept(s)), p=p),
+                replace(jax.tree.map(pick, fresh, kept(s)), p=p, seen=seen),
                 jax.tree.map(pick, fresh_d, d),
                 new_src,
                 nxt,
