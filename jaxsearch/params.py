@@ -86,9 +86,10 @@ class AttentionParams:
             80th percentile; released code 0.95). Range (0, 1).
         aim_weight, hb_weight: conspicuity = aim_weight * AIM + hb_weight * HB (paper 0.4 / 0.6).
             Each in [0, 1].
-        kappa: the saliency update p(c) <- p(c) (1 + kappa s(c)), renormalized with p_out: a
-            voxel of saliency 1 is believed (1 + kappa) times as likely to hold the target as
-            before. Range [0, 1e4].
+        kappa: the saliency update's strength: a voxel of saliency 1 is believed (1 + kappa)
+            times as likely to hold the target as before, once over a search under
+            ``StaticConfig.saliency_rule`` "max" (:func:`jaxsearch.belief.saliency_update_bounded`),
+            on every frame under "product". Range [0, 1e4].
         mask_sharpness: 0 (default) thresholds AIM with a hard step; s > 0 uses the smooth mask
             sigmoid(s * (AIM - threshold)) on the normalized AIM (for gradients through the
             quantile). Range [0, 1e6].

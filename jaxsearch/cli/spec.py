@@ -70,7 +70,7 @@ MODEL_FLAGS = (
         "attention",
         "kappa",
         20.0,
-        "saliency update p(c)(1 + kappa s(c))",
+        "saliency update: a fully salient voxel x (1 + kappa), once per search",
         group="attention",
     ),  # fmt: skip
     ModelFlag(
