@@ -225,12 +225,13 @@ def test_run_batch_with_the_kernel_returns_unpadded_beliefs(
 
 
 def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, params, fresh_seed):
-    """Rendered looks give a saliency over the A voxels; the loop's padded beliefs take it."""
+    """Rendered looks give a saliency over the A voxels; the loop's padded beliefs (and the
+    padded saliency evidence of the bounded rule) take it."""
     config = coarse_config
     prm = canonical_params(params.replace(attention=AttentionParams(enabled=True)))
     draws = sim.draw_episodes(jax.random.key(2), coarse_room, config, prm, 1)
     d = jax.tree.map(lambda x: x[0], draws)
-    state = sim.reset_from_draws(d, coarse_room, config, prm)
+    state = sim.reset_from_draws(d, coarse_room, config, prm, saliency_memory=True)
     tables = sim.view_tables(coarse_room, config, prm, KERNEL)
     saliency = jnp.asarray(
         np.random.default_rng(fresh_seed).random(coarse_room.num_admissible), jnp.float32
@@ -248,6 +249,8 @@ def test_a_padded_step_takes_an_unpadded_saliency(coarse_room, coarse_config, pa
     a = coarse_room.num_admissible
     assert padded.p.shape[-1] > a and not np.asarray(padded.p[a:]).any()
     np.testing.assert_allclose(np.asarray(padded.p[:a]), np.asarray(plain.p), rtol=1e-5, atol=1e-9)
+    assert padded.seen.shape == padded.p.shape and not np.asarray(padded.seen[a:]).any()
+    np.testing.assert_array_equal(np.asarray(padded.seen[:a]), np.asarray(plain.seen))
 
 
 @given(st.integers(1, 4096))
