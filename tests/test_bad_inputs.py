@@ -8,6 +8,7 @@ import pytest
 from jaxsearch import sim
 from jaxsearch.cli import main
 from jaxsearch.config import ConfigError
+from jaxsearch.errors import SceneError
 
 
 def run_cli(args, capsys) -> tuple[int, str]:
@@ -409,3 +410,22 @@ def test_the_python_api_refuses_bad_arguments_naming_them(coarse_room, coarse_co
         sim.placement_draws(key, coarse_room, coarse_config, Params(), [10**6], [0], [0.0])
     with pytest.raises(ConfigError, match="params must be a Params"):
         sim.run_episodes(key, coarse_room, coarse_config, {"theta_move": 0.1}, 2)
+
+
+def test_the_model_switches_of_issue_24_name_their_allowed_values(coarse_room):
+    """The saliency rule, the projection rule and a World cut to a support set refuse what
+    they do not know, naming the field and what is allowed."""
+    from jaxsearch.attention import AttentionConfig
+    from jaxsearch.config import StaticConfig
+    from jaxsearch.world import restrict
+
+    with pytest.raises(ConfigError, match=r"StaticConfig\.saliency_rule = 'sum'; allowed"):
+        StaticConfig(saliency_rule="sum")
+    with pytest.raises(ValueError, match=r"AttentionConfig\.projection = 'ray'; allowed"):
+        AttentionConfig(projection="ray")
+    with pytest.raises(ValueError, match=r"AttentionConfig\.target_half_m = 0\.0; allowed"):
+        AttentionConfig(target_half_m=0.0)
+    with pytest.raises(ValueError, match=r"keep has shape \(3,\)"):
+        restrict(coarse_room, np.ones(3, bool))
+    with pytest.raises(SceneError, match="no admissible voxel is kept"):
+        restrict(coarse_room, np.zeros(coarse_room.num_admissible, bool))
