@@ -1,5 +1,7 @@
 """What one rendered look costs on this machine, by stage: render, recognize, and attention's
-saliency (AIM, backprojection, fusion, projection to voxels), per frame, for each scene.
+saliency (AIM, backprojection, fusion, projection to voxels), per frame, for each scene; and
+the saliency again with the projection's "point" rule instead of the default "surface" rule
+(``AttentionConfig.projection``), to show what the surface rule's candidates cost.
 
     python experiments/look_costs.py [--scenes office1 office2 office3] [--batch 2]
 
@@ -36,6 +38,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
 
+    from jaxsearch.attention import AttentionConfig
     from jaxsearch.calibration import rendered_params
     from jaxsearch.config import AttentionParams, ExecOptions, StaticConfig
     from jaxsearch.rendered import RenderedSearch
@@ -44,8 +47,11 @@ def main() -> None:
     params = rendered_params().replace(attention=AttentionParams(enabled=True))
     rng = np.random.default_rng(a.seed)
     print(f"backend {jax.default_backend()}, {a.batch} frames per batch; ms per frame")
-    print("| scene | render | recognize | saliency | share render / recognize / saliency |")
-    print("| --- | ---: | ---: | ---: | --- |")
+    print(
+        "| scene | render | recognize | saliency | share render / recognize / saliency "
+        "| saliency, point rule |"
+    )
+    print("| --- | ---: | ---: | ---: | --- | ---: |")
     for scene in a.scenes:
         search = RenderedSearch(load(scene), StaticConfig(), options=ExecOptions(slots=a.batch))
         world, n = search.world, a.batch
@@ -63,13 +69,22 @@ def main() -> None:
         frames = [(render(*look),) for look in looks]
         recognize = jax.jit(jax.vmap(search.recognize))
         saliency = jax.jit(jax.vmap(functools.partial(search.saliency, params=params)))
+        point = RenderedSearch(
+            search.scene, StaticConfig(), world=world, options=ExecOptions(slots=a.batch),
+            attention_config=AttentionConfig(projection="point"),
+        )  # fmt: skip
+        point_saliency = jax.jit(jax.vmap(functools.partial(point.saliency, params=params)))
         ms = [
             _per_frame_ms(render, looks, n),
             _per_frame_ms(recognize, frames, n),
             _per_frame_ms(saliency, frames, n),
         ]
         share = " / ".join(f"{100 * x / sum(ms):.0f}%" for x in ms)
-        print(f"| {scene} | {ms[0]:.1f} | {ms[1]:.1f} | {ms[2]:.1f} | {share} |", flush=True)
+        pt = _per_frame_ms(point_saliency, frames, n)
+        print(
+            f"| {scene} | {ms[0]:.1f} | {ms[1]:.1f} | {ms[2]:.1f} | {share} | {pt:.1f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
