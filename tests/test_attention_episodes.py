@@ -31,7 +31,9 @@ def test_attention_needs_fewer_actions_in_more_paired_far_target_episodes(hall):
     against 18, 4.55 on), and seeds 11-16 of 24 placements fewer in 83 and more in 37, the
     margin 3-18 pairs: about one fresh seed in 15 would show more.  So the claim is checked on
     one seed named in advance (seed 0: 14 fewer, 5 more), not on a fresh one; before the
-    issue, attention was also lower on average and the test drew fresh seeds."""
+    issue, attention was also lower on average and the test drew fresh seeds.
+    (``python experiments/hall_pairs.py --seeds 1 2 3 4 5 6 7 8 --placements 12`` and
+    ``--seeds 11 12 13 14 15 16 --placements 24 --rules max``.)"""
     seed = 0
     rng = np.random.default_rng(seed)
     params = rendered_params()
