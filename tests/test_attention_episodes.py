@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from jaxsearch import planner, sim
+from jaxsearch.attention.projection import reach_m
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import AttentionParams, ConfigError, ExecOptions, StaticConfig
 from jaxsearch.frame import Frame
 from jaxsearch.params import canonical_params
+from jaxsearch.recognizer import TARGET_EDGE_M
 from jaxsearch.rendered import TEMPLATE_PATH, RenderedSearch, target_template
 from jaxsearch.scenes import resolve
 from jaxsearch.scenes.procedural import hall_far_placements
@@ -76,7 +78,12 @@ def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall, 
     sal = np.asarray(saliency(frame, params))
     centres = np.asarray(w.admissible_centers)
     top = np.argsort(sal)[-10:]
-    assert np.linalg.norm(centres[top] - centre, axis=1).max() < 0.45
+    # how far the surface rule can move a pixel on the cube from the cube's centre: the cube's
+    # half diagonal, then up to reach_m back along the ray, then to a voxel centre (the point
+    # rule's bound was 0.45 m; seed 560708042 put one of the ten 0.55 m in front of the cube)
+    half = TARGET_EDGE_M / 2
+    bound = half * np.sqrt(3) + reach_m(half) + w.voxel_size * np.sqrt(3) / 2  # 0.73 m
+    assert np.linalg.norm(centres[top] - centre, axis=1).max() < bound
     assert np.linalg.norm(centres[sal > 0] - cam, axis=1).min() > params.model.d_max_m
     # the same frame as a camera would deliver it: uint8 colour, 16-bit millimetre depth
     depth_mm = np.nan_to_num(np.asarray(frame.depth) * 1000, nan=0).round().astype(np.uint16)
@@ -86,7 +93,7 @@ def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall, 
     )
     sal_cam = np.asarray(saliency(camera, params))
     top_cam = np.argsort(sal_cam)[-10:]
-    assert np.linalg.norm(centres[top_cam] - centre, axis=1).max() < 0.45
+    assert np.linalg.norm(centres[top_cam] - centre, axis=1).max() < bound
     off = np.asarray(saliency(frame, canonical_params(rendered_params())))
     assert not off.any()  # attention off: no saliency at all
 
