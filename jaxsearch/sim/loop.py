@@ -124,9 +124,7 @@ def run_batch(
     final = jax.lax.while_loop(lambda s: jnp.any(~s.done), lambda s: iterate(s, draws), state)
     if defers_update(options, observe):  # the last misses
         final = apply_pending(tables, final)
-    return replace(
-        final, p=final.p[:, :num_a], seen=final.seen[:, : min(num_a, final.seen.shape[-1])]
-    )
+    return replace(final, p=final.p[:, :num_a], seen=final.seen[:, :num_a])
 
 
 def observe_served(s, action, draws, looking, look_fn, config, params, options):
