@@ -57,6 +57,9 @@ def _inclusive_range_deg(lo: float, hi: float, step: float) -> tuple[float, ...]
     return tuple(math.radians(lo + i * step) for i in range(n))
 
 
+PLACEMENTS = ("findable", "uniform", "study")
+"""Where episodes place their targets (``StaticConfig.placement``)."""
+
 SALIENCY_RULES = ("max", "product")
 """How attention's saliency raises the belief over a search (``StaticConfig.saliency_rule``)."""
 
@@ -93,10 +96,19 @@ class StaticConfig:
             voxel or the floor) lies at most this far below its centre.
         target_height_band_m: admissible voxel centres lie within this height band.
         image_width, image_height: frame size for rendered mode.
-        placement: "findable" (default): targets are placed where the truth can detect them from
-            some position and view (as a person placing the target for a study would);
-            "uniform": any admissible voxel and yaw.
-        placement_tries: draws tried per episode for "findable" placement.
+        placement: where targets are placed (:data:`PLACEMENTS`): "findable" (default) any
+            voxel where the target fits, at any yaw, such that the truth can detect it from some
+            position and view; "uniform" any voxel and yaw; "study" as a person setting up a
+            search study would (:mod:`jaxsearch.sim.placement`): on furniture tops or on the
+            floor near walls and furniture, the coded front turned towards the room, findable.
+        placement_tries: draws tried per episode for "findable" and "study" placement (the
+            first one the truth can detect is kept).
+        study_top_share: "study" placement: the share of targets put on furniture tops (the
+            rest on the floor; all in one class when the scene has no site of the other).
+        study_yaw_spread_rad: "study" placement: the front's yaw is uniform within this much
+            of the direction towards the room (+- 30 deg).
+        study_wall_gap_m: "study" placement: a floor site's cube is at most this far (m) from
+            a wall or a piece of furniture.
         saliency_rule: how attention raises the belief over a search (:data:`SALIENCY_RULES`):
             "max" (default) each voxel by the largest saliency any frame has given it, once
             (:func:`jaxsearch.belief.saliency_update_bounded`: a spot seen again is not raised
@@ -123,6 +135,9 @@ class StaticConfig:
     image_height: int = 120
     placement: str = "findable"
     placement_tries: int = 32
+    study_top_share: float = 0.5
+    study_yaw_spread_rad: float = math.radians(30.0)
+    study_wall_gap_m: float = 0.5
     saliency_rule: str = "max"
 
     def __post_init__(self) -> None:
@@ -148,8 +163,11 @@ class StaticConfig:
             )
         check_range(o, "image_width", self.image_width, 8, 8192)
         check_range(o, "image_height", self.image_height, 8, 8192)
-        _check_choice(o, "placement", self.placement, ("findable", "uniform"))
+        _check_choice(o, "placement", self.placement, PLACEMENTS)
         check_range(o, "placement_tries", self.placement_tries, 1, 4096)
+        check_range(o, "study_top_share", self.study_top_share, 0.0, 1.0)
+        check_range(o, "study_yaw_spread_rad", self.study_yaw_spread_rad, 0.0, math.pi)
+        check_range(o, "study_wall_gap_m", self.study_wall_gap_m, 0.0, 10.0)
         _check_choice(o, "saliency_rule", self.saliency_rule, SALIENCY_RULES)
         _check_ints(o, self, ("max_actions", "image_width", "image_height", "placement_tries"))
 

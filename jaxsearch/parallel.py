@@ -76,7 +76,8 @@ def run_episodes_sharded(
     prm = canonical_params(params)
     tables = sim.view_tables(world, config, prm, options)
     ids = jax.device_put(jnp.asarray(ids), jax.sharding.NamedSharding(mesh, P(AXIS)))
-    out = sharded_run(mesh, config, options, policy)(key, world, tables, prm, ids)
+    sites = sim.target_sites(world, config)
+    out = sharded_run(mesh, config, options, policy)(key, world, tables, prm, ids, sites)
     return jax.tree.map(lambda x: x[:num_episodes], out)
 
 
@@ -85,14 +86,14 @@ def sharded_run(mesh, config, options, policy):
     """The jitted shard_map of one (mesh, config, options, policy), cached: a second call does
     not recompile."""
 
-    def block(key, world, tables, prm, ids):
-        return sim.run_with_tables(key, world, tables, prm, ids, config, options, policy)
+    def block(key, world, tables, prm, ids, sites):
+        return sim.run_with_tables(key, world, tables, prm, ids, config, options, policy, sites)
 
     return jax.jit(
         jax.shard_map(
             block,
             mesh=mesh,
-            in_specs=(P(), P(), P(), P(), P(AXIS)),
+            in_specs=(P(), P(), P(), P(), P(AXIS), P()),
             out_specs=P(AXIS),
             check_vma=False,  # no collectives; the loop's conds mix replicated and varying
         )

@@ -54,6 +54,7 @@ from jaxsearch.render import Frame, Renderer
 from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import Scene, scene_from_xml
 from jaxsearch.sim import Draws, EpisodeResult, Look, Observation
+from jaxsearch.sim.placement import study_sites
 from jaxsearch.world import World, restrict, target_clearance
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
@@ -173,7 +174,11 @@ class RenderedSearch:
             c.image_width,
             c.image_height,
         )
-        self.candidates = jnp.asarray(np.nonzero(target_support(self.world))[0], jnp.int32)
+        fits = target_support(self.world)
+        if self.config.placement == "study":
+            self.candidates = study_sites(self.world, self.config, fits)
+        else:
+            self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
         self.options = rendered_options(options or ExecOptions())
         sim.check_policy(policy)
         self.policy = policy

@@ -39,6 +39,18 @@ from jaxsearch.sim import check_seed, run_key
 
 DEFAULT_SCENES = ("office1", "office2", "office3")
 
+SCENE_SETS = {
+    "offices": DEFAULT_SCENES,
+    "paperlike": tuple(f"office{i}" for i in range(4, 10)),
+}
+"""Names of sets of built-in scenes that ``scenes`` may give: the three offices of growing size,
+and the six paper-like ones (4 x 4 to 5 x 5 m, :mod:`jaxsearch.scenes.make_builtin`)."""
+
+
+def expand_scenes(scenes) -> tuple[str, ...]:
+    """``scenes`` with each set name of :data:`SCENE_SETS` replaced by its scenes."""
+    return tuple(s for name in scenes for s in SCENE_SETS.get(name, (name,)))
+
 
 def scene_key(seed: int, scene: str) -> jax.Array:
     """The base key of a scene's placements: independent of the scene list's order."""
@@ -59,15 +71,20 @@ def run_table1(
     kappa: float = 20.0,
     theta_move: float = 0.05,
     position_spacing_m: float = 1.0,
+    placement: str = "findable",
     resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run (or resume) the experiment and write its outputs; returns the summary.
 
+    ``scenes`` are MJCF files, built-in scenes or set names (:data:`SCENE_SETS`).
     ``theta_move`` (Params.theta_move, the coverage below which the robot moves) and
     ``position_spacing_m`` (the candidate-position lattice) default to the paper's 0.05 and our
     1 m; they are exposed for the controlled runs of ``experiments/table1_sweep.py``.
+    ``placement`` is ``StaticConfig.placement`` ("findable", "uniform" or "study"), recorded
+    with the config in the fingerprint and the summary.
     """
+    scenes = expand_scenes(scenes)
     from jaxsearch.calibration import rendered_params
 
     if episodes < 1:
@@ -88,7 +105,9 @@ def run_table1(
     results.check_writable(Path(out_dir) / "episodes.parquet")
     out = Path(out_dir)
     chunk = min(chunk, episodes)
-    config = StaticConfig(max_actions=max_actions, position_spacing_m=position_spacing_m)
+    config = StaticConfig(
+        max_actions=max_actions, position_spacing_m=position_spacing_m, placement=placement
+    )
     options = ExecOptions(slots=chunk)
     base = rendered_params().replace(theta_move=theta_move)
     fingerprint = {
@@ -160,7 +179,8 @@ def write_outputs(cols: dict[str, np.ndarray], out: Path, fingerprint: dict) -> 
     results.write_json(meta, out / "summary.json")
     title = (
         f"Table I: {fingerprint['episodes']} placements x {len(fingerprint['scenes'])} scenes, "
-        f"seed {fingerprint['seed']}, rendered mode"
+        f"seed {fingerprint['seed']}, rendered mode, "
+        f"{fingerprint['config'].get('placement', 'findable')} placement"
     )
     table = paired.format_table1(summary, title)
     tmp = out / "table1.md.tmp"

@@ -97,7 +97,9 @@ def test_procedural_spec_round_trips_through_mjcf():
 
 
 def test_builtin_offices_are_valid_and_differ_in_size():
-    assert builtin_mjcf_names() == ["office1", "office2", "office3"]
+    """office1-3 grow in size; they and the paper-like office4-9 (tests/test_placement.py)
+    hold a target resting on a surface, walls, distractors and furniture."""
+    assert builtin_mjcf_names() == [f"office{i}" for i in range(1, 10)]
     cfg = StaticConfig(voxel_size_m=0.1)
     sizes = []
     for name in builtin_mjcf_names():
@@ -113,6 +115,7 @@ def test_builtin_offices_are_valid_and_differ_in_size():
         assert min(signed_distance(g, c[None])[0] for g in scene.obstacles) > 0.09
         sizes.append(np.prod(w.shape))
     assert sizes[0] < sizes[1] < sizes[2]
+    assert max(sizes[3:]) < sizes[1]
     assert load_world("office2", cfg).name == "office2"
     with pytest.raises(SceneError, match="no scene file"):
         load("missing.xml")

@@ -117,3 +117,38 @@ def test_the_analysis_notebook_runs_on_a_fresh_results_folder(uninterrupted, cac
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)
+
+
+def test_study_placement_in_a_paperlike_office(tmp_path):
+    """A table1 run with study placement in office4: every target stands on a study site of
+    the office with its yaw within the spread of the site's facing, and the run records its
+    placement in summary.json and the table's title."""
+    from jaxsearch.config import StaticConfig
+    from jaxsearch.rendered import belief_world
+    from jaxsearch.scene_world import voxelize
+    from jaxsearch.scenes import load
+    from jaxsearch.sim.placement import study_sites
+    from jaxsearch.table1 import SCENE_SETS, expand_scenes, run_table1
+
+    assert expand_scenes(("paperlike", "office1")) == (*SCENE_SETS["paperlike"], "office1")
+    out = tmp_path / "study"
+    run_table1(out, 3, ("office4",), chunk=3, max_actions=4, placement="study", progress=False)
+    meta = json.loads((out / "summary.json").read_text())
+    assert meta["run"]["config"]["placement"] == "study"
+    assert "study placement" in (out / "table1.md").read_text().splitlines()[0]
+    rows = results.read_table(out / "episodes.parquet")
+    config = StaticConfig(max_actions=4, placement="study")
+    world = belief_world(voxelize(load("office4"), config))
+    sites = study_sites(world, config)
+    occ_shape = np.asarray(world.occupancy).shape
+    flat = np.ravel_multi_index(
+        (rows["target_voxel_i"], rows["target_voxel_j"], rows["target_voxel_k"]), occ_shape
+    )
+    site_flat = np.asarray(world.admissible_index)[np.asarray(sites.index)]
+    assert np.isin(flat, site_flat).all()
+    facing = dict(zip(site_flat.tolist(), np.asarray(sites.facing).tolist(), strict=True))
+    gap = [
+        abs((y - facing[f] + np.pi) % (2 * np.pi) - np.pi)
+        for f, y in zip(flat.tolist(), rows["target_yaw_rad"], strict=True)
+    ]
+    assert max(gap) <= config.study_yaw_spread_rad + 1e-5

@@ -14,7 +14,6 @@ __all__ = ["cmd_merge", "cmd_render", "cmd_table1"]
 
 
 def cmd_table1(a: argparse.Namespace) -> int:
-    from jaxsearch import paired
     from jaxsearch.table1 import run_table1
 
     if a.episodes < 1:
@@ -22,7 +21,7 @@ def cmd_table1(a: argparse.Namespace) -> int:
     if a.chunk < 1:
         raise ConfigError(f"--chunk = {a.chunk} must be >= 1 (placements per chunk)")
     t0 = time.perf_counter()
-    summary = run_table1(
+    run_table1(
         a.out,
         a.episodes,
         tuple(a.scenes),
@@ -32,11 +31,11 @@ def cmd_table1(a: argparse.Namespace) -> int:
         kappa=a.kappa,
         theta_move=a.theta_move,
         position_spacing_m=a.position_spacing,
+        placement=a.placement,
         resume=a.resume,
         progress=not a.quiet,
     )
-    title = f"Table I: {a.episodes} placements x {len(a.scenes)} scenes, seed {a.seed}"
-    print(paired.format_table1(summary, title))
+    print((Path(a.out) / "table1.md").read_text().rstrip())
     print(
         f"\nwrote {a.out}/ (episodes.parquet, summary.json, table1.md, PNGs) in "
         f"{time.perf_counter() - t0:.0f} s"

@@ -125,7 +125,18 @@ def _add_table1(sub) -> None:
     t1.add_argument("--episodes", type=int, default=12, help="placements per scene (default 12)")
     t1.add_argument("--out", default="results/table1-quick", help="output folder")
     t1.add_argument(
-        "--scenes", nargs="+", default=["office1", "office2", "office3"], help="MJCF scenes"
+        "--scenes",
+        nargs="+",
+        default=["office1", "office2", "office3"],
+        help="MJCF scenes, or a set of built-in ones: offices (office1-3) or paperlike "
+        "(office4-9, 4 x 4 to 5 x 5 m)",
+    )
+    t1.add_argument(
+        "--placement",
+        choices=PLACEMENTS,
+        default=PLACEMENTS[0],
+        help="target placement: findable (default), uniform, or study (furniture tops and the "
+        "floor near walls, the front turned to the room +-30 deg, findable)",
     )
     t1.add_argument("--seed", type=int, default=0)
     t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
@@ -215,7 +226,8 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
         "--placement",
         choices=PLACEMENTS,
         default=PLACEMENTS[0],
-        help="target placement: detectable from some view (default) or any admissible voxel",
+        help="target placement: detectable from some view (default), any admissible voxel, "
+        "or as a study would (furniture tops and the floor near walls, facing the room)",
     )
     groups["attention"].add_argument(
         "--attention",

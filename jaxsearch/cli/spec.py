@@ -89,7 +89,7 @@ SCORE_KERNELS = ("xla", "pallas", "pallas_interpret")
 """``ExecOptions.score_kernel`` (:data:`jaxsearch.config.SCORE_KERNELS`)."""
 DEFAULT_SLOTS = 256
 """``ExecOptions().slots``."""
-PLACEMENTS = ("findable", "uniform")
+PLACEMENTS = ("findable", "uniform", "study")
 """``StaticConfig.placement``; the first is the default."""
 DEFAULT_PLACEMENT = PLACEMENTS[0]
 POLICY_NAMES = ("greedy",)

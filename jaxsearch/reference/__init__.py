@@ -14,6 +14,7 @@ from jaxsearch.reference.attention import (
     saliency_update_bounded,
     voxel_saliency,
 )
+from jaxsearch.reference.placement import study_pick, study_sites
 from jaxsearch.reference.recognizer import recognize
 from jaxsearch.reference.search import (
     EpisodeOutcome,
@@ -44,6 +45,8 @@ __all__ = [
     "recognize",
     "saliency_update",
     "saliency_update_bounded",
+    "study_pick",
+    "study_sites",
     "pixel_voxels",
     "voxel_saliency",
 ]

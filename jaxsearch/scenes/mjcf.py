@@ -110,7 +110,7 @@ def scene_from_xml(
                 tuple(float(x) for x in model.geom_size[g]),
                 tuple(float(x) for x in pos),
                 tuple(tuple(float(x) for x in row) for row in rot),
-                tuple(float(x) for x in model.geom_rgba[g]),
+                _geom_rgba(model, g),
             )
         )
     if model.nsite and "search_region" in [model.site(i).name for i in range(model.nsite)]:
@@ -300,19 +300,31 @@ def _fmt(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
 
 
+def _geom_rgba(model, g: int) -> tuple[float, float, float, float]:
+    """The colour geom ``g`` is drawn with: its material's, if it has one (as the renderer)."""
+    mat = int(model.geom_matid[g])
+    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+    return tuple(float(x) for x in rgba)
+
+
 def spec_to_mjcf(spec, target: tuple[tuple[float, float, float], float] | None = None) -> str:
     """MJCF text of a procedural :class:`~jaxsearch.scenes.procedural.SceneSpec`.
 
-    Boxes become static box geoms with one material each kind; the floor is a plane; the search
-    region is the ``search_region`` site; ``target = ((x, y, z), yaw)`` adds the target cube
-    body centred at (x, y, z) with its front face (+x of the body) turned to ``yaw`` (rad).
+    Boxes become static box geoms with one material for each colour of each kind
+    (``mat_KIND``, then ``mat_KIND_2``, ... for a kind's further colours, as the distractors'
+    salient ones); the floor is a plane; the search region is the ``search_region`` site;
+    ``target = ((x, y, z), yaw)`` adds the target cube body centred at (x, y, z) with its
+    front face (+x of the body) turned to ``yaw`` (rad).
     """
     root = ET.Element("mujoco", model=spec.name.replace(":", "_"))
     asset = ET.SubElement(root, "asset")
-    kinds = sorted({b.kind for b in spec.boxes} | {"floor"})
-    for kind in kinds:
-        rgba = next((b.rgba for b in spec.boxes if b.kind == kind), (0.6, 0.6, 0.6, 1.0))
-        ET.SubElement(asset, "material", name=f"mat_{kind}", rgba=_fmt(rgba))
+    material: dict[tuple[str, tuple], str] = {}
+    for kind in sorted({b.kind for b in spec.boxes} | {"floor"}):
+        colours = list(dict.fromkeys(tuple(b.rgba) for b in spec.boxes if b.kind == kind))
+        for n, rgba in enumerate(colours or [(0.6, 0.6, 0.6, 1.0)]):
+            name = f"mat_{kind}" if n == 0 else f"mat_{kind}_{n + 1}"
+            material[kind, rgba] = name
+            ET.SubElement(asset, "material", name=name, rgba=_fmt(rgba))
     ET.SubElement(asset, "material", name="mat_target", rgba="0.9 0.1 0.1 1")
     world = ET.SubElement(root, "worldbody")
     w, d, h = spec.size
@@ -335,7 +347,7 @@ def spec_to_mjcf(spec, target: tuple[tuple[float, float, float], float] | None =
             type="box",
             size=_fmt(b.half_size),
             pos=_fmt(b.center),
-            material=f"mat_{b.kind}",
+            material=material[b.kind, tuple(b.rgba)],
         )
     ET.SubElement(
         world,

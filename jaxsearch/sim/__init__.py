@@ -35,6 +35,7 @@ from jaxsearch.sim.run import (
     run_traced,
     run_with_tables,
     table_layout,
+    target_sites,
     view_tables,
 )
 from jaxsearch.sim.scoring import (
@@ -100,6 +101,7 @@ __all__ = [
     "score_states",
     "score_states_after_misses",
     "table_layout",
+    "target_sites",
     "target_detectability",
     "true_detection",
     "view_tables",

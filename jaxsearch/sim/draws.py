@@ -15,6 +15,7 @@ import numpy as np
 
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.params import canonical_params
+from jaxsearch.sim.placement import StudySites, study_pick
 from jaxsearch.sim.truth import target_detectability
 from jaxsearch.types import Draws
 from jaxsearch.world import World
@@ -45,15 +46,12 @@ def draw_episode(
     target cube fits) and yaw uniform in [-pi, pi).  With ``config.placement == "findable"`` up to
     ``config.placement_tries`` (voxel, yaw) pairs are drawn and the first one that the truth can
     detect from some position and view is kept (``Draws.findable`` records whether one was).
+    With ``config.placement == "study"`` ``candidates`` are the scene's
+    :class:`~jaxsearch.sim.placement.StudySites` and each try is a study draw
+    (:func:`~jaxsearch.sim.placement.study_pick`), kept as for "findable".
     """
     k_pos, k_tgt, k_yaw, k_det = jax.random.split(key, 4)
-    tries = 1 if config.placement == "uniform" else config.placement_tries
-    if candidates is None:
-        idx = jax.random.randint(k_tgt, (tries,), 0, world.num_admissible, jnp.int32)
-    else:
-        pick_c = jax.random.randint(k_tgt, (tries,), 0, candidates.shape[0], jnp.int32)
-        idx = jnp.asarray(candidates, jnp.int32)[pick_c]
-    yaw = jax.random.uniform(k_yaw, (tries,), jnp.float32, -jnp.pi, jnp.pi)
+    idx, yaw = _target_tries(k_tgt, k_yaw, world, config, candidates)
     ok = jax.vmap(lambda i, y: jnp.any(target_detectability(world, config, params, i, y) > 0))(
         idx, yaw
     )
@@ -65,6 +63,27 @@ def draw_episode(
         findable=ok[pick],
         detect_u=jax.random.uniform(k_det, (config.max_actions,), jnp.float32),
     )
+
+
+def _target_tries(k_tgt, k_yaw, world, config, candidates):
+    """(i32[T] admissible indices, f32[T] yaws in rad) of an episode's T target tries."""
+    tries = 1 if config.placement == "uniform" else config.placement_tries
+    if config.placement == "study":
+        if not isinstance(candidates, StudySites):
+            raise ConfigError(
+                'StaticConfig.placement = "study" needs the scene\'s StudySites as candidates '
+                "(jaxsearch.sim.placement.study_sites)"
+            )
+        u_class, u_site = jax.random.uniform(k_tgt, (2, tries), jnp.float32)
+        u_yaw = jax.random.uniform(k_yaw, (tries,), jnp.float32)
+        share, spread = config.study_top_share, config.study_yaw_spread_rad
+        return study_pick(candidates, share, spread, u_class, u_site, u_yaw)
+    if candidates is None:
+        idx = jax.random.randint(k_tgt, (tries,), 0, world.num_admissible, jnp.int32)
+    else:
+        pick_c = jax.random.randint(k_tgt, (tries,), 0, candidates.shape[0], jnp.int32)
+        idx = jnp.asarray(candidates, jnp.int32)[pick_c]
+    return idx, jax.random.uniform(k_yaw, (tries,), jnp.float32, -jnp.pi, jnp.pi)
 
 
 def placement_draws(

@@ -23,6 +23,7 @@ from jaxsearch.params import canonical_params
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.sim.draws import draw_ids
 from jaxsearch.sim.loop import run_batch
+from jaxsearch.sim.placement import StudySites, study_sites
 from jaxsearch.sim.stream import run_stream
 from jaxsearch.types import Draws, EpisodeResult, EpisodeState, result_of
 from jaxsearch.world import World
@@ -38,6 +39,7 @@ __all__ = [
     "run_traced",
     "run_with_tables",
     "table_layout",
+    "target_sites",
     "view_tables",
 ]
 
@@ -52,13 +54,14 @@ def run_with_tables(
     config: StaticConfig,
     options: ExecOptions = DEFAULT_OPTIONS,
     policy: Policy = GREEDY,
-    candidates: jax.Array | None = None,
+    candidates: jax.Array | StudySites | None = None,
     observe=None,
 ) -> EpisodeResult:
     """Episodes numbered ``episodes`` (i32[N]) of the run with base key ``key``, streamed through
     ``options.slots`` slots (:func:`jaxsearch.sim.stream.run_stream`), given the view tables.
-    ``candidates`` (i32[K] admissible indices) restricts where targets are drawn; ``observe``
-    is the observer (None: the abstract truth)."""
+    ``candidates`` (i32[K] admissible indices) restricts where targets are drawn (for "study"
+    placement: the scene's :class:`~jaxsearch.sim.placement.StudySites`); ``observe`` is the
+    observer (None: the abstract truth)."""
     num = episodes.shape[0]
     chunk = min(options.slots, num)
     num_chunks = -(-num // chunk)
@@ -247,4 +250,12 @@ def run_episodes(
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)
     tables = view_tables(world, config, params, options)
-    return run_with_tables(key, world, tables, params, episodes, config, options, policy)
+    sites = target_sites(world, config)
+    return run_with_tables(key, world, tables, params, episodes, config, options, policy, sites)
+
+
+def target_sites(world: World, config: StaticConfig) -> StudySites | None:
+    """Where an abstract run's targets are drawn from: the world's
+    :func:`~jaxsearch.sim.placement.study_sites` for ``config.placement == "study"`` (built
+    on the host), else None (any admissible voxel)."""
+    return study_sites(world, config) if config.placement == "study" else None

@@ -3,6 +3,9 @@
     <material name="mat_cabinet" rgba="0.6 0.6 0.65 1" />
     <material name="mat_desk" rgba="0.55 0.4 0.25 1" />
     <material name="mat_distractor" rgba="0.55 0.5 0.45 1" />
+    <material name="mat_distractor_2" rgba="0.35 0.3 0.3 1" />
+    <material name="mat_distractor_3" rgba="0.95 0.85 0.05 1" />
+    <material name="mat_distractor_4" rgba="0.6 0.6 0.55 1" />
     <material name="mat_floor" rgba="0.6 0.6 0.6 1" />
     <material name="mat_wall" rgba="0.85 0.85 0.8 1" />
     <material name="mat_target" rgba="0.9 0.1 0.1 1" />
@@ -22,9 +25,9 @@
     <geom name="cabinet4" type="box" size="0.25 0.25 0.5" pos="0.355457 4.65 0.5" material="mat_cabinet" />
     <geom name="desk2" type="box" size="0.35 0.7 0.375" pos="0.629087 0.8 0.375" material="mat_desk" />
     <geom name="distractor1" type="box" size="0.0845536 0.0937629 0.0519374" pos="3.81752 1.14645 1.05194" material="mat_distractor" />
-    <geom name="distractor2" type="box" size="0.0943936 0.0930487 0.0506252" pos="3.58582 1.16942 1.05063" material="mat_distractor" />
-    <geom name="distractor3" type="box" size="0.0547285 0.0814697 0.0525798" pos="2.47487 0.314726 1.05258" material="mat_distractor" />
-    <geom name="distractor4" type="box" size="0.0858738 0.0964526 0.052259" pos="2.28839 0.295225 1.05226" material="mat_distractor" />
+    <geom name="distractor2" type="box" size="0.0943936 0.0930487 0.0506252" pos="3.58582 1.16942 1.05063" material="mat_distractor_2" />
+    <geom name="distractor3" type="box" size="0.0547285 0.0814697 0.0525798" pos="2.47487 0.314726 1.05258" material="mat_distractor_3" />
+    <geom name="distractor4" type="box" size="0.0858738 0.0964526 0.052259" pos="2.28839 0.295225 1.05226" material="mat_distractor_4" />
     <site name="search_region" type="box" size="3 2.5 1" pos="3 2.5 1" rgba="0 0 0 0" />
     <body name="target" pos="3.6622 2.221 0.15" euler="0 0 77.2256">
       <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" contype="0" conaffinity="0" />

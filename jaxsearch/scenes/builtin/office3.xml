@@ -4,6 +4,9 @@
     <material name="mat_chair" rgba="0.2 0.2 0.6 1" />
     <material name="mat_desk" rgba="0.55 0.4 0.25 1" />
     <material name="mat_distractor" rgba="0.6 0.6 0.55 1" />
+    <material name="mat_distractor_2" rgba="0.4 0.45 0.5 1" />
+    <material name="mat_distractor_3" rgba="0.95 0.85 0.05 1" />
+    <material name="mat_distractor_4" rgba="0.35 0.3 0.3 1" />
     <material name="mat_floor" rgba="0.6 0.6 0.6 1" />
     <material name="mat_shelf" rgba="0.45 0.3 0.2 1" />
     <material name="mat_table" rgba="0.7 0.55 0.35 1" />
@@ -30,12 +33,12 @@
     <geom name="desk1" type="box" size="0.35 0.7 0.375" pos="8.55 5.23342 0.375" material="mat_desk" />
     <geom name="distractor1" type="box" size="0.115443 0.106154 0.0744819" pos="6.88929 0.420407 0.794482" material="mat_distractor" />
     <geom name="distractor2" type="box" size="0.11125 0.0790904 0.0562028" pos="7.22283 0.758168 0.776203" material="mat_distractor" />
-    <geom name="distractor3" type="box" size="0.0707603 0.0601715 0.0656562" pos="0.512254 3.95688 0.785656" material="mat_distractor" />
-    <geom name="distractor4" type="box" size="0.0558722 0.0593867 0.0752396" pos="6.89718 3.77423 1.07524" material="mat_distractor" />
+    <geom name="distractor3" type="box" size="0.0707603 0.0601715 0.0656562" pos="0.512254 3.95688 0.785656" material="mat_distractor_2" />
+    <geom name="distractor4" type="box" size="0.0558722 0.0593867 0.0752396" pos="6.89718 3.77423 1.07524" material="mat_distractor_2" />
     <geom name="distractor5" type="box" size="0.0931078 0.109236 0.106695" pos="6.88889 3.96753 1.10669" material="mat_distractor" />
-    <geom name="distractor6" type="box" size="0.0409311 0.11194 0.0857987" pos="8.72054 1.12759 1.0858" material="mat_distractor" />
-    <geom name="distractor7" type="box" size="0.0774248 0.105958 0.0985511" pos="8.29819 5.01314 0.848551" material="mat_distractor" />
-    <geom name="distractor8" type="box" size="0.10826 0.120052 0.0586897" pos="8.45577 5.71448 0.80869" material="mat_distractor" />
+    <geom name="distractor6" type="box" size="0.0409311 0.11194 0.0857987" pos="8.72054 1.12759 1.0858" material="mat_distractor_2" />
+    <geom name="distractor7" type="box" size="0.0774248 0.105958 0.0985511" pos="8.29819 5.01314 0.848551" material="mat_distractor_3" />
+    <geom name="distractor8" type="box" size="0.10826 0.120052 0.0586897" pos="8.45577 5.71448 0.80869" material="mat_distractor_4" />
     <site name="search_region" type="box" size="4.5 3.5 1" pos="4.5 3.5 1" rgba="0 0 0 0" />
     <body name="target" pos="3.2943 3.23226 0.6" euler="0 0 -83.7764">
       <geom name="target_box" type="box" size="0.15 0.15 0.15" material="mat_target" contype="0" conaffinity="0" />
