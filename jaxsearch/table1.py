@@ -25,8 +25,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxsearch import paired, results
+from jaxsearch.attention import AttentionConfig
 from jaxsearch.config import (
     AttentionParams,
+    ConfigError,
     ExecOptions,
     Params,
     StaticConfig,
@@ -35,6 +37,7 @@ from jaxsearch.config import (
     params_to_dict,
 )
 from jaxsearch.errors import SceneError
+from jaxsearch.rendered import SUPPORTS
 from jaxsearch.sim import check_seed, run_key
 
 DEFAULT_SCENES = ("office1", "office2", "office3")
@@ -72,6 +75,9 @@ def run_table1(
     theta_move: float = 0.05,
     position_spacing_m: float = 1.0,
     placement: str = "findable",
+    support: str = "target",
+    projection: str = "surface",
+    saliency_rule: str = "max",
     resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
@@ -82,7 +88,9 @@ def run_table1(
     ``position_spacing_m`` (the candidate-position lattice) default to the paper's 0.05 and our
     1 m; they are exposed for the controlled runs of ``experiments/table1_sweep.py``.
     ``placement`` is ``StaticConfig.placement`` ("findable", "uniform" or "study"), recorded
-    with the config in the fingerprint and the summary.
+    with the config in the fingerprint and the summary.  ``support`` (``RenderedSearch``),
+    ``projection`` (``AttentionConfig``) and ``saliency_rule`` (``StaticConfig``) switch the
+    model's fixes off one at a time for ablations; all three are recorded too.
     """
     scenes = expand_scenes(scenes)
     from jaxsearch.calibration import rendered_params
@@ -106,8 +114,15 @@ def run_table1(
     out = Path(out_dir)
     chunk = min(chunk, episodes)
     config = StaticConfig(
-        max_actions=max_actions, position_spacing_m=position_spacing_m, placement=placement
+        max_actions=max_actions,
+        position_spacing_m=position_spacing_m,
+        placement=placement,
+        saliency_rule=saliency_rule,
     )
+    variant = {"support": support, "attention_config": {"projection": projection}}
+    if support not in SUPPORTS:
+        raise ConfigError(f"support = {support!r}; allowed {SUPPORTS}")
+    AttentionConfig(projection=projection)  # its check names the field
     options = ExecOptions(slots=chunk)
     base = rendered_params().replace(theta_move=theta_move)
     fingerprint = {
@@ -119,28 +134,37 @@ def run_table1(
         "chunk": chunk,
         "kappa": kappa,
         "config": config_to_dict(config),
+        **variant,
         "options": options_to_dict(options),
         "params": params_to_dict(condition_params(base, True, kappa)),
     }
     chunks = results.open_checkpoints(out / "chunks", fingerprint, resume)
     total = 2 * episodes * len(scenes)
+
+    def search_in(scene: str):
+        from jaxsearch.rendered import RenderedSearch
+        from jaxsearch.scenes import load
+
+        attention = AttentionConfig(projection=projection)
+        return RenderedSearch(
+            load(scene), config, options=options, attention_config=attention, support=support
+        )
+
     with tqdm(total=total, unit="ep", disable=not progress, desc="table1") as bar:
         parts = [
             part
             for scene in scenes
-            for part in _scene_chunks(scene, chunks, episodes, chunk, seed, config, options,
-                                      base, kappa, bar)
+            for part in _scene_chunks(scene, search_in, chunks, episodes, chunk, seed, base,
+                                      kappa, bar)
         ]  # fmt: skip
     cols = results.concat_columns(parts)
     return write_outputs(cols, out, fingerprint)
 
 
-def _scene_chunks(scene, chunks, episodes, chunk, seed, config, options, base, kappa, bar):
+def _scene_chunks(scene, search_in, chunks, episodes, chunk, seed, base, kappa, bar):
     """The chunks of one scene's placements (each both conditions), read where a valid one is
-    on disk, else searched and written."""
-    from jaxsearch.rendered import RenderedSearch
-    from jaxsearch.scenes import load
-
+    on disk, else searched (in ``search_in(scene)``, built at the first missing chunk) and
+    written."""
     search = None
     key = scene_key(seed, scene)
     for start in range(0, episodes, chunk):
@@ -153,7 +177,7 @@ def _scene_chunks(scene, chunks, episodes, chunk, seed, config, options, base, k
             yield done
             continue
         if search is None:
-            search = RenderedSearch(load(scene), config, options=options)
+            search = search_in(scene)
         rows = []
         for attention in (False, True):
             prm = condition_params(base, attention, kappa)

@@ -216,8 +216,14 @@ def test_the_parsers_defaults_and_choices_are_the_librarys():
     assert spec.POLICY_NAMES == tuple(POLICIES) and spec.DEFAULT_POLICY == GREEDY.name
     assert spec.DEFAULT_SLOTS == ExecOptions().slots
     assert spec.DEFAULT_PLACEMENT == config.StaticConfig().placement
-    for placement in spec.PLACEMENTS:
-        config.StaticConfig(placement=placement)
+    assert spec.PLACEMENTS == config.PLACEMENTS
+    from jaxsearch.attention import PROJECTIONS, AttentionConfig
+    from jaxsearch.rendered import SUPPORTS
+
+    assert spec.SUPPORTS == SUPPORTS and spec.PROJECTIONS == PROJECTIONS
+    assert spec.SALIENCY_RULES == config.SALIENCY_RULES
+    assert spec.PROJECTIONS[0] == AttentionConfig().projection
+    assert spec.SALIENCY_RULES[0] == config.StaticConfig().saliency_rule
     with pytest.raises(config.ConfigError, match="placement"):
         config.StaticConfig(placement="anywhere")
 

@@ -152,3 +152,23 @@ def test_study_placement_in_a_paperlike_office(tmp_path):
         for f, y in zip(flat.tolist(), rows["target_yaw_rad"], strict=True)
     ]
     assert max(gap) <= config.study_yaw_spread_rad + 1e-5
+
+
+def test_model_variants_are_switched_and_recorded(tmp_path):
+    """The ablation switches reach the search (the belief on every admissible voxel: more
+    voxels than the target-fitting ones) and are recorded in summary.json; a bad one is a
+    one-line error naming it."""
+    from jaxsearch.config import ConfigError
+    from jaxsearch.table1 import run_table1
+
+    out = tmp_path / "variants"
+    run_table1(out, 2, ("office4",), chunk=2, max_actions=3, support="admissible",
+               projection="point", saliency_rule="product", progress=False)  # fmt: skip
+    run = json.loads((out / "summary.json").read_text())["run"]
+    assert run["support"] == "admissible"
+    assert run["attention_config"] == {"projection": "point"}
+    assert run["config"]["saliency_rule"] == "product"
+    with pytest.raises(ConfigError, match="support"):
+        run_table1(tmp_path / "bad", 2, ("office4",), support="everywhere", progress=False)
+    with pytest.raises(ConfigError, match="AttentionConfig.projection"):
+        run_table1(tmp_path / "bad", 2, ("office4",), projection="ray", progress=False)

@@ -26,7 +26,7 @@ from jaxsearch.attention.backprojection import backproject, target_histogram
 from jaxsearch.attention.basis import load_basis
 from jaxsearch.attention.fusion import fuse
 from jaxsearch.attention.projection import pixel_voxels, voxel_saliency
-from jaxsearch.config import AttentionParams, Params, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, Params, StaticConfig
 from jaxsearch.frame import Frame
 from jaxsearch.target import TARGET_EDGE_M
 from jaxsearch.world import World
@@ -65,23 +65,23 @@ class AttentionConfig:
 
     def __post_init__(self) -> None:
         if self.projection not in PROJECTIONS:
-            raise ValueError(
+            raise ConfigError(
                 f"AttentionConfig.projection = {self.projection!r}; allowed {PROJECTIONS}"
             )
         if not 0.01 <= self.target_half_m <= 1.0:
-            raise ValueError(
+            raise ConfigError(
                 f"AttentionConfig.target_half_m = {self.target_half_m!r}; allowed [0.01, 1] m"
             )
         if not (isinstance(self.aim_bins, int) and 2 <= self.aim_bins <= 4096):
-            raise ValueError(f"AttentionConfig.aim_bins = {self.aim_bins!r}; allowed [2, 4096]")
+            raise ConfigError(f"AttentionConfig.aim_bins = {self.aim_bins!r}; allowed [2, 4096]")
         if not 0.0 <= self.blur_sigma_px <= 50.0:
-            raise ValueError(
+            raise ConfigError(
                 f"AttentionConfig.blur_sigma_px = {self.blur_sigma_px!r}; allowed [0, 50]"
             )
         if not (isinstance(self.hb_bins, int) and 2 <= self.hb_bins <= 64):
-            raise ValueError(f"AttentionConfig.hb_bins = {self.hb_bins!r}; allowed [2, 64]")
+            raise ConfigError(f"AttentionConfig.hb_bins = {self.hb_bins!r}; allowed [2, 64]")
         if self.aim_histogram not in _aim.HISTOGRAMS:
-            raise ValueError(
+            raise ConfigError(
                 f"AttentionConfig.aim_histogram = {self.aim_histogram!r}; allowed {_aim.HISTOGRAMS}"
             )
 

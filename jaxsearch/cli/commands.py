@@ -32,6 +32,9 @@ def cmd_table1(a: argparse.Namespace) -> int:
         theta_move=a.theta_move,
         position_spacing_m=a.position_spacing,
         placement=a.placement,
+        support=a.support,
+        projection=a.projection,
+        saliency_rule=a.saliency_rule,
         resume=a.resume,
         progress=not a.quiet,
     )

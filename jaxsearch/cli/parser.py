@@ -13,8 +13,11 @@ from jaxsearch.cli.spec import (
     MODEL_FLAGS,
     PLACEMENTS,
     POLICY_NAMES,
+    PROJECTIONS,
+    SALIENCY_RULES,
     SCORE_KERNELS,
     SCORE_PRECISIONS,
+    SUPPORTS,
     ModelFlag,
     model_flag,
 )
@@ -137,6 +140,26 @@ def _add_table1(sub) -> None:
         default=PLACEMENTS[0],
         help="target placement: findable (default), uniform, or study (furniture tops and the "
         "floor near walls, the front turned to the room +-30 deg, findable)",
+    )
+    ablation = t1.add_argument_group("model variants (for ablations; the first is the default)")
+    ablation.add_argument(
+        "--support",
+        choices=SUPPORTS,
+        default=SUPPORTS[0],
+        help="where the belief lives: voxels where the target fits, or every admissible one",
+    )
+    ablation.add_argument(
+        "--projection",
+        choices=PROJECTIONS,
+        default=PROJECTIONS[0],
+        help="a salient pixel raises the voxel of a target touching the seen surface, or the "
+        "voxel of the seen point",
+    )
+    ablation.add_argument(
+        "--saliency-rule",
+        choices=SALIENCY_RULES,
+        default=SALIENCY_RULES[0],
+        help="a voxel is raised by its largest saliency once, or by every frame's again",
     )
     t1.add_argument("--seed", type=int, default=0)
     t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")

@@ -92,6 +92,15 @@ DEFAULT_SLOTS = 256
 PLACEMENTS = ("findable", "uniform", "study")
 """``StaticConfig.placement``; the first is the default."""
 DEFAULT_PLACEMENT = PLACEMENTS[0]
+SUPPORTS = ("target", "admissible")
+"""``RenderedSearch(support=...)`` (:data:`jaxsearch.rendered.SUPPORTS`); the first is the
+default."""
+PROJECTIONS = ("surface", "point")
+"""``AttentionConfig.projection`` (:data:`jaxsearch.attention.PROJECTIONS`); the first is the
+default."""
+SALIENCY_RULES = ("max", "product")
+"""``StaticConfig.saliency_rule`` (:data:`jaxsearch.config.SALIENCY_RULES`); the first is the
+default."""
 POLICY_NAMES = ("greedy",)
 """The names of :data:`jaxsearch.policies.POLICIES`."""
 DEFAULT_POLICY = "greedy"
