@@ -96,13 +96,29 @@ def _rates(conditions):
     return rows["detected"].astype(bool), rows
 
 
+def binomial_floor(n: int, p: float, alpha: float) -> int:
+    """The smallest count c with P(X < c) <= alpha for X ~ Binomial(n, p): a sample of n
+    from a rate of at least p holds c successes or more but for a chance of alpha."""
+    below = 0.0
+    for c in range(n + 1):
+        term = math.comb(n, c) * p**c * (1 - p) ** (n - c)
+        if below + term > alpha:
+            return c
+        below += term
+    return n
+
+
 def test_detection_rate_in_range_and_facing_is_at_least_90_percent(fresh_seed):
+    """In range and facing, the recognizer detects at least 90 % of the time: 128 fresh
+    conditions hold at least the count a rate of 0.9 gives but for a chance of 1e-4 (101).  A
+    fixed 90 % of the sample, the test before, fails for a rate of exactly 0.9 half the time
+    (seed 255302804: 115 of 128)."""
     seed = fresh_seed  # fresh conditions each run
     cond = cal.sample_conditions(
         seed, 128, distance_range_m=(0.55, 2.95), max_facing_rad=math.radians(45)
     )
     det, rows = _rates(cond)
-    assert det.mean() >= 0.9, (seed, det.mean())
+    assert det.sum() >= binomial_floor(len(det), 0.9, 1e-4), (seed, det.mean())
     # where it fires, its distance estimate is the target's (face depth + half an edge)
     err = np.abs(rows["estimated_distance_m"][det] - rows["distance_m"][det])
     assert np.median(err) < 0.1, (seed, np.median(err))

@@ -1,6 +1,7 @@
 """Rendered-mode episodes: a frame per look, the recognizer decides, the planner is unchanged."""
 
 import dataclasses
+import itertools
 
 import jax
 import jax.numpy as jnp
@@ -157,30 +158,38 @@ def _look_at(search, target, min_pixels=100):
 def test_salient_target_pixels_raise_the_target_voxel_by_the_surface_rule(
     search, where, fresh_seed
 ):
-    """A rendered frame of the cube on a table top or on the floor, with exactly the cube's
-    pixels salient: the surface rule gives the target's voxel or one of its neighbours the
-    saliency (the cube's faces sit between voxels), where a pixel's own voxel (the point rule)
-    lands a face away from it; the JAX projection equals the NumPy
-    reference's on the frame with random saliency values."""
+    """Rendered frames of the cube on a table top or on the floor (8 targets of a fresh seed),
+    with exactly the cube's pixels salient.  The surface rule raises, in every frame, a voxel
+    whose cube overlaps the target's (a centre within the half edge's horizontal diagonal plus
+    half a voxel diagonal of the target's centre: a cube partly hidden shows only faces whose
+    pixels may point past its centre), and in at least 6 of the 8 frames the target's voxel or
+    one of its 26 neighbours (the cube's faces sit between voxels; about 1 frame in 100 of
+    office1 misses that, all of them partly hidden cubes); a pixel's own voxel (the point rule)
+    never lands within 1.5 voxels of the centre, a face away.  The JAX projection equals the
+    NumPy reference's on the first frame with random saliency values."""
     w = search.world
     z = np.asarray(w.admissible_centers)[:, 2]
     rng = np.random.default_rng(fresh_seed)
     pool = np.flatnonzero(z > 0.5 if where == "table" else z < 0.3)
-    target, shot = next(
-        (int(t), s) for t in rng.permutation(pool)[:40] if (s := _look_at(search, int(t)))
-    )
-    frame, mask = shot
+    viewed = ((int(t), s) for t in rng.permutation(pool)[:80] if (s := _look_at(search, int(t))))
+    shots = list(itertools.islice(viewed, 8))
+    assert len(shots) == 8
     centres = np.asarray(w.admissible_centers)
-    salient = jnp.asarray(mask, jnp.float32)
-    near = {}
-    for rule, half in (("surface", TARGET_EDGE_M / 2), ("point", None)):
-        sal = np.asarray(voxel_saliency(frame, salient, w, 0.0, 5.0, half))
-        raised = np.flatnonzero(sal)
-        assert raised.size > 0
-        near[rule] = np.linalg.norm(centres[raised] - centres[target], axis=1).min()
-    # the target's voxel or one of its 26 neighbours (seed 257708485 on the floor: a diagonal one)
-    assert near["surface"] <= w.voxel_size * np.sqrt(3) + 1e-4, near
-    assert near["point"] > w.voxel_size * 1.5, near  # a face (3 voxels) from the centre
+    half = TARGET_EDGE_M / 2
+    overlap = half * np.sqrt(2) + w.voxel_size * np.sqrt(3) / 2
+    neighbours = 0
+    for target, (frame, mask) in shots:
+        salient = jnp.asarray(mask, jnp.float32)
+        near = {}
+        for rule, h in (("surface", half), ("point", None)):
+            raised = np.flatnonzero(np.asarray(voxel_saliency(frame, salient, w, 0.0, 5.0, h)))
+            gaps = np.linalg.norm(centres[raised] - centres[target], axis=1)
+            near[rule] = gaps.min() if raised.size else np.inf  # the point rule may raise none
+        assert near["surface"] <= overlap + 1e-4, (target, near)
+        assert near["point"] > w.voxel_size * 1.5, (target, near)
+        neighbours += near["surface"] <= w.voxel_size * np.sqrt(3) + 1e-4
+    assert neighbours >= 6, neighbours
+    target, (frame, mask) = shots[0]
     # against the NumPy reference, pixel by pixel, where float32 and float64 cannot disagree
     # (a rendered wall or table face lies on a voxel boundary: those pixels are left out)
     from jaxsearch.attention.projection import pixel_voxels

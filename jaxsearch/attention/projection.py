@@ -9,9 +9,12 @@ For a frame (depth, intrinsics, camera pose) and a salient map s (f32[H, W] in [
 2. the point gives its pixel to a voxel where the target could be (``World.admissible_index``:
    in rendered mode only the voxels where the cube fits).  With the surface rule (a target
    half edge ``target_half_m`` given) the candidates are, in this order: the point ``target_half_m``
-   farther along the ray (the centre of a target whose face the pixel shows), the point raised by
-   ``target_half_m`` plus half a voxel (a target standing on the surface the point lies on), the
-   point itself, then the point stepped back towards the camera by half a voxel at a time up to
+   farther along the ray (the centre of a target whose face the pixel shows) and that point
+   lowered by half a voxel at a time down to ``target_half_m`` (the pixel may show the upper
+   part of the face, as when a cube shows only over the edge of a chair or a table), the point
+   raised by ``target_half_m`` plus half a voxel (a target standing on the surface the point
+   lies on), the point itself, then the point stepped back towards the camera by half a voxel
+   at a time up to
    :func:`reach_m` (a target in front of a wall or a cabinet side); the first candidate whose
    voxel floor((c - origin) / voxel_size) is admissible takes the pixel, and a pixel with none
    is dropped.  Without it (``target_half_m`` None) only the point's own voxel is tried: a
@@ -47,7 +50,8 @@ def candidate_offsets(voxel_size: float, target_half_m: float | None) -> np.ndar
         return np.zeros((1, 2), np.float32)
     h, step = float(target_half_m), voxel_size / 2.0
     back = -step * np.arange(0, int(np.floor(reach_m(h) / step)) + 1)
-    rows = [(h, 0.0), (0.0, h + step)] + [(b, 0.0) for b in back]
+    lower = -step * np.arange(0, int(np.floor(h / step + 1e-6)) + 1)
+    rows = [(h, dz) for dz in lower] + [(0.0, h + step)] + [(b, 0.0) for b in back]
     return np.asarray(rows, np.float32)
 
 

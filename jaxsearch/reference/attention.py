@@ -132,11 +132,14 @@ def pixel_voxels(
     lookup = {int(f): i for i, f in enumerate(admissible_index)}
     if target_half_m is None:
         offsets = [(0.0, 0.0)]
-    else:  # (along the ray away from the camera, up): the target's centre behind the face,
-        # a target standing on the surface, the point, then half-voxel steps back
+    else:  # (along the ray away from the camera, up): the target's centre behind the face and
+        # below it down to the half edge, a target standing on the surface, the point, then
+        # half-voxel steps back
         step = voxel_size / 2
         steps = int(np.floor(2 * target_half_m * np.sqrt(2) / step))
-        offsets = [(target_half_m, 0.0), (0.0, target_half_m + step)]
+        drops = int(np.floor(target_half_m / step + 1e-6))
+        offsets = [(target_half_m, -k * step) for k in range(drops + 1)]
+        offsets += [(0.0, target_half_m + step)]
         offsets += [(-k * step, 0.0) for k in range(steps + 1)]
     h, w = depth.shape
     out = np.full((h, w), -1, np.int64)
