@@ -203,7 +203,14 @@ def test_backprojection_agrees_with_opencv_on_the_same_histogram(rng):
         1,
     )
     np.testing.assert_allclose(ours, cv, atol=1e-6)
-    np.testing.assert_allclose(ours, reference.backproject(img, hist, bp.DARK), atol=1e-6)
+    # the float64 reference, except on pixels whose chromaticity lies within 1e-4 of a bin's
+    # edge, where float32 may bin it in the neighbour (seed 165866972: 1 pixel of 3500)
+    x = img.astype(np.float64)
+    scaled = x / x.sum(axis=-1, keepdims=True) * hist.shape[0]
+    edge = (np.abs(scaled - np.round(scaled)) < 1e-4).any(axis=-1)
+    assert edge.mean() < 0.01
+    want = reference.backproject(x, hist.astype(np.float64), bp.DARK)
+    np.testing.assert_allclose(ours[~edge], want[~edge], atol=1e-6)
 
 
 def test_em_separates_a_template_foreground_from_its_background(rng):
