@@ -95,9 +95,22 @@ def summarize_paired(cols: dict[str, np.ndarray]) -> dict[str, Any]:
         "actions_difference_on_minus_off": mean_ci95((a1 - a0).astype(float)),
         "no_move_in_both": int(nm.sum()),
         "no_move_identical_actions": wilson_ci95(int((a1[nm] == a0[nm]).sum()), int(nm.sum())),
+        "move": _shares(a0[~nm], a1[~nm]),
     }
     out["paper"] = {"table1": PAPER_TABLE1, "fewer_actions_with_attention": PAPER_FEWER_ACTIONS}
     return out
+
+
+def _shares(a0: np.ndarray, a1: np.ndarray) -> dict[str, Any]:
+    """Paired shares and mean difference of actions without (a0) and with (a1) attention."""
+    n = len(a0)
+    return {
+        "pairs": int(n),
+        "fewer_actions_with_attention": wilson_ci95(int((a1 < a0).sum()), n),
+        "same_actions": wilson_ci95(int((a1 == a0).sum()), n),
+        "more_actions_with_attention": wilson_ci95(int((a1 > a0).sum()), n),
+        "actions_difference_on_minus_off": mean_ci95((a1 - a0).astype(float)),
+    }
 
 
 def format_table1(summary: dict[str, Any], title: str = "") -> str:
@@ -131,6 +144,42 @@ def format_table1(summary: dict[str, Any], title: str = "") -> str:
         f"{pr['no_move_in_both']}, identical actions in "
         f"{format_ci(pr['no_move_identical_actions'], 100)} % (paper: identical).",
     ]
+    mv = pr.get("move")
+    if mv is not None:  # summaries written before the Move pairs were counted have none
+        lines += [
+            "",
+            f"Move pairs (found in both, not No-Move in both; the paper's 77 % counts these): "
+            f"{mv['pairs']}. Attention needed fewer actions in "
+            f"{format_ci(mv['fewer_actions_with_attention'], 100)} %, the same number in "
+            f"{format_ci(mv['same_actions'], 100)} %, more in "
+            f"{format_ci(mv['more_actions_with_attention'], 100)} %; actions with minus "
+            f"without attention {format_ci(mv['actions_difference_on_minus_off'])} per pair.",
+        ]
+    return "\n".join(lines)
+
+
+def format_comparison(summaries: dict[str, dict[str, Any]]) -> str:
+    """Markdown: one row per named summary (e.g. a setting and its ablations) with each
+    condition's success, Move actions and the Move pairs' shares and mean difference."""
+    lines = [
+        "| run | success off / on (%) | Move actions off / on | Move pairs | fewer (%) | "
+        "more (%) | with - without (actions) | fewer, all pairs (%) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, sm in summaries.items():
+        c, pr = sm["conditions"], sm["paired"]
+        mv = pr.get("move") or {}
+        cells = [
+            name,
+            " / ".join(format_ci(c[k]["success"], 100) for k in ("off", "on")),
+            " / ".join(format_ci(c[k]["M"]["actions"]) for k in ("off", "on")),
+            str(mv.get("pairs", "-")),
+            format_ci(mv["fewer_actions_with_attention"], 100) if mv else "-",
+            format_ci(mv["more_actions_with_attention"], 100) if mv else "-",
+            format_ci(mv["actions_difference_on_minus_off"]) if mv else "-",
+            format_ci(pr["fewer_actions_with_attention"], 100),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -109,14 +109,18 @@ def test_the_analysis_notebook_runs_on_a_fresh_results_folder(uninterrupted, cac
     nb = nbformat.read(ROOT / "notebooks" / "analysis.ipynb", as_version=4)
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")  # cleared in git
     os.environ["JAXSEARCH_RESULTS"] = str(uninterrupted)
+    os.environ["JAXSEARCH_COMPARE"] = str(uninterrupted)
     try:
         where = {"metadata": {"path": str(ROOT / "notebooks")}}
         NotebookClient(nb, timeout=900, kernel_name="python3", resources=where).execute()
     finally:
         os.environ.pop("JAXSEARCH_RESULTS", None)
+        os.environ.pop("JAXSEARCH_COMPARE", None)
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)
+    shown = [o.get("data", {}).get("text/markdown", "") for o in outputs]
+    assert any(t.startswith("| run |") and uninterrupted.name in t for t in shown)
 
 
 def test_study_placement_in_a_paperlike_office(tmp_path):
