@@ -96,8 +96,8 @@ MODULE_SECONDS = {
     "test_recognizer.py": 103,
     "test_parallel.py": 87,
     "test_attention_episodes.py": 76,
-    "test_table1.py": 69,
-    "test_rendered.py": 63,
+    "test_table1.py": 120,
+    "test_rendered.py": 110,
     "test_tile_kernel.py": 62,
     "test_cli.py": 50,
     "test_attention.py": 40,
@@ -105,6 +105,8 @@ MODULE_SECONDS = {
     "test_robot_stereo.py": 24,
     "test_bad_inputs.py": 60,
     "test_belief.py": 16,
+    "test_placement.py": 60,
+    "test_paired.py": 1,
 }
 
 
