@@ -626,3 +626,44 @@ def test_a_featureless_frame_has_no_salient_pixels(gray):
     salient = np.asarray(att.maps(jnp.asarray(square)[None], AttentionParams()).salient[0])
     ys, xs = np.nonzero(salient > 0)
     assert len(ys) and 8 <= ys.mean() <= 32 and 12 <= xs.mean() <= 36  # around the square
+
+
+def _bar_angle(img: np.ndarray, cy: int, cx: int) -> float:
+    """Orientation (deg in [0, 180)) of the bar through (cy, cx): the second moments of its
+    pixels (the 8-connected pixels off the background reached from the centre)."""
+    off = np.abs(img[..., 0] - img[0, 0, 0]) > 1e-3
+    seen, todo = {(cy, cx)}, [(cy, cx)]
+    while todo:
+        y, x = todo.pop()
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                q = (y + dy, x + dx)
+                if q not in seen and off[q]:
+                    seen.add(q)
+                    todo.append(q)
+    ys, xs = np.asarray(sorted(seen)).T
+    _, v = np.linalg.eigh(np.cov(np.stack([xs, ys]).astype(float)))
+    return float(np.degrees(np.arctan2(v[1, 1], v[0, 1])) % 180)
+
+
+@pytest.mark.parametrize("diagonal", [False, True])
+def test_dense_orientation_arrays_have_one_bar_turned_by_90_degrees(diagonal, rng):
+    """Each bar's orientation (second moments of its pixels) is the others' for every bar but
+    the singleton, which is turned by 90 degrees; bars are 0/90 or 45/135 degrees
+    (search_arrays.dense_orientation_array)."""
+
+    def gap(a, b):
+        return np.abs((np.asarray(a) - b + 90) % 180 - 90)
+
+    for _ in range(5):
+        img, centres, single = search_arrays.dense_orientation_array(rng, diagonal)
+        assert img.min() >= 0 and img.max() <= 1
+        angles = np.asarray([_bar_angle(img, int(cy), int(cx)) for cy, cx in centres])
+        base = np.delete(angles, single)
+        # a rasterized bar of 7 x 4 px turned 45 degrees measures up to about 17 degrees off
+        # (seen: 16.8); the bars' orientations differ by 90, so 30 cannot confuse them
+        tol = 30.0
+        axes = (45.0, 135.0) if diagonal else (0.0, 90.0)
+        same = int(np.median(gap(base, axes[1])) < 45)  # the axis of the many
+        assert gap(base, axes[same]).max() < tol
+        assert gap(angles[single], axes[1 - same]) < tol

@@ -62,6 +62,42 @@ def search_array(
     return img, np.asarray(centres), single
 
 
+def dense_orientation_array(
+    rng: np.random.Generator, diagonal: bool = False
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """A classic orientation-singleton array unlike :func:`search_array`'s: a full n x n grid
+    (n 5-9) of equal grey bars at tight spacing (14-24 px), one bar turned by 90 degrees, on a
+    grey frame.  Varies the grid, spacing, bar length (7-14 px, at least 3 px gap between bars
+    whatever the jitter) and
+    thickness (2-4 px), background (0.2-0.8), contrast (+-0.3-0.6) and jitter (0-2 px);
+    cardinal (0 / 90 degrees) or ``diagonal`` (45 / 135).  Returns (image f32[H, W, 3] in
+    [0, 1], item centres i64[N, 2] (row, col), singleton index)."""
+    n = int(rng.integers(5, 10))
+    spacing = int(rng.integers(14, 25))
+    jitter = int(rng.integers(0, 3))
+    longest = min(14, spacing - 3 - 2 * jitter)  # bars never touch
+    length = int(rng.integers(min(8, longest), longest + 1))
+    thick = int(rng.integers(2, 5))
+    bg = float(rng.uniform(0.2, 0.8))
+    fg = float(np.clip(bg + rng.uniform(0.3, 0.6) * rng.choice([-1, 1]), 0.0, 1.0))
+    size = n * spacing + 20
+    img = np.full((size, size, 3), bg, np.float32)
+    yy, xx = np.mgrid[:size, :size]
+    base = np.deg2rad(45.0 if diagonal else 0.0) + (np.pi / 2 if rng.random() < 0.5 else 0.0)
+    single = int(rng.integers(n * n))
+    centres = []
+    for m in range(n * n):
+        i, j = divmod(m, n)
+        cy = 10 + spacing * i + spacing // 2 + int(rng.integers(-jitter, jitter + 1))
+        cx = 10 + spacing * j + spacing // 2 + int(rng.integers(-jitter, jitter + 1))
+        th = base + (np.pi / 2 if m == single else 0.0)
+        u = (xx - cx) * np.cos(th) + (yy - cy) * np.sin(th)
+        v = -(xx - cx) * np.sin(th) + (yy - cy) * np.cos(th)
+        img[(np.abs(u) <= length / 2) & (np.abs(v) <= thick / 2)] = fg
+        centres.append((cy, cx))
+    return img, np.asarray(centres), single
+
+
 def nearest_item(centres: np.ndarray, row: float, col: float) -> int:
     """Index of the item whose centre is nearest to (row, col)."""
     return int(np.argmin(np.hypot(centres[:, 0] - row, centres[:, 1] - col)))
