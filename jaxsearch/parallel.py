@@ -262,13 +262,14 @@ def slots_for_memory(
         limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     prm = canonical_params(params)
     tables = sim.view_tables(world, config, prm, options)
+    sites = sim.target_sites(world, config)
 
     def footprint(slots: int) -> int:
         opts = options.replace(slots=slots)
         ids = jnp.arange(slots, dtype=jnp.int32)
         key = jax.random.PRNGKey(0)
         mem = (
-            sim.run_with_tables.lower(key, world, tables, prm, ids, config, opts)
+            sim.run_with_tables.lower(key, world, tables, prm, ids, config, opts, GREEDY, sites)
             .compile()
             .memory_analysis()
         )
