@@ -39,7 +39,7 @@ def scene_row(scene_name: str, frames: int, seed: int) -> dict:
     from jaxsearch.render import Renderer
     from jaxsearch.scene_world import voxelize
     from jaxsearch.scenes import load
-    from jaxsearch.scenes.mjcf import with_movable_target
+    from jaxsearch.scenes.mjcf_write import with_movable_target
     from jaxsearch.scenes.robot import RobotKinematics, mjx_module
 
     mjx = mjx_module()

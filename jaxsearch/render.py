@@ -16,7 +16,7 @@ computed from the hit point in the hit geom's own frame:
   0.45 and a camera headlight 0.3.
 
 Depth is the z-depth along the optical axis in metres, NaN where no geom is hit.  The scene's
-target is a mocap body (:func:`jaxsearch.scenes.mjcf.with_movable_target`), so frames are pure
+target is a mocap body (:func:`jaxsearch.scenes.mjcf_write.with_movable_target`), so frames are pure
 functions of (x, y, yaw, pan, tilt, target position, target yaw): jit- and vmap-able.
 """
 
@@ -30,7 +30,8 @@ import numpy as np
 
 from jaxsearch import geometry, raycast
 from jaxsearch.frame import Frame, intrinsics_for, pixel_rays
-from jaxsearch.scenes.mjcf import SUPPORTED, Scene, with_movable_target
+from jaxsearch.scenes.mjcf import SUPPORTED, Scene
+from jaxsearch.scenes.mjcf_write import with_movable_target
 from jaxsearch.scenes.robot import ROBOT_BODIES, with_robot
 from jaxsearch.target import face_code
 

@@ -13,7 +13,8 @@ from jaxsearch.scenes import (
     scene_from_spec,
     scene_from_xml,
 )
-from jaxsearch.scenes.mjcf import occupancy_grid, signed_distance, spec_to_mjcf
+from jaxsearch.scenes.mjcf import occupancy_grid, signed_distance
+from jaxsearch.scenes.mjcf_write import spec_to_mjcf
 
 PRIMITIVES = """
 <mujoco>

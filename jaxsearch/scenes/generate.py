@@ -10,7 +10,8 @@ import numpy as np
 
 from jaxsearch.config import StaticConfig
 from jaxsearch.errors import SceneError
-from jaxsearch.scenes.mjcf import TARGET_HALF_M, spec_to_mjcf
+from jaxsearch.scenes.mjcf import TARGET_HALF_M
+from jaxsearch.scenes.mjcf_write import spec_to_mjcf
 from jaxsearch.scenes.procedural import random_office
 from jaxsearch.scenes.validate import check_office
 

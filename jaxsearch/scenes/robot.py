@@ -104,7 +104,7 @@ class RobotKinematics:
         """MJX data after forward kinematics for one robot configuration (traceable).
 
         ``target_pos`` (f32[3], m) and ``target_yaw`` (rad) move a mocap ``target`` body (see
-        :func:`jaxsearch.scenes.mjcf.with_movable_target`); None keeps its default pose."""
+        :func:`jaxsearch.scenes.mjcf_write.with_movable_target`); None keeps its default pose."""
         mjx = mjx_module()
         qpos = self._data.qpos.at[jnp.asarray(self._qadr)].set(
             jnp.stack([jnp.asarray(v, jnp.float32) for v in (x, y, yaw, pan, tilt)])
