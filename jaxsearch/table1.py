@@ -37,7 +37,8 @@ from jaxsearch.config import (
     params_to_dict,
 )
 from jaxsearch.errors import SceneError
-from jaxsearch.rendered import SUPPORTS
+from jaxsearch.rendered import SUPPORTS, RenderedSearch
+from jaxsearch.scenes import builtin_mjcf_path, load
 from jaxsearch.sim import check_seed, run_key
 
 DEFAULT_SCENES = ("office1", "office2", "office3")
@@ -103,8 +104,6 @@ def run_table1(
     if repeated:  # the same placements again: every pair would count twice
         raise ValueError(f"scenes: {', '.join(repeated)} given more than once; name each once")
     check_seed(seed)  # the seed's range, before any work
-    from jaxsearch.scenes import builtin_mjcf_path
-
     for scene in scenes:  # each scene exists, before any work
         if builtin_mjcf_path(scene) is None and not Path(scene).is_file():
             raise SceneError(f"scenes: no scene file or built-in MJCF scene named {scene!r}")
@@ -122,7 +121,7 @@ def run_table1(
     variant = {"support": support, "attention_config": {"projection": projection}}
     if support not in SUPPORTS:
         raise ConfigError(f"support = {support!r}; allowed {SUPPORTS}")
-    AttentionConfig(projection=projection)  # its check names the field
+    attention = AttentionConfig(projection=projection)  # its check names the field
     options = ExecOptions(slots=chunk)
     base = rendered_params().replace(theta_move=theta_move)
     fingerprint = {
@@ -141,11 +140,7 @@ def run_table1(
     chunks = results.open_checkpoints(out / "chunks", fingerprint, resume)
     total = 2 * episodes * len(scenes)
 
-    def search_in(scene: str):
-        from jaxsearch.rendered import RenderedSearch
-        from jaxsearch.scenes import load
-
-        attention = AttentionConfig(projection=projection)
+    def search_in(scene: str) -> RenderedSearch:
         return RenderedSearch(
             load(scene), config, options=options, attention_config=attention, support=support
         )
