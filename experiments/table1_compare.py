@@ -29,10 +29,14 @@ def main() -> None:
             keep = cols["placement"] < a.first
             cols = {k: v[keep] for k, v in cols.items()}
         n = len(set(zip(cols["scene"], cols["placement"], strict=True)))
-        variant = [f"{k} {run.get(k, 'target')}" for k in ("support",) if k in run]
-        variant += [f"projection {run.get('attention_config', {}).get('projection', 'surface')}"]
-        variant += [f"saliency {run['config'].get('saliency_rule', 'max')}"]
-        name = f"{folder.name}: {n} placements, {', '.join(variant)}"
+        # runs before the ablation switches have none of the keys: they used the defaults
+        support = run.get("support", "target")
+        projection = run.get("attention_config", {}).get("projection", "surface")
+        rule = run["config"].get("saliency_rule", "max")
+        name = (
+            f"{folder.name}: {n} placements, support {support}, projection {projection}, "
+            f"saliency {rule}"
+        )
         summaries[name] = paired.summarize_paired(cols)
     print(paired.format_comparison(summaries))
 
