@@ -91,6 +91,7 @@ def main(argv=None) -> int:
             chunk=a.chunk,
             resume=True,
             progress=not a.quiet,
+            placement="findable",  # the sweep's results (results/table1-sweep) were run with it
             **VARIANTS[name],
         )
         rows[name] = describe(results.read_table(a.out / name / "episodes.parquet"))

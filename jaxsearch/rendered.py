@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import sim
+from jaxsearch import program_cache, sim
 from jaxsearch.attention import Attention, AttentionConfig, look_saliency
 from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.errors import SceneError
@@ -185,6 +185,11 @@ class RenderedSearch:
         if template is None:
             template = np.load(TEMPLATE_PATH, allow_pickle=False)
         self.attention = Attention(template, attention_config)
+        # what the search programs close over, for their disk cache (jaxsearch.program_cache)
+        described = (scene, self.config, recognizer_config or RecognizerConfig(),
+                     attention_config, self.options, policy, support)  # fmt: skip
+        arrays = (template, *jax.tree.leaves(self.world))  # the world: also a closure constant
+        self._statics = tuple(map(repr, described)) + tuple(map(np.asarray, arrays))
 
     def frame(self, position, pan, tilt, target_index, target_yaw) -> Frame:
         """The frame of a look from candidate position ``position`` (i32[]) with the target at
@@ -235,18 +240,14 @@ class RenderedSearch:
         params, tables = self._prepare(params)
         sim.check_episodes(num_episodes, first_episode)
         episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
-        return sim.run_with_tables(
-            key,
-            self.world,
-            tables,
-            params,
-            episodes,
-            self.config,
-            self.options,
-            self.policy,
-            self.candidates,
-            observe=self.observe,
-        )
+        args = (key, self.world, tables, params, episodes, self.candidates)
+        return EpisodeResult(*program_cache.call("rendered-run", self._statics, self._run, args))
+
+    def _run(self, key, world, tables, params, episodes, candidates):
+        return sim.run_with_tables(  # jitted, with this search's observer as a static argument
+            key, world, tables, params, episodes, self.config, self.options, self.policy,
+            candidates, observe=self.observe,
+        )  # fmt: skip
 
     def _prepare(self, params: Params):
         """(canonical params, view tables) after the checks of a run's arguments."""
@@ -259,13 +260,16 @@ class RenderedSearch:
         :func:`jaxsearch.sim.placement_draws` for chosen placements; a paired study runs
         the same draws with attention on and off).  Results are numbered 0 .. E - 1."""
         params, tables = self._prepare(params)
-        return self._run_draws(draws, tables, params)
+        args = (draws, self.world, tables, params)
+        return EpisodeResult(
+            *program_cache.call("rendered-draws", self._statics, self._run_draws, args)
+        )
 
     @functools.partial(jax.jit, static_argnums=0)
-    def _run_draws(self, draws, tables, params):
+    def _run_draws(self, draws, world, tables, params):
         num = draws.start_position.shape[0]
         final = sim.run_batch(
-            draws, self.world, tables, self.config, params, self.options, self.policy,
+            draws, world, tables, self.config, params, self.options, self.policy,
             observe=self.observe,
         )  # fmt: skip
         return jax.vmap(sim.result_of)(jnp.arange(num, dtype=jnp.int32), draws, final)

@@ -75,7 +75,7 @@ def run_table1(
     kappa: float = 20.0,
     theta_move: float = 0.05,
     position_spacing_m: float = 1.0,
-    placement: str = "findable",
+    placement: str = "study",
     support: str = "target",
     projection: str = "surface",
     saliency_rule: str = "max",
@@ -88,10 +88,12 @@ def run_table1(
     ``theta_move`` (Params.theta_move, the coverage below which the robot moves) and
     ``position_spacing_m`` (the candidate-position lattice) default to the paper's 0.05 and our
     1 m; they are exposed for the controlled runs of ``experiments/table1_sweep.py``.
-    ``placement`` is ``StaticConfig.placement`` ("findable", "uniform" or "study"), recorded
-    with the config in the fingerprint and the summary.  ``support`` (``RenderedSearch``),
-    ``projection`` (``AttentionConfig``) and ``saliency_rule`` (``StaticConfig``) switch the
-    model's fixes off one at a time for ablations; all three are recorded too.
+    ``placement`` is ``StaticConfig.placement``: "study" (default, the paper-like
+    protocol: targets on furniture tops and the floor near walls, turned to the room),
+    "findable" or "uniform"; recorded with the config in the fingerprint and the summary.
+    ``support`` (``RenderedSearch``), ``projection`` (``AttentionConfig``) and
+    ``saliency_rule`` (``StaticConfig``) switch the model's fixes off one at a time for
+    ablations; all three are recorded too.
     """
     scenes = expand_scenes(scenes)
     from jaxsearch.calibration import rendered_params

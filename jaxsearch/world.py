@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import geometry
+from jaxsearch import disk_cache, geometry
 from jaxsearch.config import StaticConfig
 from jaxsearch.errors import SceneError
 from jaxsearch.grids import admissible_mask, floor_map
@@ -126,14 +126,17 @@ def build_world_from_grid(
     cells, travel = cells[keep], travel[np.ix_(keep, keep)]
     positions = origin[:2] + (cells + 0.5) * voxel_size
     cams = np.column_stack([positions, np.full(len(positions), config.camera_height_m)])
-    visible = visibility_table(
-        jnp.asarray(occupancy),
-        jnp.asarray(origin, jnp.float32),
+    vis_inputs = (
+        occupancy,
+        np.asarray(origin, np.float32),
         float(voxel_size),
-        jnp.asarray(cams, jnp.float32),
-        jnp.asarray(adm_centers),
+        cams.astype(np.float32),
+        adm_centers,
         float(config.max_range_m),
         config.ray_samples,
+    )
+    visible = disk_cache.cached(  # the slowest part of a world (a ray per voxel and position)
+        "visibility", vis_inputs, lambda: visibility_table(*vis_inputs)
     )
     return World(
         occupancy=jnp.asarray(occupancy),
@@ -144,7 +147,7 @@ def build_world_from_grid(
         positions=jnp.asarray(positions, jnp.float32),
         position_yaw=jnp.zeros(len(cells), jnp.float32),
         travel_distance_m=jnp.asarray(travel, jnp.float32),
-        visible=visible,
+        visible=jnp.asarray(visible),
         voxel_size=float(voxel_size),
         name=name,
         built_with=tuple((f, getattr(config, f)) for f in WORLD_CONFIG_FIELDS),

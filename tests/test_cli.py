@@ -249,8 +249,8 @@ def test_help_and_argument_errors_answer_without_importing_jax(argv, code):
 
 
 def test_runs_share_a_persistent_compilation_cache_in_the_users_cache_folder(tmp_path):
-    """The second run loads the compiled program from ``$XDG_CACHE_HOME/jaxsearch/jit``;
-    JAXSEARCH_NO_CACHE=1 leaves no cache."""
+    """The second run loads the compiled program from ``$XDG_CACHE_HOME/jaxsearch/jit`` (and
+    the scene's line-of-sight table from ``arrays/``); JAXSEARCH_NO_CACHE=1 leaves no cache."""
     import os
 
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
@@ -261,6 +261,8 @@ def test_runs_share_a_persistent_compilation_cache_in_the_users_cache_folder(tmp
                    capture_output=True, timeout=600)  # fmt: skip
     jit = tmp_path / "cache" / "jaxsearch" / "jit"
     assert any(jit.iterdir())
+    (entry,) = (tmp_path / "cache" / "jaxsearch" / "arrays").iterdir()  # the room's sight table
+    assert entry.name.startswith("visibility-")
     off = {**env, "JAXSEARCH_NO_CACHE": "1", "XDG_CACHE_HOME": str(tmp_path / "none")}
     subprocess.run([*cmd, "--out", str(tmp_path / "b.parquet")], env=off, check=True,
                    capture_output=True, timeout=600)  # fmt: skip

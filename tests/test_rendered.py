@@ -253,3 +253,25 @@ def test_rendered_search_takes_compact_tables_on_a_cpu(search):
     assert rendered.rendered_options(ExecOptions(view_layout="dense")).view_layout == "dense"
     kernel = ExecOptions(score_kernel="pallas_interpret")
     assert rendered.rendered_options(kernel).view_layout == "auto"
+
+
+def test_a_search_program_loaded_from_disk_gives_the_same_episodes(search, run, tmp_path):
+    """The ``jaxsearch`` command keeps rendered search programs on disk
+    (jaxsearch.program_cache): a run through the stored program, in this process and after
+    loading it again, equals the traced run field by field."""
+    from jaxsearch import disk_cache, program_cache
+
+    key, params, want = run
+    disk_cache.enable(tmp_path)
+    program_cache._LOADED.clear()
+    try:
+        first = search.run(key, params, 16)
+        program_cache._LOADED.clear()  # as in a new process: read from disk
+        again = search.run(key, params, 16)
+    finally:
+        disk_cache.disable()
+        program_cache._LOADED.clear()
+    assert len(list((tmp_path / "programs").iterdir())) == 1
+    for got in (first, again):
+        for w, g in zip(jax.tree.leaves(want), jax.tree.leaves(got), strict=True):
+            np.testing.assert_array_equal(np.asarray(g), np.asarray(w))

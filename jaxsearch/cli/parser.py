@@ -125,7 +125,7 @@ def _add_table1(sub) -> None:
         description="Paired Monte Carlo reproduction of Table I in the built-in offices; "
         "writes episodes.parquet, summary.json, table1.md and PNG plots into --out.",
     )
-    t1.add_argument("--episodes", type=int, default=12, help="placements per scene (default 12)")
+    t1.add_argument("--episodes", type=int, default=8, help="placements per scene (default 8)")
     t1.add_argument("--out", default="results/table1-quick", help="output folder")
     t1.add_argument(
         "--scenes",
@@ -137,9 +137,9 @@ def _add_table1(sub) -> None:
     t1.add_argument(
         "--placement",
         choices=PLACEMENTS,
-        default=PLACEMENTS[0],
-        help="target placement: findable (default), uniform, or study (furniture tops and the "
-        "floor near walls, the front turned to the room +-30 deg, findable)",
+        default="study",
+        help="target placement: study (default: furniture tops and the floor near walls, the "
+        "front turned to the room +-30 deg, findable), findable, or uniform",
     )
     ablation = t1.add_argument_group("model variants (for ablations; the first is the default)")
     ablation.add_argument(
