@@ -29,6 +29,7 @@ __all__ = ["call"]
 
 _LOADED: collections.OrderedDict = collections.OrderedDict()
 _MAX_LOADED = 8
+_UNEXPORTABLE: set[str] = set()
 
 
 def _leaf(x) -> jax.Array:
@@ -59,9 +60,15 @@ def call(name: str, statics, fn: Callable, args: tuple) -> list[jax.Array]:
     specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
     avals = tuple((tuple(s.shape), str(s.dtype)) for s in specs)
     key = disk_cache.key_of(name, (statics, str(treedef), avals))
+    if key in _UNEXPORTABLE:
+        return jax.tree.leaves(fn(*args))
     program = _LOADED.get(key)
     if program is None:
-        program = jax.jit(_exported(key, flat, specs).call)
+        exported = _exported(key, flat, specs)
+        if exported is None:  # this program cannot be exported here: trace it as usual
+            _UNEXPORTABLE.add(key)
+            return jax.tree.leaves(fn(*args))
+        program = jax.jit(exported.call)
         _LOADED[key] = program
         while len(_LOADED) > _MAX_LOADED:
             _LOADED.popitem(last=False)
@@ -69,14 +76,18 @@ def call(name: str, statics, fn: Callable, args: tuple) -> list[jax.Array]:
     return program(*leaves)
 
 
-def _exported(key: str, flat: Callable, specs) -> jax.export.Exported:
-    """The entry ``key``'s program: read from disk, else traced, lowered and stored."""
+def _exported(key: str, flat: Callable, specs) -> jax.export.Exported | None:
+    """The entry ``key``'s program: read from disk, else traced, lowered and stored; None
+    when it cannot be exported on this backend (an operation that ``jax.export`` refuses)."""
     path = disk_cache.entry_path("programs", key, ".jaxexp")
     try:
         return jax.export.deserialize(bytearray(path.read_bytes()))
     except Exception:  # noqa: BLE001 - no entry, or a torn or foreign one: export it again
         pass
-    exported = jax.export.export(jax.jit(flat))(*specs)
+    try:
+        exported = jax.export.export(jax.jit(flat))(*specs)
+    except ValueError:  # e.g. a custom call that export does not guarantee stable
+        return None
     try:
         blob = exported.serialize()
     except ImportError:  # serializing needs flatbuffers (a dependency): run, only not kept

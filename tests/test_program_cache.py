@@ -85,3 +85,18 @@ def test_with_the_cache_off_nothing_is_written(tmp_path, fresh_seed):
     out = program_cache.call("f", (), _fn(1.0), args)
     np.testing.assert_array_equal(np.asarray(out[0]), np.asarray(_fn(1.0)(*args)["a"]))
     assert len(program_cache._LOADED) == loaded and not list(tmp_path.iterdir())
+
+
+def test_a_program_that_cannot_be_exported_runs_as_traced(cache, fresh_seed, monkeypatch):
+    tries = []
+
+    def refuse(*_a, **_k):
+        tries.append(1)
+        raise ValueError("custom call without compatibility guarantees")
+
+    monkeypatch.setattr(jax.export, "export", refuse)
+    args = _args(np.random.default_rng(fresh_seed))
+    for _ in range(2):  # the refusal is remembered: no second try
+        out = program_cache.call("f", ("refused",), _fn(1.0), args)
+        np.testing.assert_array_equal(np.asarray(out[0]), np.asarray(_fn(1.0)(*args)["a"]))
+    assert not cache.exists() and len(tries) == 1
