@@ -5,11 +5,13 @@
     python experiments/calibrate.py --template jaxsearch/data/target_template.npy  # only that
 
 Renders the target in the empty calibration hall at random distances, off-axis angles and facing
-angles (``jaxsearch.calibration.sample_conditions``), runs the recognizer on every frame, fits the
-plateau-Gaussian b and the facing limit by maximum likelihood (optax Adam), and writes a JSON
-record: the fit, the recognizer's settings, detection rates per distance / facing / off-axis /
-elevation bin, the seed, sample count, versions and date.  ``--plot`` draws measured rates
-against the fitted model as PNG.  The frames are written nowhere; the rows go to ``--rows``
+angles (``jaxsearch.calibration.sample_conditions``; half the frames with the target's centre
+anywhere in the frame, so that the frame's edge can cut it off: ``--edge-share``), runs the
+recognizer on every frame, fits the plateau-Gaussian b with its edge and elevation terms and
+the facing limit by maximum likelihood (optax Adam), and writes a JSON record: the fit, the
+recognizer's settings, observed and predicted detection rates per distance / off-axis / facing /
+edge-clearance / elevation bin, the seed, sample count, versions and date.  ``--plot`` draws
+observed against predicted rates as PNG.  The frames are written nowhere; the rows go to ``--rows``
 (Parquet) if asked.
 """
 
@@ -30,8 +32,11 @@ import numpy as np
 
 
 def summarize(rows: dict, fit: dict, rc) -> dict:
+    """Rates over the calibration's key conditions, and observed against predicted detection
+    rates per bin of every condition (``predicted``: the fitted model's mean P over the bin)."""
     from jaxsearch import calibration as cal
 
+    pred = cal.predicted_rates(fit, rows, rc.d_min_m, rc.d_max_m)
     d = rows["distance_m"]
     f = np.abs(rows["facing_rad"])
     in_range = (d >= rc.d_min_m) & (d <= rc.d_max_m)
@@ -39,76 +44,88 @@ def summarize(rows: dict, fit: dict, rc) -> dict:
     det = rows["detected"].astype(bool)
     rate = lambda m: float(det[m].mean()) if m.any() else float("nan")  # noqa: E731
     deg = np.radians
+    half = cal.TARGET_EDGE_M / 2
+    whole = rows["edge_m"] >= half * math.sqrt(3.0)  # the cube's bounding sphere in the frame
     return {
-        "in_range_and_facing_45": {
-            "n": int((in_range & facing).sum()),
-            "rate": rate(in_range & facing),
+        "in_range_and_facing_45": {  # the whole cube in the frame
+            "n": int((in_range & facing & whole).sum()),
+            "rate": rate(in_range & facing & whole),
+        },
+        "in_range_facing_45_cut_by_the_edge": {  # the centre within half an edge of it
+            "n": int((in_range & facing & (rows["edge_m"] < half)).sum()),
+            "rate": rate(in_range & facing & (rows["edge_m"] < half)),
         },
         "facing_beyond_55": {"n": int((f > deg(55)).sum()), "rate": rate(f > deg(55))},
         "beyond_range": {
             "n": int(((d > rc.d_max_m + 0.1) | (d < rc.d_min_m - 0.1)).sum()),
             "rate": rate((d > rc.d_max_m + 0.1) | (d < rc.d_min_m - 0.1)),
         },
-        "by_distance_m": cal.rates_by_bin(rows, "distance_m", np.arange(0.25, 4.01, 0.25), facing),
-        "by_facing_rad": cal.rates_by_bin(
-            rows, "facing_rad", deg(np.arange(-90, 91, 10)), in_range
-        ),
-        "by_off_axis_rad": cal.rates_by_bin(
-            rows, "off_axis_rad", deg(np.arange(0, 41, 5)), in_range & facing
-        ),
-        "by_elevation_rad": cal.rates_by_bin(
-            rows, "elevation_rad", deg(np.arange(-50, 51, 10)), in_range & facing
-        ),
-    }
+        **{f"by_{col}": cal.rates_by_bin(rows, col, edges, where, pred)
+           for col, edges, where in bins(rows, rc)},
+    }  # fmt: skip
+
+
+def bins(rows: dict, rc) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(column, bin edges, rows counted) of the report: each condition over the rows in range
+    (and facing within 45 deg, but for the facing itself)."""
+    d, f = rows["distance_m"], np.abs(rows["facing_rad"])
+    in_range = (d >= rc.d_min_m) & (d <= rc.d_max_m)
+    facing = f <= math.radians(45.0)
+    deg = np.radians
+    return [
+        ("distance_m", np.arange(0.25, 4.01, 0.25), facing),
+        ("off_axis_rad", deg(np.arange(0, 41, 5)), in_range & facing),
+        ("facing_rad", deg(np.arange(-90, 91, 10)), in_range),
+        ("edge_m", np.array([0.0, 0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0, 2.0]),
+         in_range & facing),
+        ("elevation_rad", deg(np.arange(-50, 51, 10)), in_range & facing),
+    ]  # fmt: skip
 
 
 def plot(rows: dict, fit: dict, rc, path: Path) -> None:
+    """Observed (recognizer) against predicted (fitted b) detection rates per bin, one panel
+    per condition (bins of at least 20 frames)."""
     import matplotlib
 
     matplotlib.use("Agg")
-    import jax.numpy as jnp
     import matplotlib.pyplot as plt
 
     from jaxsearch import calibration as cal
 
-    d, a, f = rows["distance_m"], rows["off_axis_rad"], rows["facing_rad"]
+    pred = cal.predicted_rates(fit, rows, rc.d_min_m, rc.d_max_m)
     det = rows["detected"].astype(float)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    specs = [
-        ("distance_m", np.arange(0.25, 4.01, 0.25), "distance to target centre (m)", 1.0),
-        ("off_axis_rad", np.radians(np.arange(0, 41, 5)), "off-axis angle (deg)", 180 / math.pi),
-        ("facing_rad", np.radians(np.arange(-90, 91, 10)), "facing angle (deg)", 180 / math.pi),
-    ]
-    model = np.asarray(
-        cal.detection_model(
-            fit, jnp.asarray(d), jnp.asarray(a), jnp.asarray(f), rc.d_min_m, rc.d_max_m
-        )
-    )
-    other = {
-        "distance_m": np.abs(f) <= math.radians(45),
-        "off_axis_rad": (np.abs(f) <= math.radians(45)) & (d >= rc.d_min_m) & (d <= rc.d_max_m),
-        "facing_rad": (d >= rc.d_min_m) & (d <= rc.d_max_m),
+    labels = {
+        "distance_m": ("distance to target centre (m)", 1.0),
+        "off_axis_rad": ("off-axis angle (deg)", 180 / math.pi),
+        "facing_rad": ("facing angle (deg)", 180 / math.pi),
+        "edge_m": ("clearance inside the frame edge (m)", 1.0),
+        "elevation_rad": ("elevation (deg)", 180 / math.pi),
     }
-    for ax, (col, edges, label, scale) in zip(axes, specs, strict=True):
-        v, m = rows[col], other[col]
+    specs = bins(rows, rc)
+    fig, axes = plt.subplots(1, len(specs), figsize=(4.2 * len(specs), 3.8))
+    for ax, (col, edges, where) in zip(axes, specs, strict=True):
+        label, scale = labels[col]
+        v = rows[col]
         centres, measured, fitted = [], [], []
         for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-            sel = m & (v >= lo) & (v < hi)
-            if sel.sum() >= 3:
+            sel = where & (v >= lo) & (v < hi)
+            if sel.sum() >= 20:
                 centres.append(0.5 * (lo + hi) * scale)
                 measured.append(det[sel].mean())
-                fitted.append(model[sel].mean())
+                fitted.append(pred[sel].mean())
         ax.plot(centres, measured, "o", label="recognizer (rendered)")
-        ax.plot(centres, fitted, "-", label="fitted b")
+        ax.plot(centres, fitted, "-", label="fitted b (predicted)")
         ax.set_xlabel(label)
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
+        if col == "edge_m":
+            ax.set_xscale("symlog", linthresh=0.1)
     axes[0].set_ylabel("detection rate")
     axes[0].legend(loc="lower left")
-    fig.suptitle(f"recognizer calibration ({len(d)} rendered frames)")
+    fig.suptitle(f"recognizer calibration ({len(det)} rendered frames)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
@@ -125,6 +142,13 @@ def main(argv: list[str] | None = None) -> int:
         "--rows", type=Path, default=None, help="write the per-frame rows (Parquet)"
     )
     parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument(
+        "--edge-share",
+        type=float,
+        default=0.5,
+        help="share of frames with the target's centre anywhere in the frame (cut off by its "
+        "edge), for b's edge term (default 0.5)",
+    )
     parser.add_argument(
         "--template",
         type=Path,
@@ -150,7 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     import optax
 
     rc = RecognizerConfig()
-    conditions = cal.sample_conditions(args.seed, args.samples)
+    if not 0.0 <= args.edge_share <= 1.0:
+        parser.error(f"--edge-share = {args.edge_share} must be in [0, 1]")
+    conditions = cal.sample_conditions(args.seed, args.samples, edge_share=args.edge_share)
     rows = cal.measure(conditions, rc, progress=sys.stderr.isatty())
     fit = cal.fit_profile(rows, rc.d_min_m, rc.d_max_m, steps=args.steps)
     record = {
@@ -182,7 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     s = record["summary"]
     print("fit: " + ", ".join(f"{k}={v:.4g}" for k, v in fit.items()))
     print(f"facing limit {math.degrees(fit['facing_limit_rad']):.1f} deg")
-    for key in ("in_range_and_facing_45", "facing_beyond_55", "beyond_range"):
+    keys = ("in_range_and_facing_45", "in_range_facing_45_cut_by_the_edge", "facing_beyond_55",
+            "beyond_range")  # fmt: skip
+    for key in keys:
         print(f"{key}: rate {s[key]['rate']:.3f} over {s[key]['n']} frames")
     print(f"wrote {args.out}")
     return 0

@@ -6,15 +6,21 @@ recognizer on every frame and returns one row per frame.  :func:`fit_profile` fi
 documented plateau-Gaussian b (``jaxsearch.sensor``) and the facing limit to those outcomes by
 maximum likelihood with optax:
 
-    P(detected) = b(d, alpha) * sigmoid((facing_limit - |facing|) / FACING_WIDTH_RAD)
+    P(detected) = b(d, alpha, e, el) * sigmoid((facing_limit - |facing|) / FACING_WIDTH_RAD)
 
-with the range [d_min, d_max] held at the recognizer's (a hard gate in both).  The fitted profile
-ships as ``jaxsearch/data/rendered_profile.json`` (written by ``experiments/calibrate.py``) and
-:func:`rendered_params` loads it: the default model of rendered-mode episodes.
+with the range [d_min, d_max] held at the recognizer's (a hard gate in both).  b's edge term
+(e: the target centre's clearance inside the frame's nearest side plane; a cube near the edge
+is cut off) and elevation term (el) are fitted too when the frames include targets placed
+anywhere in the frame (``sample_conditions(edge_share=...)``, as ``experiments/calibrate.py``
+does); partial occlusion is not in the model (b sees the voxel centre's line of sight only).
+The fitted profile ships as ``jaxsearch/data/rendered_profile.json`` (written by
+``experiments/calibrate.py``) and :func:`rendered_params` loads it: the default model of
+rendered-mode episodes.
 
 Conditions (per sample): ``distance_m`` from the optical centre to the target's centre,
 ``off_axis_rad`` angle between the optical axis and the direction to the target's centre,
-``facing_rad`` angle between the target's front normal and the horizontal direction to the camera.
+``facing_rad`` angle between the target's front normal and the horizontal direction to the
+camera, ``elevation_rad`` and ``edge_m`` as in :class:`Conditions`.
 """
 
 from __future__ import annotations
@@ -63,7 +69,8 @@ class Conditions:
 
     Robot base (x, y, yaw) and tilt (rad; pan is 0), target centre f32[N, 3] and yaw, and the
     conditions distance_m, off_axis_rad, facing_rad (signed), elevation_rad (of the target seen
-    from the camera).
+    from the camera) and edge_m (the target centre's clearance inside the frame's nearest side
+    plane, :func:`jaxsearch.geometry.edge_clearance`).
     """
 
     x: np.ndarray
@@ -76,6 +83,7 @@ class Conditions:
     off_axis_rad: np.ndarray
     facing_rad: np.ndarray
     elevation_rad: np.ndarray
+    edge_m: np.ndarray
 
 
 def sample_conditions(
@@ -87,12 +95,15 @@ def sample_conditions(
     max_facing_rad: float = math.radians(90.0),
     camera_height_m: float = 0.72,
     min_facing_rad: float = 0.0,
+    edge_share: float = 0.0,
 ) -> Conditions:
     """N random viewing conditions in the hall: the robot in the middle with random heading and
     a tilt of the view grid (-20, 0, 20 deg); the target's centre at a uniform distance and at
     uniform horizontal / vertical angles that keep its bounding sphere inside the frustum (where
     they can), at least its half edge above the floor; its front turned by a uniform facing
-    angle from the camera, |facing| uniform in [min_facing_rad, max_facing_rad]."""
+    angle from the camera, |facing| uniform in [min_facing_rad, max_facing_rad].  A share
+    ``edge_share`` of the samples instead puts the centre anywhere inside the frustum, so that
+    the cube can be cut off by the frame's edge (the calibration of b's edge term)."""
     rng = np.random.default_rng(seed)
     half = TARGET_EDGE_M / 2
     out: dict[str, list] = {k: [] for k in Conditions.__dataclass_fields__}
@@ -103,6 +114,8 @@ def sample_conditions(
         d = rng.uniform(*distance_range_m)
         # angles inside the frustum, the target's bounding sphere kept inside it
         margin = math.asin(min(1.0, half * math.sqrt(3.0) / d))
+        if rng.random() < edge_share:
+            margin = 0.0
         ah = rng.uniform(-1, 1) * max(fov_h / 2 - margin, 0.0)
         av = rng.uniform(-1, 1) * max(fov_v / 2 - margin, 0.0)
         ray_cam = np.array([math.tan(ah), math.tan(av), 1.0])
@@ -131,6 +144,13 @@ def sample_conditions(
         out["off_axis_rad"].append(math.acos(np.clip(ray_cam[2], -1, 1)))
         out["facing_rad"].append(facing)
         out["elevation_rad"].append(math.atan2(target[2] - cam[2], horiz))
+        c = d * ray_cam  # camera frame: right, up, forward
+        out["edge_m"].append(
+            min(
+                c[2] * math.sin(fov_h / 2) - abs(c[0]) * math.cos(fov_h / 2),
+                c[2] * math.sin(fov_v / 2) - abs(c[1]) * math.cos(fov_v / 2),
+            )
+        )
     return Conditions(**{k: np.asarray(v, np.float32) for k, v in out.items()})
 
 
@@ -185,9 +205,13 @@ def measure(
     return cols
 
 
+EDGE_TERMS = ("edge_plateau_m", "sigma_edge_m", "elevation_plateau_rad", "sigma_elevation_rad")
+"""The fitted values of b's edge and elevation terms (fitted when the rows have ``edge_m``)."""
+
+
 def _unpack(raw: dict[str, jax.Array]) -> dict[str, jax.Array]:
     sp = jax.nn.softplus
-    return {
+    out = {
         "b_max": 0.001 + 0.998 * jax.nn.sigmoid(raw["b_max"]),
         "d_plateau_m": sp(raw["d_plateau_m"]),
         "sigma_d_m": 0.01 + sp(raw["sigma_d_m"]),
@@ -195,14 +219,22 @@ def _unpack(raw: dict[str, jax.Array]) -> dict[str, jax.Array]:
         "sigma_alpha_rad": 0.005 + sp(raw["sigma_alpha_rad"]),
         "facing_limit_rad": sp(raw["facing_limit_rad"]),
     }
+    if "edge_plateau_m" in raw:
+        out["edge_plateau_m"] = sp(raw["edge_plateau_m"])
+        out["sigma_edge_m"] = 0.005 + sp(raw["sigma_edge_m"])
+        out["elevation_plateau_rad"] = (math.pi / 2) * jax.nn.sigmoid(raw["elevation_plateau_rad"])
+        out["sigma_elevation_rad"] = 0.01 + sp(raw["sigma_elevation_rad"])
+    return out
 
 
 def _inverse_softplus(y: float) -> float:
     return float(np.log(np.expm1(y)))
 
 
-def detection_model(values, distance, off_axis, facing, d_min, d_max):
-    """P(detected) of the fitted form for condition arrays (see module doc)."""
+def detection_model(values, distance, off_axis, facing, d_min, d_max, edge=None, elevation=None):
+    """P(detected) of the fitted form for condition arrays (see module doc); with ``edge`` (m)
+    and ``elevation`` (rad) arrays and the :data:`EDGE_TERMS` in ``values``, times b's edge and
+    elevation terms (as :func:`jaxsearch.sensor.falloff`)."""
     from jaxsearch.sensor import plateau_gaussian
 
     b = (
@@ -210,6 +242,11 @@ def detection_model(values, distance, off_axis, facing, d_min, d_max):
         * plateau_gaussian(distance, values["d_plateau_m"], values["sigma_d_m"])
         * plateau_gaussian(off_axis, values["alpha_plateau_rad"], values["sigma_alpha_rad"])
     )
+    if edge is not None and "edge_plateau_m" in values:
+        b = b * plateau_gaussian(-edge, -values["edge_plateau_m"], values["sigma_edge_m"])
+        b = b * plateau_gaussian(
+            jnp.abs(elevation), values["elevation_plateau_rad"], values["sigma_elevation_rad"]
+        )
     gate = (distance >= d_min) & (distance <= d_max)
     facing_ok = jax.nn.sigmoid((values["facing_limit_rad"] - jnp.abs(facing)) / FACING_WIDTH_RAD)
     return jnp.where(gate, b * facing_ok, 0.0)
@@ -224,8 +261,9 @@ def fit_profile(
 ) -> dict[str, float]:
     """Maximum-likelihood fit (optax Adam) of b_max, d_plateau_m, sigma_d_m, alpha_plateau_rad,
     sigma_alpha_rad and facing_limit_rad to measured detections (samples inside the range only;
-    outside it both the model and the recognizer's gate say 0).  Returns the fitted values and
-    the final mean negative log-likelihood ``nll``."""
+    outside it both the model and the recognizer's gate say 0), and the :data:`EDGE_TERMS` too
+    when ``rows`` has ``edge_m`` and ``elevation_rad``.  Returns the fitted values and the final
+    mean negative log-likelihood ``nll``."""
     import optax
 
     d = jnp.asarray(rows["distance_m"], jnp.float32)
@@ -234,6 +272,9 @@ def fit_profile(
     a = jnp.asarray(rows["off_axis_rad"], jnp.float32)[keep]
     f = jnp.asarray(rows["facing_rad"], jnp.float32)[keep]
     y = jnp.asarray(rows["detected"], jnp.float32)[keep]
+    edge_rows = "edge_m" in rows and "elevation_rad" in rows
+    e = jnp.asarray(rows["edge_m"], jnp.float32)[keep] if edge_rows else None
+    el = jnp.asarray(rows["elevation_rad"], jnp.float32)[keep] if edge_rows else None
     raw = {
         "b_max": jnp.float32(2.0),
         "d_plateau_m": jnp.float32(_inverse_softplus(1.5)),
@@ -242,9 +283,15 @@ def fit_profile(
         "sigma_alpha_rad": jnp.float32(_inverse_softplus(0.3)),
         "facing_limit_rad": jnp.float32(_inverse_softplus(math.radians(45.0))),
     }
+    if edge_rows:
+        raw["edge_plateau_m"] = jnp.float32(_inverse_softplus(0.05))
+        raw["sigma_edge_m"] = jnp.float32(_inverse_softplus(0.05))
+        # start the plateaus low: a plateau above every sample has no gradient and never moves
+        raw["elevation_plateau_rad"] = jnp.float32(-2.0)  # sigmoid: 0.12 of pi / 2 (0.19 rad)
+        raw["sigma_elevation_rad"] = jnp.float32(_inverse_softplus(0.3))
 
     def nll(r):
-        p = detection_model(_unpack(r), d, a, f, d_min_m, d_max_m)
+        p = detection_model(_unpack(r), d, a, f, d_min_m, d_max_m, e, el)
         p = jnp.clip(p, 1e-6, 1 - 1e-6)
         return -jnp.mean(y * jnp.log(p) + (1 - y) * jnp.log1p(-p))
 
@@ -269,9 +316,14 @@ def fit_profile(
 
 
 def rates_by_bin(
-    rows: dict[str, np.ndarray], column: str, edges: np.ndarray, where: np.ndarray | None = None
+    rows: dict[str, np.ndarray],
+    column: str,
+    edges: np.ndarray,
+    where: np.ndarray | None = None,
+    predicted: np.ndarray | None = None,
 ) -> list[dict[str, float]]:
-    """Detection rate per bin of ``column`` (optionally only rows where ``where``)."""
+    """Detection rate per bin of ``column`` (optionally only rows where ``where``), and the
+    mean of ``predicted`` (the model's P(detected) per row) over the same rows when given."""
     values = np.asarray(rows[column])
     det = np.asarray(rows["detected"], bool)
     mask = np.ones_like(det) if where is None else np.asarray(where, bool)
@@ -279,10 +331,22 @@ def rates_by_bin(
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         sel = mask & (values >= lo) & (values < hi)
         n = int(sel.sum())
-        out.append(
-            {"lo": float(lo), "hi": float(hi), "n": n, "rate": float(det[sel].mean()) if n else 0}
-        )
+        row = {"lo": float(lo), "hi": float(hi), "n": n, "rate": float(det[sel].mean()) if n else 0}
+        if predicted is not None:
+            row["predicted"] = float(np.asarray(predicted)[sel].mean()) if n else 0.0
+        out.append(row)
     return out
+
+
+def predicted_rates(values: dict[str, float], rows: dict[str, np.ndarray], d_min, d_max):
+    """The fitted model's P(detected) f32[N] for every measured row (:func:`detection_model`,
+    with the edge and elevation terms where the rows have them)."""
+    col = lambda k: jnp.asarray(rows[k], jnp.float32) if k in rows else None  # noqa: E731
+    p = detection_model(
+        values, col("distance_m"), col("off_axis_rad"), col("facing_rad"), d_min, d_max,
+        col("edge_m"), col("elevation_rad"),
+    )  # fmt: skip
+    return np.asarray(p)
 
 
 def profile_from_fit(values: dict[str, float], d_min_m: float, d_max_m: float):
@@ -295,6 +359,7 @@ def profile_from_fit(values: dict[str, float], d_min_m: float, d_max_m: float):
         sigma_d_m=values["sigma_d_m"],
         alpha_plateau_rad=values["alpha_plateau_rad"],
         sigma_alpha_rad=values["sigma_alpha_rad"],
+        **{k: values[k] for k in EDGE_TERMS if k in values},  # else the terms' neutral defaults
     )
     return profile, values["facing_limit_rad"]
 

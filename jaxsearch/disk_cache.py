@@ -29,6 +29,7 @@ import numpy as np
 __all__ = [
     "cache_root",
     "cached",
+    "cached_arrays",
     "disable",
     "enable",
     "enabled_folder",
@@ -115,6 +116,24 @@ def cached(name: str, inputs, compute: Callable[[], np.ndarray]) -> np.ndarray:
         pass  # no entry yet, or one that cannot be read: compute it again
     value = np.asarray(compute())
     store(path, lambda f: np.save(f, value, allow_pickle=False))
+    return value
+
+
+def cached_arrays(
+    name: str, inputs, compute: Callable[[], dict[str, np.ndarray]]
+) -> dict[str, np.ndarray]:
+    """:func:`cached` for a computation that gives several named arrays (kept as one ``.npz``
+    entry)."""
+    path = entry_path("arrays", key_of(name, inputs), ".npz")
+    if path is None:
+        return {k: np.asarray(v) for k, v in compute().items()}
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError, KeyError):
+        pass  # no entry yet, or one that cannot be read: compute it again
+    value = {k: np.asarray(v) for k, v in compute().items()}
+    store(path, lambda f: np.savez(f, **value))
     return value
 
 

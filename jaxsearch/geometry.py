@@ -12,6 +12,8 @@ Conventions (SI units throughout):
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -65,6 +67,17 @@ def frustum_margins(cam_coords: jax.Array, fov_h: float, fov_v: float) -> tuple[
     m_h = (jnp.tan(0.5 * fov_h) * z - jnp.abs(x)) / safe_d
     m_v = (jnp.tan(0.5 * fov_v) * z - jnp.abs(y)) / safe_d
     return m_h, m_v, d
+
+
+def edge_clearance(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Array:
+    """Distance (m) from each camera-frame point f32[N, 3] to the nearest side plane of the
+    frustum, f32[N]: ``min(z sin(fov_h / 2) - |x| cos(fov_h / 2), z sin(fov_v / 2) - |y|
+    cos(fov_v / 2))``, >= 0 exactly inside (a target centred there is cut off by the frame's
+    edge when this is below its half size)."""
+    x, y, z = cam_coords[..., 0], cam_coords[..., 1], cam_coords[..., 2]
+    e_h = z * math.sin(0.5 * fov_h) - jnp.abs(x) * math.cos(0.5 * fov_h)
+    e_v = z * math.sin(0.5 * fov_v) - jnp.abs(y) * math.cos(0.5 * fov_v)
+    return jnp.minimum(e_h, e_v)
 
 
 def in_frustum(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Array:

@@ -4,10 +4,14 @@ Detection profile (documented choice; the paper leaves b open).  Inside the infl
 Psi_f (frustum, recognizer range [d_min, d_max], line of sight):
 
     b = b_max * g(d; d_plateau, sigma_d) * g(alpha; alpha_plateau, sigma_alpha)
+          * g(-e; -edge_plateau, sigma_edge) * g(|el|; elevation_plateau, sigma_elevation)
 
-with d the camera-to-voxel distance, alpha the angle off the optical axis and the C1 "plateau
+with d the camera-to-voxel distance, alpha the angle off the optical axis, e the voxel's
+clearance inside the frame's nearest edge (:func:`jaxsearch.geometry.edge_clearance`: a target
+near the edge is cut off), el its elevation seen from the optical centre and the C1 "plateau
 Gaussian" g(x; x0, s) = 1 for x <= x0, exp(-(x - x0)^2 / (2 s^2)) for x > x0.  Outside Psi_f,
 b = 0.  Inside Psi_f, b is clamped to at least ``B_FLOOR`` so that Psi_f = {b > 0} exactly.
+The edge and elevation terms are 1 at :class:`~jaxsearch.params.DetectionProfile`'s defaults.
 
 The soft variant replaces every hard edge by a sigmoid of the signed margin times ``sharpness``
 and the occlusion test by the transmittance of :func:`jaxsearch.geometry.transmittance`; it tends
@@ -31,12 +35,27 @@ def plateau_gaussian(x: jax.Array, x0: jax.Array, sigma: jax.Array) -> jax.Array
     return jnp.exp(-0.5 * (excess / sigma) ** 2)
 
 
-def falloff(cam_coords: jax.Array, profile: DetectionProfile) -> tuple[jax.Array, jax.Array]:
-    """Unclipped profile b_max * g_d * g_alpha and distance d for camera-frame points f32[N, 3]."""
+def falloff(
+    cam_coords: jax.Array,
+    profile: DetectionProfile,
+    fov_h: float,
+    fov_v: float,
+    rise_m: jax.Array,
+) -> tuple[jax.Array, jax.Array]:
+    """Unclipped profile b_max * g_d * g_alpha * g_edge * g_elevation and the distance d (m)
+    for camera-frame points f32[N, 3] that lie ``rise_m`` (f32[N], m) above the optical
+    centre."""
     d = jnp.linalg.norm(cam_coords, axis=-1)
     alpha = geometry.off_axis_angle(cam_coords)
-    g = plateau_gaussian(d, profile.d_plateau_m, profile.sigma_d_m) * plateau_gaussian(
-        alpha, profile.alpha_plateau_rad, profile.sigma_alpha_rad
+    edge = geometry.edge_clearance(cam_coords, fov_h, fov_v)
+    elevation = jnp.arcsin(jnp.clip(rise_m / jnp.maximum(d, 1e-9), -1.0, 1.0))
+    g = (
+        plateau_gaussian(d, profile.d_plateau_m, profile.sigma_d_m)
+        * plateau_gaussian(alpha, profile.alpha_plateau_rad, profile.sigma_alpha_rad)
+        * plateau_gaussian(-edge, -profile.edge_plateau_m, profile.sigma_edge_m)
+        * plateau_gaussian(
+            jnp.abs(elevation), profile.elevation_plateau_rad, profile.sigma_elevation_rad
+        )
     )
     return profile.b_max * g, d
 
@@ -47,6 +66,7 @@ def detection_probability(
     profile: DetectionProfile,
     fov_h: float,
     fov_v: float,
+    rise_m: jax.Array,
 ) -> jax.Array:
     """Hard detection function b(c, f), f32[N].
 
@@ -55,8 +75,10 @@ def detection_probability(
         visible: bool[N] line of sight from the optical centre to each voxel.
         profile: detection profile (model or truth).
         fov_h, fov_v: full fields of view (rad).
+        rise_m: f32[N] height of each voxel centre above the optical centre (m), for the
+            elevation term.
     """
-    b, d = falloff(cam_coords, profile)
+    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m)
     inside = (
         geometry.in_frustum(cam_coords, fov_h, fov_v)
         & (d >= profile.d_min_m)
@@ -73,13 +95,15 @@ def detection_probability_soft(
     fov_h: float,
     fov_v: float,
     sharpness: float | jax.Array,
+    rise_m: jax.Array,
 ) -> jax.Array:
     """Smooth detection function, f32[N]: sigmoid frustum and range edges times transmittance.
 
     ``sharpness`` (1/m, applied to distance-normalized frustum margins and to range margins in m)
     sets how steep the edges are; large values recover :func:`detection_probability`.
+    ``rise_m`` as there.
     """
-    b, d = falloff(cam_coords, profile)
+    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m)
     m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
     s = jax.nn.sigmoid
     edges = (

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import belief, geometry, sensor
+from jaxsearch import belief, disk_cache, geometry, sensor
 from jaxsearch.config import DetectionProfile, StaticConfig
 from jaxsearch.world import World
 
@@ -182,12 +182,13 @@ def view_detection(
     """b for every view of the grid at one camera f32[3] (m) parked at heading ``yaw`` (rad),
     with line of sight ``visible`` bool[A]: f32[V, A]."""
     angles = jnp.asarray(config.view_angles())
+    rise = world.admissible_centers[:, 2] - cam[2]
 
     def per_view(pt):
         axes = geometry.camera_axes(yaw, pt[0], pt[1])
         coords = geometry.camera_coordinates(world.admissible_centers, cam, axes)
         return sensor.detection_probability(
-            coords, visible, profile, config.fov_h_rad, config.fov_v_rad
+            coords, visible, profile, config.fov_h_rad, config.fov_v_rad, rise
         )
 
     return jax.vmap(per_view)(angles)
@@ -222,8 +223,35 @@ def build_sparse_view_tables(
     """Compact tables of (world, config, a concrete ``profile``), built one position at a time
     on the host (peak memory V x A floats, not P x V x A).
 
-    Holds exactly the non-zero entries of :func:`build_view_tables`'s b rows (tested).
+    Holds exactly the non-zero entries of :func:`build_view_tables`'s b rows (tested).  Kept
+    in the array cache when it is on (:mod:`jaxsearch.disk_cache`, keyed by the world's arrays,
+    the config, the profile and the row width).
     """
+    num_p, num_a = world.num_positions, world.num_admissible
+    inputs = (
+        repr(config), row_width, tuple(np.asarray(x) for x in jax.tree.leaves(world)),
+        tuple(np.asarray(x) for x in jax.tree.leaves(profile)),
+    )  # fmt: skip
+    arrays = disk_cache.cached_arrays(
+        "sparse-view-tables",
+        inputs,
+        lambda: _sparse_arrays(world, config, profile, row_width),
+    )
+    return SparseViewTables(
+        index=jnp.asarray(arrays["index"]),
+        value=jnp.asarray(arrays["value"]),
+        row_view=jnp.asarray(arrays["row_view"]),
+        view_row=jnp.asarray(arrays["view_row"]),
+        union_mask=jnp.asarray(arrays["union"]),
+        num_positions=num_p,
+        num_views=int(config.view_angles().shape[0]),
+        num_admissible=num_a,
+        rows_per_view=int(arrays["rows_per_view"]),
+    )
+
+
+def _sparse_arrays(world, config, profile, row_width) -> dict[str, np.ndarray]:
+    """The arrays of :func:`build_sparse_view_tables` (NumPy, keyed by field name)."""
     cams = camera_positions(world, config)
     num_p, num_a = world.num_positions, world.num_admissible
     per_position = []
@@ -260,14 +288,11 @@ def build_sparse_view_tables(
         row_view[j, :n] = np.concatenate(rows_view)
         view_row[j] = first
         union[j] = covered
-    return SparseViewTables(
-        index=jnp.asarray(index),
-        value=jnp.asarray(value),
-        row_view=jnp.asarray(row_view),
-        view_row=jnp.asarray(view_row),
-        union_mask=jnp.asarray(union),
-        num_positions=num_p,
-        num_views=num_v,
-        num_admissible=num_a,
-        rows_per_view=per_view,
-    )
+    return {
+        "index": index,
+        "value": value,
+        "row_view": row_view,
+        "view_row": view_row,
+        "union": union,
+        "rows_per_view": np.asarray(per_view),
+    }

@@ -3,6 +3,9 @@ key covers every input, and torn entries or unwritable folders never give a wron
 
 from __future__ import annotations
 
+import dataclasses
+
+import jax
 import numpy as np
 import pytest
 
@@ -79,3 +82,24 @@ def test_the_cache_is_off_unless_enabled_and_no_cache_turns_the_cli_off(monkeypa
     assert disk_cache.cache_root() == tmp_path / "jaxsearch"
     monkeypatch.setenv("JAXSEARCH_NO_CACHE", "1")
     assert disk_cache.cache_root() is None
+
+
+def test_cached_compact_view_tables_equal_the_built_ones(cache, fresh_seed):
+    from jaxsearch import planner
+    from jaxsearch.calibration import rendered_params
+
+    config = StaticConfig(voxel_size_m=0.1)
+    disk_cache.disable()
+    world = build_world(random_office(fresh_seed % 10_000, (3.0, 3.0)), config)
+    profile = rendered_params().model
+    plain = planner.build_sparse_view_tables(world, config, profile)
+    disk_cache.enable(cache)
+    for _ in range(2):  # computed and stored, then read
+        got = planner.build_sparse_view_tables(world, config, profile)
+        for a, b in zip(jax.tree.leaves(plain), jax.tree.leaves(got), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        assert got.rows_per_view == plain.rows_per_view
+    assert [e.suffix for e in (cache / "arrays").iterdir()] == [".npz"]
+    half = dataclasses.replace(profile, b_max=0.5)  # another profile: another entry
+    other = planner.build_sparse_view_tables(world, config, half)
+    np.testing.assert_allclose(np.asarray(other.value).max(), 0.5, rtol=1e-6)

@@ -111,7 +111,8 @@ def test_wall_between_camera_and_voxel_gives_zero_detection():
     for wall in (False, True):
         occ, origin, vs = wall_scene(wall)
         vis = geometry.line_of_sight(occ, origin, vs, cam, target, 100)
-        bs[wall] = float(sensor.detection_probability(coords, vis, prof, FOV_H, FOV_V)[0])
+        rise = target[:, 2] - cam[2]
+        bs[wall] = float(sensor.detection_probability(coords, vis, prof, FOV_H, FOV_V, rise)[0])
     assert bs[False] > 0.3
     assert bs[True] == 0.0
 

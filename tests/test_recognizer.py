@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from jaxsearch import calibration as cal
-from jaxsearch import reference
+from jaxsearch import geometry, reference
 from jaxsearch.config import ConfigError, StaticConfig
 from jaxsearch.ncc import cell_edges
 from jaxsearch.recognizer import (
@@ -264,3 +264,62 @@ def test_shipped_profile_is_the_rendered_default():
     assert params.model.b_max == pytest.approx(record["fit"]["b_max"])
     assert params.facing_limit_rad == pytest.approx(record["fit"]["facing_limit_rad"])
     assert params.model.d_max_m == RecognizerConfig().d_max_m
+    for k in cal.EDGE_TERMS:  # the edge and elevation terms are fitted, not left neutral
+        assert getattr(params.model, k) == pytest.approx(record["fit"][k])
+    assert params.model.edge_plateau_m > 0 and params.model.elevation_plateau_rad < 1.0
+
+
+def test_the_shipped_b_predicts_the_recognizer_at_the_frame_edge_and_off_axis():
+    """The calibration report's observed against predicted rates (issue 24, item 4): within
+    0.08 in every edge-clearance and off-axis bin of >= 100 frames (the gaps measured: at most
+    0.07 and 0.03).  The near range (0.5-0.75 m: 0.56 observed, 0.70 predicted) and looking
+    down steeply are known misfits (docs/rendered.md)."""
+    summary = cal.load_profile()["summary"]
+    for key in ("by_edge_m", "by_off_axis_rad"):
+        bins = [b for b in summary[key] if b["n"] >= 100]
+        assert len(bins) >= 5, key
+        for b in bins:
+            assert abs(b["rate"] - b["predicted"]) <= 0.08, (key, b)
+
+
+def test_sampled_edge_clearance_is_the_geometry_of_the_frame(fresh_seed):
+    cond = cal.sample_conditions(fresh_seed, 200, edge_share=0.5)
+    fov_h, fov_v = math.radians(66.0), math.radians(50.0)
+    cam = np.stack([cond.x, cond.y, np.full_like(cond.x, 0.72)], axis=-1)
+    axes = geometry.camera_axes(jnp.asarray(cond.yaw), 0.0, jnp.asarray(cond.tilt))
+    coords = jnp.einsum("nij,nj->ni", axes, jnp.asarray(cond.target_pos - cam))
+    want = np.asarray(geometry.edge_clearance(coords, fov_h, fov_v))
+    np.testing.assert_allclose(cond.edge_m, want, atol=1e-4)
+    assert (cond.edge_m >= -1e-5).all()  # every centre inside the frame
+    half = cal.TARGET_EDGE_M / 2
+    assert (cond.edge_m < half).mean() > 0.1  # and some cubes cut off by its edge
+
+
+def test_fit_recovers_the_edge_and_elevation_terms(fresh_seed):
+    """From Bernoulli draws of a known model with edge and elevation terms, the fitted curve
+    over edge clearance and elevation is the truth's within 0.1."""
+    rng = np.random.default_rng(fresh_seed)
+    n = 24000
+    truth = {
+        "b_max": 0.9, "d_plateau_m": 2.0, "sigma_d_m": 1.0, "alpha_plateau_rad": 0.3,
+        "sigma_alpha_rad": 0.3, "facing_limit_rad": math.radians(45), "edge_plateau_m": 0.18,
+        "sigma_edge_m": 0.07, "elevation_plateau_rad": 0.3, "sigma_elevation_rad": 0.3,
+    }  # fmt: skip
+    rows = {
+        "distance_m": rng.uniform(0.5, 3.0, n),
+        "off_axis_rad": rng.uniform(0, 0.5, n),
+        "facing_rad": rng.uniform(-0.6, 0.6, n),
+        "edge_m": rng.uniform(0.0, 0.8, n),
+        "elevation_rad": rng.uniform(-0.8, 0.8, n),
+    }
+    cols = [jnp.asarray(rows[k]) for k in ("distance_m", "off_axis_rad", "facing_rad")]
+    edge, el = jnp.asarray(rows["edge_m"]), jnp.asarray(rows["elevation_rad"])
+    p = np.asarray(cal.detection_model(truth, *cols, 0.5, 3.0, edge, el))
+    rows["detected"] = rng.random(n) < p
+    fit = cal.fit_profile(rows, 0.5, 3.0, steps=2500)
+    e, v = (jnp.asarray(x) for x in np.meshgrid(np.linspace(0, 0.8, 9), np.linspace(-0.8, 0.8, 9)))
+    one = jnp.ones_like(e)
+    args = (one * 1.5, one * 0.1, one * 0.0, 0.5, 3.0, e, v)
+    fitted = cal.detection_model(fit, *args)
+    true = cal.detection_model(truth, *args)
+    assert float(jnp.max(jnp.abs(fitted - true))) < 0.1, fit

@@ -21,14 +21,25 @@ from jaxsearch.robot.sources import CameraError, RGBDSource, StereoSource
 from jaxsearch.robot.stereo import StereoCalibration, middlebury_motorcycle
 
 CONFIG = StaticConfig(max_actions=8)
-PLACEMENT = 3
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("session") / "sim"
-    log, decisions = record_sim("office1", folder, 0, PLACEMENT, rendered_params(), CONFIG)
-    return folder, decisions
+def session(tmp_path_factory):
+    """(folder, decisions, placement): the session of the first placement of seed 0 in office1
+    whose 8 actions include a look and a move (the console test replays both kinds), whatever
+    the model's decisions."""
+    for placement in range(12):
+        folder = tmp_path_factory.mktemp("session") / "sim"
+        log, decisions = record_sim("office1", folder, 0, placement, rendered_params(), CONFIG)
+        kinds = {d["kind"] for d in SessionLog(folder).decisions()}
+        if {"look", "move"} <= kinds:
+            return folder, decisions, placement
+    raise AssertionError("no placement of seed 0 in office1 looks and moves within 8 actions")
+
+
+@pytest.fixture(scope="module")
+def recorded(session):
+    return session[:2]
 
 
 def test_session_folder_is_complete(recorded):
@@ -47,10 +58,10 @@ def test_session_folder_is_complete(recorded):
     assert log.meta["scene"] == "office1" and log.meta["start_position"] >= 0
 
 
-def test_session_decisions_equal_the_simulators(recorded):
+def test_session_decisions_equal_the_simulators(session):
     """The session (frames stored as 8-bit PNG and mm depth, perceived as stored) makes the
     decisions RenderedSearch.trace makes for the same draws: the same functions are used."""
-    _, decisions = recorded
+    _, decisions, placement = session
     params = rendered_params()
     search, _ = searcher_for("office1", CONFIG, params)
     draws = sim.draw_ids(
@@ -58,7 +69,7 @@ def test_session_decisions_equal_the_simulators(recorded):
         search.world,
         CONFIG,
         canonical_params(params),
-        np.array([PLACEMENT], np.int32),
+        np.array([placement], np.int32),
         search.candidates,
     )
     trace = search.trace(jax.tree.map(lambda x: x[0], draws), params)
@@ -105,11 +116,12 @@ def test_interrupted_and_corrupt_logs(recorded, tmp_path):
         SessionLog(tmp_path / "nothing").decisions()
 
 
-def test_cli_record_sim_replay_matches_every_decision(recorded, tmp_path):
-    folder, _ = recorded
+def test_cli_record_sim_replay_matches_every_decision(session, tmp_path):
+    folder, _, placement = session
     cli = [sys.executable, "-m", "jaxsearch.cli", "robot"]
     short = tmp_path / "short"
-    args = ["--scene", "office1", "--steps", "2", "--max-actions", "8", "--placement", "3"]
+    args = ["--scene", "office1", "--steps", "2", "--max-actions", "8"]
+    args += ["--placement", str(placement)]
     rec = subprocess.run(
         [*cli, "record-sim", *args, "--out", str(short)],
         capture_output=True,

@@ -9,6 +9,8 @@ from jaxsearch import geometry, reference, sensor
 from jaxsearch.config import DetectionProfile, Params
 
 FOV_H, FOV_V = math.radians(66), math.radians(50)
+ZERO1 = jnp.zeros(1)  # rise above the optical centre (m): no elevation
+Z4000 = jnp.zeros(4000)
 
 
 def test_plateau_gaussian_hand_values():
@@ -21,7 +23,7 @@ def test_detection_profile_hand_value():
     # 2.5 m away, 20 deg off axis (horizontal), in frustum, visible
     d, a = 2.5, math.radians(20)
     pt = jnp.array([[d * math.sin(a), 0.0, d * math.cos(a)]], jnp.float32)
-    b = float(sensor.detection_probability(pt, jnp.array([True]), prof, FOV_H, FOV_V)[0])
+    b = float(sensor.detection_probability(pt, jnp.array([True]), prof, FOV_H, FOV_V, ZERO1)[0])
     want = (
         0.95
         * math.exp(-0.5 * (1.0 / 1.5) ** 2)
@@ -38,11 +40,43 @@ def test_detection_profile_hand_value():
         assert (
             float(
                 sensor.detection_probability(
-                    jnp.array([p], jnp.float32), jnp.array([vis]), prof, FOV_H, FOV_V
+                    jnp.array([p], jnp.float32), jnp.array([vis]), prof, FOV_H, FOV_V, ZERO1
                 )[0]
             )
             == 0.0
         )
+
+
+def test_edge_and_elevation_terms_hand_values():
+    """A point 0.02 m inside the frame's right edge, 0.6 rad below the optical centre: the edge
+    term is g(-0.02; -0.08, 0.04), the elevation term g(0.6; 0.3, 0.2)."""
+    prof = DetectionProfile(
+        d_plateau_m=5.0, alpha_plateau_rad=1.5, edge_plateau_m=0.08, sigma_edge_m=0.04,
+        elevation_plateau_rad=0.3, sigma_elevation_rad=0.2,
+    )  # fmt: skip
+    h = FOV_H / 2
+    z = 2.0
+    x = (z * math.sin(h) - 0.02) / math.cos(h)  # clearance 0.02 m from the side plane
+    pt = jnp.array([[x, 0.0, z]], jnp.float32)
+    d = math.hypot(x, z)
+    rise = jnp.array([-d * math.sin(0.6)], jnp.float32)
+    b = float(sensor.detection_probability(pt, jnp.array([True]), prof, FOV_H, FOV_V, rise)[0])
+    want = 0.95 * math.exp(-0.5 * (0.06 / 0.04) ** 2) * math.exp(-0.5 * (0.3 / 0.2) ** 2)
+    assert math.isclose(b, want, rel_tol=1e-4)
+    clearance = float(geometry.edge_clearance(pt, FOV_H, FOV_V)[0])
+    assert math.isclose(clearance, 0.02, abs_tol=1e-5)
+
+
+def test_the_default_edge_and_elevation_terms_leave_b_unchanged(fresh_seed):
+    rng = np.random.default_rng(fresh_seed)
+    pts = jnp.asarray(rng.uniform(-3.5, 3.5, (4000, 3)), jnp.float32)
+    rise = jnp.asarray(rng.uniform(-3, 3, 4000), jnp.float32)
+    vis = jnp.ones(4000, bool)
+    prof = DetectionProfile()
+    flat = DetectionProfile(edge_plateau_m=0.0, elevation_plateau_rad=math.pi / 2)
+    a = sensor.detection_probability(pts, vis, prof, FOV_H, FOV_V, rise)
+    b = sensor.detection_probability(pts, vis, flat, FOV_H, FOV_V, jnp.zeros(4000))
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_detection_matches_reference_on_random_points(fresh_seed):
@@ -51,14 +85,21 @@ def test_detection_matches_reference_on_random_points(fresh_seed):
         b_max=float(rng.uniform(0.5, 1)),
         d_plateau_m=float(rng.uniform(0.5, 2)),
         sigma_d_m=float(rng.uniform(0.3, 2)),
+        edge_plateau_m=float(rng.uniform(0.0, 0.3)),
+        sigma_edge_m=float(rng.uniform(0.02, 0.2)),
+        elevation_plateau_rad=float(rng.uniform(0.1, 1.2)),
+        sigma_elevation_rad=float(rng.uniform(0.05, 0.5)),
     )
     pts = rng.uniform(-3.5, 3.5, (20000, 3)).astype(np.float32)
     pts[:, 2] = np.abs(pts[:, 2])  # mostly in front of the camera
+    rise = rng.uniform(-2.0, 2.0, 20000).astype(np.float32)
     vis = rng.random(20000) < 0.8
     got = np.asarray(
-        sensor.detection_probability(jnp.asarray(pts), jnp.asarray(vis), prof, FOV_H, FOV_V)
+        sensor.detection_probability(
+            jnp.asarray(pts), jnp.asarray(vis), prof, FOV_H, FOV_V, jnp.asarray(rise)
+        )
     )
-    want = reference.detection(pts.astype(np.float64), vis, prof, FOV_H, FOV_V)
+    want = reference.detection(pts.astype(np.float64), vis, prof, FOV_H, FOV_V, rise)
     assert np.mean((got > 0) != (want > 0)) < 1e-3
     both = (got > 0) & (want > 0)
     np.testing.assert_allclose(got[both], want[both], rtol=1e-4)
@@ -74,12 +115,12 @@ def test_soft_detection_tends_to_hard_away_from_edges(fresh_seed):
     margin = np.minimum.reduce([np.abs(m_h), np.abs(m_v), np.abs(d - 0.5), np.abs(d - 3.0)])
     far = margin > 0.05
     hard = np.asarray(
-        sensor.detection_probability(coords, jnp.ones(4000, bool), prof, FOV_H, FOV_V)
+        sensor.detection_probability(coords, jnp.ones(4000, bool), prof, FOV_H, FOV_V, Z4000)
     )
     errs = []
     for s in (10.0, 100.0, 1000.0):
         soft = np.asarray(
-            sensor.detection_probability_soft(coords, jnp.ones(4000), prof, FOV_H, FOV_V, s)
+            sensor.detection_probability_soft(coords, jnp.ones(4000), prof, FOV_H, FOV_V, s, Z4000)
         )
         errs.append(np.abs(soft - hard)[far].max())
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-6
@@ -94,7 +135,9 @@ def test_soft_detection_gradients_reach_view_and_model_parameters():
         coords = geometry.camera_coordinates(pts, jnp.zeros(3), axes)
         p = DetectionProfile(b_max=b_max)
         return jnp.sum(
-            sensor.detection_probability_soft(coords, jnp.ones(3), p, FOV_H, FOV_V, 20.0)
+            sensor.detection_probability_soft(
+                coords, jnp.ones(3), p, FOV_H, FOV_V, 20.0, jnp.zeros(3)
+            )
         )
 
     g_pan, g_b = jax.grad(prob, argnums=(0, 1))(jnp.float32(0.2), jnp.float32(prof.b_max))

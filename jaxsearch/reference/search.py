@@ -72,9 +72,15 @@ def _g(x: np.ndarray, x0: float, sigma: float) -> np.ndarray:
 
 
 def detection(
-    cam_coords: np.ndarray, visible: np.ndarray, prof: DetectionProfile, fov_h: float, fov_v: float
+    cam_coords: np.ndarray,
+    visible: np.ndarray,
+    prof: DetectionProfile,
+    fov_h: float,
+    fov_v: float,
+    rise_m: np.ndarray,
 ) -> np.ndarray:
-    """Hard b for camera-frame points f64[N, 3] (see jaxsearch.sensor for the profile)."""
+    """Hard b for camera-frame points f64[N, 3] lying ``rise_m`` (f64[N], m) above the optical
+    centre (see jaxsearch.sensor for the profile)."""
     x, y, z = cam_coords[:, 0], cam_coords[:, 1], cam_coords[:, 2]
     d = np.sqrt(x * x + y * y + z * z)
     alpha = np.arctan2(np.sqrt(x * x + y * y), z)
@@ -82,8 +88,18 @@ def detection(
         (z > 0) & (np.abs(x) <= math.tan(fov_h / 2) * z) & (np.abs(y) <= math.tan(fov_v / 2) * z)
     )
     inside = frustum & (d >= float(prof.d_min_m)) & (d <= float(prof.d_max_m)) & visible
+    # clearance inside the nearest side plane of the frustum (m), and the elevation (rad)
+    edge = np.minimum(
+        z * math.sin(fov_h / 2) - np.abs(x) * math.cos(fov_h / 2),
+        z * math.sin(fov_v / 2) - np.abs(y) * math.cos(fov_v / 2),
+    )
+    elevation = np.arcsin(np.clip(np.asarray(rise_m) / np.maximum(d, 1e-9), -1.0, 1.0))
     b = float(prof.b_max) * _g(d, float(prof.d_plateau_m), float(prof.sigma_d_m))
     b = b * _g(alpha, float(prof.alpha_plateau_rad), float(prof.sigma_alpha_rad))
+    b = b * _g(-edge, -float(prof.edge_plateau_m), float(prof.sigma_edge_m))
+    b = b * _g(
+        np.abs(elevation), float(prof.elevation_plateau_rad), float(prof.sigma_elevation_rad)
+    )
     return np.where(inside, np.maximum(b, 1e-30), 0.0)
 
 
@@ -171,8 +187,9 @@ class ReferenceSearch:
             rows = []
             for pan, tilt in self.angles:
                 coords = (self.centers - cam) @ camera_axes(self.yaw[j], pan, tilt).T
+                rise = self.centers[:, 2] - cam[2]
                 rows.append(
-                    detection(coords, vis, params.model, config.fov_h_rad, config.fov_v_rad)
+                    detection(coords, vis, params.model, config.fov_h_rad, config.fov_v_rad, rise)
                 )
             self.b.append(np.stack(rows))
         self.inside = [(bj > 0).astype(np.float64) for bj in self.b]
@@ -186,7 +203,8 @@ class ReferenceSearch:
         coords = ((target - cam) @ camera_axes(self.yaw[position], pan, tilt).T)[None, :]
         vis = np.array([self.visible[position][target_index]])
         cfg, prm = self.config, self.params
-        b = detection(coords, vis, prm.truth, cfg.fov_h_rad, cfg.fov_v_rad)[0]
+        rise = np.array([target[2] - cam[2]])
+        b = detection(coords, vis, prm.truth, cfg.fov_h_rad, cfg.fov_v_rad, rise)[0]
         return b if faces(target, target_yaw, cam, float(prm.facing_limit_rad)) else 0.0
 
     def findable(self, target_index: int, target_yaw: float) -> bool:

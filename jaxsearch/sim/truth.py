@@ -37,7 +37,9 @@ def true_detection(
     axes = geometry.camera_axes(world.position_yaw[position], pan, tilt)  # (..., 3, 3)
     coords = jnp.einsum("...ij,j->...i", axes, target - cam, precision=jax.lax.Precision.HIGHEST)
     seen = jnp.broadcast_to(world.visible[position, target_index], coords.shape[:-1])
-    b = sensor.detection_probability(coords, seen, params.truth, config.fov_h_rad, config.fov_v_rad)
+    rise = jnp.broadcast_to(target[2] - cam[2], seen.shape)
+    fov_h, fov_v = config.fov_h_rad, config.fov_v_rad
+    b = sensor.detection_probability(coords, seen, params.truth, fov_h, fov_v, rise)
     faces = sensor.faces_camera(target, target_yaw, cam, params.facing_limit_rad)
     return jnp.where(faces, b, 0.0)
 
