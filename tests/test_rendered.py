@@ -56,12 +56,18 @@ def test_rendered_episodes_follow_the_abstract_planner_until_a_detection(search,
 
 
 def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
+    """Every found episode's re-rendered last look detects; it is on the target unless the
+    search recorded a false alarm, which is rare (about 1% of found episodes in office1:
+    docs/rendered.md; at most 2 of the found here, a chance below 1e-3 at a rate of 2%)."""
     _, _, rendered = run
-    verdict, on_target = search.last_look(rendered)  # on target when found: no false alarm
+    verdict, on_target = search.last_look(rendered)
     found = np.nonzero(np.asarray(rendered.found))[0]
     assert found.size >= 1  # about 40% are found in 14 looks: all 16 missing is ~1e-4
-    assert np.asarray(verdict.detected)[found].all() and np.asarray(on_target)[found].all()
-    for i in found:
+    assert np.asarray(verdict.detected)[found].all()
+    false_alarm = np.asarray(search.false_alarms(rendered))[found]
+    np.testing.assert_array_equal(np.asarray(on_target)[found], ~false_alarm)
+    assert false_alarm.sum() <= 2
+    for i in found[~false_alarm]:
         look = int(rendered.actions[i]) - 1
         centre = np.asarray(search.world.admissible_centers[rendered.target_index[i]])
         cam = np.asarray(search.world.positions[rendered.position_log[i, look]])
