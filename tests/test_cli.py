@@ -226,6 +226,16 @@ def test_the_parsers_defaults_and_choices_are_the_librarys():
     assert spec.SALIENCY_RULES[0] == config.StaticConfig().saliency_rule
     with pytest.raises(config.ConfigError, match="placement"):
         config.StaticConfig(placement="anywhere")
+    import inspect
+
+    from jaxsearch.cli import build_parser
+    from jaxsearch.table1 import run_table1
+
+    table1 = build_parser().parse_args(["table1"])  # the README's main job: the study protocol
+    api = inspect.signature(run_table1).parameters
+    assert table1.placement == api["placement"].default == "study" and table1.episodes == 8
+    for name in ("support", "projection", "saliency_rule", "seed", "kappa", "max_actions"):
+        assert getattr(table1, name) == api[name].default, name
 
 
 @pytest.mark.parametrize(
