@@ -12,7 +12,7 @@ import pytest
 from jaxsearch import disk_cache
 from jaxsearch.config import StaticConfig
 from jaxsearch.scene_world import build_world
-from jaxsearch.scenes import random_office
+from jaxsearch.scenes.generate import office_with_target
 
 
 @pytest.fixture
@@ -28,7 +28,7 @@ def _boom():
 
 def test_a_cached_world_equals_one_built_without_the_cache(cache, fresh_seed):
     config = StaticConfig(voxel_size_m=0.1)
-    spec = random_office(fresh_seed % 10_000, (3.0, 3.0))
+    spec, _ = office_with_target(fresh_seed % 10_000, (3.0, 3.0), config)  # a valid layout
     disk_cache.disable()
     plain = build_world(spec, config)
     disk_cache.enable(cache)
@@ -90,7 +90,8 @@ def test_cached_compact_view_tables_equal_the_built_ones(cache, fresh_seed):
 
     config = StaticConfig(voxel_size_m=0.1)
     disk_cache.disable()
-    world = build_world(random_office(fresh_seed % 10_000, (3.0, 3.0)), config)
+    spec, _ = office_with_target(fresh_seed % 10_000, (3.0, 3.0), config)
+    world = build_world(spec, config)
     profile = rendered_params().model
     plain = planner.build_sparse_view_tables(world, config, profile)
     disk_cache.enable(cache)
