@@ -7,12 +7,11 @@ computation; with the cache off (the default for Python callers until :func:`ena
 computes.
 
 An entry's key is a SHA-256 of everything its value depends on: the caller's inputs (array
-bytes, shapes and dtypes, scalars), the jaxsearch source code (every ``.py`` file of the
-package, so an edited checkout never reads an entry of other code), the JAX version and the
-backend.  A hit therefore returns exactly the array the computation would (a test checks it);
-an entry that cannot be read (torn, foreign) is recomputed and rewritten, and a cache folder
-that cannot be written is skipped.  Entries are written atomically (a temporary file, then a
-rename).
+bytes, shapes and dtypes, scalars), the package's files (its code, data and scenes, so an
+edited checkout never reads an entry of other code), the JAX version and the backend.  A hit
+therefore returns exactly the array the computation would (a test checks it); an entry that
+cannot be read (torn, foreign) is recomputed and rewritten, and a cache folder that cannot be
+written is skipped.  Entries are written atomically (a temporary file, then a rename).
 """
 
 from __future__ import annotations
@@ -21,6 +20,7 @@ import functools
 import hashlib
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -107,31 +107,21 @@ def cached(name: str, inputs, compute: Callable[[], np.ndarray]) -> np.ndarray:
     """``compute()`` (a NumPy array), or the array an earlier call with the same ``name`` and
     ``inputs`` stored, when the cache is on (:func:`enable`).  ``inputs`` must hold everything
     ``compute`` depends on besides the package's code."""
-    path = entry_path("arrays", key_of(name, inputs), ".npy")
-    if path is None:
-        return np.asarray(compute())
-    try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError):
-        pass  # no entry yet, or one that cannot be read: compute it again
-    value = np.asarray(compute())
-    store(path, lambda f: np.save(f, value, allow_pickle=False))
-    return value
+    return cached_arrays(name, inputs, lambda: {"value": compute()})["value"]
 
 
 def cached_arrays(
     name: str, inputs, compute: Callable[[], dict[str, np.ndarray]]
 ) -> dict[str, np.ndarray]:
-    """:func:`cached` for a computation that gives several named arrays (kept as one ``.npz``
-    entry)."""
+    """:func:`cached` for a computation that gives several named arrays (one ``.npz`` entry)."""
     path = entry_path("arrays", key_of(name, inputs), ".npz")
     if path is None:
         return {k: np.asarray(v) for k, v in compute().items()}
     try:
         with np.load(path, allow_pickle=False) as f:
             return {k: f[k] for k in f.files}
-    except (OSError, ValueError, EOFError, KeyError):
-        pass  # no entry yet, or one that cannot be read: compute it again
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        pass  # no entry yet, or one that cannot be read (torn, foreign): compute it again
     value = {k: np.asarray(v) for k, v in compute().items()}
     store(path, lambda f: np.savez(f, **value))
     return value

@@ -34,7 +34,7 @@ def test_a_cached_world_equals_one_built_without_the_cache(cache, fresh_seed):
     disk_cache.enable(cache)
     first = build_world(spec, config)  # computes and stores
     entries = list((cache / "arrays").iterdir())
-    assert [e.suffix for e in entries] == [".npy"]
+    assert [e.suffix for e in entries] == [".npz"]
     again = build_world(spec, config)  # reads the entry
     for w in (first, again):
         for name in ("visible", "admissible_index", "positions", "travel_distance_m"):
