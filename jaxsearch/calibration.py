@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsearch import geometry
 from jaxsearch.config import DetectionProfile, Params
 from jaxsearch.recognizer import TARGET_EDGE_M, Recognizer, RecognizerConfig
 
@@ -144,13 +145,9 @@ def sample_conditions(
         out["off_axis_rad"].append(math.acos(np.clip(ray_cam[2], -1, 1)))
         out["facing_rad"].append(facing)
         out["elevation_rad"].append(math.atan2(target[2] - cam[2], horiz))
-        c = d * ray_cam  # camera frame: right, up, forward
-        out["edge_m"].append(
-            min(
-                c[2] * math.sin(fov_h / 2) - abs(c[0]) * math.cos(fov_h / 2),
-                c[2] * math.sin(fov_v / 2) - abs(c[1]) * math.cos(fov_v / 2),
-            )
-        )
+        out["edge_m"].append(d * ray_cam)  # camera frame (right, up, forward): edge below
+    cam_coords = jnp.asarray(np.asarray(out["edge_m"], np.float32).reshape(-1, 3))
+    out["edge_m"] = np.asarray(geometry.edge_clearance(cam_coords, fov_h, fov_v))
     return Conditions(**{k: np.asarray(v, np.float32) for k, v in out.items()})
 
 
