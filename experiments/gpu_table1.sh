@@ -4,9 +4,9 @@
 # PART (each resumes what WORK_DIR already holds, so a later call continues a cut one):
 #   paperlike   office4-9, 500 placements each (3000 per condition)  -> results/table1-paperlike
 #   study       office1-3, 1000 placements each (3000 per condition) -> results/table1-study
-#   ablate-support | ablate-projection | ablate-saliency
+#   ablate-support | ablate-projection | ablate-saliency | ablate-edges | ablate-basis
 #               office4-9, 100 placements each, one fix switched off (support admissible,
-#               projection point, saliency rule product)
+#               projection point, saliency rule product, frame edges ignored, AIM basis 21px)
 # Every part stops at the shared deadline (SECONDS from the start); each part's folder is packed
 # into OUT_DIR/NAME.tgz (its chunks too when it is unfinished, to resume from them).
 set -uo pipefail
@@ -23,6 +23,8 @@ for part in "$@"; do
   ablate-support) scenes=(paperlike) n=100 chunk=100 extra=(--support admissible) ;;
   ablate-projection) scenes=(paperlike) n=100 chunk=100 extra=(--projection point) ;;
   ablate-saliency) scenes=(paperlike) n=100 chunk=100 extra=(--saliency-rule product) ;;
+  ablate-edges) scenes=(paperlike) n=100 chunk=100 extra=(--frame-edges ignored) ;;
+  ablate-basis) scenes=(paperlike) n=100 chunk=100 extra=(--aim-basis 21px) ;;
   *) echo "unknown part $part"; exit 2 ;;
   esac
   left=$((deadline - $(date +%s)))

@@ -16,6 +16,7 @@ Outputs in DIR: ``episodes.parquet`` (one row per episode and condition), ``summ
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ from jaxsearch.attention import AttentionConfig
 from jaxsearch.config import (
     AttentionParams,
     ConfigError,
+    DetectionProfile,
     ExecOptions,
     Params,
     StaticConfig,
@@ -49,6 +51,28 @@ SCENE_SETS = {
 }
 """Names of sets of built-in scenes that ``scenes`` may give: the three offices of growing size,
 and the six paper-like ones (4 x 4 to 5 x 5 m, :mod:`jaxsearch.scenes.make_builtin`)."""
+
+
+FRAME_EDGES = ("fitted", "ignored")
+"""How the model's b treats the frame's edges and the elevation (``run_table1(frame_edges=)``):
+"fitted" the calibrated edge and elevation terms (the default), "ignored" those terms at their
+neutral values, b trusted up to the frame's edges at any elevation (the model before issue 24
+item 4; for ablations).  Only the model changes: the truth, which places the targets, keeps
+the calibrated profile."""
+
+EDGE_FIELDS = ("edge_plateau_m", "sigma_edge_m", "elevation_plateau_rad", "sigma_elevation_rad")
+
+
+def model_frame_edges(params: Params, frame_edges: str) -> Params:
+    """``params`` whose model b has its frame-edge and elevation terms as :data:`FRAME_EDGES`
+    says."""
+    if frame_edges not in FRAME_EDGES:
+        raise ConfigError(f"frame_edges = {frame_edges!r}; allowed {FRAME_EDGES}")
+    if frame_edges == "fitted":
+        return params
+    neutral = DetectionProfile()
+    edges = {f: getattr(neutral, f) for f in EDGE_FIELDS}
+    return params.replace(model=dataclasses.replace(params.model, **edges))
 
 
 def expand_scenes(scenes) -> tuple[str, ...]:
@@ -79,6 +103,8 @@ def run_table1(
     support: str = "target",
     projection: str = "surface",
     saliency_rule: str = "max",
+    aim_basis: str = "9px",
+    frame_edges: str = "fitted",
     resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
@@ -91,9 +117,10 @@ def run_table1(
     ``placement`` is ``StaticConfig.placement``: "study" (default, the paper-like
     protocol: targets on furniture tops and the floor near walls, turned to the room),
     "findable" or "uniform"; recorded with the config in the fingerprint and the summary.
-    ``support`` (``RenderedSearch``), ``projection`` (``AttentionConfig``) and
-    ``saliency_rule`` (``StaticConfig``) switch the model's fixes off one at a time for
-    ablations; all three are recorded too.
+    ``support`` (``RenderedSearch``), ``projection`` and ``aim_basis`` (``AttentionConfig``
+    ``projection`` and ``basis``) and ``saliency_rule`` (``StaticConfig``) switch the model's
+    fixes off one at a time for ablations, as does ``frame_edges`` (:data:`FRAME_EDGES`); all
+    five are recorded too.
     """
     scenes = expand_scenes(scenes)
     from jaxsearch.calibration import rendered_params
@@ -120,12 +147,16 @@ def run_table1(
         placement=placement,
         saliency_rule=saliency_rule,
     )
-    variant = {"support": support, "attention_config": {"projection": projection}}
+    variant = {
+        "support": support,
+        "attention_config": {"projection": projection, "basis": aim_basis},
+        "frame_edges": frame_edges,
+    }
     if support not in SUPPORTS:
         raise ConfigError(f"support = {support!r}; allowed {SUPPORTS}")
-    attention = AttentionConfig(projection=projection)  # its check names the field
+    attention = AttentionConfig(projection=projection, basis=aim_basis)  # checks name fields
     options = ExecOptions(slots=chunk)
-    base = rendered_params().replace(theta_move=theta_move)
+    base = model_frame_edges(rendered_params().replace(theta_move=theta_move), frame_edges)
     fingerprint = {
         "experiment": "table1",
         "version": results.package_version(),

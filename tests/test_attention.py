@@ -23,7 +23,13 @@ from jaxsearch.attention import (
 )
 from jaxsearch.attention import aim as aim_mod
 from jaxsearch.attention import backprojection as bp
-from jaxsearch.attention.basis import BasisSpec, learn_basis, load_basis, sample_patches
+from jaxsearch.attention.basis import (
+    BasisSpec,
+    basis_path,
+    learn_basis,
+    load_basis,
+    sample_patches,
+)
 from jaxsearch.config import AttentionParams, ConfigError, StaticConfig
 from jaxsearch.frame import Frame, frame_points
 from jaxsearch.geometry import camera_axes
@@ -80,15 +86,38 @@ def test_aim_matches_the_numpy_reference_on_a_real_photo_crop(rng):
     assert close.mean() > 0.98 and np.median(np.abs(got - want)) < 1e-4 * np.abs(want).max()
 
 
-@pytest.mark.parametrize("kind", search_arrays.KINDS)
-def test_singletons_pop_out_in_at_least_95_percent_of_arrays(kind, rng):
-    arrays = [search_arrays.search_array(rng, kind) for _ in range(60)]
-    maps = np.asarray(aim_saliency(np.stack([a[0] for a in arrays])))
-    hits = [
-        search_arrays.nearest_item(centres, *np.unravel_index(m.argmax(), m.shape)) == single
-        for m, (_, centres, single) in zip(maps, arrays, strict=True)
-    ]
-    assert np.mean(hits) >= 0.95
+def _pop_out_rate(arrays) -> float:
+    """The share of arrays (image, item centres, singleton) whose AIM maximum is nearest the
+    singleton."""
+    hits = []
+    for img, centres, single in arrays:
+        m = np.asarray(aim_saliency(img))
+        hits.append(
+            search_arrays.nearest_item(centres, *np.unravel_index(m.argmax(), m.shape)) == single
+        )
+    return float(np.mean(hits))
+
+
+_POP_OUT_FAMILIES = {
+    # family: (make one array from rng, the least share of hits); issue 24 item 7: orientation
+    # at least 95% in every family, colour 100% (1000 of 1000 in a one-off run, seed 99)
+    "colour": (lambda rng: search_arrays.search_array(rng, "colour"), 1.0),
+    "orientation": (lambda rng: search_arrays.search_array(rng, "orientation"), 0.95),
+    "colour near the complement": (
+        lambda rng: search_arrays.search_array(rng, "colour", near_complementary=True),
+        0.95,
+    ),
+    "dense cardinal": (lambda rng: search_arrays.dense_orientation_array(rng, False), 0.95),
+    "dense diagonal": (lambda rng: search_arrays.dense_orientation_array(rng, True), 0.95),
+}
+
+
+@pytest.mark.parametrize("family", list(_POP_OUT_FAMILIES))
+def test_singletons_pop_out_with_the_shipped_basis(family, rng):
+    """AIM's maximum lands on the singleton of fresh search arrays: every colour singleton, and
+    at least 95% of the orientation singletons, dense grids of bars included (60 arrays)."""
+    make, least = _POP_OUT_FAMILIES[family]
+    assert _pop_out_rate([make(rng) for _ in range(60)]) >= least
 
 
 def test_aim_runs_on_real_photographs_batched_and_single():
@@ -130,7 +159,7 @@ def test_aim_compiles_once_for_new_images(rng):
         (np.zeros((30, 40, 4)), "shape"),
         (np.full((30, 40, 3), 2.0), r"\[0, 1\]"),
         (np.full((30, 40, 3), np.nan), "finite"),
-        (np.zeros((5, 40, 3)), "at least"),
+        (np.zeros((3, 40, 3)), "at least"),  # the 9 x 9 filters need 5 rows
     ],
 )
 def test_aim_rejects_bad_images(bad, match):
@@ -161,9 +190,10 @@ def test_a_small_basis_learned_afresh_unmixes_its_patches():
     assert np.all(peak > 0)
 
 
-@pytest.mark.slow  # about 50 s: FastICA on 20 000 patches of 21 x 21 x 3
-def test_shipped_basis_is_what_its_metadata_says_and_relearning_reproduces_it():
-    filters, meta = load_basis()
+@pytest.mark.slow  # FastICA on 20 000 patches: about 10 s at 9 x 9 x 3, 50 s at 21 x 21 x 3
+@pytest.mark.parametrize("name", ["9px", "21px"])
+def test_shipped_basis_is_what_its_metadata_says_and_relearning_reproduces_it(name):
+    filters, meta = load_basis(basis_path(name))
     assert list(filters.shape) == meta["shape"] and meta["variance_explained"] >= 0.95
     spec = BasisSpec(
         patch_px=meta["patch_px"],
@@ -184,6 +214,20 @@ def test_shipped_basis_is_what_its_metadata_says_and_relearning_reproduces_it():
         @ (b / np.linalg.norm(b, axis=1, keepdims=True)).T
     )
     assert np.all(corr.max(axis=1) > 0.99)  # every shipped filter is found again
+
+
+def test_the_attention_config_picks_a_shipped_basis():
+    """AttentionConfig.basis selects the bank the pipeline correlates with: the default 9 x 9 px
+    bank, or the 21 x 21 px one before it (ablations); an unknown name is a one-line error."""
+    template = np.full((8, 8, 3), 0.5, np.float32)
+    assert Attention(template).filters.shape == load_basis()[0].shape
+    old = Attention(template, AttentionConfig(basis="21px")).filters
+    assert old.shape == (32, 21, 21, 3)
+    assert np.array_equal(np.asarray(old), load_basis(basis_path("21px"))[0])
+    with pytest.raises(ConfigError, match="AttentionConfig.basis"):
+        AttentionConfig(basis="7px")
+    with pytest.raises(ValueError, match="basis"):
+        basis_path("7px")
 
 
 # ---------------------------------------------------------------- backprojection

@@ -221,6 +221,12 @@ def test_the_parsers_defaults_and_choices_are_the_librarys():
     from jaxsearch.rendered import SUPPORTS
 
     assert spec.SUPPORTS == SUPPORTS and spec.PROJECTIONS == PROJECTIONS
+    from jaxsearch.attention import BASES
+
+    assert spec.AIM_BASES == tuple(BASES) and spec.AIM_BASES[0] == AttentionConfig().basis
+    from jaxsearch.table1 import FRAME_EDGES
+
+    assert spec.FRAME_EDGES == FRAME_EDGES
     assert spec.SALIENCY_RULES == config.SALIENCY_RULES
     assert spec.PROJECTIONS[0] == AttentionConfig().projection
     assert spec.SALIENCY_RULES[0] == config.StaticConfig().saliency_rule

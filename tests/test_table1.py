@@ -162,17 +162,29 @@ def test_model_variants_are_switched_and_recorded(tmp_path):
     """The ablation switches reach the search (the belief on every admissible voxel: more
     voxels than the target-fitting ones) and are recorded in summary.json; a bad one is a
     one-line error naming it."""
-    from jaxsearch.config import ConfigError
-    from jaxsearch.table1 import run_table1
+    from jaxsearch.calibration import rendered_params
+    from jaxsearch.config import ConfigError, DetectionProfile
+    from jaxsearch.table1 import EDGE_FIELDS, run_table1
 
     out = tmp_path / "variants"
     run_table1(out, 2, ("office4",), chunk=2, max_actions=3, support="admissible",
-               projection="point", saliency_rule="product", progress=False)  # fmt: skip
+               projection="point", saliency_rule="product", aim_basis="21px",
+               frame_edges="ignored", progress=False)  # fmt: skip
     run = json.loads((out / "summary.json").read_text())["run"]
     assert run["support"] == "admissible"
-    assert run["attention_config"] == {"projection": "point"}
+    assert run["attention_config"] == {"projection": "point", "basis": "21px"}
     assert run["config"]["saliency_rule"] == "product"
+    assert run["frame_edges"] == "ignored"
+    neutral, fitted = DetectionProfile(), rendered_params()
+    for f in EDGE_FIELDS:  # the model's b ignores the edges; the truth keeps its fit
+        assert run["params"]["model"][f] == pytest.approx(getattr(neutral, f))
+        assert run["params"]["truth"][f] == pytest.approx(getattr(fitted.truth, f))
+    assert fitted.model.edge_plateau_m != neutral.edge_plateau_m
     with pytest.raises(ConfigError, match="support"):
         run_table1(tmp_path / "bad", 2, ("office4",), support="everywhere", progress=False)
     with pytest.raises(ConfigError, match="AttentionConfig.projection"):
         run_table1(tmp_path / "bad", 2, ("office4",), projection="ray", progress=False)
+    with pytest.raises(ConfigError, match="AttentionConfig.basis"):
+        run_table1(tmp_path / "bad", 2, ("office4",), aim_basis="7px", progress=False)
+    with pytest.raises(ConfigError, match="frame_edges"):
+        run_table1(tmp_path / "bad", 2, ("office4",), frame_edges="soft", progress=False)

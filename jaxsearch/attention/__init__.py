@@ -23,7 +23,7 @@ from jaxsearch.attention import aim as _aim
 from jaxsearch.attention import backprojection as _bp
 from jaxsearch.attention.aim import aim_saliency
 from jaxsearch.attention.backprojection import backproject, target_histogram
-from jaxsearch.attention.basis import load_basis
+from jaxsearch.attention.basis import BASES, basis_path, load_basis
 from jaxsearch.attention.fusion import fuse
 from jaxsearch.attention.projection import pixel_voxels, voxel_saliency
 from jaxsearch.config import AttentionParams, ConfigError, Params, StaticConfig
@@ -53,6 +53,9 @@ class AttentionConfig:
             :mod:`jaxsearch.attention.projection`.
         target_half_m: the target's half edge (m) for the "surface" rule (default the rendered
             cube's, 0.15 m).
+        basis: the shipped AIM filter bank (:data:`jaxsearch.attention.basis.BASES`): "9px"
+            (default, 12 filters of 9 x 9 px) or "21px" (32 of 21 x 21 px, the bank before
+            issue 24 item 7; for ablations).  ``Attention(filters=...)`` overrides it.
     """
 
     aim_bins: int = _aim.DEFAULT_BINS
@@ -62,6 +65,7 @@ class AttentionConfig:
     aim_histogram: str = "auto"
     projection: str = "surface"
     target_half_m: float = TARGET_EDGE_M / 2
+    basis: str = "9px"
 
     def __post_init__(self) -> None:
         if self.projection not in PROJECTIONS:
@@ -80,6 +84,8 @@ class AttentionConfig:
             )
         if not (isinstance(self.hb_bins, int) and 2 <= self.hb_bins <= 64):
             raise ConfigError(f"AttentionConfig.hb_bins = {self.hb_bins!r}; allowed [2, 64]")
+        if self.basis not in BASES:
+            raise ConfigError(f"AttentionConfig.basis = {self.basis!r}; allowed {tuple(BASES)}")
         if self.aim_histogram not in _aim.HISTOGRAMS:
             raise ConfigError(
                 f"AttentionConfig.aim_histogram = {self.aim_histogram!r}; allowed {_aim.HISTOGRAMS}"
@@ -111,7 +117,8 @@ class Attention:
         template: f32[h, w, 3] RGB in [0, 1] (or uint8) image of the target, roughly centred,
             with some background around it (EM separates them).
         config: static settings.
-        filters: the AIM filter bank f32[K, P, P, 3] (default: the shipped ICA basis).
+        filters: the AIM filter bank f32[K, P, P, 3] (default: the shipped bank
+            ``config.basis``).
     """
 
     def __init__(self, template, config: AttentionConfig | None = None, filters=None):
@@ -124,7 +131,9 @@ class Attention:
             raise ValueError(f"template has shape {shape}; expected (h, w, 3) with h, w >= 4")
         _aim.check_unit_range("template", template)
         self.template = jnp.asarray(template, jnp.float32)
-        self.filters = jnp.asarray(load_basis()[0] if filters is None else filters, jnp.float32)
+        if filters is None:
+            filters = load_basis(basis_path(self.config.basis))[0]
+        self.filters = jnp.asarray(filters, jnp.float32)
         self.histogram = target_histogram(self.template, self.config.hb_bins)
 
     def maps(self, rgb: jax.Array, params: AttentionParams) -> Maps:
@@ -183,6 +192,7 @@ def look_saliency(
 __all__ = [
     "Attention",
     "AttentionConfig",
+    "BASES",
     "AttentionParams",
     "Maps",
     "PROJECTIONS",

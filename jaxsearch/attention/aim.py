@@ -13,9 +13,9 @@ For an image I (f32[H, W, 3], RGB in [0, 1]):
 
 Bins: 64 by default.  A 160 x 120 frame has 19 200 responses per filter, about 300 per bin on
 average, so the estimate of a common response is stable while a rare one (a few hundred pixels
-of a singleton) still falls in a bin of its own.  In a one-off exploration (not a test) 32, 64
-and 128 bins all gave orientation pop-out of 98% or more, while colour pop-out on
-near-complementary hues rose with the bin count (89%, 92%, 95%).  The tests check only the
+of a singleton) still falls in a bin of its own.  The shipped basis (12 filters of 9 x 9 px)
+puts the maximum on colour and orientation singletons of synthetic search arrays in 100% of
+200 per family (docs/attention.md; ``python experiments/aim_popout.py``); the tests check the
 default.  The map is in nats (not normalized);
 :func:`jaxsearch.attention.fusion.normalize` maps it to [0, 1].
 """

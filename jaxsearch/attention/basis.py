@@ -1,17 +1,21 @@
 """The ICA filter bank of AIM, learned by this project from real photographs.
 
-:func:`learn_basis` samples RGB patches (default 21 x 21 x 3, as in Bruce & Tsotsos' AIM) at
-uniform random places in the colour photographs that scikit-image ships (astronaut, chelsea,
-coffee, rocket; each downsampled by 2 so that a patch holds more than texture), keeps the
-principal components that explain 95% of the patch variance, and runs FastICA (scikit-learn)
-on them.  The rows of the unmixing matrix are the filters: the response of filter k to a patch
-x is ``filters[k] . (x - mean)``.
+:func:`learn_basis` samples RGB patches (default 9 x 9 x 3: about 6% of a 160 px frame's
+width, as Bruce & Tsotsos' 21 px patches are of their halved photos) at uniform random places in
+the colour photographs that scikit-image ships (astronaut, chelsea, coffee, rocket; each shrunk
+by 3, to about a rendered frame's size), keeps the principal components that explain 95% of
+the patch variance, and runs FastICA (scikit-learn) on them.  docs/attention.md says why this
+basis ships (it pops out orientation in dense arrays; 21 px patches did not).  The rows of
+the unmixing matrix are the filters: the response of filter k to a patch x is
+``filters[k] . (x - mean)``.
 
 The learned bank ships as ``jaxsearch/data/aim_basis.npy`` (f32[K, P, P, 3]) with its metadata
 in ``aim_basis.json`` (patch size, variance kept, images, patch count, seed, versions);
-:func:`load_basis` reads it.  Re-learn it with::
+:func:`load_basis` reads it.  The bank before (32 filters of 21 x 21 px from photos halved)
+ships too, as ``aim_basis_21px``, for ablations (:data:`BASES`).  Re-learn them with::
 
     python -m jaxsearch.attention.basis --out jaxsearch/data
+    python -m jaxsearch.attention.basis --patch 21 --downsample 2 --name aim_basis_21px
 
 Learning needs the ``basis`` extra (scikit-image, scikit-learn); loading needs only NumPy.
 """
@@ -29,6 +33,9 @@ import numpy as np
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 BASIS_NAME = "aim_basis"
+BASES = {"9px": BASIS_NAME, "21px": "aim_basis_21px"}
+"""The shipped banks by name (``AttentionConfig.basis``; files in :data:`DATA_DIR`); the first
+is the default.  "21px" is the bank before issue 24 item 7, kept for ablations."""
 PHOTOS = ("astronaut", "chelsea", "coffee", "rocket")
 
 
@@ -46,10 +53,10 @@ class BasisSpec:
         max_iter, tol: FastICA's iteration bound and tolerance.
     """
 
-    patch_px: int = 21
+    patch_px: int = 9
     variance_kept: float = 0.95
     photos: tuple[str, ...] = PHOTOS
-    downsample: int = 2
+    downsample: int = 3
     patches_per_photo: int = 5000
     seed: int = 0
     max_iter: int = 1000
@@ -133,8 +140,10 @@ def learn_basis(spec: BasisSpec | None = None) -> tuple[np.ndarray, dict]:
     return filters.reshape(k, p, p, 3).astype(np.float32), meta
 
 
-def save_basis(filters: np.ndarray, meta: dict, out_dir: str | os.PathLike) -> Path:
-    """Write ``aim_basis.npy`` and ``aim_basis.json`` into ``out_dir`` (atomically)."""
+def save_basis(
+    filters: np.ndarray, meta: dict, out_dir: str | os.PathLike, name: str = BASIS_NAME
+) -> Path:
+    """Write ``NAME.npy`` and ``NAME.json`` into ``out_dir`` (atomically)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for suffix, write in (
@@ -145,12 +154,19 @@ def save_basis(filters: np.ndarray, meta: dict, out_dir: str | os.PathLike) -> P
         with os.fdopen(fd, "wb") as f:
             write(f)
         os.chmod(tmp, 0o644)
-        os.replace(tmp, out / f"{BASIS_NAME}{suffix}")
-    return out / f"{BASIS_NAME}.npy"
+        os.replace(tmp, out / f"{name}{suffix}")
+    return out / f"{name}.npy"
+
+
+def basis_path(name: str) -> Path:
+    """The ``.npy`` of the shipped bank ``name`` (a key of :data:`BASES`)."""
+    if name not in BASES:
+        raise ValueError(f"basis = {name!r}; allowed {tuple(BASES)}")
+    return DATA_DIR / f"{BASES[name]}.npy"
 
 
 def load_basis(path: str | os.PathLike | None = None) -> tuple[np.ndarray, dict]:
-    """The shipped (or given ``.npy``) filter bank f32[K, P, P, 3] and its metadata."""
+    """The shipped default (or given ``.npy``) filter bank f32[K, P, P, 3] and its metadata."""
     npy = Path(path) if path is not None else DATA_DIR / f"{BASIS_NAME}.npy"
     if not npy.is_file():
         raise FileNotFoundError(f"AIM basis {npy} not found; learn one with {__name__}")
@@ -167,17 +183,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default=str(DATA_DIR), help="output folder")
     parser.add_argument("--patch", type=int, default=BasisSpec.patch_px, help="patch edge (px)")
     parser.add_argument("--variance", type=float, default=BasisSpec.variance_kept)
+    parser.add_argument("--downsample", type=int, default=BasisSpec.downsample)
     parser.add_argument("--patches-per-photo", type=int, default=BasisSpec.patches_per_photo)
+    parser.add_argument("--name", default=BASIS_NAME, help="file name (without .npy / .json)")
     parser.add_argument("--seed", type=int, default=BasisSpec.seed)
     args = parser.parse_args(argv)
     spec = BasisSpec(
         patch_px=args.patch,
         variance_kept=args.variance,
+        downsample=args.downsample,
         patches_per_photo=args.patches_per_photo,
         seed=args.seed,
     )
     filters, meta = learn_basis(spec)
-    path = save_basis(filters, meta, args.out)
+    path = save_basis(filters, meta, args.out, args.name)
     print(
         f"{path}: {meta['num_filters']} filters of {spec.patch_px} x {spec.patch_px} x 3, "
         f"{meta['variance_explained']:.3f} of the variance, {meta['ica_iterations']} iterations"

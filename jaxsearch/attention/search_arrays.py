@@ -3,13 +3,13 @@
 An array is a grey canvas with bars on a jittered grid in a random layout (random number of
 items and cells); all bars but one share a colour and an orientation, the singleton differs in
 one feature: its colour (``kind="colour"``: the hue turned by a third of the colour wheel, either
-way) or its orientation (``kind="orientation"``: vertical among horizontal, or the reverse).  The
-canvas is a dark or a light grey, the bars' hue random, 16 to 36 items.
+way, or by 0.25-0.75 of it with ``near_complementary``) or its orientation
+(``kind="orientation"``: vertical among horizontal, or the reverse).  The canvas is a dark or a
+light grey, the bars' hue random, 16 to 36 items.  :func:`dense_orientation_array` makes the
+classic dense orientation arrays (a full grid of equal bars at tight spacing, one turned).
 
-Measured with the shipped basis (tests/test_attention.py): colour and orientation singletons
-pop out in 100% of such arrays.  Hue pairs near complementary (offsets 0.25 - 0.75 of the wheel)
-pop out in only about 90%: the basis keeps 95% of natural-image variance, 32 filters, mostly
-luminance ones, and a near-complementary pair differs little in luminance.
+``python experiments/aim_popout.py`` measures how often AIM's maximum lands on the singleton of
+each family; tests/test_attention.py holds the shipped basis to it (docs/attention.md).
 """
 
 from __future__ import annotations
@@ -32,8 +32,11 @@ def search_array(
     cell_px: int = 30,
     min_items: int = 16,
     bar_px: tuple[int, int] = (14, 4),
+    near_complementary: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """(image f32[H, W, 3] in [0, 1], item centres i64[N, 2] (row, col), singleton index)."""
+    """(image f32[H, W, 3] in [0, 1], item centres i64[N, 2] (row, col), singleton index).
+    ``near_complementary``: a colour singleton's hue is turned by a uniform 0.25-0.75 of the
+    wheel (hues near the complement, which differ little in luminance) instead of 1/3 or 2/3."""
     if kind not in KINDS:
         raise ValueError(f"kind = {kind!r}; allowed {KINDS}")
     img = np.full((height, width, 3), BACKGROUNDS[int(rng.integers(2))], np.float32)
@@ -45,7 +48,8 @@ def search_array(
     single = int(rng.integers(n))
     hue = rng.uniform(0.0, 1.0)
     base = colorsys.hsv_to_rgb(hue, 0.8, 0.85)
-    odd = colorsys.hsv_to_rgb((hue + rng.choice([1 / 3, 2 / 3])) % 1.0, 0.8, 0.85)
+    turn = rng.uniform(0.25, 0.75) if near_complementary else rng.choice([1 / 3, 2 / 3])
+    odd = colorsys.hsv_to_rgb((hue + turn) % 1.0, 0.8, 0.85)
     horizontal = bool(rng.integers(2))
     length, thick = bar_px
     jitter = 2  # more lets neighbours touch and make shapes rarer than the singleton

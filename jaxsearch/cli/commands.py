@@ -35,6 +35,8 @@ def cmd_table1(a: argparse.Namespace) -> int:
         support=a.support,
         projection=a.projection,
         saliency_rule=a.saliency_rule,
+        aim_basis=a.aim_basis,
+        frame_edges=a.frame_edges,
         resume=a.resume,
         progress=not a.quiet,
     )

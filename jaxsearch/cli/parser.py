@@ -8,8 +8,10 @@ import argparse
 import importlib
 
 from jaxsearch.cli.spec import (
+    AIM_BASES,
     DEFAULT_POLICY,
     DEFAULT_SLOTS,
+    FRAME_EDGES,
     MODEL_FLAGS,
     PLACEMENTS,
     POLICY_NAMES,
@@ -142,25 +144,20 @@ def _add_table1(sub) -> None:
         "front turned to the room +-30 deg, findable), findable, or uniform",
     )
     ablation = t1.add_argument_group("model variants (for ablations; the first is the default)")
-    ablation.add_argument(
-        "--support",
-        choices=SUPPORTS,
-        default=SUPPORTS[0],
-        help="where the belief lives: voxels where the target fits, or every admissible one",
-    )
-    ablation.add_argument(
-        "--projection",
-        choices=PROJECTIONS,
-        default=PROJECTIONS[0],
-        help="a salient pixel raises the voxel of a target touching the seen surface, or the "
-        "voxel of the seen point",
-    )
-    ablation.add_argument(
-        "--saliency-rule",
-        choices=SALIENCY_RULES,
-        default=SALIENCY_RULES[0],
-        help="a voxel is raised by its largest saliency once, or by every frame's again",
-    )
+    variants = (
+        ("--support", SUPPORTS, "where the belief lives: voxels where the target fits, or "
+         "every admissible one"),
+        ("--projection", PROJECTIONS, "a salient pixel raises the voxel of a target touching "
+         "the seen surface, or the voxel of the seen point"),
+        ("--saliency-rule", SALIENCY_RULES, "a voxel is raised by its largest saliency once, "
+         "or by every frame's again"),
+        ("--aim-basis", AIM_BASES, "AIM's filter bank: 12 filters of 9 x 9 px, or the 32 of "
+         "21 x 21 px before"),
+        ("--frame-edges", FRAME_EDGES, "the model's b: its fitted frame-edge and elevation "
+         "terms, or those ignored (b trusted up to the frame's edges)"),
+    )  # fmt: skip
+    for flag, choices, text in variants:
+        ablation.add_argument(flag, choices=choices, default=choices[0], help=text)
     t1.add_argument("--seed", type=int, default=0)
     t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
     for flag in ("--max-actions", "--kappa", "--theta-move", "--position-spacing"):

@@ -98,6 +98,11 @@ default."""
 PROJECTIONS = ("surface", "point")
 """``AttentionConfig.projection`` (:data:`jaxsearch.attention.PROJECTIONS`); the first is the
 default."""
+FRAME_EDGES = ("fitted", "ignored")
+"""``run_table1(frame_edges=)`` (:data:`jaxsearch.table1.FRAME_EDGES`); the first is the
+default."""
+AIM_BASES = ("9px", "21px")
+"""``AttentionConfig.basis`` (:data:`jaxsearch.attention.BASES`); the first is the default."""
 SALIENCY_RULES = ("max", "product")
 """``StaticConfig.saliency_rule`` (:data:`jaxsearch.config.SALIENCY_RULES`); the first is the
 default."""
