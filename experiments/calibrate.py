@@ -10,7 +10,11 @@ anywhere in the frame, so that the frame's edge can cut it off: ``--edge-share``
 recognizer on every frame, fits the plateau-Gaussian b with its edge and elevation terms and
 the facing limit by maximum likelihood (optax Adam), and writes a JSON record: the fit, the
 recognizer's settings, observed and predicted detection rates per distance / off-axis / facing /
-edge-clearance / elevation bin, the seed, sample count, versions and date.  ``--plot`` draws
+edge-clearance / elevation bin, the seed, sample count, versions and date.  A second set of
+``--occluded-samples`` frames (their own draws: the fit is that of the first set alone) stands
+an occluder panel between camera and target (``jaxsearch.calibration.sample_occlusions``) and
+reports the recognizer's rate against the model's per visible fraction of the cube: b where the
+cube's centre is seen, 0 where not (the model has no partial occlusion).  ``--plot`` draws
 observed against predicted rates as PNG.  The frames are written nowhere; the rows go to ``--rows``
 (Parquet) if asked.
 """
@@ -65,6 +69,40 @@ def summarize(rows: dict, fit: dict, rc) -> dict:
     }  # fmt: skip
 
 
+VISIBLE_EDGES = np.array([0.0, 1e-3, 0.25, 0.5, 0.75, 0.9, 0.999, 1.001])
+"""Bins of the cube's visible fraction in the occlusion report (wholly hidden, ..., whole)."""
+
+
+def occlusion_report(occ_rows: dict, fit: dict, rc) -> dict:
+    """The recognizer's detection rate against the model's P (b of the fit where the cube's
+    centre is seen, 0 where not) per visible fraction of the occluded frames."""
+    from jaxsearch import calibration as cal
+
+    pred = occluded_prediction(occ_rows, fit, rc)
+    seen = occ_rows["centre_seen"].astype(bool)
+    vf = occ_rows["visible_fraction"]
+    part = (vf > 1e-3) & (vf < 0.999)
+    return {
+        "n": int(len(vf)),
+        "partly_hidden": {
+            "n": int(part.sum()),
+            "rate": float(occ_rows["detected"][part].mean()) if part.any() else float("nan"),
+            "predicted": float(pred[part].mean()) if part.any() else float("nan"),
+            "centre_seen": float(seen[part].mean()) if part.any() else float("nan"),
+        },
+        "by_visible_fraction": cal.rates_by_bin(occ_rows, "visible_fraction", VISIBLE_EDGES,
+                                                None, pred),
+    }  # fmt: skip
+
+
+def occluded_prediction(occ_rows: dict, fit: dict, rc) -> np.ndarray:
+    """The model's P(detected) per occluded frame: the fit's where the centre is seen, else 0."""
+    from jaxsearch import calibration as cal
+
+    pred = cal.predicted_rates(fit, occ_rows, rc.d_min_m, rc.d_max_m)
+    return pred * occ_rows["centre_seen"].astype(np.float32)
+
+
 def bins(rows: dict, rc) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(column, bin edges, rows counted) of the report: each condition over the rows in range
     (and facing within 45 deg, but for the facing itself)."""
@@ -82,9 +120,10 @@ def bins(rows: dict, rc) -> list[tuple[str, np.ndarray, np.ndarray]]:
     ]  # fmt: skip
 
 
-def plot(rows: dict, fit: dict, rc, path: Path) -> None:
+def plot(rows: dict, fit: dict, rc, path: Path, occ_rows: dict | None = None) -> None:
     """Observed (recognizer) against predicted (fitted b) detection rates per bin, one panel
-    per condition (bins of at least 20 frames)."""
+    per condition (bins of at least 20 frames), and one per visible fraction of the occluded
+    frames when given."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,18 +140,24 @@ def plot(rows: dict, fit: dict, rc, path: Path) -> None:
         "edge_m": ("clearance inside the frame edge (m)", 1.0),
         "elevation_rad": ("elevation (deg)", 180 / math.pi),
     }
-    specs = bins(rows, rc)
-    fig, axes = plt.subplots(1, len(specs), figsize=(4.2 * len(specs), 3.8))
-    for ax, (col, edges, where) in zip(axes, specs, strict=True):
+    panels = [(rows, det, pred, *spec) for spec in bins(rows, rc)]
+    if occ_rows is not None:
+        labels["visible_fraction"] = ("visible fraction of the cube (occluder)", 1.0)
+        occ_det = occ_rows["detected"].astype(float)
+        occ_pred = occluded_prediction(occ_rows, fit, rc)
+        every = np.ones(len(occ_det), bool)
+        panels.append((occ_rows, occ_det, occ_pred, "visible_fraction", VISIBLE_EDGES, every))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+    for ax, (rws, hits, model, col, edges, where) in zip(axes, panels, strict=True):
         label, scale = labels[col]
-        v = rows[col]
+        v = rws[col]
         centres, measured, fitted = [], [], []
         for lo, hi in zip(edges[:-1], edges[1:], strict=True):
             sel = where & (v >= lo) & (v < hi)
             if sel.sum() >= 20:
                 centres.append(0.5 * (lo + hi) * scale)
-                measured.append(det[sel].mean())
-                fitted.append(pred[sel].mean())
+                measured.append(hits[sel].mean())
+                fitted.append(model[sel].mean())
         ax.plot(centres, measured, "o", label="recognizer (rendered)")
         ax.plot(centres, fitted, "-", label="fitted b (predicted)")
         ax.set_xlabel(label)
@@ -122,7 +167,10 @@ def plot(rows: dict, fit: dict, rc, path: Path) -> None:
             ax.set_xscale("symlog", linthresh=0.1)
     axes[0].set_ylabel("detection rate")
     axes[0].legend(loc="lower left")
-    fig.suptitle(f"recognizer calibration ({len(det)} rendered frames)")
+    title = f"recognizer calibration ({len(det)} rendered frames"
+    if occ_rows is not None:
+        title += f"; {len(occ_rows['detected'])} with an occluder, not fitted: last panel"
+    fig.suptitle(title + ")")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
@@ -150,6 +198,13 @@ def main(argv: list[str] | None = None) -> int:
         "edge), for b's edge term (default 0.5)",
     )
     parser.add_argument(
+        "--occluded-samples",
+        type=int,
+        default=2048,
+        help="frames with an occluder hiding part of the cube, for the occlusion report (not "
+        "fitted; 0: none; default 2048)",
+    )
+    parser.add_argument(
         "--template",
         type=Path,
         default=None,
@@ -169,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.samples < 16:
         parser.error(f"--samples = {args.samples} must be >= 16")
+    if args.occluded_samples < 0:
+        parser.error(f"--occluded-samples = {args.occluded_samples} must be >= 0")
 
     import jax
     import optax
@@ -179,11 +236,17 @@ def main(argv: list[str] | None = None) -> int:
     conditions = cal.sample_conditions(args.seed, args.samples, edge_share=args.edge_share)
     rows = cal.measure(conditions, rc, progress=sys.stderr.isatty())
     fit = cal.fit_profile(rows, rc.d_min_m, rc.d_max_m, steps=args.steps)
+    occ_rows = None
+    if args.occluded_samples > 0:
+        cond, occ = cal.sample_occlusions(args.seed + 1, args.occluded_samples)
+        occ_rows = cal.measure(cond, rc, progress=sys.stderr.isatty(), occluders=occ)
     record = {
         "fit": fit,
         "recognizer": dataclasses.asdict(rc),
         "summary": summarize(rows, fit, rc),
+        "occlusion": occlusion_report(occ_rows, fit, rc) if occ_rows is not None else None,
         "samples": args.samples,
+        "occluded_samples": args.occluded_samples,
         "seed": args.seed,
         "command": "python experiments/calibrate.py " + " ".join(argv or sys.argv[1:]),
         "date": datetime.date.today().isoformat(),
@@ -204,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
 
         pq.write_table(pa.table({k: np.asarray(v) for k, v in rows.items()}), args.rows)
     if args.plot is not None:
-        plot(rows, fit, rc, args.plot)
+        plot(rows, fit, rc, args.plot, occ_rows)
     s = record["summary"]
     print("fit: " + ", ".join(f"{k}={v:.4g}" for k, v in fit.items()))
     print(f"facing limit {math.degrees(fit['facing_limit_rad']):.1f} deg")
@@ -212,6 +275,10 @@ def main(argv: list[str] | None = None) -> int:
             "beyond_range")  # fmt: skip
     for key in keys:
         print(f"{key}: rate {s[key]['rate']:.3f} over {s[key]['n']} frames")
+    if record["occlusion"] is not None:
+        for b in record["occlusion"]["by_visible_fraction"]:
+            print(f"visible {b['lo']:.3f}-{b['hi']:.3f}: rate {b['rate']:.3f}, model "
+                  f"{b['predicted']:.3f} over {b['n']} frames")  # fmt: skip
     print(f"wrote {args.out}")
     return 0
 

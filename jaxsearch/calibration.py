@@ -1,10 +1,10 @@
 """Calibrating the sensor model's b to the pixel recognizer.
 
 :func:`measure` renders the target in an empty hall (``HALL_MJCF``: floor and four textured
-walls, nothing to occlude it) at random distances, off-axis angles and facing angles, runs the
-recognizer on every frame and returns one row per frame.  :func:`fit_profile` fits the
-documented plateau-Gaussian b (``jaxsearch.sensor``) and the facing limit to those outcomes by
-maximum likelihood with optax:
+walls, and an occluder panel parked out of sight) at random distances, off-axis angles and
+facing angles, runs the recognizer on every frame and returns one row per frame.
+:func:`fit_profile` fits the documented plateau-Gaussian b (``jaxsearch.sensor``) and the facing
+limit to those outcomes by maximum likelihood with optax:
 
     P(detected) = b(d, alpha, e, el) * sigmoid((facing_limit - |facing|) / FACING_WIDTH_RAD)
 
@@ -12,7 +12,11 @@ with the range [d_min, d_max] held at the recognizer's (a hard gate in both).  b
 (e: the target centre's clearance inside the frame's nearest side plane; a cube near the edge
 is cut off) and elevation term (el) are fitted too when the frames include targets placed
 anywhere in the frame (``sample_conditions(edge_share=...)``, as ``experiments/calibrate.py``
-does); partial occlusion is not in the model (b sees the voxel centre's line of sight only).
+does).  Partial occlusion is not in the model: b sees the voxel centre's line of sight only.
+:func:`sample_occlusions` stands the occluder panel between camera and target so that it hides a
+random part of the cube, and :func:`measure` then also returns the cube's visible fraction and
+whether its centre is seen; ``experiments/calibrate.py`` reports the recognizer's rate against
+the model's (b where the centre is seen, 0 where not) per visible fraction.
 The fitted profile ships as ``jaxsearch/data/rendered_profile.json`` (written by
 ``experiments/calibrate.py``) and :func:`rendered_params` loads it: the default model of
 rendered-mode episodes.
@@ -42,6 +46,11 @@ from jaxsearch.recognizer import TARGET_EDGE_M, Recognizer, RecognizerConfig
 PROFILE_PATH = Path(__file__).parent / "data" / "rendered_profile.json"
 FACING_WIDTH_RAD = math.radians(2.0)
 HALL_SIZE_M = 12.0
+OCCLUDER_HALF_M = (0.2, 0.02, 1.25)
+"""Half sizes (m) of the hall's occluder: a panel 0.4 m wide, 4 cm thick and 2.5 m tall (as the
+walls), its width across the line of sight.  It is parked under the floor (unseen) unless
+:func:`sample_occlusions` stands it between the camera and the target."""
+OCCLUDER_PARKED = (HALL_SIZE_M / 2, HALL_SIZE_M / 2, -10.0)
 
 HALL_MJCF = f"""<mujoco model="calibration_hall">
   <asset>
@@ -59,6 +68,8 @@ HALL_MJCF = f"""<mujoco model="calibration_hall">
           pos="{HALL_SIZE_M / 2} 0.05 1.25" material="mat_wall"/>
     <geom name="wall4" type="box" size="{HALL_SIZE_M / 2} 0.05 1.25"
           pos="{HALL_SIZE_M / 2} {HALL_SIZE_M - 0.05} 1.25" material="mat_wall"/>
+    <geom name="occluder" type="box" size="{" ".join(map(str, OCCLUDER_HALF_M))}"
+          pos="{" ".join(map(str, OCCLUDER_PARKED))}" rgba="0.45 0.42 0.4 1"/>
   </worldbody>
 </mujoco>
 """
@@ -151,19 +162,78 @@ def sample_conditions(
     return Conditions(**{k: np.asarray(v, np.float32) for k, v in out.items()})
 
 
+@dataclasses.dataclass(frozen=True)
+class Occluders:
+    """Where the hall's occluder panel stands for each of N frames: centre f32[N, 3] (m) and
+    yaw f32[N] (rad; the panel's width along the yawed x axis); :data:`OCCLUDER_PARKED` for a
+    frame without it."""
+
+    pos: np.ndarray
+    yaw: np.ndarray
+
+
+def sample_occlusions(
+    seed: int,
+    n: int,
+    distance_range_m: tuple[float, float] = (0.9, 3.0),
+    max_facing_rad: float = math.radians(45.0),
+) -> tuple[Conditions, Occluders]:
+    """N viewing conditions with the whole cube in the frame (:func:`sample_conditions`, facing
+    within ``max_facing_rad``) and, for each, the occluder panel standing on the floor across
+    the horizontal line of sight at a uniform 35-65% of the way to the target, shifted sideways
+    by a uniform offset up to its half width plus the cube's apparent half diagonal there plus
+    5 cm: the cube from wholly hidden to wholly seen, most often in part."""
+    cond = sample_conditions(
+        seed, n, distance_range_m=distance_range_m, max_facing_rad=max_facing_rad
+    )
+    rng = np.random.default_rng([seed, 1])
+    cam = np.stack([cond.x, cond.y], axis=1)
+    to_target = cond.target_pos[:, :2] - cam
+    horiz = np.linalg.norm(to_target, axis=1)
+    u = to_target / horiz[:, None]
+    t = rng.uniform(0.35, 0.65, n)
+    reach = OCCLUDER_HALF_M[0] + TARGET_EDGE_M / math.sqrt(2.0) * t + 0.05
+    side = rng.uniform(-1.0, 1.0, n) * reach
+    normal = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    xy = cam + u * (t * horiz)[:, None] + normal * side[:, None]
+    pos = np.concatenate([xy, np.full((n, 1), OCCLUDER_HALF_M[2])], axis=1)
+    yaw = np.arctan2(normal[:, 1], normal[:, 0])  # the panel's width across the line of sight
+    return cond, Occluders(pos=pos.astype(np.float32), yaw=yaw.astype(np.float32))
+
+
 @functools.lru_cache(maxsize=4)
-def _measure_fn(recognizer_config: RecognizerConfig, width: int, height: int, fov_h: float):
+def _measure_fn(
+    recognizer_config: RecognizerConfig, width: int, height: int, fov_h: float, occluded: bool
+):
     """The jitted, vmapped render-and-recognize of the hall, one per setting: repeated
-    :func:`measure` calls reuse its compilation."""
+    :func:`measure` calls reuse its compilation.  Each frame also gives the target's visible
+    fraction (its pixels with the occluder, over those without it: a second frame, rendered
+    only when ``occluded``) and whether its centre's pixel shows it."""
     from jaxsearch.render import Renderer
     from jaxsearch.scenes import scene_from_xml
 
     renderer = Renderer(scene_from_xml(HALL_MJCF, "calibration_hall"), width, height, fov_h)
     recognizer = Recognizer(recognizer_config, renderer.intrinsics, width, height)
+    panel, target = renderer.box_geom("occluder"), renderer.target_geom
+    parked = jnp.asarray(OCCLUDER_PARKED, jnp.float32)
 
-    def one(x, y, yaw, tilt, tpos, tyaw):
-        frame = renderer.render(x, y, yaw, 0.0, tilt, tpos, tyaw)
-        return recognizer(frame.rgb, frame.depth)
+    def one(x, y, yaw, tilt, tpos, tyaw, opos, oyaw):
+        frame, geoms = renderer.render_with_geoms(
+            x, y, yaw, 0.0, tilt, tpos, tyaw, boxes=((panel, opos, oyaw),)
+        )
+        free = geoms
+        if occluded:
+            _, free = renderer.render_with_geoms(
+                x, y, yaw, 0.0, tilt, tpos, tyaw, boxes=((panel, parked, 0.0),)
+            )
+        seen, whole = jnp.sum(geoms == target), jnp.sum(free == target)
+        # the target centre's pixel (x right, y up, z forward; frame.pixel_rays inverted)
+        c = jnp.matmul(frame.cam_axes, tpos - frame.cam_pos, precision=jax.lax.Precision.HIGHEST)
+        fx, fy, cx, cy = (frame.intrinsics[i] for i in range(4))
+        col = jnp.clip(jnp.floor(cx + fx * c[0] / c[2]).astype(jnp.int32), 0, width - 1)
+        row = jnp.clip(jnp.floor(cy - fy * c[1] / c[2]).astype(jnp.int32), 0, height - 1)
+        centre_seen = geoms[row, col] == target
+        return recognizer(frame.rgb, frame.depth), seen / jnp.maximum(whole, 1), centre_seen
 
     return jax.jit(jax.vmap(one))
 
@@ -176,12 +246,30 @@ def measure(
     fov_h: float = math.radians(66.0),
     chunk: int = 128,
     progress: bool = False,
+    occluders: Occluders | None = None,
 ) -> dict[str, np.ndarray]:
     """Render every condition in the hall and recognize; a dict of columns (the conditions plus
-    ``detected``, ``score`` and the recognizer's ``estimated_distance_m``)."""
-    run = _measure_fn(recognizer_config or RecognizerConfig(), width, height, float(fov_h))
+    ``detected``, ``score``, the recognizer's ``estimated_distance_m``, the cube's
+    ``visible_fraction`` (its pixels over those it has without the occluder; 1 when nothing
+    hides it, 0 when it is out of the frame) and ``centre_seen`` (its centre's pixel shows it)).
+    ``occluders``: where the occluder panel stands per frame (:func:`sample_occlusions`);
+    parked out of sight when None."""
+    rc = recognizer_config or RecognizerConfig()
+    run = _measure_fn(rc, width, height, float(fov_h), occluders is not None)
     n = len(conditions.x)
-    fields = ("x", "y", "yaw", "tilt", "target_pos", "target_yaw")
+    if occluders is None:
+        occluders = Occluders(
+            pos=np.tile(np.asarray(OCCLUDER_PARKED, np.float32), (n, 1)),
+            yaw=np.zeros(n, np.float32),
+        )
+    if len(occluders.pos) != n:
+        raise ValueError(f"occluders: {len(occluders.pos)} given for {n} conditions")
+    columns = {
+        **{f: getattr(conditions, f) for f in ("x", "y", "yaw", "tilt", "target_pos")},
+        "target_yaw": conditions.target_yaw,
+        "occluder_pos": occluders.pos,
+        "occluder_yaw": occluders.yaw,
+    }
     parts = []
     starts = range(0, n, chunk)
     if progress:
@@ -190,15 +278,17 @@ def measure(
         starts = tqdm(starts, desc="calibration frames", unit="chunk")
     for s in starts:
         idx = np.arange(s, s + chunk) % n  # pad the last chunk: one compilation
-        args = [jnp.asarray(getattr(conditions, f)[idx]) for f in fields]
+        args = [jnp.asarray(v[idx]) for v in columns.values()]
         res = jax.device_get(run(*args))
         keep = min(chunk, n - s)
         parts.append(jax.tree.map(lambda a, keep=keep: np.asarray(a)[:keep], res))
     cols = {k: v for k, v in dataclasses.asdict(conditions).items() if k != "target_pos"}
     cols["target_z"] = conditions.target_pos[:, 2]
-    cols["detected"] = np.concatenate([p.detected for p in parts])
-    cols["score"] = np.concatenate([p.score for p in parts])
-    cols["estimated_distance_m"] = np.concatenate([p.distance_m for p in parts])
+    cols["detected"] = np.concatenate([p[0].detected for p in parts])
+    cols["score"] = np.concatenate([p[0].score for p in parts])
+    cols["estimated_distance_m"] = np.concatenate([p[0].distance_m for p in parts])
+    cols["visible_fraction"] = np.concatenate([p[1] for p in parts]).astype(np.float32)
+    cols["centre_seen"] = np.concatenate([p[2] for p in parts])
     return cols
 
 

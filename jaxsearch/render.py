@@ -110,8 +110,7 @@ class Renderer:
             g for g in range(m.ngeom) if int(m.geom_bodyid[g]) not in robot and rgba[g, 3] != 0
         ]
         self.primitives = scene_primitives(m, d, cast_ids)
-        box = next(g for g in self.primitives if g.kind == raycast.BOX)
-        self._target_slot = int(np.flatnonzero(np.asarray(box.ids) == self._target)[0])
+        self.box_geom("target_box")  # the target is a visible box that frames may move
 
     def render(self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None) -> Frame:
         """One frame for base pose (x, y, yaw) and pan, tilt (rad); traceable (jit/vmap).
@@ -133,20 +132,37 @@ class Renderer:
             jnp.asarray(yaw, f32), jnp.asarray(pan, f32), jnp.asarray(tilt, f32)
         )
 
+    def box_geom(self, name: str) -> int:
+        """Geom id of the scene's box geom ``name`` (one that ``boxes`` may move)."""
+        if name not in self.geom_names:
+            raise ValueError(f"box {name!r}: no geom of that name in the scene")
+        g = self.geom_names.index(name)
+        box = next(b for b in self.primitives if b.kind == raycast.BOX)
+        if g not in np.asarray(box.ids).tolist():
+            raise ValueError(f"box {name!r}: the geom is not a visible box")
+        return g
+
     def render_with_geoms(
-        self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None
+        self, x, y, yaw, pan, tilt, target_pos=None, target_yaw=None, boxes=()
     ) -> tuple[Frame, jax.Array]:
-        """:meth:`render` plus the geom id hit by each pixel, i32[H, W] (-1 for none)."""
+        """:meth:`render` plus the geom id hit by each pixel, i32[H, W] (-1 for none).
+
+        ``boxes``: (geom id, f32[3] centre (m), yaw (rad)) of other box geoms to move for this
+        frame (ids from :meth:`box_geom`; e.g. the calibration hall's occluder)."""
         if (target_pos is None) != (target_yaw is None):
             raise ValueError("give both target_pos and target_yaw, or neither")
         cam, axes = self.camera_pose(x, y, yaw, pan, tilt)
         prims, xpos, xmat = self.primitives, self._xpos, self._xmat
+        moves = list(boxes)
         if target_pos is not None:
-            pos = jnp.asarray(target_pos, jnp.float32)
-            rot = _yaw_matrix(jnp.asarray(target_yaw, jnp.float32))
-            prims = tuple(_place(g, self._target_slot, pos, rot) for g in prims)
-            xpos = xpos.at[self._target].set(pos)
-            xmat = xmat.at[self._target].set(rot)
+            moves.append((self._target, target_pos, target_yaw))
+        box_ids = np.asarray(next(g for g in prims if g.kind == raycast.BOX).ids).tolist()
+        for geom, p, y_ in moves:
+            pos = jnp.asarray(p, jnp.float32)
+            rot = _yaw_matrix(jnp.asarray(y_, jnp.float32))
+            prims = tuple(_place(g, box_ids.index(geom), pos, rot) for g in prims)
+            xpos = xpos.at[geom].set(pos)
+            xmat = xmat.at[geom].set(rot)
         world_dirs = jnp.matmul(self._rays, axes, precision=HIGH)  # (N, 3), camera z = 1
         unit = world_dirs / jnp.linalg.norm(world_dirs, axis=-1, keepdims=True)
         dist, geom = raycast.cast(prims, cam, unit)
@@ -201,7 +217,7 @@ def _yaw_matrix(yaw: jax.Array) -> jax.Array:
 
 
 def _place(g: raycast.Group, slot: int, pos: jax.Array, rot: jax.Array) -> raycast.Group:
-    """The box group with its ``slot``-th geom (the target) moved to ``pos``, ``rot``."""
+    """The box group with its ``slot``-th geom moved to ``pos``, ``rot``."""
     if g.kind != raycast.BOX:
         return g
     return dataclasses.replace(g, pos=g.pos.at[slot].set(pos), rot=g.rot.at[slot].set(rot))

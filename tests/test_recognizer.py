@@ -323,3 +323,42 @@ def test_fit_recovers_the_edge_and_elevation_terms(fresh_seed):
     fitted = cal.detection_model(fit, *args)
     true = cal.detection_model(truth, *args)
     assert float(jnp.max(jnp.abs(fitted - true))) < 0.1, fit
+
+
+def test_an_occluder_hides_the_cube_by_its_visible_fraction(fresh_seed):
+    """The hall's occluder panel: parked, the cube is whole and found as before; standing across
+    the line of sight at mid-way, it hides the cube (visible fraction 0, centre unseen, no
+    detection); shifted sideways so that its edge is on the line of sight, it hides part of it.
+    Sampled occlusions span the visible fractions from 0 to 1."""
+    cond = cal.sample_conditions(fresh_seed, 3, distance_range_m=(1.2, 2.5), max_facing_rad=0.3)
+    cam = np.stack([cond.x, cond.y], axis=1)
+    u = cond.target_pos[:, :2] - cam
+    horiz = np.linalg.norm(u, axis=1, keepdims=True)
+    u = u / horiz
+    normal = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    yaw = np.arctan2(normal[:, 1], normal[:, 0]).astype(np.float32)
+    z = np.full((3, 1), cal.OCCLUDER_HALF_M[2])
+
+    def at(side_m):
+        xy = cam + u * horiz / 2 + normal * side_m
+        return cal.Occluders(np.concatenate([xy, z], axis=1).astype(np.float32), yaw)
+
+    parked = cal.measure(cond)
+    assert (parked["visible_fraction"] == 1).all() and parked["centre_seen"].all()
+    hidden = cal.measure(cond, occluders=at(0.0))
+    assert (hidden["visible_fraction"] == 0).all() and not hidden["centre_seen"].any()
+    assert not hidden["detected"].any()
+    half = cal.measure(cond, occluders=at(cal.OCCLUDER_HALF_M[0]))  # its edge on the centre
+    assert ((half["visible_fraction"] > 0.25) & (half["visible_fraction"] < 0.75)).all()
+    away = cal.measure(cond, occluders=at(3.0))  # beside the line of sight: nothing hidden
+    assert (away["visible_fraction"] == 1).all()
+    np.testing.assert_array_equal(away["detected"], parked["detected"])
+    sampled, occ = cal.sample_occlusions(fresh_seed, 48)
+    vf = cal.measure(sampled, occluders=occ)["visible_fraction"]
+    assert (vf == 0).any() and ((vf > 0.05) & (vf < 0.95)).sum() >= 10 and (vf == 1).any()
+    with pytest.raises(ValueError, match="occluders"):
+        cal.measure(cond, occluders=cal.Occluders(occ.pos[:2], occ.yaw[:2]))
+    renderer = Renderer(scene_from_xml(cal.HALL_MJCF, "calibration_hall"))
+    for name in ("floor", "nosuch"):  # a plane, and no geom: not a box a frame may move
+        with pytest.raises(ValueError, match=name):
+            renderer.box_geom(name)
