@@ -1,6 +1,7 @@
 """Attention pipeline: AIM, the learned basis, backprojection, fusion, projection, update."""
 
 import math
+from pathlib import Path
 
 import cv2
 import jax
@@ -188,6 +189,23 @@ def test_a_small_basis_learned_afresh_unmixes_its_patches():
     np.testing.assert_allclose(np.cov(responses.T, bias=True), np.eye(k), atol=0.02)
     peak = np.take_along_axis(flat, np.abs(flat).argmax(axis=1)[:, None], axis=1)
     assert np.all(peak > 0)
+
+
+def test_learn_basis_writes_a_bank_that_loads_and_refuses_a_bad_spec(tmp_path):
+    """experiments/learn_basis.py on a tiny spec writes NAME.npy and NAME.json that load_basis
+    reads; a spec out of range is a one-line error naming the field, without a traceback."""
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parent.parent / "experiments" / "learn_basis.py"
+    args = ["--out", str(tmp_path), "--patch", "5", "--patches-per-photo", "200", "--name", "t"]
+    done = subprocess.run([sys.executable, script, *args], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    filters, meta = load_basis(tmp_path / "t.npy")
+    assert filters.shape == (meta["num_filters"], 5, 5, 3) and meta["num_patches"] == 800
+    bad = subprocess.run([sys.executable, script, "--out", str(tmp_path), "--patch", "99"],
+                         capture_output=True, text=True)  # fmt: skip
+    assert bad.returncode == 2 and "patch_px" in bad.stderr and "Traceback" not in bad.stderr
 
 
 @pytest.mark.slow  # FastICA on 20 000 patches: about 10 s at 9 x 9 x 3, 50 s at 21 x 21 x 3

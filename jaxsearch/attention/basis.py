@@ -14,15 +14,14 @@ in ``aim_basis.json`` (patch size, variance kept, images, patch count, seed, ver
 :func:`load_basis` reads it.  The bank before (32 filters of 21 x 21 px from photos halved)
 ships too, as ``aim_basis_21px``, for ablations (:data:`BASES`).  Re-learn them with::
 
-    python -m jaxsearch.attention.basis --out jaxsearch/data
-    python -m jaxsearch.attention.basis --patch 21 --downsample 2 --name aim_basis_21px
+    python experiments/learn_basis.py --out jaxsearch/data
+    python experiments/learn_basis.py --patch 21 --downsample 2 --name aim_basis_21px
 
 Learning needs the ``basis`` extra (scikit-image, scikit-learn); loading needs only NumPy.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -176,32 +175,3 @@ def load_basis(path: str | os.PathLike | None = None) -> tuple[np.ndarray, dict]
     meta_path = npy.with_suffix(".json")
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     return filters, meta
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Learn AIM's ICA basis from skimage photos.")
-    parser.add_argument("--out", default=str(DATA_DIR), help="output folder")
-    parser.add_argument("--patch", type=int, default=BasisSpec.patch_px, help="patch edge (px)")
-    parser.add_argument("--variance", type=float, default=BasisSpec.variance_kept)
-    parser.add_argument("--downsample", type=int, default=BasisSpec.downsample)
-    parser.add_argument("--patches-per-photo", type=int, default=BasisSpec.patches_per_photo)
-    parser.add_argument("--name", default=BASIS_NAME, help="file name (without .npy / .json)")
-    parser.add_argument("--seed", type=int, default=BasisSpec.seed)
-    args = parser.parse_args(argv)
-    spec = BasisSpec(
-        patch_px=args.patch,
-        variance_kept=args.variance,
-        downsample=args.downsample,
-        patches_per_photo=args.patches_per_photo,
-        seed=args.seed,
-    )
-    filters, meta = learn_basis(spec)
-    path = save_basis(filters, meta, args.out, args.name)
-    print(
-        f"{path}: {meta['num_filters']} filters of {spec.patch_px} x {spec.patch_px} x 3, "
-        f"{meta['variance_explained']:.3f} of the variance, {meta['ica_iterations']} iterations"
-    )
-
-
-if __name__ == "__main__":
-    main()
