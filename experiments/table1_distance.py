@@ -54,6 +54,9 @@ def main(argv=None) -> int:
     print("| --- | ---: | ---: | ---: | ---: |")
     for lo, hi in BINS:
         s = both & (dist >= lo) & (dist < hi)
+        if not s.any():  # no pair this far (the paper-like rooms end within 5 m)
+            print(f"| {lo:g} - {hi:g} | 0 | - | - | - |")
+            continue
         print(
             f"| {lo:g} - {hi:g} | {int(s.sum())} | {diff[s].mean():+.2f} | "
             f"{np.mean(diff[s] < 0):.0%} | {np.mean(diff[s] > 0):.0%} |"
