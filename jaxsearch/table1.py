@@ -27,6 +27,7 @@ from tqdm.auto import tqdm
 
 from jaxsearch import paired, results
 from jaxsearch.attention import AttentionConfig
+from jaxsearch.calibration import EDGE_TERMS, rendered_params
 from jaxsearch.config import (
     AttentionParams,
     ConfigError,
@@ -60,8 +61,6 @@ neutral values, b trusted up to the frame's edges at any elevation (the model be
 item 4; for ablations).  Only the model changes: the truth, which places the targets, keeps
 the calibrated profile."""
 
-EDGE_FIELDS = ("edge_plateau_m", "sigma_edge_m", "elevation_plateau_rad", "sigma_elevation_rad")
-
 
 def model_frame_edges(params: Params, frame_edges: str) -> Params:
     """``params`` whose model b has its frame-edge and elevation terms as :data:`FRAME_EDGES`
@@ -71,7 +70,7 @@ def model_frame_edges(params: Params, frame_edges: str) -> Params:
     if frame_edges == "fitted":
         return params
     neutral = DetectionProfile()
-    edges = {f: getattr(neutral, f) for f in EDGE_FIELDS}
+    edges = {f: getattr(neutral, f) for f in EDGE_TERMS}
     return params.replace(model=dataclasses.replace(params.model, **edges))
 
 
@@ -123,8 +122,6 @@ def run_table1(
     five are recorded too.
     """
     scenes = expand_scenes(scenes)
-    from jaxsearch.calibration import rendered_params
-
     if episodes < 1:
         raise ValueError(f"episodes = {episodes} must be >= 1 (placements per scene)")
     if chunk < 1:
