@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from jaxsearch import paired, results
+from jaxsearch.table1 import describe_variant
 
 
 def main() -> None:
@@ -29,14 +30,7 @@ def main() -> None:
             keep = cols["placement"] < a.first
             cols = {k: v[keep] for k, v in cols.items()}
         n = len(set(zip(cols["scene"], cols["placement"], strict=True)))
-        # runs before the ablation switches have none of the keys: they used the defaults
-        support = run.get("support", "target")
-        projection = run.get("attention_config", {}).get("projection", "surface")
-        rule = run["config"].get("saliency_rule", "max")
-        name = (
-            f"{folder.name}: {n} placements, support {support}, projection {projection}, "
-            f"saliency {rule}"
-        )
+        name = f"{folder.name}: {n} placements, {describe_variant(run)}"
         summaries[name] = paired.summarize_paired(cols)
     print(paired.format_comparison(summaries))
 

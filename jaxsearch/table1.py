@@ -74,6 +74,37 @@ def model_frame_edges(params: Params, frame_edges: str) -> Params:
     return params.replace(model=dataclasses.replace(params.model, **edges))
 
 
+BEFORE_SWITCHES = {
+    "support": "admissible",
+    "projection": "point",
+    "saliency_rule": "product",
+    "frame_edges": "ignored",
+    "basis": "21px",
+}
+"""The five model switches at their values before issue 24's fixes: what a run record that
+lacks a switch's key used (the committed runs of 2026-12-13 have none of them)."""
+
+
+def run_variant(run: dict[str, Any]) -> dict[str, str]:
+    """The model switches of a run record (``summary.json``'s "run"): ``support``,
+    ``projection``, ``saliency_rule``, ``frame_edges`` and (AIM) ``basis``, each the value it
+    records or, where it records none, :data:`BEFORE_SWITCHES`'."""
+    att = run.get("attention_config", {})
+    recorded = {
+        "support": run.get("support"),
+        "projection": att.get("projection"),
+        "saliency_rule": run.get("config", {}).get("saliency_rule"),
+        "frame_edges": run.get("frame_edges"),
+        "basis": att.get("basis"),
+    }
+    return {k: v if v is not None else BEFORE_SWITCHES[k] for k, v in recorded.items()}
+
+
+def describe_variant(run: dict[str, Any]) -> str:
+    """:func:`run_variant` in words, e.g. "support target, projection surface, ..."."""
+    return ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in run_variant(run).items())
+
+
 def expand_scenes(scenes) -> tuple[str, ...]:
     """``scenes`` with each set name of :data:`SCENE_SETS` replaced by its scenes."""
     return tuple(s for name in scenes for s in SCENE_SETS.get(name, (name,)))

@@ -188,3 +188,25 @@ def test_model_variants_are_switched_and_recorded(tmp_path):
         run_table1(tmp_path / "bad", 2, ("office4",), aim_basis="7px", progress=False)
     with pytest.raises(ConfigError, match="frame_edges"):
         run_table1(tmp_path / "bad", 2, ("office4",), frame_edges="soft", progress=False)
+
+
+def test_a_run_record_names_its_model_variant():
+    """run_variant reads the five switches a table1 record holds; a record from before a switch
+    (the committed runs of 2026-12-13 have none) gets the model before that fix."""
+    from jaxsearch.table1 import BEFORE_SWITCHES, describe_variant, run_variant
+
+    assert run_variant({"config": {}}) == BEFORE_SWITCHES
+    new = {
+        "support": "target",
+        "attention_config": {"projection": "surface", "basis": "9px"},
+        "config": {"saliency_rule": "max"},
+        "frame_edges": "fitted",
+    }
+    assert run_variant(new) == {"support": "target", "projection": "surface",
+                                "saliency_rule": "max", "frame_edges": "fitted",
+                                "basis": "9px"}  # fmt: skip
+    half = {"attention_config": {"projection": "surface"}, "config": {}}
+    assert run_variant(half)["projection"] == "surface" and run_variant(half)["basis"] == "21px"
+    assert describe_variant(new) == (
+        "support target, projection surface, saliency rule max, frame edges fitted, basis 9px"
+    )
