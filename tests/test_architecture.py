@@ -10,6 +10,7 @@ CORE = (
     "belief",
     "geometry",
     "raycast",
+    "region",
     "sensor",
     "planner",
     "viewtables",

@@ -1,0 +1,88 @@
+"""The unknown-boundary search region (jaxsearch.region): the viewing sphere and the flood fill
+through free space, against the NumPy breadth-first search, and its invariants."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsearch import region
+from jaxsearch.reference import region as ref_region
+
+SHAPE = (11, 9, 6)
+VOXEL = 0.1
+ORIGIN = np.array([-0.3, 0.2, 0.0], np.float32)
+
+
+@pytest.fixture
+def rng(fresh_seed):
+    return np.random.default_rng(fresh_seed)
+
+
+def _camera(rng):
+    """A camera inside the grid (m)."""
+    return (ORIGIN + rng.uniform(0.05, 0.95, 3) * np.array(SHAPE) * VOXEL).astype(np.float32)
+
+
+def test_flood_fill_equals_the_breadth_first_search(rng):
+    for density in (0.45, 0.6, 0.8):
+        passable = rng.random(SHAPE) < density
+        seeds = rng.random(SHAPE) < 0.01
+        got = np.asarray(region.flood_fill(jnp.asarray(passable), jnp.asarray(seeds)))
+        np.testing.assert_array_equal(got, ref_region.flood_fill(passable, seeds))
+
+
+def test_viewing_region_equals_the_reference_and_stays_in_the_sphere_and_free_space(rng):
+    for _ in range(4):
+        passable = rng.random(SHAPE) < 0.7
+        cam, radius = _camera(rng), float(rng.uniform(0.15, 0.8))
+        got = np.asarray(region.viewing_region(jnp.asarray(passable), ORIGIN, VOXEL, cam, radius))
+        want = ref_region.viewing_region(passable, ORIGIN, VOXEL, cam, radius)
+        np.testing.assert_array_equal(got, want)
+        sphere = ref_region.sphere_mask(SHAPE, ORIGIN, VOXEL, cam, radius)
+        assert not (got & ~(sphere & passable)).any()  # never outside the sphere or free space
+        more = passable | (rng.random(SHAPE) < 0.2)  # more free space: the region only grows
+        grown = np.asarray(region.viewing_region(jnp.asarray(more), ORIGIN, VOXEL, cam, radius))
+        assert not (got & ~grown).any()
+
+
+def test_a_closed_wall_stops_the_region_until_its_door_is_open():
+    """A wall across the grid at x index 5: with the door shut nothing behind it joins the
+    region, however large the sphere; with a door open the voxels behind join through it."""
+    free = np.ones(SHAPE, bool)
+    free[5] = False  # the wall
+    cam = ORIGIN + np.array([0.25, 0.45, 0.25], np.float32)  # voxel (2, 4, 2), before the wall
+    shut = np.asarray(region.viewing_region(jnp.asarray(free), ORIGIN, VOXEL, cam, 5.0))
+    assert shut[:5].all() and not shut[5:].any()
+    door = free.copy()
+    door[5, 3:5, 0:3] = True  # a doorway two voxels wide, three high
+    open_ = np.asarray(region.viewing_region(jnp.asarray(door), ORIGIN, VOXEL, cam, 5.0))
+    assert open_[6:].all() and open_[5, 3:5, 0:3].all() and not open_[5, :3].any()
+    near = np.asarray(region.viewing_region(jnp.asarray(door), ORIGIN, VOXEL, cam, 0.25))
+    assert not near[5:].any()  # a sphere that does not reach the door keeps to its side
+
+
+def test_a_camera_in_an_obstacle_or_outside_the_grid_sees_no_region():
+    free = np.ones(SHAPE, bool)
+    cam = ORIGIN + np.array([0.25, 0.45, 0.25], np.float32)
+    blocked = free.copy()
+    blocked[2, 4, 2] = False
+    assert not region.viewing_region(jnp.asarray(blocked), ORIGIN, VOXEL, cam, 1.0).any()
+    away = ORIGIN - 1.0
+    assert not region.viewing_region(jnp.asarray(free), ORIGIN, VOXEL, away, 5.0).any()
+    assert not ref_region.viewing_region(free, ORIGIN, VOXEL, away, 5.0).any()
+
+
+def test_regions_batch_under_vmap_and_compile_once(rng):
+    """Episodes batch: a vmapped call over cameras equals one call each, and new cameras and
+    grids of the same shape reuse the compiled program."""
+    fn = jax.jit(jax.vmap(region.viewing_region, in_axes=(0, None, None, 0, 0)), static_argnums=2)
+    passable = rng.random((3, *SHAPE)) < 0.7
+    cams = np.stack([_camera(rng) for _ in range(3)])
+    radii = rng.uniform(0.2, 0.8, 3).astype(np.float32)
+    batch = np.asarray(fn(jnp.asarray(passable), ORIGIN, VOXEL, cams, radii))
+    for i in range(3):
+        one = ref_region.viewing_region(passable[i], ORIGIN, VOXEL, cams[i], float(radii[i]))
+        np.testing.assert_array_equal(batch[i], one)
+    fn(jnp.asarray(rng.random((3, *SHAPE)) < 0.5), ORIGIN, VOXEL, cams[::-1], radii)
+    assert fn._cache_size() == 1
