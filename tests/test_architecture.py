@@ -9,6 +9,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "jaxsearch"
 CORE = (
     "belief",
     "geometry",
+    "known_map",
     "raycast",
     "region",
     "sensor",

@@ -1,0 +1,73 @@
+"""What a look shows of the occupancy: the robot's map in unknown-boundary search (the paper's
+section V; issue 25).
+
+In abstract mode the robot learns the obstacles by looking: a voxel is seen by a look when its
+centre is inside the camera's frustum, within ``max_range_m`` of the optical centre, and the
+segment from the optical centre to it passes through no occupied voxel but itself (sampled at
+``num_samples`` evenly spaced interior points, as :func:`jaxsearch.geometry.line_of_sight`
+samples occlusion rays).  A seen voxel becomes known free or known occupied; the others keep
+what the map knew.  Pure and traceable; the voxels go in chunks (``lax.map``) so that a full
+office grid never holds all its ray samples at once.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxsearch import geometry
+
+__all__ = ["look_reveals", "voxel_centres"]
+
+
+def voxel_centres(shape: tuple[int, int, int], origin: jax.Array, voxel_size: float) -> jax.Array:
+    """f32[X * Y * Z, 3]: the centres (m) of a grid's voxels in C order."""
+    idx = jnp.stack(jnp.meshgrid(*[jnp.arange(n) for n in shape], indexing="ij"), axis=-1)
+    return jnp.asarray(origin, jnp.float32) + (idx.reshape(-1, 3) + 0.5) * voxel_size
+
+
+def look_reveals(
+    occupancy: jax.Array,
+    origin: jax.Array,
+    voxel_size: float,
+    cam_pos: jax.Array,
+    cam_axes: jax.Array,
+    fov_h: float,
+    fov_v: float,
+    max_range_m: float,
+    num_samples: int,
+    chunk: int = 4096,
+) -> tuple[jax.Array, jax.Array]:
+    """(free, occupied), each bool[X, Y, Z]: the voxels a look from ``cam_pos`` (f32[3], m) with
+    camera axes ``cam_axes`` (f32[3, 3], rows right, up, forward; ``geometry.camera_axes``) and
+    fields of view ``fov_h``, ``fov_v`` (rad) sees, split by the true ``occupancy``
+    (bool[X, Y, Z]; voxel (0, 0, 0) with its outer corner at ``origin``, edge ``voxel_size`` m).
+    ``num_samples``: occlusion samples per ray (``StaticConfig.ray_samples``); ``chunk`` (static):
+    voxels per ``lax.map`` step."""
+    shape = occupancy.shape
+    n = shape[0] * shape[1] * shape[2]
+    centres = voxel_centres(shape, origin, voxel_size)
+    pad = -n % chunk
+    centres = jnp.pad(centres, ((0, pad), (0, 0)), constant_values=jnp.inf)  # never seen
+    own = jnp.pad(jnp.arange(n, dtype=jnp.int32), (0, pad), constant_values=-1)
+    cam = jnp.asarray(cam_pos, jnp.float32)
+    grid = jnp.asarray(shape)
+    strides = jnp.asarray([shape[1] * shape[2], shape[2], 1], jnp.int32)
+    occ_flat = occupancy.reshape(-1)
+
+    def seen(block):
+        pts, ids = block
+        coords = jnp.matmul(pts - cam, cam_axes.T, precision=jax.lax.Precision.HIGHEST)
+        in_view = geometry.in_frustum(coords, fov_h, fov_v)
+        near = jnp.sum((pts - cam) ** 2, axis=-1) <= max_range_m**2
+        frac = jnp.arange(1, num_samples + 1, dtype=jnp.float32) / (num_samples + 1)
+        samples = cam + frac[None, :, None] * (pts - cam)[:, None, :]  # chunk, K, 3
+        idx = geometry.point_to_voxel(samples, origin, voxel_size)
+        inside = jnp.all((idx >= 0) & (idx < grid), axis=-1)
+        flat = jnp.sum(jnp.clip(idx, 0, grid - 1) * strides, axis=-1)
+        blocked = inside & occ_flat[flat] & (flat != ids[:, None])
+        return in_view & near & ~jnp.any(blocked, axis=-1) & (ids >= 0)
+
+    blocks = (centres.reshape(-1, chunk, 3), own.reshape(-1, chunk))
+    mask = jax.lax.map(seen, blocks).reshape(-1)[:n].reshape(shape)
+    return mask & ~occupancy, mask & occupancy
