@@ -362,3 +362,40 @@ def test_an_occluder_hides_the_cube_by_its_visible_fraction(fresh_seed):
     for name in ("floor", "nosuch"):  # a plane, and no geom: not a box a frame may move
         with pytest.raises(ValueError, match=name):
             renderer.box_geom(name)
+
+
+def test_the_occlusion_report_is_the_model_where_the_centre_is_seen_and_zero_elsewhere():
+    """experiments/calibrate.py's occlusion report, on hand-made rows: per visible-fraction bin
+    the recognizer's rate, and the model's mean P with b where the cube's centre is seen and 0
+    where not; the shipped record holds such a report over all its occluded frames."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "experiments" / "calibrate.py"
+    spec = importlib.util.spec_from_file_location("calibrate_script", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    record = cal.load_profile()
+    fit, rc = record["fit"], RecognizerConfig()
+    n = 4
+    rows = {
+        "distance_m": np.full(n, 1.5, np.float32),
+        "off_axis_rad": np.zeros(n, np.float32),
+        "facing_rad": np.zeros(n, np.float32),
+        "edge_m": np.ones(n, np.float32),
+        "elevation_rad": np.zeros(n, np.float32),
+        "visible_fraction": np.array([0.0, 0.6, 0.6, 1.0], np.float32),
+        "centre_seen": np.array([False, True, False, True]),
+        "detected": np.array([False, True, False, True]),
+    }
+    b = float(cal.predicted_rates(fit, {k: v[:1] for k, v in rows.items()}, 0.5, 3.0)[0])
+    assert 0.5 < b <= 1.0
+    by = {r["lo"]: r for r in script.occlusion_report(rows, fit, rc)["by_visible_fraction"]}
+    assert by[0.0]["n"] == 1 and by[0.0]["rate"] == 0 and by[0.0]["predicted"] == 0
+    assert by[0.5]["n"] == 2 and by[0.5]["rate"] == 0.5
+    assert by[0.5]["predicted"] == pytest.approx(b / 2)
+    assert by[0.999]["n"] == 1 and by[0.999]["predicted"] == pytest.approx(b)
+    shipped = record["occlusion"]
+    assert sum(r["n"] for r in shipped["by_visible_fraction"]) == record["occluded_samples"]
+    hidden = shipped["by_visible_fraction"][0]
+    assert hidden["rate"] == 0 and hidden["predicted"] == 0  # wholly hidden: never found
