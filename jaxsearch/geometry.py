@@ -23,6 +23,13 @@ def point_to_voxel(points: jax.Array, origin: jax.Array, voxel_size: float) -> j
     return jnp.floor((points - origin) / voxel_size).astype(jnp.int32)
 
 
+def voxel_centres(shape: tuple[int, int, int], origin: jax.Array, voxel_size: float) -> jax.Array:
+    """f32[X * Y * Z, 3]: the centres (m) of a grid's voxels in C order (voxel (0, 0, 0) with its
+    outer corner at ``origin``, edge ``voxel_size`` m)."""
+    idx = jnp.stack(jnp.meshgrid(*[jnp.arange(n) for n in shape], indexing="ij"), axis=-1)
+    return jnp.asarray(origin, jnp.float32) + (idx.reshape(-1, 3) + 0.5) * voxel_size
+
+
 def camera_position(base_xy: jax.Array, camera_height: float) -> jax.Array:
     """Optical centre f32[..., 3] of a camera at ``camera_height`` above base points f32[..., 2]."""
     h = jnp.full(base_xy.shape[:-1] + (1,), camera_height, dtype=jnp.float32)

@@ -17,13 +17,7 @@ import jax.numpy as jnp
 
 from jaxsearch import geometry
 
-__all__ = ["look_reveals", "voxel_centres"]
-
-
-def voxel_centres(shape: tuple[int, int, int], origin: jax.Array, voxel_size: float) -> jax.Array:
-    """f32[X * Y * Z, 3]: the centres (m) of a grid's voxels in C order."""
-    idx = jnp.stack(jnp.meshgrid(*[jnp.arange(n) for n in shape], indexing="ij"), axis=-1)
-    return jnp.asarray(origin, jnp.float32) + (idx.reshape(-1, 3) + 0.5) * voxel_size
+__all__ = ["look_reveals"]
 
 
 def look_reveals(
@@ -46,7 +40,7 @@ def look_reveals(
     voxels per ``lax.map`` step."""
     shape = occupancy.shape
     n = shape[0] * shape[1] * shape[2]
-    centres = voxel_centres(shape, origin, voxel_size)
+    centres = geometry.voxel_centres(shape, origin, voxel_size)
     pad = -n % chunk
     centres = jnp.pad(centres, ((0, pad), (0, 0)), constant_values=jnp.inf)  # never seen
     own = jnp.pad(jnp.arange(n, dtype=jnp.int32), (0, pad), constant_values=-1)

@@ -30,15 +30,8 @@ def sphere_mask(
     """bool[X, Y, Z]: the voxels whose centres lie within ``radius_m`` (m) of ``centre``
     (f32[3], m) in a grid of ``shape`` whose voxel (0, 0, 0) has its outer corner at ``origin``
     (f32[3], m) and whose voxels have edge ``voxel_size`` (m)."""
-    axes = [
-        jnp.asarray(origin[a], jnp.float32) + (jnp.arange(n, dtype=jnp.float32) + 0.5) * voxel_size
-        for a, n in enumerate(shape)
-    ]
-    d2 = sum(
-        (ax - jnp.asarray(centre, jnp.float32)[a]).reshape([-1 if b == a else 1 for b in range(3)])
-        ** 2
-        for a, ax in enumerate(axes)
-    )
+    centres = geometry.voxel_centres(shape, origin, voxel_size)
+    d2 = jnp.sum((centres - jnp.asarray(centre, jnp.float32)) ** 2, axis=-1).reshape(shape)
     return d2 <= jnp.asarray(radius_m, jnp.float32) ** 2
 
 

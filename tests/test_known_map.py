@@ -49,7 +49,7 @@ def test_a_look_reveals_what_the_numpy_oracle_says(rng):
         )
         assert (free != want_free).sum() + (hit != want_hit).sum() <= 2
         assert not (free & occ).any() and not (hit & ~occ).any()
-        centres = np.asarray(known_map.voxel_centres(SHAPE, ORIGIN, VOXEL)).reshape(*SHAPE, 3)
+        centres = np.asarray(geometry.voxel_centres(SHAPE, ORIGIN, VOXEL)).reshape(*SHAPE, 3)
         coords = (centres - cam) @ axes.T
         seen = free | hit
         assert (coords[seen][:, 2] > 0).all()
