@@ -7,16 +7,16 @@
 Renders the target in the empty calibration hall at random distances, off-axis angles and facing
 angles (``jaxsearch.calibration.sample_conditions``; half the frames with the target's centre
 anywhere in the frame, so that the frame's edge can cut it off: ``--edge-share``), runs the
-recognizer on every frame, fits the plateau-Gaussian b with its edge and elevation terms and
-the facing limit by maximum likelihood (optax Adam), and writes a JSON record: the fit, the
-recognizer's settings, observed and predicted detection rates per distance / off-axis / facing /
-edge-clearance / elevation bin, the seed, sample count, versions and date.  A second set of
-``--occluded-samples`` frames (their own draws: the fit is that of the first set alone) stands
-an occluder panel between camera and target (``jaxsearch.calibration.sample_occlusions``) and
-reports the recognizer's rate against the model's per visible fraction of the cube: b where the
-cube's centre is seen, 0 where not (the model has no partial occlusion).  ``--plot`` draws
-observed against predicted rates as PNG.  The frames are written nowhere; the rows go to ``--rows``
-(Parquet) if asked.
+recognizer on every frame.  A second set of ``--occluded-samples`` frames (their own draws)
+stands an occluder panel between camera and target (``jaxsearch.calibration.sample_occlusions``).
+It fits the plateau-Gaussian b with its near-range, edge, elevation and hidden terms and the
+facing limit and width by maximum likelihood (optax Adam) to both sets, and writes a JSON
+record: the fit, the recognizer's settings, observed and predicted detection rates per distance /
+off-axis / facing / edge-clearance / elevation bin of the first set, and per hidden share of the
+probe points and per visible fraction of the cube (pixels) of the occluded set, the seed, sample
+counts, versions and date.  ``--plot`` draws observed against predicted rates as PNG.  The
+frames are written nowhere; the rows go to ``--rows`` (Parquet) if asked, the occluded set's
+beside them (``NAME.occluded.parquet``).
 """
 
 from __future__ import annotations
@@ -71,14 +71,17 @@ def summarize(rows: dict, fit: dict, rc) -> dict:
 
 VISIBLE_EDGES = np.array([0.0, 1e-3, 0.25, 0.5, 0.75, 0.9, 0.999, 1.001])
 """Bins of the cube's visible fraction in the occlusion report (wholly hidden, ..., whole)."""
+PROBE_EDGES = np.arange(-0.5, 9.0) / 8
+"""Bins of the share of the eight probe points seen: one per count, 0 to 8."""
 
 
 def occlusion_report(occ_rows: dict, fit: dict, rc) -> dict:
-    """The recognizer's detection rate against the model's P (b of the fit where the cube's
-    centre is seen, 0 where not) per visible fraction of the occluded frames."""
+    """The recognizer's detection rate against the model's P per share of the cube's probe
+    points seen (what the model knows) and per visible fraction of its pixels (the truth), over
+    the occluded frames."""
     from jaxsearch import calibration as cal
 
-    pred = occluded_prediction(occ_rows, fit, rc)
+    pred = cal.predicted_rates(fit, occ_rows, rc.d_min_m, rc.d_max_m)
     seen = occ_rows["centre_seen"].astype(bool)
     vf = occ_rows["visible_fraction"]
     part = (vf > 1e-3) & (vf < 0.999)
@@ -90,17 +93,11 @@ def occlusion_report(occ_rows: dict, fit: dict, rc) -> dict:
             "predicted": float(pred[part].mean()) if part.any() else float("nan"),
             "centre_seen": float(seen[part].mean()) if part.any() else float("nan"),
         },
+        "by_probe_fraction": cal.rates_by_bin(occ_rows, "probe_fraction", PROBE_EDGES,
+                                              occ_rows["centre_clear"], pred),
         "by_visible_fraction": cal.rates_by_bin(occ_rows, "visible_fraction", VISIBLE_EDGES,
                                                 None, pred),
     }  # fmt: skip
-
-
-def occluded_prediction(occ_rows: dict, fit: dict, rc) -> np.ndarray:
-    """The model's P(detected) per occluded frame: the fit's where the centre is seen, else 0."""
-    from jaxsearch import calibration as cal
-
-    pred = cal.predicted_rates(fit, occ_rows, rc.d_min_m, rc.d_max_m)
-    return pred * occ_rows["centre_seen"].astype(np.float32)
 
 
 def bins(rows: dict, rc) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -142,10 +139,13 @@ def plot(rows: dict, fit: dict, rc, path: Path, occ_rows: dict | None = None) ->
     }
     panels = [(rows, det, pred, *spec) for spec in bins(rows, rc)]
     if occ_rows is not None:
+        labels["probe_fraction"] = ("probe points seen (occluder, centre seen)", 1.0)
         labels["visible_fraction"] = ("visible fraction of the cube (occluder)", 1.0)
         occ_det = occ_rows["detected"].astype(float)
-        occ_pred = occluded_prediction(occ_rows, fit, rc)
+        occ_pred = cal.predicted_rates(fit, occ_rows, rc.d_min_m, rc.d_max_m)
+        clear = occ_rows["centre_clear"].astype(bool)
         every = np.ones(len(occ_det), bool)
+        panels.append((occ_rows, occ_det, occ_pred, "probe_fraction", PROBE_EDGES, clear))
         panels.append((occ_rows, occ_det, occ_pred, "visible_fraction", VISIBLE_EDGES, every))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
     for ax, (rws, hits, model, col, edges, where) in zip(axes, panels, strict=True):
@@ -169,7 +169,7 @@ def plot(rows: dict, fit: dict, rc, path: Path, occ_rows: dict | None = None) ->
     axes[0].legend(loc="lower left")
     title = f"recognizer calibration ({len(det)} rendered frames"
     if occ_rows is not None:
-        title += f"; {len(occ_rows['detected'])} with an occluder, not fitted: last panel"
+        title += f"; {len(occ_rows['detected'])} with an occluder: last two panels"
     fig.suptitle(title + ")")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -201,8 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         "--occluded-samples",
         type=int,
         default=2048,
-        help="frames with an occluder hiding part of the cube, for the occlusion report (not "
-        "fitted; 0: none; default 2048)",
+        help="frames with an occluder hiding part of the cube, for b's hidden term and the "
+        "occlusion report (0: none; default 2048)",
     )
     parser.add_argument(
         "--template",
@@ -235,11 +235,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--edge-share = {args.edge_share} must be in [0, 1]")
     conditions = cal.sample_conditions(args.seed, args.samples, edge_share=args.edge_share)
     rows = cal.measure(conditions, rc, progress=sys.stderr.isatty())
-    fit = cal.fit_profile(rows, rc.d_min_m, rc.d_max_m, steps=args.steps)
     occ_rows = None
     if args.occluded_samples > 0:
         cond, occ = cal.sample_occlusions(args.seed + 1, args.occluded_samples)
         occ_rows = cal.measure(cond, rc, progress=sys.stderr.isatty(), occluders=occ)
+    both = rows if occ_rows is None else {k: np.concatenate([rows[k], occ_rows[k]]) for k in rows}
+    fit = cal.fit_profile(both, rc.d_min_m, rc.d_max_m, steps=args.steps)
     record = {
         "fit": fit,
         "recognizer": dataclasses.asdict(rc),
@@ -266,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
         import pyarrow.parquet as pq
 
         pq.write_table(pa.table({k: np.asarray(v) for k, v in rows.items()}), args.rows)
+        if occ_rows is not None:
+            occ_path = args.rows.with_suffix(".occluded.parquet")
+            pq.write_table(pa.table({k: np.asarray(v) for k, v in occ_rows.items()}), occ_path)
     if args.plot is not None:
         plot(rows, fit, rc, args.plot, occ_rows)
     s = record["summary"]
@@ -276,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     for key in keys:
         print(f"{key}: rate {s[key]['rate']:.3f} over {s[key]['n']} frames")
     if record["occlusion"] is not None:
+        for b in record["occlusion"]["by_probe_fraction"]:
+            print(f"probes seen {b['lo'] * 8 + 0.5:.0f}/8: rate {b['rate']:.3f}, model "
+                  f"{b['predicted']:.3f} over {b['n']} frames")  # fmt: skip
         for b in record["occlusion"]["by_visible_fraction"]:
             print(f"visible {b['lo']:.3f}-{b['hi']:.3f}: rate {b['rate']:.3f}, model "
                   f"{b['predicted']:.3f} over {b['n']} frames")  # fmt: skip

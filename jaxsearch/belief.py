@@ -176,6 +176,45 @@ def saliency_update_bounded(
     return raised / norm, p_out / norm, new_seen
 
 
+def admit_from_outside(
+    p: jax.Array, p_out: jax.Array, joining: jax.Array, outside_count: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Voxels that join the search region take their prior mass from p_out (unknown-boundary
+    search, issue 25): p_out is the belief that the target lies in one of ``outside_count``
+    voxels outside the region, spread evenly over them (the prior is uniform and no look has
+    seen them), so each joining voxel takes exactly its share p_out / outside_count and p_out
+    keeps the rest.  Mass is conserved: sum p' + p'_out = sum p + p_out.
+
+    Args:
+        p: f32[A] the belief, 0 at every voxel outside the region.
+        p_out: f32[] the mass outside the region.
+        joining: bool[A] the voxels entering the region now (each outside it before).
+        outside_count: f32[] or i32[] how many voxels could hold the target outside the region
+            before this step (the caller's count; at least ``joining.sum()``).
+    Returns:
+        (p', p'_out).
+    """
+    n_join = jnp.sum(jnp.asarray(joining, jnp.float32))
+    count = jnp.asarray(outside_count, jnp.float32)
+    if _concrete(p, p_out, joining, outside_count):
+        if np.shape(joining) != np.shape(p):
+            raise ConfigError(
+                f"admit_from_outside: joining has shape {np.shape(joining)}, p {np.shape(p)}; "
+                "they must match"
+            )
+        _check_values("admit_from_outside", "p_out", p_out, 0.0, 1.0)
+        if float(count) < float(n_join):
+            raise ConfigError(
+                f"admit_from_outside: outside_count = {float(count):g} is below the "
+                f"{int(n_join)} joining voxels; allowed >= the number joining"
+            )
+        if np.any(np.asarray(p)[np.asarray(joining, bool)] != 0):
+            raise ConfigError("admit_from_outside: a joining voxel already holds mass (p > 0)")
+    share = jnp.where(count > 0, p_out / jnp.maximum(count, 1.0), 0.0)
+    p_new = jnp.where(joining, share, p)
+    return p_new, p_out - share * n_join
+
+
 def to_grid(p: jax.Array, admissible_index: jax.Array, shape: tuple[int, int, int]) -> jax.Array:
     """Scatter a flat belief f32[A] onto the full grid f32[X, Y, Z] (zeros elsewhere)."""
     grid = jnp.zeros((shape[0] * shape[1] * shape[2],), p.dtype)

@@ -6,17 +6,20 @@ frame and returns one row per frame.  :func:`fit_profile` fits the documented pl
 b (``jaxsearch.sensor``) and the facing limit to those outcomes by maximum likelihood with
 optax:
 
-    P(detected) = b(d, alpha, e, el) * sigmoid((facing_limit - |facing|) / FACING_WIDTH_RAD)
+    P(detected) = b(d, alpha, e, el, h) * [centre seen]
+                  * sigmoid((facing_limit - |facing|) / facing_width)
 
-with the range [d_min, d_max] held at the recognizer's (a hard gate in both).  b's edge term
-(e: the target centre's clearance inside the frame's nearest side plane; a cube near the edge
-is cut off) and elevation term (el) are fitted too when the frames include targets placed
-anywhere in the frame (``sample_conditions(edge_share=...)``, as ``experiments/calibrate.py``
-does).  Partial occlusion is not in the model: b sees the voxel centre's line of sight only.
-:func:`sample_occlusions` stands the occluder panel between camera and target so that it hides a
-random part of the cube, and :func:`measure` then also returns the cube's visible fraction and
-whether its centre is seen; ``experiments/calibrate.py`` reports the recognizer's rate against
-the model's (b where the centre is seen, 0 where not) per visible fraction.
+with the range [d_min, d_max] held at the recognizer's (a hard gate in both).  b's near-range
+term is always fitted; its edge term (e: the target centre's clearance inside the frame's
+nearest side plane; a cube near the edge is cut off) and elevation term (el, looking down
+scaled apart from looking up) when the frames include targets placed anywhere in the frame
+(``sample_conditions(edge_share=...)``); its hidden term (h: the share of the cube's eight probe
+points, :func:`jaxsearch.geometry.cube_probe_points`, that the occluder hides) when frames with
+the occluder panel are included (:func:`sample_occlusions`: it hides a random part of the cube;
+:func:`measure` returns the probes' ``probe_fraction`` seen and ``centre_clear``, the centre's
+line of sight, both exact against the panel, beside the pixels' ``visible_fraction``).
+``experiments/calibrate.py`` fits all of them and reports the recognizer's rate against the
+model's per bin of every condition, the hidden share and the visible fraction included.
 The fitted profile ships as ``jaxsearch/data/rendered_profile.json`` (written by
 ``experiments/calibrate.py``) and :func:`rendered_params` loads it: the default model of
 rendered-mode episodes.
@@ -51,6 +54,9 @@ from jaxsearch.recognizer import TARGET_EDGE_M
 __all__ = [
     "EDGE_TERMS",
     "FACING_WIDTH_RAD",
+    "HIDDEN_TERMS",
+    "NEAR_TERMS",
+    "PROFILE_TERMS",
     "HALL_MJCF",
     "HALL_SIZE_M",
     "OCCLUDER_HALF_M",
@@ -63,6 +69,7 @@ __all__ = [
     "fit_profile",
     "load_profile",
     "measure",
+    "model_columns",
     "predicted_rates",
     "profile_from_fit",
     "rates_by_bin",
@@ -73,8 +80,20 @@ __all__ = [
 
 PROFILE_PATH = Path(__file__).parent / "data" / "rendered_profile.json"
 FACING_WIDTH_RAD = math.radians(2.0)
-EDGE_TERMS = ("edge_plateau_m", "sigma_edge_m", "elevation_plateau_rad", "sigma_elevation_rad")
+EDGE_TERMS = (
+    "edge_plateau_m",
+    "sigma_edge_m",
+    "elevation_plateau_rad",
+    "sigma_elevation_rad",
+    "elevation_down_scale",
+)
 """The fitted values of b's edge and elevation terms (fitted when the rows have ``edge_m``)."""
+NEAR_TERMS = ("near_plateau_m", "sigma_near_m")
+"""The fitted values of b's near-range term (always fitted)."""
+HIDDEN_TERMS = ("hidden_rate",)
+"""The fitted values of b's hidden term (fitted when the rows have ``probe_fraction``)."""
+PROFILE_TERMS = EDGE_TERMS + NEAR_TERMS + HIDDEN_TERMS
+"""Every fitted value beyond distance and off-axis angle that goes into the DetectionProfile."""
 
 
 def _unpack(raw: dict[str, jax.Array]) -> dict[str, jax.Array]:
@@ -86,12 +105,18 @@ def _unpack(raw: dict[str, jax.Array]) -> dict[str, jax.Array]:
         "alpha_plateau_rad": sp(raw["alpha_plateau_rad"]),
         "sigma_alpha_rad": 0.005 + sp(raw["sigma_alpha_rad"]),
         "facing_limit_rad": sp(raw["facing_limit_rad"]),
+        "facing_width_rad": 0.002 + sp(raw["facing_width_rad"]),
+        "near_plateau_m": sp(raw["near_plateau_m"]),
+        "sigma_near_m": 0.01 + sp(raw["sigma_near_m"]),
     }
     if "edge_plateau_m" in raw:
         out["edge_plateau_m"] = sp(raw["edge_plateau_m"])
         out["sigma_edge_m"] = 0.005 + sp(raw["sigma_edge_m"])
         out["elevation_plateau_rad"] = (math.pi / 2) * jax.nn.sigmoid(raw["elevation_plateau_rad"])
         out["sigma_elevation_rad"] = 0.01 + sp(raw["sigma_elevation_rad"])
+        out["elevation_down_scale"] = 0.05 + sp(raw["elevation_down_scale"])
+    if "hidden_rate" in raw:
+        out["hidden_rate"] = sp(raw["hidden_rate"])
     return out
 
 
@@ -99,25 +124,44 @@ def _inverse_softplus(y: float) -> float:
     return float(np.log(np.expm1(y)))
 
 
-def detection_model(values, distance, off_axis, facing, d_min, d_max, edge=None, elevation=None):
-    """P(detected) of the fitted form for condition arrays (see module doc); with ``edge`` (m)
-    and ``elevation`` (rad) arrays and the :data:`EDGE_TERMS` in ``values``, times b's edge and
-    elevation terms (as :func:`jaxsearch.sensor.falloff`)."""
-    from jaxsearch.sensor import plateau_gaussian
+def detection_model(values, cols, d_min, d_max):
+    """P(detected) of the fitted form (see module doc) for condition columns ``cols`` (a dict
+    of arrays of one shape: ``distance_m``, ``off_axis_rad``, ``facing_rad``; with
+    ``edge_m`` and ``elevation_rad`` the edge and elevation terms, with ``probe_fraction`` the
+    hidden term, with ``centre_clear`` a gate on the centre's line of sight), each term applied
+    where ``values`` holds it (as :func:`jaxsearch.sensor.falloff`)."""
+    from jaxsearch.sensor import plateau_gaussian as g
 
-    b = (
-        values["b_max"]
-        * plateau_gaussian(distance, values["d_plateau_m"], values["sigma_d_m"])
-        * plateau_gaussian(off_axis, values["alpha_plateau_rad"], values["sigma_alpha_rad"])
-    )
-    if edge is not None and "edge_plateau_m" in values:
-        b = b * plateau_gaussian(-edge, -values["edge_plateau_m"], values["sigma_edge_m"])
-        b = b * plateau_gaussian(
-            jnp.abs(elevation), values["elevation_plateau_rad"], values["sigma_elevation_rad"]
-        )
-    gate = (distance >= d_min) & (distance <= d_max)
-    facing_ok = jax.nn.sigmoid((values["facing_limit_rad"] - jnp.abs(facing)) / FACING_WIDTH_RAD)
+    d, facing = cols["distance_m"], cols["facing_rad"]
+    b = values["b_max"] * g(d, values["d_plateau_m"], values["sigma_d_m"])
+    b = b * g(cols["off_axis_rad"], values["alpha_plateau_rad"], values["sigma_alpha_rad"])
+    if "near_plateau_m" in values:
+        b = b * g(-d, -values["near_plateau_m"], values["sigma_near_m"])
+    if "edge_m" in cols and "edge_plateau_m" in values:
+        el = cols["elevation_rad"]
+        steep = jnp.where(el >= 0.0, el, -values.get("elevation_down_scale", 1.0) * el)
+        b = b * g(-cols["edge_m"], -values["edge_plateau_m"], values["sigma_edge_m"])
+        b = b * g(steep, values["elevation_plateau_rad"], values["sigma_elevation_rad"])
+    if "probe_fraction" in cols and "hidden_rate" in values:
+        b = b * jnp.exp(-values["hidden_rate"] * (1.0 - cols["probe_fraction"]))
+    gate = (d >= d_min) & (d <= d_max)
+    if "centre_clear" in cols:
+        gate = gate & cols["centre_clear"]
+    width = values.get("facing_width_rad", FACING_WIDTH_RAD)
+    facing_ok = jax.nn.sigmoid((values["facing_limit_rad"] - jnp.abs(facing)) / width)
     return jnp.where(gate, b * facing_ok, 0.0)
+
+
+def model_columns(rows: dict[str, np.ndarray]) -> dict[str, jax.Array]:
+    """The columns of measured ``rows`` that :func:`detection_model` reads, as JAX arrays."""
+    names = ("distance_m", "off_axis_rad", "facing_rad", "edge_m", "elevation_rad",
+             "probe_fraction")  # fmt: skip
+    cols = {k: jnp.asarray(rows[k], jnp.float32) for k in names if k in rows}
+    if "edge_m" in cols and "elevation_rad" not in cols:
+        raise ValueError("rows: edge_m without elevation_rad; the edge term needs both")
+    if "centre_clear" in rows:
+        cols["centre_clear"] = jnp.asarray(rows["centre_clear"], bool)
+    return cols
 
 
 def fit_profile(
@@ -127,22 +171,17 @@ def fit_profile(
     steps: int = 1500,
     learning_rate: float = 0.05,
 ) -> dict[str, float]:
-    """Maximum-likelihood fit (optax Adam) of b_max, d_plateau_m, sigma_d_m, alpha_plateau_rad,
-    sigma_alpha_rad and facing_limit_rad to measured detections (samples inside the range only;
-    outside it both the model and the recognizer's gate say 0), and the :data:`EDGE_TERMS` too
-    when ``rows`` has ``edge_m`` and ``elevation_rad``.  Returns the fitted values and the final
-    mean negative log-likelihood ``nll``."""
+    """Maximum-likelihood fit (optax Adam) of b_max, d_plateau_m, sigma_d_m, the near-range
+    term, alpha_plateau_rad, sigma_alpha_rad, facing_limit_rad and facing_width_rad to measured
+    detections (samples inside the range only; outside it both the model and the recognizer's
+    gate say 0), the :data:`EDGE_TERMS` too when ``rows`` has ``edge_m`` and ``elevation_rad``,
+    and the :data:`HIDDEN_TERMS` when it has ``probe_fraction``.  Returns the fitted values and
+    the final mean negative log-likelihood ``nll``."""
     import optax
 
-    d = jnp.asarray(rows["distance_m"], jnp.float32)
-    keep = (d >= d_min_m) & (d <= d_max_m)
-    d = d[keep]
-    a = jnp.asarray(rows["off_axis_rad"], jnp.float32)[keep]
-    f = jnp.asarray(rows["facing_rad"], jnp.float32)[keep]
+    keep = np.asarray((rows["distance_m"] >= d_min_m) & (rows["distance_m"] <= d_max_m), bool)
+    cols = {k: v[keep] for k, v in model_columns(rows).items()}
     y = jnp.asarray(rows["detected"], jnp.float32)[keep]
-    edge_rows = "edge_m" in rows and "elevation_rad" in rows
-    e = jnp.asarray(rows["edge_m"], jnp.float32)[keep] if edge_rows else None
-    el = jnp.asarray(rows["elevation_rad"], jnp.float32)[keep] if edge_rows else None
     raw = {
         "b_max": jnp.float32(2.0),
         "d_plateau_m": jnp.float32(_inverse_softplus(1.5)),
@@ -150,16 +189,22 @@ def fit_profile(
         "alpha_plateau_rad": jnp.float32(_inverse_softplus(0.2)),
         "sigma_alpha_rad": jnp.float32(_inverse_softplus(0.3)),
         "facing_limit_rad": jnp.float32(_inverse_softplus(math.radians(45.0))),
+        "facing_width_rad": jnp.float32(_inverse_softplus(FACING_WIDTH_RAD)),
+        # a plateau above every sample has no gradient and never moves: start them inside
+        "near_plateau_m": jnp.float32(_inverse_softplus(d_min_m + 0.1)),
+        "sigma_near_m": jnp.float32(_inverse_softplus(0.2)),
     }
-    if edge_rows:
+    if "edge_m" in cols:
         raw["edge_plateau_m"] = jnp.float32(_inverse_softplus(0.05))
         raw["sigma_edge_m"] = jnp.float32(_inverse_softplus(0.05))
-        # start the plateaus low: a plateau above every sample has no gradient and never moves
         raw["elevation_plateau_rad"] = jnp.float32(-2.0)  # sigmoid: 0.12 of pi / 2 (0.19 rad)
         raw["sigma_elevation_rad"] = jnp.float32(_inverse_softplus(0.3))
+        raw["elevation_down_scale"] = jnp.float32(_inverse_softplus(0.95))
+    if "probe_fraction" in cols:
+        raw["hidden_rate"] = jnp.float32(_inverse_softplus(1.0))
 
     def nll(r):
-        p = detection_model(_unpack(r), d, a, f, d_min_m, d_max_m, e, el)
+        p = detection_model(_unpack(r), cols, d_min_m, d_max_m)
         p = jnp.clip(p, 1e-6, 1 - 1e-6)
         return -jnp.mean(y * jnp.log(p) + (1 - y) * jnp.log1p(-p))
 
@@ -208,13 +253,8 @@ def rates_by_bin(
 
 def predicted_rates(values: dict[str, float], rows: dict[str, np.ndarray], d_min, d_max):
     """The fitted model's P(detected) f32[N] for every measured row (:func:`detection_model`,
-    with the edge and elevation terms where the rows have them)."""
-    col = lambda k: jnp.asarray(rows[k], jnp.float32) if k in rows else None  # noqa: E731
-    p = detection_model(
-        values, col("distance_m"), col("off_axis_rad"), col("facing_rad"), d_min, d_max,
-        col("edge_m"), col("elevation_rad"),
-    )  # fmt: skip
-    return np.asarray(p)
+    with each term the rows have the columns for)."""
+    return np.asarray(detection_model(values, model_columns(rows), d_min, d_max))
 
 
 def profile_from_fit(values: dict[str, float], d_min_m: float, d_max_m: float):
@@ -227,7 +267,7 @@ def profile_from_fit(values: dict[str, float], d_min_m: float, d_max_m: float):
         sigma_d_m=values["sigma_d_m"],
         alpha_plateau_rad=values["alpha_plateau_rad"],
         sigma_alpha_rad=values["sigma_alpha_rad"],
-        **{k: values[k] for k in EDGE_TERMS if k in values},  # else the terms' neutral defaults
+        **{k: values[k] for k in PROFILE_TERMS if k in values},  # else the terms' neutral defaults
     )
     return profile, values["facing_limit_rad"]
 

@@ -216,9 +216,33 @@ def _measure_fn(
         col = jnp.clip(jnp.floor(cx + fx * c[0] / c[2]).astype(jnp.int32), 0, width - 1)
         row = jnp.clip(jnp.floor(cy - fy * c[1] / c[2]).astype(jnp.int32), 0, height - 1)
         centre_seen = geoms[row, col] == target
-        return recognizer(frame.rgb, frame.depth), seen / jnp.maximum(whole, 1), centre_seen
+        probes = geometry.cube_probe_points(tpos[None], TARGET_EDGE_M / 2)[0]
+        half = jnp.asarray(OCCLUDER_HALF_M, jnp.float32)
+        points = jnp.concatenate([tpos[None], probes])
+        clear = segments_miss_box(frame.cam_pos, points, opos, half, oyaw)
+        lines = (clear[0], jnp.mean(clear[1:].astype(jnp.float32)))
+        return recognizer(frame.rgb, frame.depth), seen / jnp.maximum(whole, 1), centre_seen, lines
 
     return jax.jit(jax.vmap(one))
+
+
+def segments_miss_box(
+    start: jax.Array, ends: jax.Array, centre: jax.Array, half: jax.Array, yaw: jax.Array
+) -> jax.Array:
+    """bool[K]: the segments from ``start`` f32[3] to each of ``ends`` f32[K, 3] (m) pass by
+    the box of half sizes ``half`` f32[3] centred on ``centre`` and turned by ``yaw`` (rad)
+    about z (the slab test in the box's frame; a segment touching it counts as blocked)."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    to_box = jnp.asarray([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    p0 = to_box @ (start - centre)
+    p1 = (ends - centre) @ to_box.T
+    step = p1 - p0
+    tiny = jnp.where(step >= 0, 1e-12, -1e-12)
+    inv = 1.0 / jnp.where(jnp.abs(step) < 1e-12, tiny, step)
+    t1, t2 = (-half - p0) * inv, (half - p0) * inv
+    enter = jnp.max(jnp.minimum(t1, t2), axis=-1)
+    leave = jnp.min(jnp.maximum(t1, t2), axis=-1)
+    return ~((leave >= enter) & (leave >= 0.0) & (enter <= 1.0))
 
 
 def measure(
@@ -234,7 +258,11 @@ def measure(
     """Render every condition in the hall and recognize; a dict of columns (the conditions plus
     ``detected``, ``score``, the recognizer's ``estimated_distance_m``, the cube's
     ``visible_fraction`` (its pixels over those it has without the occluder; 1 when nothing
-    hides it, 0 when it is out of the frame) and ``centre_seen`` (its centre's pixel shows it)).
+    hides it, 0 when it is out of the frame), ``centre_seen`` (its centre's pixel shows it),
+    ``centre_clear`` (the segment from the optical centre to the cube's centre misses the
+    occluder) and ``probe_fraction`` (the share of the cube's eight probe points,
+    :func:`jaxsearch.geometry.cube_probe_points`, whose segments miss it): the last two are
+    what the search's model sees of a target, its voxel's line of sight and ``probes_seen``).
     ``occluders``: where the occluder panel stands per frame (:func:`sample_occlusions`);
     parked out of sight when None."""
     rc = recognizer_config or RecognizerConfig()
@@ -272,4 +300,6 @@ def measure(
     cols["estimated_distance_m"] = np.concatenate([p[0].distance_m for p in parts])
     cols["visible_fraction"] = np.concatenate([p[1] for p in parts]).astype(np.float32)
     cols["centre_seen"] = np.concatenate([p[2] for p in parts])
+    cols["centre_clear"] = np.concatenate([p[3][0] for p in parts])
+    cols["probe_fraction"] = np.concatenate([p[3][1] for p in parts]).astype(np.float32)
     return cols

@@ -30,6 +30,21 @@ def voxel_centres(shape: tuple[int, int, int], origin: jax.Array, voxel_size: fl
     return jnp.asarray(origin, jnp.float32) + (idx.reshape(-1, 3) + 0.5) * voxel_size
 
 
+PROBE_INSET = 2.0 / 3.0
+"""Where a target's probe points sit: at this fraction of its half edge from its centre along
+each axis (inside the cube, so that a probe of a target standing on a surface is not hidden by
+that surface's own voxels)."""
+
+
+def cube_probe_points(centres: jax.Array, half_m: float) -> jax.Array:
+    """f32[N, 8, 3]: the eight probe points (m) of an axis-aligned cube of half edge ``half_m``
+    centred on each of ``centres`` f32[N, 3], at (+-1, +-1, +-1) * PROBE_INSET * half_m from the
+    centre (the model does not know the target's yaw, so the probes ignore it).  The share of
+    them with a line of sight estimates how much of a target there is seen."""
+    signs = jnp.asarray([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], jnp.float32)
+    return jnp.asarray(centres, jnp.float32)[:, None, :] + signs * (PROBE_INSET * half_m)
+
+
 def camera_position(base_xy: jax.Array, camera_height: float) -> jax.Array:
     """Optical centre f32[..., 3] of a camera at ``camera_height`` above base points f32[..., 2]."""
     h = jnp.full(base_xy.shape[:-1] + (1,), camera_height, dtype=jnp.float32)

@@ -41,18 +41,25 @@ def pytree_dataclass(cls):
 class DetectionProfile:
     """Detection function b(c, f) inside the influence range, as documented in ``sensor.py``.
 
-    b = b_max * g(d; d_plateau_m, sigma_d_m) * g(alpha; alpha_plateau_rad, sigma_alpha_rad)
+    b = b_max * g(d; d_plateau_m, sigma_d_m) * g(-d; -near_plateau_m, sigma_near_m)
+          * g(alpha; alpha_plateau_rad, sigma_alpha_rad)
           * g(-e; -edge_plateau_m, sigma_edge_m)
-          * g(|el|; elevation_plateau_rad, sigma_elevation_rad)
+          * g(el'; elevation_plateau_rad, sigma_elevation_rad)
+          * exp(-hidden_rate * h)
     for voxels inside the frustum, inside [d_min_m, d_max_m] and not occluded; 0 elsewhere.
     g(x; x0, s) = 1 for x <= x0 and exp(-(x - x0)^2 / (2 s^2)) beyond (C1-smooth at x0).
 
     d is the camera-to-voxel distance (m); alpha the angle off the optical axis (rad); e the
     edge clearance (m), how far the voxel lies inside the frame's nearest side plane (a target
     there is cut off by the frame's edge when e is below its half size); el the elevation
-    (rad) of the voxel seen from the optical centre.  The defaults of the last two terms
-    (edge_plateau_m 0, elevation_plateau_rad pi/2) make them 1 everywhere: b of distance and
-    off-axis angle alone.  The rendered profile (``jaxsearch.calibration``) fits all of them.
+    (rad) of the voxel seen from the optical centre, el' = el looking up and
+    ``elevation_down_scale`` * |el| looking down; h the hidden share of the target, the share of
+    its eight probe points (:func:`jaxsearch.geometry.cube_probe_points`) without a line of
+    sight (:attr:`jaxsearch.world.World.probes_seen`; 0 in a world without probes).  The
+    defaults of the near, edge, elevation and hidden terms (near_plateau_m 0, edge_plateau_m 0,
+    elevation_plateau_rad pi/2 with elevation_down_scale 1, hidden_rate 0) make them 1
+    everywhere: b of distance and off-axis angle alone.  The rendered profile
+    (``jaxsearch.calibration``) fits all of them.
     """
 
     b_max: Any = 0.95
@@ -66,6 +73,10 @@ class DetectionProfile:
     sigma_edge_m: Any = 0.05
     elevation_plateau_rad: Any = math.pi / 2
     sigma_elevation_rad: Any = math.radians(20.0)
+    near_plateau_m: Any = 0.0
+    sigma_near_m: Any = 0.1
+    elevation_down_scale: Any = 1.0
+    hidden_rate: Any = 0.0
 
     def __post_init__(self) -> None:
         o = "DetectionProfile"
@@ -80,6 +91,10 @@ class DetectionProfile:
         check_range(o, "sigma_edge_m", self.sigma_edge_m, 0.0, 10.0, lo_open=True)
         check_range(o, "elevation_plateau_rad", self.elevation_plateau_rad, 0.0, math.pi)
         check_range(o, "sigma_elevation_rad", self.sigma_elevation_rad, 0.0, math.pi, lo_open=True)
+        check_range(o, "near_plateau_m", self.near_plateau_m, 0.0, 100.0)
+        check_range(o, "sigma_near_m", self.sigma_near_m, 0.0, 100.0, lo_open=True)
+        check_range(o, "elevation_down_scale", self.elevation_down_scale, 0.0, 100.0, lo_open=True)
+        check_range(o, "hidden_rate", self.hidden_rate, 0.0, 100.0)
         if is_concrete(self.d_min_m) and is_concrete(self.d_max_m):
             if float(np.max(np.asarray(self.d_min_m))) >= float(np.min(np.asarray(self.d_max_m))):
                 raise ConfigError(

@@ -55,7 +55,7 @@ from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import Scene, scene_from_xml
 from jaxsearch.sim import Draws, EpisodeResult, Look, Observation
 from jaxsearch.sim.placement import study_sites
-from jaxsearch.world import World, restrict, target_clearance
+from jaxsearch.world import World, restrict, target_clearance, with_probes
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
 
@@ -87,11 +87,14 @@ def target_support(world: World) -> np.ndarray:
 def belief_world(world: World, support: str = "target") -> World:
     """The world a rendered search's belief lives on (:data:`SUPPORTS`): ``world`` cut to the
     voxels of :func:`target_support` ("target"), or ``world`` itself ("admissible").  The
-    simulator and a real robot's session (``jaxsearch robot run``) both build theirs here."""
+    simulator and a real robot's session (``jaxsearch robot run``) both build theirs here.  It
+    carries the target cube's probe points (:func:`jaxsearch.world.with_probes`), so that b's
+    hidden term sees how much of a target each look would see."""
     if support not in SUPPORTS:
         raise ConfigError(f"support = {support!r}; allowed {SUPPORTS}")
     fits = target_support(world)
-    return restrict(world, fits) if support == "target" else world
+    kept = restrict(world, fits) if support == "target" else world
+    return with_probes(kept, TARGET_EDGE_M / 2)
 
 
 def rendered_options(options: ExecOptions) -> ExecOptions:

@@ -3,15 +3,19 @@
 Detection profile (documented choice; the paper leaves b open).  Inside the influence range
 Psi_f (frustum, recognizer range [d_min, d_max], line of sight):
 
-    b = b_max * g(d; d_plateau, sigma_d) * g(alpha; alpha_plateau, sigma_alpha)
-          * g(-e; -edge_plateau, sigma_edge) * g(|el|; elevation_plateau, sigma_elevation)
+    b = b_max * g(d; d_plateau, sigma_d) * g(-d; -near_plateau, sigma_near)
+          * g(alpha; alpha_plateau, sigma_alpha) * g(-e; -edge_plateau, sigma_edge)
+          * g(el'; elevation_plateau, sigma_elevation) * exp(-hidden_rate * h)
 
 with d the camera-to-voxel distance, alpha the angle off the optical axis, e the voxel's
 clearance inside the frame's nearest edge (:func:`jaxsearch.geometry.edge_clearance`: a target
-near the edge is cut off), el its elevation seen from the optical centre and the C1 "plateau
-Gaussian" g(x; x0, s) = 1 for x <= x0, exp(-(x - x0)^2 / (2 s^2)) for x > x0.  Outside Psi_f,
-b = 0.  Inside Psi_f, b is clamped to at least ``B_FLOOR`` so that Psi_f = {b > 0} exactly.
-The edge and elevation terms are 1 at :class:`~jaxsearch.params.DetectionProfile`'s defaults.
+near the edge is cut off), el its elevation seen from the optical centre (el' = el looking up,
+elevation_down_scale * |el| looking down), h the hidden share of a target there (1 - the share
+of its probe points seen, ``World.probes_seen``; 0 where the world has no probes) and the C1
+"plateau Gaussian" g(x; x0, s) = 1 for x <= x0, exp(-(x - x0)^2 / (2 s^2)) for x > x0.  Outside
+Psi_f, b = 0.  Inside Psi_f, b is clamped to at least ``B_FLOOR`` so that Psi_f = {b > 0}
+exactly.  The near, edge, elevation and hidden terms are 1 at
+:class:`~jaxsearch.params.DetectionProfile`'s defaults.
 
 The soft variant replaces every hard edge by a sigmoid of the signed margin times ``sharpness``
 and the occlusion test by the transmittance of :func:`jaxsearch.geometry.transmittance`; it tends
@@ -41,22 +45,26 @@ def falloff(
     fov_h: float,
     fov_v: float,
     rise_m: jax.Array,
+    seen_fraction: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
-    """Unclipped profile b_max * g_d * g_alpha * g_edge * g_elevation and the distance d (m)
-    for camera-frame points f32[N, 3] that lie ``rise_m`` (f32[N], m) above the optical
-    centre."""
+    """Unclipped profile b_max * g_d * g_near * g_alpha * g_edge * g_elevation * g_hidden and
+    the distance d (m) for camera-frame points f32[N, 3] that lie ``rise_m`` (f32[N], m) above
+    the optical centre, a share ``seen_fraction`` (f32[N]; None: all) of whose probe points is
+    seen."""
     d = jnp.linalg.norm(cam_coords, axis=-1)
     alpha = geometry.off_axis_angle(cam_coords)
     edge = geometry.edge_clearance(cam_coords, fov_h, fov_v)
     elevation = jnp.arcsin(jnp.clip(rise_m / jnp.maximum(d, 1e-9), -1.0, 1.0))
+    steepness = jnp.where(elevation >= 0.0, elevation, -profile.elevation_down_scale * elevation)
     g = (
         plateau_gaussian(d, profile.d_plateau_m, profile.sigma_d_m)
+        * plateau_gaussian(-d, -profile.near_plateau_m, profile.sigma_near_m)
         * plateau_gaussian(alpha, profile.alpha_plateau_rad, profile.sigma_alpha_rad)
         * plateau_gaussian(-edge, -profile.edge_plateau_m, profile.sigma_edge_m)
-        * plateau_gaussian(
-            jnp.abs(elevation), profile.elevation_plateau_rad, profile.sigma_elevation_rad
-        )
+        * plateau_gaussian(steepness, profile.elevation_plateau_rad, profile.sigma_elevation_rad)
     )
+    if seen_fraction is not None:
+        g = g * jnp.exp(-profile.hidden_rate * (1.0 - seen_fraction))
     return profile.b_max * g, d
 
 
@@ -67,6 +75,7 @@ def detection_probability(
     fov_h: float,
     fov_v: float,
     rise_m: jax.Array,
+    seen_fraction: jax.Array | None = None,
 ) -> jax.Array:
     """Hard detection function b(c, f), f32[N].
 
@@ -77,8 +86,10 @@ def detection_probability(
         fov_h, fov_v: full fields of view (rad).
         rise_m: f32[N] height of each voxel centre above the optical centre (m), for the
             elevation term.
+        seen_fraction: f32[N] share of each voxel's probe points seen (the hidden term), or
+            None (every target whose centre is seen is wholly seen).
     """
-    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m)
+    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m, seen_fraction)
     inside = (
         geometry.in_frustum(cam_coords, fov_h, fov_v)
         & (d >= profile.d_min_m)
@@ -96,14 +107,15 @@ def detection_probability_soft(
     fov_v: float,
     sharpness: float | jax.Array,
     rise_m: jax.Array,
+    seen_fraction: jax.Array | None = None,
 ) -> jax.Array:
     """Smooth detection function, f32[N]: sigmoid frustum and range edges times transmittance.
 
     ``sharpness`` (1/m, applied to distance-normalized frustum margins and to range margins in m)
     sets how steep the edges are; large values recover :func:`detection_probability`.
-    ``rise_m`` as there.
+    ``rise_m`` and ``seen_fraction`` as there.
     """
-    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m)
+    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m, seen_fraction)
     m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
     s = jax.nn.sigmoid
     edges = (

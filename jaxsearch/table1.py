@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from jaxsearch import paired, results
 from jaxsearch.attention import AttentionConfig
-from jaxsearch.calibration import EDGE_TERMS, rendered_params
+from jaxsearch.calibration import PROFILE_TERMS, rendered_params
 from jaxsearch.config import (
     AttentionParams,
     ConfigError,
@@ -55,22 +55,23 @@ and the six paper-like ones (4 x 4 to 5 x 5 m, :mod:`jaxsearch.scenes.make_built
 
 
 FRAME_EDGES = ("fitted", "ignored")
-"""How the model's b treats the frame's edges and the elevation (``run_table1(frame_edges=)``):
-"fitted" the calibrated edge and elevation terms (the default), "ignored" those terms at their
-neutral values, b trusted up to the frame's edges at any elevation (the model before issue 24
-item 4; for ablations).  Only the model changes: the truth, which places the targets, keeps
+"""How the model's b treats the frame's edges, the elevation, the near range and partly hidden
+targets (``run_table1(frame_edges=)``): "fitted" the calibrated terms (the default), "ignored"
+those terms at their neutral values, b of distance and off-axis angle alone, trusted up to the
+frame's edges, at any elevation and however much of the target is hidden (the model before
+issue 24 item 4; for ablations).  Only the model changes: the truth, which places the targets, keeps
 the calibrated profile."""
 
 
 def model_frame_edges(params: Params, frame_edges: str) -> Params:
-    """``params`` whose model b has its frame-edge and elevation terms as :data:`FRAME_EDGES`
-    says."""
+    """``params`` whose model b has its frame-edge, elevation, near-range and hidden terms as
+    :data:`FRAME_EDGES` says."""
     if frame_edges not in FRAME_EDGES:
         raise ConfigError(f"frame_edges = {frame_edges!r}; allowed {FRAME_EDGES}")
     if frame_edges == "fitted":
         return params
     neutral = DetectionProfile()
-    edges = {f: getattr(neutral, f) for f in EDGE_TERMS}
+    edges = {f: getattr(neutral, f) for f in PROFILE_TERMS}
     return params.replace(model=dataclasses.replace(params.model, **edges))
 
 

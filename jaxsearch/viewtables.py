@@ -28,7 +28,7 @@ import numpy as np
 
 from jaxsearch import belief, disk_cache, geometry, sensor
 from jaxsearch.config import DetectionProfile, StaticConfig
-from jaxsearch.world import World
+from jaxsearch.world import World, seen_fraction
 
 ROW_WIDTH = 128
 """Entries per row of :class:`SparseViewTables` (each row holds voxels of one view only)."""
@@ -178,9 +178,11 @@ def view_detection(
     cam: jax.Array,
     yaw: jax.Array,
     visible: jax.Array,
+    seen: jax.Array | None = None,
 ) -> jax.Array:
     """b for every view of the grid at one camera f32[3] (m) parked at heading ``yaw`` (rad),
-    with line of sight ``visible`` bool[A]: f32[V, A]."""
+    with line of sight ``visible`` bool[A] and a share ``seen`` f32[A] of each voxel's probe
+    points seen (None: all): f32[V, A]."""
     angles = jnp.asarray(config.view_angles())
     rise = world.admissible_centers[:, 2] - cam[2]
 
@@ -188,7 +190,7 @@ def view_detection(
         axes = geometry.camera_axes(yaw, pt[0], pt[1])
         coords = geometry.camera_coordinates(world.admissible_centers, cam, axes)
         return sensor.detection_probability(
-            coords, visible, profile, config.fov_h_rad, config.fov_v_rad, rise
+            coords, visible, profile, config.fov_h_rad, config.fov_v_rad, rise, seen
         )
 
     return jax.vmap(per_view)(angles)
@@ -198,12 +200,13 @@ def build_view_tables(world: World, config: StaticConfig, profile: DetectionProf
     """Dense tables of b, the influence ranges and their unions for all positions and views.
 
     Traceable in ``profile``.  Line of sight comes precomputed with the world
-    (``World.visible``); this part is elementwise over P x V x A.
+    (``World.visible``, and ``World.probes_seen`` for the hidden term); this part is elementwise
+    over P x V x A.
     """
     cams = camera_positions(world, config)
     b = jax.lax.map(
         lambda args: view_detection(world, config, profile, *args),
-        (cams, world.position_yaw, world.visible),
+        (cams, world.position_yaw, world.visible, seen_fraction(world)),
     )  # P, V, A
     inside = (b > 0.0).astype(jnp.float32)
     union = jnp.max(inside, axis=1)  # P, A
@@ -254,13 +257,15 @@ def _sparse_arrays(world, config, profile, row_width) -> dict[str, np.ndarray]:
     """The arrays of :func:`build_sparse_view_tables` (NumPy, keyed by field name)."""
     cams = camera_positions(world, config)
     num_p, num_a = world.num_positions, world.num_admissible
+    seen = seen_fraction(world)
     per_position = []
     for j in range(num_p):
         b = np.asarray(
             _view_detection(
-                world, config, profile, cams[j], world.position_yaw[j], world.visible[j]
+                world, config, profile, cams[j], world.position_yaw[j], world.visible[j],
+                None if seen is None else seen[j],
             )
-        )
+        )  # fmt: skip
         rows_idx, rows_val, rows_view, first = [], [], [], []
         for v, bv in enumerate(b):
             nz = np.flatnonzero(bv > 0.0)

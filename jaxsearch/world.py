@@ -50,6 +50,11 @@ class World:
         voxel_size: edge of a voxel (m); static.
         name: scene name; static.
         built_with: the StaticConfig fields the grids depend on, as (name, value) pairs; static.
+        probes_seen: u8[P, A] how many of the eight probe points of a target cube centred on
+            each voxel (:func:`jaxsearch.geometry.cube_probe_points`) the camera at each
+            position has a line of sight to (False beyond ``max_range_m``), for b's hidden
+            term; None in a world built without them (:func:`with_probes` adds them): every
+            target whose centre is seen then counts as wholly seen.
     """
 
     occupancy: jax.Array
@@ -64,6 +69,7 @@ class World:
     voxel_size: float
     name: str
     built_with: tuple
+    probes_seen: jax.Array | None = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -90,6 +96,7 @@ jax.tree_util.register_dataclass(
         "position_yaw",
         "travel_distance_m",
         "visible",
+        "probes_seen",
     ],
     meta_fields=["voxel_size", "name", "built_with"],
 )
@@ -200,7 +207,70 @@ def restrict(world: World, keep) -> World:
         admissible_index=world.admissible_index[idx],
         admissible_centers=world.admissible_centers[idx],
         visible=world.visible[:, idx],
+        probes_seen=None if world.probes_seen is None else world.probes_seen[:, idx],
     )
+
+
+NUM_PROBES = 8
+
+
+def seen_fraction(world: World) -> jax.Array | None:
+    """f32[P, A]: the share of each voxel's probe points seen from each position
+    (``probes_seen`` / 8), or None for a world without probes."""
+    if world.probes_seen is None:
+        return None
+    return world.probes_seen.astype(jnp.float32) / NUM_PROBES
+
+
+def with_probes(world: World, half_m: float, chunk: int = 8192) -> World:
+    """``world`` with ``probes_seen`` for a target cube of half edge ``half_m`` (m): the eight
+    probes' lines of sight, marched as ``visible`` is (the camera height and ray samples the
+    world was built with) and only where ``visible`` holds (elsewhere b is 0 whatever the probes
+    say, and the count is 0); ``chunk`` pairs of position and voxel at a time.  Cached on disk
+    like ``visible``."""
+    built = dict(world.built_with)
+    samples = int(math.ceil(built["max_range_m"] / (0.5 * world.voxel_size)))
+    cams = np.column_stack(
+        [np.asarray(world.positions), np.full(world.num_positions, built["camera_height_m"])]
+    ).astype(np.float32)
+    probes = np.asarray(geometry.cube_probe_points(world.admissible_centers, half_m))
+    visible = np.asarray(world.visible)
+    inputs = (
+        np.asarray(world.occupancy),
+        np.asarray(world.origin, np.float32),
+        float(world.voxel_size),
+        cams,
+        probes,
+        visible,
+        samples,
+    )
+
+    def count() -> np.ndarray:
+        pos, vox = np.nonzero(visible)
+        n = -(-len(pos) // chunk) * chunk if len(pos) else 0
+        pos, vox = np.resize(pos, n), np.resize(vox, n)  # pad by repeating: one compilation
+        seen = _pair_probes_seen(
+            *(jnp.asarray(x) for x in inputs[:2]), inputs[2],
+            jnp.asarray(cams[pos].reshape(-1, chunk, 3)),
+            jnp.asarray(probes[vox].reshape(-1, chunk, NUM_PROBES, 3)), samples,
+        )  # fmt: skip
+        out = np.zeros(visible.shape, np.uint8)
+        out[pos, vox] = np.asarray(seen).reshape(-1)
+        return out
+
+    seen = disk_cache.cached("probes", inputs, count)
+    return dataclasses.replace(world, probes_seen=jnp.asarray(seen, jnp.uint8))
+
+
+@functools.partial(jax.jit, static_argnames=("voxel_size", "samples"))
+def _pair_probes_seen(occupancy, origin, voxel_size, cams, probes, samples) -> jax.Array:
+    """u8[C, K]: how many of the probes f32[C, K, 8, 3] each camera f32[C, K, 3] sees."""
+
+    def one(cam, pts):
+        return geometry.line_of_sight(occupancy, origin, voxel_size, cam, pts, samples).sum()
+
+    per_chunk = jax.vmap(one)
+    return jax.lax.map(lambda a: per_chunk(*a), (cams, probes)).astype(jnp.uint8)
 
 
 @functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))

@@ -8,7 +8,7 @@ import pytest
 from jaxsearch import planner, sim
 from jaxsearch.attention.projection import reach_m
 from jaxsearch.calibration import rendered_params
-from jaxsearch.config import AttentionParams, ConfigError, ExecOptions, StaticConfig
+from jaxsearch.config import AttentionParams, ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.frame import Frame
 from jaxsearch.params import canonical_params
 from jaxsearch.recognizer import TARGET_EDGE_M
@@ -142,7 +142,7 @@ def test_attention_adds_its_processing_time_to_every_look(hall):
 
 
 def test_abstract_episodes_refuse_attention(coarse_room, coarse_config):
-    params = rendered_params().replace(attention=AttentionParams(enabled=True))
+    params = Params(attention=AttentionParams(enabled=True))
     with pytest.raises(ConfigError, match="attention"):
         sim.run_episodes(jax.random.key(0), coarse_room, coarse_config, params, 2)
 

@@ -1,6 +1,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -13,6 +14,7 @@ from jaxsearch.belief import (
     total_mass,
     uniform_prior,
 )
+from jaxsearch.errors import ConfigError
 
 
 def eq2_float64(p, p_out, b):
@@ -136,3 +138,45 @@ def test_update_with_a_given_normalizer_equals_the_summed_one(n, p_out, seed):
         strict=True,
     ):
         np.testing.assert_array_equal(np.asarray(got), np.asarray(ref))
+
+
+def test_admit_from_outside_gives_each_joining_voxel_its_share(fresh_seed):
+    """Against a hand computation on random beliefs: each joining voxel takes p_out / n_outside,
+    p_out keeps the rest, the others are untouched, and the total is conserved; batched by vmap
+    under jit as in the search loop."""
+    rng = np.random.default_rng(fresh_seed)
+    a, batch = 500, 6
+    region = rng.random((batch, a)) < 0.4
+    p = np.where(region, rng.random((batch, a)), 0.0)
+    p_out = rng.uniform(0.05, 0.9, batch)
+    p *= ((1 - p_out) / p.sum(axis=1))[:, None]
+    joining = ~region & (rng.random((batch, a)) < 0.3)
+    outside = (~region).sum(axis=1) + rng.integers(0, 200, batch)  # voxels past the grid's A too
+    f = jax.jit(jax.vmap(belief.admit_from_outside))
+    got_p, got_out = (np.asarray(x, np.float64) for x in f(
+        jnp.asarray(p, jnp.float32), jnp.asarray(p_out, jnp.float32), jnp.asarray(joining),
+        jnp.asarray(outside, jnp.float32)))  # fmt: skip
+    share = p_out / outside
+    want_p = np.where(joining, share[:, None], p)
+    want_out = p_out - share * joining.sum(axis=1)
+    np.testing.assert_allclose(got_p, want_p, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(got_out, want_out, rtol=1e-5)
+    np.testing.assert_allclose(got_p.sum(axis=1) + got_out, 1.0, atol=1e-5)
+    assert (got_out >= 0).all() and (got_p >= 0).all()
+    # all of the outside joins: p_out is used up exactly
+    everything = belief.admit_from_outside(
+        jnp.asarray(p[0], jnp.float32), jnp.float32(p_out[0]), jnp.asarray(~region[0]),
+        jnp.float32((~region[0]).sum()),
+    )  # fmt: skip
+    assert abs(float(everything[1])) < 1e-6
+    assert abs(float(everything[0].sum()) - 1.0) < 1e-5
+
+
+def test_admit_from_outside_refuses_bad_arguments():
+    p = jnp.asarray([0.5, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="outside_count = 1 is below the 2 joining"):
+        belief.admit_from_outside(p, jnp.float32(0.5), jnp.asarray([False, True, True]), 1)
+    with pytest.raises(ConfigError, match="joining voxel already holds mass"):
+        belief.admit_from_outside(p, jnp.float32(0.5), jnp.asarray([True, False, False]), 5)
+    with pytest.raises(ConfigError, match="joining has shape"):
+        belief.admit_from_outside(p, jnp.float32(0.5), jnp.asarray([True, False]), 5)

@@ -13,6 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from jaxsearch import calibration as cal
+from jaxsearch import calibration_hall as cal_hall
 from jaxsearch import geometry, reference
 from jaxsearch.config import ConfigError, StaticConfig
 from jaxsearch.ncc import cell_edges
@@ -234,23 +235,18 @@ def test_fit_recovers_a_known_profile_from_bernoulli_draws(fresh_seed):
         "off_axis_rad": rng.uniform(0, 0.6, n),
         "facing_rad": rng.uniform(-1.6, 1.6, n),
     }
-    p = np.asarray(
-        cal.detection_model(
-            truth, *(jnp.asarray(rows[k]) for k in ("distance_m", "off_axis_rad", "facing_rad")),
-            0.5, 3.0,
-        )
-    )  # fmt: skip
+    p = np.asarray(cal.detection_model(truth, cal.model_columns(rows), 0.5, 3.0))
     rows["detected"] = rng.random(n) < p
     fit = cal.fit_profile(rows, 0.5, 3.0, steps=2500)
     assert abs(fit["b_max"] - truth["b_max"]) < 0.06
     assert abs(fit["facing_limit_rad"] - truth["facing_limit_rad"]) < math.radians(3)
     # the fitted curve, not each parameter (plateau and width trade off), matches the truth's
     grid = {k: jnp.asarray(v) for k, v in zip(
-        ("d", "a", "f"), np.meshgrid(np.linspace(0.5, 3, 11), np.linspace(0, 0.6, 7), [0.0]),
-        strict=True,
+        ("distance_m", "off_axis_rad", "facing_rad"),
+        np.meshgrid(np.linspace(0.5, 3, 11), np.linspace(0, 0.6, 7), [0.0]), strict=True,
     )}  # fmt: skip
-    fitted = cal.detection_model(fit, grid["d"], grid["a"], grid["f"], 0.5, 3.0)
-    true = cal.detection_model(truth, grid["d"], grid["a"], grid["f"], 0.5, 3.0)
+    fitted = cal.detection_model(fit, grid, 0.5, 3.0)
+    true = cal.detection_model(truth, grid, 0.5, 3.0)
     assert float(jnp.max(jnp.abs(fitted - true))) < 0.1
     assert fit["nll"] < fit["nll_start"]
 
@@ -264,9 +260,10 @@ def test_shipped_profile_is_the_rendered_default():
     assert params.model.b_max == pytest.approx(record["fit"]["b_max"])
     assert params.facing_limit_rad == pytest.approx(record["fit"]["facing_limit_rad"])
     assert params.model.d_max_m == RecognizerConfig().d_max_m
-    for k in cal.EDGE_TERMS:  # the edge and elevation terms are fitted, not left neutral
+    for k in cal.PROFILE_TERMS:  # every term beyond distance and off-axis angle is fitted
         assert getattr(params.model, k) == pytest.approx(record["fit"][k])
     assert params.model.edge_plateau_m > 0 and params.model.elevation_plateau_rad < 1.0
+    assert params.model.near_plateau_m > 0.5 and params.model.hidden_rate > 0.5
 
 
 def test_the_shipped_b_predicts_the_recognizer_at_the_frame_edge_and_off_axis():
@@ -312,16 +309,15 @@ def test_fit_recovers_the_edge_and_elevation_terms(fresh_seed):
         "edge_m": rng.uniform(0.0, 0.8, n),
         "elevation_rad": rng.uniform(-0.8, 0.8, n),
     }
-    cols = [jnp.asarray(rows[k]) for k in ("distance_m", "off_axis_rad", "facing_rad")]
-    edge, el = jnp.asarray(rows["edge_m"]), jnp.asarray(rows["elevation_rad"])
-    p = np.asarray(cal.detection_model(truth, *cols, 0.5, 3.0, edge, el))
+    p = np.asarray(cal.detection_model(truth, cal.model_columns(rows), 0.5, 3.0))
     rows["detected"] = rng.random(n) < p
     fit = cal.fit_profile(rows, 0.5, 3.0, steps=2500)
     e, v = (jnp.asarray(x) for x in np.meshgrid(np.linspace(0, 0.8, 9), np.linspace(-0.8, 0.8, 9)))
     one = jnp.ones_like(e)
-    args = (one * 1.5, one * 0.1, one * 0.0, 0.5, 3.0, e, v)
-    fitted = cal.detection_model(fit, *args)
-    true = cal.detection_model(truth, *args)
+    grid = {"distance_m": one * 1.5, "off_axis_rad": one * 0.1, "facing_rad": one * 0.0,
+            "edge_m": e, "elevation_rad": v}  # fmt: skip
+    fitted = cal.detection_model(fit, grid, 0.5, 3.0)
+    true = cal.detection_model(truth, grid, 0.5, 3.0)
     assert float(jnp.max(jnp.abs(fitted - true))) < 0.1, fit
 
 
@@ -345,13 +341,16 @@ def test_an_occluder_hides_the_cube_by_its_visible_fraction(fresh_seed):
 
     parked = cal.measure(cond)
     assert (parked["visible_fraction"] == 1).all() and parked["centre_seen"].all()
+    assert (parked["probe_fraction"] == 1).all() and parked["centre_clear"].all()
     hidden = cal.measure(cond, occluders=at(0.0))
     assert (hidden["visible_fraction"] == 0).all() and not hidden["centre_seen"].any()
+    assert (hidden["probe_fraction"] == 0).all() and not hidden["centre_clear"].any()
     assert not hidden["detected"].any()
     half = cal.measure(cond, occluders=at(cal.OCCLUDER_HALF_M[0]))  # its edge on the centre
     assert ((half["visible_fraction"] > 0.25) & (half["visible_fraction"] < 0.75)).all()
+    assert ((half["probe_fraction"] > 0) & (half["probe_fraction"] < 1)).all()
     away = cal.measure(cond, occluders=at(3.0))  # beside the line of sight: nothing hidden
-    assert (away["visible_fraction"] == 1).all()
+    assert (away["visible_fraction"] == 1).all() and (away["probe_fraction"] == 1).all()
     np.testing.assert_array_equal(away["detected"], parked["detected"])
     sampled, occ = cal.sample_occlusions(fresh_seed, 48)
     vf = cal.measure(sampled, occluders=occ)["visible_fraction"]
@@ -364,10 +363,81 @@ def test_an_occluder_hides_the_cube_by_its_visible_fraction(fresh_seed):
             renderer.box_geom(name)
 
 
-def test_the_occlusion_report_is_the_model_where_the_centre_is_seen_and_zero_elsewhere():
-    """experiments/calibrate.py's occlusion report, on hand-made rows: per visible-fraction bin
-    the recognizer's rate, and the model's mean P with b where the cube's centre is seen and 0
-    where not; the shipped record holds such a report over all its occluded frames."""
+def test_segments_miss_box_hand_cases():
+    """A unit box at the origin turned 45 degrees: a segment through it is blocked, one that
+    stops short, passes beside it (where the unturned box would block) or above it is not; and
+    random segments agree with a dense sampling of each."""
+    half = jnp.asarray([0.5, 0.5, 0.5])
+    cases = [
+        ((-3.0, 0.0, 0.0), (3.0, 0.0, 0.0), False),  # straight through
+        ((-3.0, 0.0, 0.0), (-1.0, 0.0, 0.0), True),  # stops before its corner (x = -0.707)
+        ((-3.0, 3.9, 0.0), (3.9, -3.0, 0.0), True),  # x + y = 0.9: beside it, through (0.45,
+        # 0.45), which the unturned box holds
+        ((-3.0, 0.0, 0.6), (3.0, 0.0, 0.6), True),  # above it
+        ((-3.0, 0.0, 0.49), (3.0, 0.0, 0.49), False),  # just under its top face
+    ]
+    for a, b, want in cases:
+        got = cal_hall.segments_miss_box(
+            jnp.asarray(a), jnp.asarray([b]), jnp.zeros(3), half, math.pi / 4
+        )
+        assert bool(got[0]) == want, (a, b)
+    rng = np.random.default_rng(7)  # against a dense sampling of each segment
+    p0 = jnp.asarray(rng.uniform(-2, 2, 3))
+    p1 = jnp.asarray(rng.uniform(-2, 2, (400, 3)))
+    yaw = 0.3
+    got = np.asarray(cal_hall.segments_miss_box(p0, p1, jnp.zeros(3), half, yaw))
+    t = np.linspace(0, 1, 4001)[None, :, None]
+    pts = np.asarray(p0) + t * (np.asarray(p1)[:, None, :] - np.asarray(p0))
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    local = pts @ np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+    inside = (np.abs(local) <= 0.5).all(-1).any(-1)
+    assert np.mean(got == ~inside) > 0.99
+
+
+def test_fit_recovers_the_near_range_and_hidden_terms(fresh_seed):
+    """From Bernoulli draws of a known model with a near-range falloff, a steeper fall looking
+    down and a hidden term, the fitted curves over distance, elevation and the probes seen are
+    the truth's within 0.1."""
+    rng = np.random.default_rng(fresh_seed)
+    n = 30000
+    truth = {
+        "b_max": 0.95, "d_plateau_m": 2.5, "sigma_d_m": 1.0, "alpha_plateau_rad": 0.3,
+        "sigma_alpha_rad": 0.3, "facing_limit_rad": math.radians(45), "facing_width_rad": 0.08,
+        "near_plateau_m": 1.0, "sigma_near_m": 0.25, "edge_plateau_m": 0.1, "sigma_edge_m": 0.05,
+        "elevation_plateau_rad": 0.2, "sigma_elevation_rad": 0.3, "elevation_down_scale": 1.8,
+        "hidden_rate": 1.2,
+    }  # fmt: skip
+    rows = {
+        "distance_m": rng.uniform(0.5, 3.0, n),
+        "off_axis_rad": rng.uniform(0, 0.5, n),
+        "facing_rad": rng.uniform(-1.2, 1.2, n),
+        "edge_m": rng.uniform(0.0, 0.8, n),
+        "elevation_rad": rng.uniform(-0.8, 0.8, n),
+        "probe_fraction": np.where(rng.random(n) < 0.5, 1.0, rng.integers(0, 9, n) / 8),
+        "centre_clear": rng.random(n) < 0.9,
+    }
+    rows["detected"] = rng.random(n) < np.asarray(
+        cal.detection_model(truth, cal.model_columns(rows), 0.5, 3.0)
+    )
+    fit = cal.fit_profile(rows, 0.5, 3.0, steps=3000)
+    d, el, pf = (jnp.asarray(x) for x in np.meshgrid(
+        np.linspace(0.5, 3.0, 6), np.linspace(-0.8, 0.8, 9), np.arange(9) / 8))  # fmt: skip
+    one = jnp.ones_like(d)
+    grid = {"distance_m": d, "off_axis_rad": one * 0.1, "facing_rad": one * 0.0,
+            "edge_m": one * 0.5, "elevation_rad": el, "probe_fraction": pf}  # fmt: skip
+    fitted = cal.detection_model(fit, grid, 0.5, 3.0)
+    true = cal.detection_model(truth, grid, 0.5, 3.0)
+    assert float(jnp.max(jnp.abs(fitted - true))) < 0.1, fit
+    turned = {**{k: v[:1, :1, :1] for k, v in grid.items()}, "facing_rad": jnp.asarray(0.75)}
+    gap = cal.detection_model(fit, turned, 0.5, 3.0) - cal.detection_model(truth, turned, 0.5, 3.0)
+    assert abs(float(gap.ravel()[0])) < 0.1  # the facing width: 43 deg is on the slope
+
+
+def test_the_occlusion_report_is_the_model_of_the_probes_and_zero_where_the_centre_is_hidden():
+    """experiments/calibrate.py's occlusion report, on hand-made rows: per bin of the probes seen
+    (rows whose centre is in sight) and per visible-fraction bin, the recognizer's rate and the
+    model's mean P: b * exp(-hidden_rate * h) where the centre's line of sight is clear, 0 where
+    not; the shipped record holds such a report over all its occluded frames."""
     import importlib.util
     from pathlib import Path
 
@@ -385,16 +455,24 @@ def test_the_occlusion_report_is_the_model_where_the_centre_is_seen_and_zero_els
         "edge_m": np.ones(n, np.float32),
         "elevation_rad": np.zeros(n, np.float32),
         "visible_fraction": np.array([0.0, 0.6, 0.6, 1.0], np.float32),
+        "probe_fraction": np.array([0.0, 0.5, 0.5, 1.0], np.float32),
         "centre_seen": np.array([False, True, False, True]),
+        "centre_clear": np.array([False, True, False, True]),
         "detected": np.array([False, True, False, True]),
     }
-    b = float(cal.predicted_rates(fit, {k: v[:1] for k, v in rows.items()}, 0.5, 3.0)[0])
+    b = float(cal.predicted_rates(fit, {k: v[3:] for k, v in rows.items()}, 0.5, 3.0)[0])
     assert 0.5 < b <= 1.0
-    by = {r["lo"]: r for r in script.occlusion_report(rows, fit, rc)["by_visible_fraction"]}
+    half = b * math.exp(-fit["hidden_rate"] * 0.5)
+    report = script.occlusion_report(rows, fit, rc)
+    by = {r["lo"]: r for r in report["by_visible_fraction"]}
     assert by[0.0]["n"] == 1 and by[0.0]["rate"] == 0 and by[0.0]["predicted"] == 0
     assert by[0.5]["n"] == 2 and by[0.5]["rate"] == 0.5
-    assert by[0.5]["predicted"] == pytest.approx(b / 2)
-    assert by[0.999]["n"] == 1 and by[0.999]["predicted"] == pytest.approx(b)
+    assert by[0.5]["predicted"] == pytest.approx(half / 2, rel=1e-5)
+    assert by[0.999]["n"] == 1 and by[0.999]["predicted"] == pytest.approx(b, rel=1e-5)
+    probes = {round(r["lo"] * 8 + 0.5): r for r in report["by_probe_fraction"]}
+    assert probes[0]["n"] == 0  # its centre is hidden: not in this report
+    assert probes[4]["n"] == 1 and probes[4]["predicted"] == pytest.approx(half, rel=1e-5)
+    assert probes[8]["n"] == 1 and probes[8]["rate"] == 1
     shipped = record["occlusion"]
     assert sum(r["n"] for r in shipped["by_visible_fraction"]) == record["occluded_samples"]
     hidden = shipped["by_visible_fraction"][0]

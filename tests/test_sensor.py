@@ -67,14 +67,38 @@ def test_edge_and_elevation_terms_hand_values():
     assert math.isclose(clearance, 0.02, abs_tol=1e-5)
 
 
+def test_near_range_downward_elevation_and_hidden_terms_hand_values():
+    """On the optical axis 0.7 m away, looking down 0.2 rad, 3 of 8 probes hidden: the near
+    term is g(-0.7; -0.9, 0.1), the elevation term g(2 * 0.2; 0.1, 0.3) (looking down counts
+    twice), the hidden term exp(-1.5 * 3/8).  Looking up instead, the elevation term is
+    g(0.2; 0.1, 0.3)."""
+    prof = DetectionProfile(
+        d_plateau_m=5.0, alpha_plateau_rad=1.5, near_plateau_m=0.9, sigma_near_m=0.1,
+        elevation_plateau_rad=0.1, sigma_elevation_rad=0.3, elevation_down_scale=2.0,
+        hidden_rate=1.5,
+    )  # fmt: skip
+    pt = jnp.array([[0.0, 0.0, 0.7]], jnp.float32)
+    vis = jnp.array([True])
+    seen = jnp.array([5 / 8], jnp.float32)
+    g = lambda x, x0, s: math.exp(-0.5 * (max(x - x0, 0.0) / s) ** 2)  # noqa: E731
+    near, hidden = g(-0.7, -0.9, 0.1), math.exp(-1.5 * 3 / 8)
+    for rise, steep in ((-0.7 * math.sin(0.2), 0.4), (0.7 * math.sin(0.2), 0.2)):
+        r = jnp.array([rise], jnp.float32)
+        b = float(sensor.detection_probability(pt, vis, prof, FOV_H, FOV_V, r, seen)[0])
+        assert math.isclose(b, 0.95 * near * g(steep, 0.1, 0.3) * hidden, rel_tol=1e-4)
+    whole = float(sensor.detection_probability(pt, vis, prof, FOV_H, FOV_V, ZERO1)[0])
+    assert math.isclose(whole, 0.95 * near, rel_tol=1e-4)  # no probes given: wholly seen
+
+
 def test_the_default_edge_and_elevation_terms_leave_b_unchanged(fresh_seed):
     rng = np.random.default_rng(fresh_seed)
     pts = jnp.asarray(rng.uniform(-3.5, 3.5, (4000, 3)), jnp.float32)
     rise = jnp.asarray(rng.uniform(-3, 3, 4000), jnp.float32)
     vis = jnp.ones(4000, bool)
+    seen = jnp.asarray(rng.integers(0, 9, 4000) / 8, jnp.float32)
     prof = DetectionProfile()
     flat = DetectionProfile(edge_plateau_m=0.0, elevation_plateau_rad=math.pi / 2)
-    a = sensor.detection_probability(pts, vis, prof, FOV_H, FOV_V, rise)
+    a = sensor.detection_probability(pts, vis, prof, FOV_H, FOV_V, rise, seen)
     b = sensor.detection_probability(pts, vis, flat, FOV_H, FOV_V, jnp.zeros(4000))
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
@@ -89,17 +113,23 @@ def test_detection_matches_reference_on_random_points(fresh_seed):
         sigma_edge_m=float(rng.uniform(0.02, 0.2)),
         elevation_plateau_rad=float(rng.uniform(0.1, 1.2)),
         sigma_elevation_rad=float(rng.uniform(0.05, 0.5)),
+        near_plateau_m=float(rng.uniform(0.0, 1.5)),
+        sigma_near_m=float(rng.uniform(0.05, 0.5)),
+        elevation_down_scale=float(rng.uniform(0.5, 3.0)),
+        hidden_rate=float(rng.uniform(0.0, 4.0)),
     )
     pts = rng.uniform(-3.5, 3.5, (20000, 3)).astype(np.float32)
     pts[:, 2] = np.abs(pts[:, 2])  # mostly in front of the camera
     rise = rng.uniform(-2.0, 2.0, 20000).astype(np.float32)
     vis = rng.random(20000) < 0.8
+    seen = rng.integers(0, 9, 20000) / 8
     got = np.asarray(
         sensor.detection_probability(
-            jnp.asarray(pts), jnp.asarray(vis), prof, FOV_H, FOV_V, jnp.asarray(rise)
+            jnp.asarray(pts), jnp.asarray(vis), prof, FOV_H, FOV_V, jnp.asarray(rise),
+            jnp.asarray(seen, jnp.float32),
         )
-    )
-    want = reference.detection(pts.astype(np.float64), vis, prof, FOV_H, FOV_V, rise)
+    )  # fmt: skip
+    want = reference.detection(pts.astype(np.float64), vis, prof, FOV_H, FOV_V, rise, seen)
     assert np.mean((got > 0) != (want > 0)) < 1e-3
     both = (got > 0) & (want > 0)
     np.testing.assert_allclose(got[both], want[both], rtol=1e-4)

@@ -162,7 +162,7 @@ def test_model_variants_are_switched_and_recorded(tmp_path):
     """The ablation switches reach the search (the belief on every admissible voxel: more
     voxels than the target-fitting ones) and are recorded in summary.json; a bad one is a
     one-line error naming it."""
-    from jaxsearch.calibration import EDGE_TERMS, rendered_params
+    from jaxsearch.calibration import PROFILE_TERMS, rendered_params
     from jaxsearch.config import ConfigError, DetectionProfile
     from jaxsearch.table1 import run_table1
 
@@ -176,7 +176,7 @@ def test_model_variants_are_switched_and_recorded(tmp_path):
     assert run["config"]["saliency_rule"] == "product"
     assert run["frame_edges"] == "ignored"
     neutral, fitted = DetectionProfile(), rendered_params()
-    for f in EDGE_TERMS:  # the model's b ignores the edges; the truth keeps its fit
+    for f in PROFILE_TERMS:  # the model's b ignores the edges; the truth keeps its fit
         assert run["params"]["model"][f] == pytest.approx(getattr(neutral, f))
         assert run["params"]["truth"][f] == pytest.approx(getattr(fitted.truth, f))
     assert fitted.model.edge_plateau_m != neutral.edge_plateau_m

@@ -25,6 +25,7 @@ from jaxsearch.reference.search import (
     faces,
     first_best,
     line_of_sight,
+    probe_share,
 )
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "first_best",
     "fuse",
     "line_of_sight",
+    "probe_share",
     "recognize",
     "saliency_update",
     "saliency_update_bounded",

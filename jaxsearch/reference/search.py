@@ -30,6 +30,7 @@ __all__ = [
     "faces",
     "first_best",
     "line_of_sight",
+    "probe_share",
 ]
 
 
@@ -67,6 +68,28 @@ def line_of_sight(
     return visible
 
 
+def probe_share(
+    occupancy: np.ndarray,
+    origin: np.ndarray,
+    voxel_size: float,
+    cam: np.ndarray,
+    centers: np.ndarray,
+    visible: np.ndarray,
+    samples: int,
+    half_m: float,
+) -> np.ndarray:
+    """f64[A]: the share of the eight points at (+-1, +-1, +-1) * 2/3 * ``half_m`` around each
+    centre that ``cam`` has a line of sight to, where ``visible`` (0 elsewhere)."""
+    share = np.zeros(len(centers))
+    idx = np.flatnonzero(visible)
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            for sz in (-1, 1):
+                pts = centers[idx] + np.array([sx, sy, sz]) * (2.0 / 3.0) * half_m
+                share[idx] += line_of_sight(occupancy, origin, voxel_size, cam, pts, samples) / 8
+    return share
+
+
 def _g(x: np.ndarray, x0: float, sigma: float) -> np.ndarray:
     return np.exp(-0.5 * (np.maximum(x - x0, 0.0) / sigma) ** 2)
 
@@ -78,9 +101,11 @@ def detection(
     fov_h: float,
     fov_v: float,
     rise_m: np.ndarray,
+    seen_fraction: np.ndarray | None = None,
 ) -> np.ndarray:
     """Hard b for camera-frame points f64[N, 3] lying ``rise_m`` (f64[N], m) above the optical
-    centre (see jaxsearch.sensor for the profile)."""
+    centre, a share ``seen_fraction`` (f64[N]; None: all) of whose probe points is seen (see
+    jaxsearch.sensor for the profile)."""
     x, y, z = cam_coords[:, 0], cam_coords[:, 1], cam_coords[:, 2]
     d = np.sqrt(x * x + y * y + z * z)
     alpha = np.arctan2(np.sqrt(x * x + y * y), z)
@@ -94,12 +119,15 @@ def detection(
         z * math.sin(fov_v / 2) - np.abs(y) * math.cos(fov_v / 2),
     )
     elevation = np.arcsin(np.clip(np.asarray(rise_m) / np.maximum(d, 1e-9), -1.0, 1.0))
+    steep = np.where(elevation >= 0, elevation, -float(prof.elevation_down_scale) * elevation)
     b = float(prof.b_max) * _g(d, float(prof.d_plateau_m), float(prof.sigma_d_m))
+    b = b * _g(-d, -float(prof.near_plateau_m), float(prof.sigma_near_m))
     b = b * _g(alpha, float(prof.alpha_plateau_rad), float(prof.sigma_alpha_rad))
     b = b * _g(-edge, -float(prof.edge_plateau_m), float(prof.sigma_edge_m))
-    b = b * _g(
-        np.abs(elevation), float(prof.elevation_plateau_rad), float(prof.sigma_elevation_rad)
-    )
+    b = b * _g(steep, float(prof.elevation_plateau_rad), float(prof.sigma_elevation_rad))
+    if seen_fraction is not None:
+        hidden = 1.0 - np.asarray(seen_fraction, np.float64)
+        b = b * np.exp(-float(prof.hidden_rate) * hidden)
     return np.where(inside, np.maximum(b, 1e-30), 0.0)
 
 
@@ -158,7 +186,13 @@ def first_best(scores: np.ndarray, rtol: float = 1e-5) -> int:
 class ReferenceSearch:
     """The search algorithm for one scene, in NumPy; tables are built once at construction."""
 
-    def __init__(self, world, config: StaticConfig, params: Params):
+    def __init__(
+        self, world, config: StaticConfig, params: Params, probe_half_m: float | None = None
+    ):
+        """Tables of ``world``; a world with probes (``World.probes_seen``) needs the target's
+        half edge ``probe_half_m`` (m), from which the reference marches its own probes."""
+        if world.probes_seen is not None and probe_half_m is None:
+            raise ValueError("probe_half_m: the world has probes; give the target's half edge (m)")
         self.config = config
         self.params = params
         self.occupancy = np.asarray(world.occupancy)
@@ -177,6 +211,7 @@ class ReferenceSearch:
             [dijkstra(free, tuple(c), self.voxel_size)[cells[:, 0], cells[:, 1]] for c in cells]
         )
         self.visible = []
+        self.seen = []  # per position: share of each voxel's probes seen, or None
         self.b = []  # per position: f64[V, A]
         for j, cam in enumerate(self.cams):
             vis = line_of_sight(
@@ -184,13 +219,19 @@ class ReferenceSearch:
             )
             vis &= np.linalg.norm(self.centers - cam, axis=1) <= config.max_range_m
             self.visible.append(vis)
+            seen = None
+            if world.probes_seen is not None:
+                seen = probe_share(
+                    self.occupancy, self.origin, self.voxel_size, cam, self.centers, vis,
+                    config.ray_samples, probe_half_m,
+                )  # fmt: skip
+            self.seen.append(seen)
             rows = []
             for pan, tilt in self.angles:
                 coords = (self.centers - cam) @ camera_axes(self.yaw[j], pan, tilt).T
                 rise = self.centers[:, 2] - cam[2]
-                rows.append(
-                    detection(coords, vis, params.model, config.fov_h_rad, config.fov_v_rad, rise)
-                )
+                fov = (config.fov_h_rad, config.fov_v_rad)
+                rows.append(detection(coords, vis, params.model, *fov, rise, seen))
             self.b.append(np.stack(rows))
         self.inside = [(bj > 0).astype(np.float64) for bj in self.b]
         self.union = np.stack([ins.max(axis=0) for ins in self.inside])
@@ -202,9 +243,11 @@ class ReferenceSearch:
         target = self.centers[target_index]
         coords = ((target - cam) @ camera_axes(self.yaw[position], pan, tilt).T)[None, :]
         vis = np.array([self.visible[position][target_index]])
+        seen = self.seen[position]
+        seen = None if seen is None else seen[[target_index]]
         cfg, prm = self.config, self.params
         rise = np.array([target[2] - cam[2]])
-        b = detection(coords, vis, prm.truth, cfg.fov_h_rad, cfg.fov_v_rad, rise)[0]
+        b = detection(coords, vis, prm.truth, cfg.fov_h_rad, cfg.fov_v_rad, rise, seen)[0]
         return b if faces(target, target_yaw, cam, float(prm.facing_limit_rad)) else 0.0
 
     def findable(self, target_index: int, target_yaw: float) -> bool:

@@ -19,6 +19,7 @@ from jaxsearch.config import (
     StaticConfig,
     check_compatible,
 )
+from jaxsearch.errors import is_concrete
 from jaxsearch.params import canonical_params
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.sim.draws import draw_ids
@@ -170,6 +171,20 @@ def check_policy(policy) -> None:
         ) from exc
 
 
+def check_probes(world: World, params: Params) -> None:
+    """ConfigError when a profile's hidden term is on (hidden_rate > 0) but ``world`` has
+    no probes to say how much of a target a look sees (the term would silently be 1)."""
+    if world.probes_seen is not None:
+        return
+    for name in ("model", "truth"):
+        rate = getattr(params, name).hidden_rate
+        if is_concrete(rate) and float(np.max(np.asarray(rate))) > 0.0:
+            raise ConfigError(
+                f"Params.{name}.hidden_rate = {rate!r} needs a world with probes "
+                "(jaxsearch.world.with_probes), and this one has none; allowed without them: 0"
+            )
+
+
 def check_run(
     world: World,
     config: StaticConfig,
@@ -193,6 +208,7 @@ def check_run(
                 f"{now!r}; build the world with the same config"
             )
     check_compatible(config, params)
+    check_probes(world, params)
     check_policy(policy)
     planner.check_score_kernel(options.score_kernel)  # first: a kernel off a GPU says so
     planner.check_score_precision(options.score_precision)

@@ -14,7 +14,7 @@ from jaxsearch import geometry, sensor
 from jaxsearch.config import Params, StaticConfig
 from jaxsearch.types import Draws, Look, Observation
 from jaxsearch.viewtables import camera_positions
-from jaxsearch.world import World
+from jaxsearch.world import World, seen_fraction
 
 __all__ = ["abstract_observation", "target_detectability", "true_detection"]
 
@@ -31,15 +31,19 @@ def true_detection(
 ) -> jax.Array:
     """Ground-truth probability that a look detects the target; pan and tilt (rad) may be f32[V]
     arrays (one value per view) or scalars.  The truth's b (``params.truth``, line of sight from
-    ``World.visible``) times the recognizer's facing rule."""
+    ``World.visible``, the hidden share from ``World.probes_seen``) times the recognizer's facing
+    rule."""
     target = world.admissible_centers[target_index]
     cam = camera_positions(world, config)[position]
     axes = geometry.camera_axes(world.position_yaw[position], pan, tilt)  # (..., 3, 3)
     coords = jnp.einsum("...ij,j->...i", axes, target - cam, precision=jax.lax.Precision.HIGHEST)
     seen = jnp.broadcast_to(world.visible[position, target_index], coords.shape[:-1])
     rise = jnp.broadcast_to(target[2] - cam[2], seen.shape)
+    share = seen_fraction(world)
+    if share is not None:
+        share = jnp.broadcast_to(share[position, target_index], seen.shape)
     fov_h, fov_v = config.fov_h_rad, config.fov_v_rad
-    b = sensor.detection_probability(coords, seen, params.truth, fov_h, fov_v, rise)
+    b = sensor.detection_probability(coords, seen, params.truth, fov_h, fov_v, rise, share)
     faces = sensor.faces_camera(target, target_yaw, cam, params.facing_limit_rad)
     return jnp.where(faces, b, 0.0)
 
