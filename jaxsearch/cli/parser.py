@@ -153,8 +153,9 @@ def _add_table1(sub) -> None:
          "or by every frame's again"),
         ("--aim-basis", AIM_BASES, "AIM's filter bank: 12 filters of 9 x 9 px, or the 32 of "
          "21 x 21 px before"),
-        ("--frame-edges", FRAME_EDGES, "the model's b: its fitted frame-edge and elevation "
-         "terms, or those ignored (b trusted up to the frame's edges)"),
+        ("--frame-edges", FRAME_EDGES, "the model's b: its fitted frame-edge, elevation, "
+         "near-range and hidden terms, or those ignored (b trusted up to the frame's edges, "
+         "however much of the target is hidden)"),
     )  # fmt: skip
     for flag, choices, text in variants:
         ablation.add_argument(flag, choices=choices, default=choices[0], help=text)
