@@ -210,3 +210,33 @@ def test_a_run_record_names_its_model_variant():
     assert describe_variant(new) == (
         "support target, projection surface, saliency rule max, frame edges fitted, basis 9px"
     )
+
+
+def test_table1_offices_counts_move_pairs_per_office_and_site():
+    """experiments/table1_offices.py on hand-made rows: only placements found in both
+    conditions and not No-Move in both are Move pairs; per office and per kind of site the
+    mean of with minus without and the shares fewer / more."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "experiments" / "table1_offices.py"
+    spec = importlib.util.spec_from_file_location("table1_offices", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    # placements 0-3 of office4: a Move pair (-2), a No-Move pair, one lost with attention,
+    # a Move pair (+1, a top); then the same with attention, rows in another order
+    cols = {
+        "scene": np.array(["office4"] * 8),
+        "episode": np.array([0, 1, 2, 3, 3, 2, 1, 0]),
+        "attention": np.array([False] * 4 + [True] * 4),
+        "found": np.array([True, True, True, True, True, False, True, True]),
+        "moves": np.array([1, 0, 1, 2, 1, 3, 0, 1]),
+        "actions": np.array([9, 3, 8, 6, 7, 60, 3, 7]),
+        "target_z_m": np.array([0.2, 0.2, 0.2, 0.8, 0.8, 0.2, 0.2, 0.2]),
+    }
+    po, pn, move = script.move_pairs(cols)
+    assert move.tolist() == [True, False, False, True]  # pn in the order of the "on" rows
+    diff = cols["actions"][pn] - cols["actions"][po]
+    assert sorted(diff[move].tolist()) == [-2, 1]
+    assert script.row("office4", diff[move].astype(float)).startswith("| office4 | 2 | -0.50 [")
+    assert script.row("x", np.array([1.0])) == "| x | 1 | - | - | - |"
