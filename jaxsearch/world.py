@@ -52,9 +52,9 @@ class World:
         built_with: the StaticConfig fields the grids depend on, as (name, value) pairs; static.
         probes_seen: u8[P, A] how many of the eight probe points of a target cube centred on
             each voxel (:func:`jaxsearch.geometry.cube_probe_points`) the camera at each
-            position has a line of sight to (False beyond ``max_range_m``), for b's hidden
-            term; None in a world built without them (:func:`with_probes` adds them): every
-            target whose centre is seen then counts as wholly seen.
+            position has a line of sight to, counted where ``visible`` holds (0 elsewhere), for
+            b's hidden term; None in a world built without them (:func:`with_probes` adds
+            them): every target whose centre is seen then counts as wholly seen.
     """
 
     occupancy: jax.Array
