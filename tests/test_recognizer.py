@@ -292,6 +292,17 @@ def test_sampled_edge_clearance_is_the_geometry_of_the_frame(fresh_seed):
     assert (cond.edge_m < half).mean() > 0.1  # and some cubes cut off by its edge
 
 
+def _in_range_conditions(rng, n: int, max_facing_rad: float) -> dict[str, np.ndarray]:
+    """Uniform synthetic conditions inside the range, for the fit-recovery tests."""
+    return {
+        "distance_m": rng.uniform(0.5, 3.0, n),
+        "off_axis_rad": rng.uniform(0, 0.5, n),
+        "facing_rad": rng.uniform(-max_facing_rad, max_facing_rad, n),
+        "edge_m": rng.uniform(0.0, 0.8, n),
+        "elevation_rad": rng.uniform(-0.8, 0.8, n),
+    }
+
+
 def test_fit_recovers_the_edge_and_elevation_terms(fresh_seed):
     """From Bernoulli draws of a known model with edge and elevation terms, the fitted curve
     over edge clearance and elevation is the truth's within 0.1."""
@@ -302,13 +313,7 @@ def test_fit_recovers_the_edge_and_elevation_terms(fresh_seed):
         "sigma_alpha_rad": 0.3, "facing_limit_rad": math.radians(45), "edge_plateau_m": 0.18,
         "sigma_edge_m": 0.07, "elevation_plateau_rad": 0.3, "sigma_elevation_rad": 0.3,
     }  # fmt: skip
-    rows = {
-        "distance_m": rng.uniform(0.5, 3.0, n),
-        "off_axis_rad": rng.uniform(0, 0.5, n),
-        "facing_rad": rng.uniform(-0.6, 0.6, n),
-        "edge_m": rng.uniform(0.0, 0.8, n),
-        "elevation_rad": rng.uniform(-0.8, 0.8, n),
-    }
+    rows = _in_range_conditions(rng, n, max_facing_rad=0.6)
     p = np.asarray(cal.detection_model(truth, cal.model_columns(rows), 0.5, 3.0))
     rows["detected"] = rng.random(n) < p
     fit = cal.fit_profile(rows, 0.5, 3.0, steps=2500)
@@ -408,11 +413,7 @@ def test_fit_recovers_the_near_range_and_hidden_terms(fresh_seed):
         "hidden_rate": 1.2,
     }  # fmt: skip
     rows = {
-        "distance_m": rng.uniform(0.5, 3.0, n),
-        "off_axis_rad": rng.uniform(0, 0.5, n),
-        "facing_rad": rng.uniform(-1.2, 1.2, n),
-        "edge_m": rng.uniform(0.0, 0.8, n),
-        "elevation_rad": rng.uniform(-0.8, 0.8, n),
+        **_in_range_conditions(rng, n, max_facing_rad=1.2),
         "probe_fraction": np.where(rng.random(n) < 0.5, 1.0, rng.integers(0, 9, n) / 8),
         "centre_clear": rng.random(n) < 0.9,
     }
