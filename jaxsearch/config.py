@@ -63,6 +63,9 @@ PLACEMENTS = ("findable", "uniform", "study")
 SALIENCY_RULES = ("max", "product")
 """How attention's saliency raises the belief over a search (``StaticConfig.saliency_rule``)."""
 
+BOUNDARIES = ("known", "unknown")
+"""Whether the robot knows the search region's boundaries (``StaticConfig.boundaries``)."""
+
 
 def _check_ints(owner: str, obj: Any, names: tuple[str, ...]) -> None:
     for name in names:
@@ -116,6 +119,17 @@ class StaticConfig:
             saliency again (:func:`jaxsearch.belief.saliency_update`, the rule before, whose
             factors compound without bound; for ablations).  Static: "max" carries each
             episode's f32[A] evidence in its state.
+        boundaries: whether the robot knows the search region (:data:`BOUNDARIES`): "known"
+            (default; the paper's section II) or "unknown" (section V, :mod:`jaxsearch.boundaries`):
+            the robot maps the obstacles as it looks, its region is the union of its viewing
+            spheres (``Params.viewing_radius_m``) that known free space connects it to, and it
+            moves only through known free space.  Static: it adds per-episode map state.
+        primary_scan_looks: unknown boundaries: the most looks of the primary scan at the start
+            position, before the look-move loop (paper: up to 12); 0 for none.
+        near_field_m: unknown boundaries: the robot knows the voxels within this horizontal
+            distance (m) of where it stands, from the floor to ``robot_height_m`` (its body and
+            the floor below the camera's lowest ray, which meets the floor 0.72 m out at the
+            defaults; a real robot's sonar ring or bumpers).
     """
 
     voxel_size_m: float = 0.05
@@ -139,6 +153,9 @@ class StaticConfig:
     study_yaw_spread_rad: float = math.radians(30.0)
     study_wall_gap_m: float = 0.5
     saliency_rule: str = "max"
+    boundaries: str = "known"
+    primary_scan_looks: int = 12
+    near_field_m: float = 0.75
 
     def __post_init__(self) -> None:
         o = "StaticConfig"
@@ -169,7 +186,11 @@ class StaticConfig:
         check_range(o, "study_yaw_spread_rad", self.study_yaw_spread_rad, 0.0, math.pi)
         check_range(o, "study_wall_gap_m", self.study_wall_gap_m, 0.0, 10.0)
         _check_choice(o, "saliency_rule", self.saliency_rule, SALIENCY_RULES)
-        _check_ints(o, self, ("max_actions", "image_width", "image_height", "placement_tries"))
+        _check_choice(o, "boundaries", self.boundaries, BOUNDARIES)
+        check_range(o, "primary_scan_looks", self.primary_scan_looks, 0, self.num_views)
+        check_range(o, "near_field_m", self.near_field_m, 0.0, 10.0)
+        ints = ("max_actions", "image_width", "image_height", "placement_tries")
+        _check_ints(o, self, ints + ("primary_scan_looks",))
 
     @property
     def num_views(self) -> int:

@@ -102,10 +102,20 @@ def edge_clearance(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Arr
     return jnp.minimum(e_h, e_v)
 
 
+FRUSTUM_SLACK = 1e-6
+"""How far outside a side plane of the frustum a point still counts as inside it (a margin of
+:func:`frustum_margins`, a share of the distance).  A side plane through a camera standing on a
+voxel centre, along a grid axis (the pan plus or minus half the field of view a multiple of
+90 degrees), holds a whole plane of voxel centres exactly; with the slack they are inside in
+float32 and float64 alike, as in exact arithmetic, so the NumPy oracle agrees."""
+
+
 def in_frustum(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Array:
-    """Exact pinhole frustum test, bool[N]: in front of the camera and inside both half-angles."""
+    """Pinhole frustum test, bool[N]: in front of the camera and inside both half-angles (to
+    within :data:`FRUSTUM_SLACK`)."""
     m_h, m_v, _ = frustum_margins(cam_coords, fov_h, fov_v)
-    return (m_h >= 0.0) & (m_v >= 0.0) & (cam_coords[..., 2] > 0.0)
+    inside = (m_h >= -FRUSTUM_SLACK) & (m_v >= -FRUSTUM_SLACK)
+    return inside & (cam_coords[..., 2] > 0.0)
 
 
 def off_axis_angle(cam_coords: jax.Array) -> jax.Array:

@@ -21,7 +21,7 @@ from jaxsearch import results
 from jaxsearch.config import ExecOptions, Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.parallel import run_episodes_sharded
 from jaxsearch.policies import GREEDY, Policy
-from jaxsearch.sim import DEFAULT_OPTIONS, run_episodes, run_key
+from jaxsearch.sim import DEFAULT_OPTIONS, mapped_world, run_episodes, run_key
 from jaxsearch.world import World
 
 
@@ -93,6 +93,8 @@ def run_monte_carlo(
     fingerprint["episodes"] = int(num_episodes)
     if search is not None and devices not in (1, None):
         raise ValueError(f"devices = {devices}: rendered mode runs on one device")
+    if search is None:
+        world = mapped_world(world, config)  # unknown boundaries: once, not per chunk
     if checkpoint_dir is not None:
         checkpoint_dir = results.open_checkpoints(Path(checkpoint_dir), fingerprint, resume)
     if devices is None:
@@ -115,7 +117,7 @@ def run_monte_carlo(
                 res = run_episodes_sharded(
                     key, world, config, params, chunk, start, devices, options, policy
                 )
-            cols = results.episode_rows(res, world, seed)
+            cols = results.episode_rows(res, world, seed, config.boundaries)
             if search is not None:
                 cols["false_alarm"] = search.false_alarms(res)
             cols["attention"] = np.full(len(cols["episode"]), bool(params.attention.enabled))

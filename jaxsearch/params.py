@@ -162,6 +162,10 @@ class Params:
             in the union of its views' influence ranges. True: that probability divided by
             (travel time + look_time_s).
         attention: the attention pipeline's parameters and on/off switch (rendered mode).
+        viewing_radius_m: unknown boundaries (``StaticConfig.boundaries``): the radius (m) of
+            the robot's viewing sphere around the camera, within which its search region
+            grows (the paper: set by the stereo range and the recognizer's range; default the
+            stereo range, 5 m). Range (0, 100].
     """
 
     theta_move: Any = 0.05
@@ -176,6 +180,7 @@ class Params:
     speed_m_per_s: Any = 0.35
     move_by_cost: Any = False
     attention: AttentionParams = dataclasses.field(default_factory=AttentionParams)
+    viewing_radius_m: Any = 5.0
 
     def __post_init__(self) -> None:
         o = "Params"
@@ -187,6 +192,7 @@ class Params:
         check_range(o, "pan_time_s_per_rad", self.pan_time_s_per_rad, 0.0, 1e6)
         check_range(o, "tilt_time_s_per_rad", self.tilt_time_s_per_rad, 0.0, 1e6)
         check_range(o, "speed_m_per_s", self.speed_m_per_s, 0.0, 100.0, lo_open=True)
+        check_range(o, "viewing_radius_m", self.viewing_radius_m, 0.0, 100.0, lo_open=True)
 
     def replace(self, **changes: Any) -> Params:
         """A copy with some fields changed (validated again)."""

@@ -166,6 +166,12 @@ class RenderedSearch:
     ):
         self.scene = scene
         self.config = config or StaticConfig()
+        if self.config.boundaries != "known":
+            raise ConfigError(
+                f"StaticConfig.boundaries = {self.config.boundaries!r}: rendered search runs with "
+                'known boundaries so far (allowed "known"); unknown boundaries run in abstract '
+                "mode (jaxsearch.sim.run_episodes)"
+            )
         self.support = support
         full = world if world is not None else voxelize(scene, self.config)
         self.world = belief_world(full, support)

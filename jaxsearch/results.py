@@ -21,8 +21,11 @@ from jaxsearch.types import EpisodeResult
 from jaxsearch.world import World
 
 
-def episode_rows(result: EpisodeResult, world: World, seed: int) -> dict[str, np.ndarray]:
-    """Columns (one entry per episode) of a batch result."""
+def episode_rows(
+    result: EpisodeResult, world: World, seed: int, boundaries: str = "known"
+) -> dict[str, np.ndarray]:
+    """Columns (one entry per episode) of a batch result of a run whose
+    ``StaticConfig.boundaries`` is ``boundaries``."""
     r = {k: np.asarray(v) for k, v in vars(result).items()}
     n = len(r["episode"])
     ijk = np.stack(
@@ -49,6 +52,10 @@ def episode_rows(result: EpisodeResult, world: World, seed: int) -> dict[str, np
         "target_voxel_k": ijk[:, 2].astype(np.int64),
         "target_yaw_rad": r["target_yaw"].astype(np.float64),
         "final_p_out": r["final_p_out"].astype(np.float64),
+        "boundaries": np.array([boundaries] * n),
+        "primary_scan_looks": r["primary_scan_looks"].astype(np.int64),
+        "region_voxels_final": r["region_voxels_final"].astype(np.int64),
+        "map_known_fraction_final": r["map_known_fraction_final"].astype(np.float64),
     }
     for name in ("time_s", "distance_m", "final_p_out"):
         if not np.all(np.isfinite(cols[name])):

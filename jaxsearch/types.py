@@ -66,6 +66,15 @@ class EpisodeState:
         seen: f32[A] the saliency evidence each voxel has been raised by so far (the largest
             saliency any frame gave it; ``StaticConfig.saliency_rule`` "max"), or f32[0] in
             episodes without frames (abstract mode) and under the "product" rule.
+        known_map: u8[N] the robot's map of the grid's N voxels (unknown boundaries,
+            :mod:`jaxsearch.boundaries`: 0 unknown, 1 free, 2 occupied); region: bool[N] its
+            search region; visited: bool[P] the positions it has stood at; known_travel_m:
+            f32[P] the path (m) from its position to each position over the known floor (inf:
+            unreachable).  Each has length 0 with known boundaries.
+        scan_looks: i32[] looks of the primary scan so far (0 with known boundaries).
+        region_voxels: i32[] voxels in the search region (known boundaries: the grid's free
+            voxels); map_known_fraction: f32[] the share of the grid's free voxels the robot
+            knows to be free (1 with known boundaries).
     """
 
     p: jax.Array
@@ -86,6 +95,13 @@ class EpisodeState:
     pending_view: jax.Array
     pending_norm: jax.Array
     seen: jax.Array
+    known_map: jax.Array
+    region: jax.Array
+    visited: jax.Array
+    known_travel_m: jax.Array
+    scan_looks: jax.Array
+    region_voxels: jax.Array
+    map_known_fraction: jax.Array
 
 
 @pytree_dataclass
@@ -144,7 +160,9 @@ class EpisodeResult:
 
     ``moved`` is the paper's split: False = No Move (found or stopped before any move).
     ``false_alarm``: found, but the detection was not on the target (rendered mode; False
-    where the observer cannot tell).
+    where the observer cannot tell).  ``primary_scan_looks``, ``region_voxels_final`` and
+    ``map_known_fraction_final`` are those of unknown-boundary search
+    (:class:`EpisodeState`'s ``scan_looks``, ``region_voxels``, ``map_known_fraction``).
     """
 
     episode: jax.Array
@@ -162,6 +180,9 @@ class EpisodeResult:
     view_log: jax.Array
     position_log: jax.Array
     false_alarm: jax.Array
+    primary_scan_looks: jax.Array
+    region_voxels_final: jax.Array
+    map_known_fraction_final: jax.Array
 
 
 def result_of(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeResult:
@@ -182,4 +203,7 @@ def result_of(episode: jax.Array, draws: Draws, final: EpisodeState) -> EpisodeR
         view_log=final.view_log,
         position_log=final.position_log,
         false_alarm=final.false_alarm,
+        primary_scan_looks=final.scan_looks,
+        region_voxels_final=final.region_voxels,
+        map_known_fraction_final=final.map_known_fraction,
     )

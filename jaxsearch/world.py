@@ -55,6 +55,9 @@ class World:
             position has a line of sight to, counted where ``visible`` holds (0 elsewhere), for
             b's hidden term; None in a world built without them (:func:`with_probes` adds
             them): every target whose centre is seen then counts as wholly seen.
+        mapping: the :class:`jaxsearch.boundaries.MapTables` of unknown-boundary search, or
+            None in a world built without them (:func:`jaxsearch.boundaries.with_map` adds
+            them).
     """
 
     occupancy: jax.Array
@@ -70,6 +73,7 @@ class World:
     name: str
     built_with: tuple
     probes_seen: jax.Array | None = None
+    mapping: object | None = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -97,6 +101,7 @@ jax.tree_util.register_dataclass(
         "travel_distance_m",
         "visible",
         "probes_seen",
+        "mapping",
     ],
     meta_fields=["voxel_size", "name", "built_with"],
 )

@@ -90,6 +90,7 @@ def params() -> Params:
 # two xdist workers largest first (``--no-loadscope-reorder`` keeps this order), so that both
 # finish together; xdist's own order, by number of tests, left one worker alone for minutes.
 MODULE_SECONDS = {
+    "test_boundaries.py": 250,
     "test_bench.py": 217,
     "test_episode.py": 157,
     "test_robot_session.py": 109,

@@ -59,6 +59,35 @@ def test_run_writes_rows_config_and_table(tmp_path, capsys):
     assert np.allclose(csv["time_s"], cols["time_s"]) and (csv["actions"] == cols["actions"]).all()
 
 
+def test_unknown_boundary_run_records_its_model_and_columns(tmp_path, capsys):
+    """``--boundaries unknown``: the rows carry the mode and the map's columns, the record its
+    config, and the table a line on the scan and the map; rendered mode refuses it."""
+    out = tmp_path / "u.parquet"
+    argv = SMALL_RUN.split() + ["--boundaries", "unknown", "--primary-scan", "6"]
+    assert main(argv + ["--viewing-radius", "4", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "unknown boundaries, means over all episodes: primary scan" in printed
+    cols = results.read_table(out)
+    assert set(cols["boundaries"]) == {"unknown"}
+    assert cols["primary_scan_looks"].max() == 6 and (cols["primary_scan_looks"] >= 1).all()
+    assert (cols["map_known_fraction_final"] > 0).all() and (
+        cols["map_known_fraction_final"] < 1
+    ).all()
+    assert (cols["region_voxels_final"] > 0).all()
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["config"]["boundaries"] == "unknown" and meta["config"]["primary_scan_looks"] == 6
+    assert meta["params"]["viewing_radius_m"] == 4.0
+    assert meta["summary"]["unknown_boundaries"]["primary_scan_looks"] > 0
+    known = tmp_path / "k.parquet"
+    assert main(SMALL_RUN.split() + ["--out", str(known)]) == 0
+    rows = results.read_table(known)
+    assert set(rows["boundaries"]) == {"known"} and (rows["primary_scan_looks"] == 0).all()
+    assert (rows["map_known_fraction_final"] == 1).all()
+    bad = ["run", "--mode", "rendered", "--boundaries", "unknown", "--out", str(out)]
+    assert main(bad) == 2
+    assert "abstract mode" in capsys.readouterr().err
+
+
 def test_bad_arguments_give_clear_errors(tmp_path, capsys):
     assert main(["run", "--theta-move", "3", "--out", str(tmp_path / "x.parquet")]) == 2
     assert "Params.theta_move = 3.0 is out of range" in capsys.readouterr().err
@@ -230,6 +259,8 @@ def test_the_parsers_defaults_and_choices_are_the_librarys():
     assert spec.SALIENCY_RULES == config.SALIENCY_RULES
     assert spec.PROJECTIONS[0] == AttentionConfig().projection
     assert spec.SALIENCY_RULES[0] == config.StaticConfig().saliency_rule
+    assert spec.BOUNDARIES == config.BOUNDARIES
+    assert spec.BOUNDARIES[0] == config.StaticConfig().boundaries
     with pytest.raises(config.ConfigError, match="placement"):
         config.StaticConfig(placement="anywhere")
     import inspect

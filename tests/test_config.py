@@ -83,7 +83,7 @@ def test_d_max_beyond_ray_range_rejected():
 def test_params_are_a_pytree_usable_under_jit_and_vmap():
     p = Params()
     leaves = jax.tree.leaves(p)
-    assert len(leaves) == 9 + 2 * 15 + 6  # scalars, model and truth profiles, attention
+    assert len(leaves) == 10 + 2 * 15 + 6  # scalars, model and truth profiles, attention
     f = jax.jit(lambda q: q.theta_move * 2 + q.model.b_max)
     assert np.isclose(f(p), 0.1 + 0.95)
     sweep = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x, jnp.float32)] * 3), p)

@@ -106,7 +106,8 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
     for f in MODEL_FLAGS:
         values[f.owner][f.field] = _UNITS[f.unit][0](getattr(a, flag_dest(f)))
     try:
-        config = StaticConfig(placement=a.placement, **values["config"])
+        boundaries = getattr(a, "boundaries", "known")
+        config = StaticConfig(placement=a.placement, boundaries=boundaries, **values["config"])
         profile = DetectionProfile(**values["profile"])
         params = Params(
             model=profile,
@@ -126,6 +127,14 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
         raise
     if a.attention and getattr(a, "mode", "rendered") != "rendered":
         raise ConfigError("--attention needs frames: use it with --mode rendered")
-    kernel, precision = scoring_choice(a.score_kernel, a.score_precision, jax.default_backend())
+    if config.boundaries == "unknown" and getattr(a, "mode", "abstract") != "abstract":
+        raise ConfigError(
+            "--boundaries unknown runs in abstract mode (--mode abstract); a rendered search "
+            "that maps from its frames' depth is not built yet"
+        )
+    backend = jax.default_backend()
+    if config.boundaries == "unknown" and a.score_kernel == "auto":
+        backend = "cpu"  # XLA's scoring: the region changes the belief between the passes
+    kernel, precision = scoring_choice(a.score_kernel, a.score_precision, backend)
     options = ExecOptions(slots=max(a.chunk, 1), score_kernel=kernel, score_precision=precision)
     return config, params, options

@@ -9,6 +9,7 @@ import importlib
 
 from jaxsearch.cli.spec import (
     AIM_BASES,
+    BOUNDARIES,
     DEFAULT_POLICY,
     DEFAULT_SLOTS,
     FRAME_EDGES,
@@ -232,6 +233,7 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
     groups = {
         "model": p.add_argument_group("model"),
         "attention": p.add_argument_group("attention (rendered mode)"),
+        "boundaries": p.add_argument_group("unknown boundaries (--boundaries unknown)"),
     }
     for f in MODEL_FLAGS:
         default = f.default
@@ -249,6 +251,15 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
         default=PLACEMENTS[0],
         help="target placement: detectable from some view (default), any admissible voxel, "
         "or as a study would (furniture tops and the floor near walls, facing the room)",
+    )
+    groups["boundaries"].add_argument(
+        "--boundaries",
+        choices=BOUNDARIES,
+        default=BOUNDARIES[0],
+        help="known (default): the robot knows the search region; unknown (the paper's section "
+        "V): it maps obstacles as it looks, searches the union of its viewing spheres that known "
+        "free space reaches, starts with a primary scan and moves only over the known floor "
+        "(abstract mode)",
     )
     groups["attention"].add_argument(
         "--attention",

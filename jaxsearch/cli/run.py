@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from jaxsearch import parallel, policies, results
 from jaxsearch.cli.flags import config_and_params, fit_scoring
 from jaxsearch.config import (
@@ -170,6 +172,12 @@ def _write_outputs(a, run: RunSetup, cols, out: Path, process: dict, wall: float
     summary = results.summarize(cols)
     if "false_alarm" in cols:
         summary["false_alarms"] = int(sum(bool(x) for x in cols["false_alarm"]))
+    if run.config.boundaries == "unknown":
+        summary["unknown_boundaries"] = {
+            "primary_scan_looks": float(np.mean(cols["primary_scan_looks"])),
+            "map_known_fraction_final": float(np.mean(cols["map_known_fraction_final"])),
+            "region_voxels_final": float(np.mean(cols["region_voxels_final"])),
+        }
     meta = results.run_metadata(
         command="jaxsearch run",
         mode=a.mode,
@@ -189,4 +197,12 @@ def _write_outputs(a, run: RunSetup, cols, out: Path, process: dict, wall: float
     print(results.format_summary(summary, title=title))
     if "false_alarms" in summary:
         print(f"false alarms (found, but the match was not the target): {summary['false_alarms']}")
+    if "unknown_boundaries" in summary:
+        u = summary["unknown_boundaries"]
+        print(
+            "unknown boundaries, means over all episodes: primary scan "
+            f"{u['primary_scan_looks']:.1f} looks; at the end the region holds "
+            f"{u['region_voxels_final']:.0f} voxels and the map knows "
+            f"{100 * u['map_known_fraction_final']:.1f}% of the free voxels"
+        )
     print(f"\nwrote {out} and {out.with_suffix('.json')} ({wall:.1f} s)", file=sys.stderr)

@@ -66,6 +66,22 @@ MODEL_FLAGS = (
         "candidate position lattice (m)",
     ),  # fmt: skip
     ModelFlag(
+        "--primary-scan",
+        "config",
+        "primary_scan_looks",
+        12,
+        "most looks of the primary scan at the start",
+        group="boundaries",
+    ),  # fmt: skip
+    ModelFlag(
+        "--viewing-radius",
+        "params",
+        "viewing_radius_m",
+        5.0,
+        "radius of the viewing sphere the region grows in (m)",
+        group="boundaries",
+    ),  # fmt: skip
+    ModelFlag(
         "--kappa",
         "attention",
         "kappa",
@@ -91,6 +107,8 @@ DEFAULT_SLOTS = 256
 """``ExecOptions().slots``."""
 PLACEMENTS = ("findable", "uniform", "study")
 """``StaticConfig.placement``; the first is the default."""
+BOUNDARIES = ("known", "unknown")
+"""``StaticConfig.boundaries`` (:data:`jaxsearch.config.BOUNDARIES`); the first is the default."""
 DEFAULT_PLACEMENT = PLACEMENTS[0]
 SUPPORTS = ("target", "admissible")
 """``RenderedSearch(support=...)`` (:data:`jaxsearch.rendered.SUPPORTS`); the first is the

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax.numpy as jnp
+
 from jaxsearch import planner
+from jaxsearch.boundaries import travel_row
 from jaxsearch.config import Params, StaticConfig
 from jaxsearch.planner import Scores
 from jaxsearch.types import Action, EpisodeState
@@ -17,9 +20,10 @@ __all__ = ["Greedy"]
 class Greedy:
     """Where to look: the view maximizing E(f) = P_Psi(f) / t(f) at the current position.
     Where to move: when the best view here covers less than ``params.theta_move`` (and the robot
-    did not just arrive), the position whose union of influence ranges holds the most
-    probability (divided by travel + look time with ``params.move_by_cost``).  Ties go to the
-    lowest index (:func:`jaxsearch.planner.first_best`)."""
+    did not just arrive), the reachable position whose union of influence ranges holds the most
+    probability (divided by travel + look time with ``params.move_by_cost``); no move when none
+    is reachable (unknown boundaries).  Ties go to the lowest index
+    (:func:`jaxsearch.planner.first_best`)."""
 
     name = "greedy"
 
@@ -34,9 +38,7 @@ class Greedy:
         """The action for one episode (unbatched ``state`` and ``scores``)."""
         cost = planner.look_costs(state.pan, state.tilt, config, params)
         view = planner.first_best(planner.view_utilities(scores.detect, cost))
-        move = ~state.just_moved & planner.must_move(scores.cover, params)
-        travel = world.travel_distance_m[state.position]
-        position = planner.first_best(
-            planner.move_scores(scores.union, travel, state.position, params)
-        )
-        return Action(move=move, position=position, view=view)
+        where = planner.move_scores(scores.union, travel_row(state, world), state.position, params)
+        can = jnp.any(jnp.isfinite(where))  # unknown boundaries: no position may be reachable
+        move = ~state.just_moved & planner.must_move(scores.cover, params) & can
+        return Action(move=move, position=planner.first_best(where), view=view)

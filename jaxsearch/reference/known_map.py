@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxsearch.reference.search import in_frustum
+
 
 def look_reveals(occupancy, origin, voxel_size, cam_pos, cam_axes, fov_h, fov_v, max_range_m,
                  num_samples):  # fmt: skip
@@ -16,7 +18,7 @@ def look_reveals(occupancy, origin, voxel_size, cam_pos, cam_axes, fov_h, fov_v,
     for v in np.ndindex(occ.shape):
         c = origin + (np.asarray(v) + 0.5) * voxel_size
         x, y, z = axes @ (c - cam)
-        if z <= 0 or abs(x) > np.tan(fov_h / 2) * z or abs(y) > np.tan(fov_v / 2) * z:
+        if not in_frustum(x, y, z, fov_h, fov_v):
             continue
         if np.linalg.norm(c - cam) > max_range_m:
             continue

@@ -90,6 +90,20 @@ def probe_share(
     return share
 
 
+FRUSTUM_SLACK = 1e-6  # jaxsearch.geometry.FRUSTUM_SLACK (a share of the distance)
+
+
+def in_frustum(x, y, z, fov_h: float, fov_v: float) -> np.ndarray:
+    """bool[N]: camera-frame points in front of the camera within both half-angles, up to
+    FRUSTUM_SLACK times their distance outside a side plane."""
+    slack = -FRUSTUM_SLACK * np.sqrt(x * x + y * y + z * z)
+    return (
+        (z > 0)
+        & (math.tan(fov_h / 2) * z - np.abs(x) >= slack)
+        & (math.tan(fov_v / 2) * z - np.abs(y) >= slack)
+    )
+
+
 def _g(x: np.ndarray, x0: float, sigma: float) -> np.ndarray:
     return np.exp(-0.5 * (np.maximum(x - x0, 0.0) / sigma) ** 2)
 
@@ -109,9 +123,7 @@ def detection(
     x, y, z = cam_coords[:, 0], cam_coords[:, 1], cam_coords[:, 2]
     d = np.sqrt(x * x + y * y + z * z)
     alpha = np.arctan2(np.sqrt(x * x + y * y), z)
-    frustum = (
-        (z > 0) & (np.abs(x) <= math.tan(fov_h / 2) * z) & (np.abs(y) <= math.tan(fov_v / 2) * z)
-    )
+    frustum = in_frustum(x, y, z, fov_h, fov_v)
     inside = frustum & (d >= float(prof.d_min_m)) & (d <= float(prof.d_max_m)) & visible
     # clearance inside the nearest side plane of the frustum (m), and the elevation (rad)
     edge = np.minimum(
@@ -173,6 +185,9 @@ class EpisodeOutcome:
     views: list[int]
     positions: list[int]
     final_p_out: float
+    scan_looks: int = 0
+    region_voxels: int = -1  # unknown boundaries only
+    map_known_fraction: float = 1.0
 
 
 def first_best(scores: np.ndarray, rtol: float = 1e-5) -> int:
@@ -264,14 +279,14 @@ class ReferenceSearch:
 
     def where_to_move(self, p: np.ndarray, pos: int) -> int:
         """The reachable other position whose union of influence ranges holds the most of
-        ``p`` (divided by travel + look time with ``move_by_cost``)."""
+        ``p`` (divided by travel + look time with ``move_by_cost``); -1 when none is."""
         prm = self.params
         score = self.union @ p
         if bool(prm.move_by_cost):
             score = score / (self.travel[pos] / float(prm.speed_m_per_s) + float(prm.look_time_s))
         score[~np.isfinite(self.travel[pos])] = -np.inf
         score[pos] = -np.inf
-        return first_best(score)
+        return first_best(score) if np.isfinite(score.max()) else -1
 
     def look_costs(self, pan: float, tilt: float) -> np.ndarray:
         """t(f) of every view from the current pan and tilt (rad), f64[V] (attention off)."""
@@ -318,20 +333,23 @@ class ReferenceSearch:
         positions: list[int] = []
         found = False
         while len(views) < self.config.max_actions:
-            if self.must_move(p, pos):
-                new = self.where_to_move(p, pos)
+            new = self.where_to_move(p, pos) if self.must_move(p, pos) else -1
+            if new >= 0:
                 distance += self.travel[pos, new]
                 time_s += self.travel[pos, new] / float(prm.speed_m_per_s)
                 pos = new
                 moves += 1
-            cost = self.look_costs(pan, tilt)
             view = self.where_to_look(p, pos, pan, tilt)
+            time_s += self.look_costs(pan, tilt)[view]
             pan, tilt = self.angles[view]
-            time_s += cost[view]
-            views.append(view)
-            positions.append(pos)
-            if detect_u[len(views) - 1] < self.true_b(pos, view, target_index, target_yaw):
+            if self.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
                 found = True
                 break
             p, p_out = self.after_miss(p, p_out, pos, view)
         return EpisodeOutcome(found, len(views), time_s, distance, moves, views, positions, p_out)
+
+    def logged_look(self, pos, view, views, positions, detect_u, target_index, target_yaw):
+        """Log a look (``views``, ``positions``) and draw its detection: True when found."""
+        views.append(view)
+        positions.append(pos)
+        return bool(detect_u[len(views) - 1] < self.true_b(pos, view, target_index, target_yaw))

@@ -29,7 +29,13 @@ import numpy as np
 
 from jaxsearch import geometry, sim
 from jaxsearch.attention import look_saliency
-from jaxsearch.config import Params, StaticConfig, config_to_dict, params_to_dict
+from jaxsearch.config import (
+    ConfigError,
+    Params,
+    StaticConfig,
+    config_to_dict,
+    params_to_dict,
+)
 from jaxsearch.errors import SessionError
 from jaxsearch.frame import Frame
 from jaxsearch.params import canonical_params
@@ -94,6 +100,12 @@ class Searcher:
         attention,
         policy: Policy = GREEDY,
     ):
+        if config.boundaries != "known":
+            raise ConfigError(
+                f"StaticConfig.boundaries = {config.boundaries!r}: a robot session runs with "
+                'known boundaries so far (allowed "known"); mapping from its depth frames is '
+                "not built yet"
+            )
         self.world, self.config = world, config
         self.params = canonical_params(params)
         tables = sim.view_tables(world, config, self.params)

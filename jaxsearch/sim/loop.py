@@ -17,7 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxsearch import planner
+from jaxsearch import boundaries, planner
 from jaxsearch.config import ExecOptions, Params, StaticConfig
 from jaxsearch.policies import Policy
 from jaxsearch.sim.scoring import (
@@ -69,7 +69,11 @@ def iteration(
     """
     defer = defers_update(options, observe)
     look_fn = _observer(world, config, observe)
-    decide = jax.vmap(lambda st, sc: policy.decide(st, sc, world, config, params))
+    decide = jax.vmap(
+        lambda st, sc: boundaries.with_scan(
+            st, policy.decide(st, sc, world, config, params), world, config
+        )
+    )
     advance = jax.vmap(
         lambda st, a, ob, n: apply(st, a, ob, world, tables, config, params, n, defer)
     )
@@ -80,7 +84,8 @@ def iteration(
         else:
             sc = score_states(tables, s, options)
         action = decide(s, sc)
-        norm = miss_normalizers(tables, s, sc, action.view)
+        unknown = config.boundaries == "unknown"  # its looks sum their own normalizers
+        norm = None if unknown else miss_normalizers(tables, s, sc, action.view)
         if options.frames_per_iteration is None or observe is None:
             looks = jax.vmap(lambda st, a: look_of(st, a, config))(s, action)
             obs = jax.vmap(look_fn, in_axes=(0, 0, None))(draws, looks, params)

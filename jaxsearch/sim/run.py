@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import planner
+from jaxsearch import boundaries, planner
 from jaxsearch.config import (
     DEFAULT_OPTIONS,
     ConfigError,
@@ -34,10 +34,12 @@ __all__ = [
     "check_abstract_run",
     "check_episodes",
     "check_policy",
+    "check_map",
     "check_run",
     "run_episode",
     "run_episodes",
     "run_traced",
+    "mapped_world",
     "run_with_tables",
     "table_layout",
     "target_sites",
@@ -185,6 +187,50 @@ def check_probes(world: World, params: Params) -> None:
             )
 
 
+def check_map(world: World, config: StaticConfig, options: ExecOptions) -> None:
+    """ConfigError unless an unknown-boundary run has what it needs: a world with map tables
+    for this config (:func:`jaxsearch.boundaries.with_map`) and XLA's scoring (the Pallas
+    kernel's deferred updates assume the region does not change)."""
+    if config.boundaries != "unknown":
+        return
+    if world.mapping is None:
+        raise ConfigError(
+            'StaticConfig.boundaries = "unknown" needs a world with map tables '
+            "(jaxsearch.boundaries.with_map(world, config)), and this one has none"
+        )
+    k = world.mapping.scan_views.shape[-1]
+    if k != config.primary_scan_looks:
+        raise ConfigError(
+            f"the world's map tables were built for StaticConfig.primary_scan_looks = {k}, the "
+            f"run uses {config.primary_scan_looks}; build them with the run's config"
+        )
+    if options.score_kernel != "xla":
+        raise ConfigError(
+            f"ExecOptions.score_kernel = {options.score_kernel!r} with StaticConfig.boundaries "
+            '= "unknown"; allowed "xla"'
+        )
+
+
+_MAP_CACHE: collections.OrderedDict = collections.OrderedDict()
+
+
+def mapped_world(world: World, config: StaticConfig) -> World:
+    """``world`` as an abstract run with ``config`` needs it: with map tables for unknown
+    boundaries (:func:`jaxsearch.boundaries.with_map`, cached for the last few worlds),
+    otherwise as it is."""
+    if config.boundaries != "unknown" or world.mapping is not None:
+        return world
+    key = (id(world), config)
+    hit = _MAP_CACHE.get(key)
+    if hit is not None and hit[0] is world:
+        return hit[1]
+    mapped = boundaries.with_map(world, config)
+    _MAP_CACHE[key] = (world, mapped)
+    while len(_MAP_CACHE) > 4:
+        _MAP_CACHE.popitem(last=False)
+    return mapped
+
+
 def check_run(
     world: World,
     config: StaticConfig,
@@ -209,6 +255,7 @@ def check_run(
             )
     check_compatible(config, params)
     check_probes(world, params)
+    check_map(world, config, options)
     check_policy(policy)
     planner.check_score_kernel(options.score_kernel)  # first: a kernel off a GPU says so
     planner.check_score_precision(options.score_precision)
@@ -262,6 +309,7 @@ def run_episodes(
 
     Returns an :class:`EpisodeResult` whose fields have a leading axis of length ``num_episodes``.
     """
+    world = mapped_world(world, config)
     check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)

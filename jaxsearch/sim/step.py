@@ -11,8 +11,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxsearch import belief, planner, sensor
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch import belief, boundaries, planner, sensor
+from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.types import Action, Draws, EpisodeState, Look, Observation, replace
 from jaxsearch.world import World
 
@@ -32,10 +32,36 @@ def reset_from_draws(
     ``saliency_memory`` (static): the episode's observer gives saliency, so that under
     ``config.saliency_rule`` "max" the state carries its evidence ``seen`` (zeros f32[A]);
     otherwise ``seen`` is f32[0]."""
-    if prior is None:
+    unknown = config.boundaries == "unknown"
+    if unknown and prior is not None:
+        raise ConfigError(
+            "prior: unknown-boundary episodes start from the uniform prior over the grid "
+            '(StaticConfig.boundaries = "unknown"); a given prior needs known boundaries'
+        )
+    if unknown:
+        first = boundaries.start(world, config, params, draws.start_position)
+        p, p_out = first.p, first.p_out
+        maps = {
+            "known_map": first.known,
+            "region": first.region,
+            "visited": first.visited,
+            "known_travel_m": first.travel,
+        }
+        maps.update(_map_summary(first.known, first.region, world))
+    elif prior is None:
         p, p_out = belief.uniform_prior(world.num_admissible, params.p_out)
     else:
         p, p_out = (jnp.asarray(x, jnp.float32) for x in prior)
+    if not unknown:
+        free = jnp.sum(~world.occupancy, dtype=jnp.int32)
+        maps = {
+            "known_map": jnp.zeros((0,), jnp.uint8),
+            "region": jnp.zeros((0,), bool),
+            "visited": jnp.zeros((0,), bool),
+            "known_travel_m": jnp.zeros((0,), jnp.float32),
+            "region_voxels": free,
+            "map_known_fraction": jnp.float32(1.0),
+        }
     empty = jnp.full((config.max_actions,), -1, jnp.int32)
     zero_f, zero_i = jnp.float32(0.0), jnp.int32(0)
     return EpisodeState(
@@ -57,6 +83,47 @@ def reset_from_draws(
         pending_view=jnp.int32(-1),
         pending_norm=jnp.float32(1.0),
         seen=jnp.zeros((p.shape[-1] if keeps_evidence(config, saliency_memory) else 0,)),
+        scan_looks=zero_i,
+        **maps,
+    )
+
+
+def _map_summary(known: jax.Array, region: jax.Array, world: World) -> dict:
+    """The state's ``region_voxels`` and ``map_known_fraction`` of a map and region."""
+    free = jnp.sum(known == boundaries.FREE, dtype=jnp.float32)
+    return {
+        "region_voxels": jnp.sum(region, dtype=jnp.int32),
+        "map_known_fraction": free / jnp.maximum(world.mapping.free_voxels, 1),
+    }
+
+
+def _remap_after(
+    state: EpisodeState, action: Action, world: World, config: StaticConfig, params: Params
+) -> EpisodeState:
+    """Unknown boundaries: the state with the map of ``action``: a look maps what it sees
+    (and counts as a scan look while :func:`jaxsearch.boundaries.scanning`); a move maps the
+    near field where the robot arrives and marks the position visited.  The region then grows
+    and admits its new voxels' prior mass, and the known travel from where the robot then
+    stands is recomputed (its position itself changes in :func:`apply`)."""
+    here = jnp.where(action.move, action.position, state.position)
+    sees = world.mapping.sees[state.position]
+    look = boundaries.look_seen(world, config, sees, state.position, action.view)
+    seen = jnp.where(action.move, boundaries.near_field(world, config, here), look)
+    visited = state.visited.at[here].set(True)
+    known = boundaries.mark(state.known_map, seen, world.occupancy)
+    grown = boundaries.grow_region(known, state.region, visited, world, params)
+    p, p_out = boundaries.admitted(state.p, state.p_out, state.region, grown, world, params)
+    scan = ~action.move & boundaries.scanning(state, world, config)
+    return replace(
+        state,
+        known_map=known,
+        region=grown,
+        visited=visited,
+        p=p,
+        p_out=p_out,
+        known_travel_m=boundaries.known_travel(known, world, here),
+        scan_looks=state.scan_looks + scan,
+        **_map_summary(known, grown, world),
     )
 
 
@@ -93,8 +160,10 @@ def apply(
 
     A move adds the travel over free space and leaves the belief; a look adds its t(f), logs its
     view and position, and on a miss updates the belief by eq. (2) and, when ``obs`` carries a
-    saliency and ``params.attention.enabled``, by the saliency update.  The episode is done when
-    found or when the action budget is spent.  A finished episode is returned unchanged.
+    saliency and ``params.attention.enabled``, by the saliency update.  With unknown boundaries
+    the action first maps (:func:`_remap_after`; travel is over the known floor).  The episode
+    is done when found or when the action budget is spent.  A finished episode is returned
+    unchanged.
 
     Args:
         tables: the view tables (``jaxsearch.sim.view_tables``).
@@ -105,17 +174,20 @@ def apply(
             kernel: ``p`` stays as it is and the miss is recorded in ``pending_view`` /
             ``pending_norm`` for the next scoring pass to apply; p_out takes its update at once.
     """
-    here = state.position
-    dist = world.travel_distance_m[here, action.position]
+    dist = boundaries.travel_row(state, world)[action.position]
+    now = state
+    if config.boundaries == "unknown":  # first, map what the look sees or where the robot stands
+        now = _remap_after(state, action, world, config, params)
+        norm = None  # the region's new voxels are not in the scores' sums
     moved = replace(
-        state,
+        now,
         position=action.position,
         just_moved=jnp.bool_(True),
         moves=state.moves + 1,
         time_s=state.time_s + sensor.travel_time(dist, params),
         distance_m=state.distance_m + dist,
     )
-    looked = _after_look(state, action.view, obs, tables, config, params, norm, defer_update)
+    looked = _after_look(now, action.view, obs, tables, config, params, norm, defer_update)
     nxt = jax.tree.map(lambda m, lk: jnp.where(action.move, m, lk), moved, looked)
     return jax.tree.map(lambda old, new: jnp.where(state.done, old, new), state, nxt)
 

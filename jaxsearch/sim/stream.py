@@ -40,9 +40,9 @@ def run_stream(
     idle.  Memory is that of S episodes plus the N final states (without beliefs).
 
     Ended episodes are collected, and their slots refilled, under a ``lax.cond`` on whether any
-    ended when ``options.collect_when_ended`` (default: on the CPU), else in every iteration (on
-    a GPU the cond's predicate is a device-to-host copy per iteration).  Both give the same
-    results.
+    ended when ``options.collect_when_ended`` (default: on the CPU, and with unknown
+    boundaries, whose reset maps a grid per slot), else in every iteration (on a GPU the cond's
+    predicate is a device-to-host copy per iteration).  Both give the same results.
 
     Returns:
         The final EpisodeState of each episode, leading axis N, in the order of ``draws``,
@@ -51,7 +51,9 @@ def run_stream(
     num = draws.start_position.shape[0]
     s_num = min(options.slots, num)
     when_ended = options.collect_when_ended
-    collect_under_cond = _on_cpu() if when_ended is None else when_ended
+    # an unknown-boundary reset maps and floods a grid per slot: only when some episode ended
+    heavy_reset = config.boundaries == "unknown"
+    collect_under_cond = (_on_cpu() or heavy_reset) if when_ended is None else when_ended
     memory = observe is not None  # an observer with frames gives saliency
     reset = jax.vmap(
         lambda d: loop_state(reset_from_draws(d, world, config, params, None, memory), options)
@@ -62,9 +64,13 @@ def run_stream(
     src = jnp.arange(s_num, dtype=jnp.int32)
     slot_draws = take(draws, src)
     state = reset(slot_draws)
-    kept = lambda st: replace(st, p=st.p[:, :0], seen=st.seen[:, :0])  # noqa: E731
+    rows = ("p", "seen", "known_map", "region")  # per-voxel rows: not kept in the results
+    kept = lambda st: replace(st, **{k: getattr(st, k)[:, :0] for k in rows})  # noqa: E731
     final = jax.tree.map(lambda x: jnp.zeros((num + 1,) + x.shape[1:], x.dtype), kept(state))
-    prior_row = state.p[0]  # every episode starts from the same uniform prior
+    # with known boundaries every episode starts from the same uniform prior; with unknown ones
+    # each from its own start position's map
+    own_rows = config.boundaries == "unknown"
+    prior_row = state.p[0]
 
     def body(carry):
         s, d, src, nxt, final = carry
@@ -81,12 +87,19 @@ def run_stream(
             nxt = nxt + jnp.sum(ended, dtype=jnp.int32)
             refill = ended & (new_src < num)
             fresh_d = take(draws, jnp.minimum(new_src, num - 1))
-            fresh = kept(reset(fresh_d))  # the beliefs apart: only refilled rows are written
+            full = reset(fresh_d)
+            fresh = kept(full)  # the rows apart: only refilled rows are written
             pick = lambda new, old: jnp.where(bcast(refill, old), new, old)  # noqa: E731
-            p = refill_rows(s.p, refill, prior_row, options.refill_rows)
-            seen = refill_rows(s.seen, refill, jnp.zeros_like(s.seen[0]), options.refill_rows)
+            starts = {
+                "p": full.p if own_rows else prior_row,
+                "seen": jnp.zeros_like(s.seen[0]),
+                "known_map": full.known_map,
+                "region": full.region,
+            }
+            written = {k: refill_rows(getattr(s, k), refill, starts[k], options.refill_rows)
+                       for k in rows}  # fmt: skip
             return (
-                replace(jax.tree.map(pick, fresh, kept(s)), p=p, seen=seen),
+                replace(jax.tree.map(pick, fresh, kept(s)), **written),
                 jax.tree.map(pick, fresh_d, d),
                 new_src,
                 nxt,
@@ -106,25 +119,33 @@ def run_stream(
 def refill_rows(
     p: jax.Array, refill: jax.Array, row: jax.Array, rows_at_once: int | None = None
 ) -> jax.Array:
-    """``p`` (f32[S, A]) with ``row`` (f32[A]) written into the rows where ``refill`` (bool[S]).
+    """``p`` (f32[S, A]) with ``row`` written into the rows where ``refill`` (bool[S]):
+    ``row`` f32[A] the same for each, or f32[S, A] each slot's own.  A row of length 0 (a
+    state field that this run does not use) is returned as it is.
 
     The refilled rows are written ``rows_at_once`` at a time, in as many scatters as they need,
     so that the cost is that of the refilled rows; 0 selects over all S rows instead.  None
     (``ExecOptions.refill_rows``' default) is 0 on the CPU, where XLA fuses the select and its
     scatter pays for the dropped rows, and 256 elsewhere, where the select would read and write
     every belief whenever any episode ended."""
+    if p.shape[-1] == 0:
+        return p
     if rows_at_once is None:
         rows_at_once = 0 if _on_cpu() else 256
+    per_slot = row.ndim == p.ndim
     if rows_at_once == 0:
-        return jnp.where(refill[:, None], row[None], p)
+        return jnp.where(refill[:, None], row if per_slot else row[None], p)
     num_s = p.shape[0]
     chunk = max(1, min(rows_at_once, num_s))
     padded = -(-num_s // chunk) * chunk
     idx = jnp.nonzero(refill, size=padded, fill_value=num_s)[0].astype(jnp.int32)
-    block = jnp.broadcast_to(row, (chunk,) + row.shape)
 
     def scatter(j, q):
         rows = jax.lax.dynamic_slice_in_dim(idx, j * chunk, chunk)
+        if per_slot:
+            block = row[jnp.minimum(rows, num_s - 1)]
+        else:
+            block = jnp.broadcast_to(row, (chunk,) + row.shape)
         return q.at[rows].set(block, mode="drop")  # num_s (no row) is dropped
 
     todo = -(-jnp.sum(refill, dtype=jnp.int32) // chunk)

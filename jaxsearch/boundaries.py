@@ -1,0 +1,354 @@
+"""Search with unknown boundaries (the paper's section V; ``StaticConfig.boundaries``
+"unknown"): the robot's map, its search region, the primary scan and where it may move.
+
+The truth (target pose, true occupancy) is that of known-boundary search; only the robot's
+knowledge is partial.  Per episode, of static shape (N = X * Y * Z voxels, C order):
+
+* **The map** u8[N]: each voxel unknown (0), known free (1) or known occupied (2).  A look
+  maps the voxels whose centres lie inside its frustum and within the stereo range
+  (``StaticConfig.max_range_m``) with a line of sight from the optical centre
+  (:func:`jaxsearch.known_map.sees_voxels`, tabulated per position in :class:`MapTables`).
+  Where the robot stands it knows the near field (``StaticConfig.near_field_m``), which the
+  camera cannot see.
+* **The region** bool[N]: the known free voxels inside the union of the viewing spheres
+  (``Params.viewing_radius_m``) of the positions visited so far that a 6-connected path of
+  such voxels links to a visited camera (:func:`jaxsearch.region.flood_fill`).  It never
+  passes an obstacle, nor unknown space: a door must be seen open.  The map and the region
+  only grow.
+* **The belief** over the admissible voxels is zero outside the region.  The prior is uniform
+  over the grid's A admissible voxels with ``Params.p_out`` outside them, and every update
+  scales the voxels outside the region together with p_out, so a voxel that joins the region
+  takes exactly its prior share of p_out: p_out / (n_out + p_out0 A / (1 - p_out0)), n_out the
+  admissible voxels still outside (:func:`admitted`).  sum p + p_out = 1 throughout.
+* **Moves** go only to positions reachable over the known floor: cells whose robot disc
+  (radius ``robot_radius_m`` plus half a voxel, up to ``robot_height_m``) is wholly known free,
+  as :func:`jaxsearch.grids.floor_map` judges the true floor; travel is the shortest path over
+  that floor (``known_travel_m``: infinite where unreachable).
+* **The primary scan**: at the start position, before the look-move loop, up to
+  ``StaticConfig.primary_scan_looks`` looks, each with the view that maps the most voxels not
+  yet known (ties: lowest index), until a view would map none.  The sequence depends only on
+  the start position, so it is tabulated (``MapTables.scan_views``).  Its looks are ordinary
+  looks: each can find the target and each updates the belief.
+
+A look maps first, then its region grows and admits its new voxels, then eq. (2) takes the
+miss over the region (so a voxel the look saw for the first time is updated by it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import belief, disk_cache, geometry, known_map, region
+from jaxsearch.config import Params, StaticConfig
+from jaxsearch.world import World, geodesic_distance_field
+
+__all__ = [
+    "FREE",
+    "OCCUPIED",
+    "UNKNOWN",
+    "MapStart",
+    "MapTables",
+    "admitted",
+    "grow_region",
+    "known_floor",
+    "known_travel",
+    "look_seen",
+    "mark",
+    "near_field",
+    "scanning",
+    "start",
+    "travel_row",
+    "with_scan",
+    "with_map",
+]
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+@dataclasses.dataclass(frozen=True)
+class MapTables:
+    """What the unknown-boundary episodes of one scene share (:func:`with_map` builds it).
+
+    Attributes:
+        sees: bool[P, N] line of sight from the camera at each position to each voxel centre of
+            the grid within ``max_range_m`` (:func:`jaxsearch.known_map.sees_voxels`).
+        scan_views: i32[P, K] the primary scan's views from each start position, K =
+            ``primary_scan_looks``; -1 once no view would map anything new.
+        free_voxels: i32[] the grid's truly free voxels (the denominator of the map's share).
+    """
+
+    sees: jax.Array
+    scan_views: jax.Array
+    free_voxels: jax.Array
+
+
+jax.tree_util.register_dataclass(
+    MapTables, data_fields=["sees", "scan_views", "free_voxels"], meta_fields=[]
+)
+
+
+def _built(world: World, name: str):
+    return dict(world.built_with)[name]
+
+
+def cameras(world: World) -> jax.Array:
+    """f32[P, 3]: the optical centre at each position (m)."""
+    height = _built(world, "camera_height_m")
+    return geometry.camera_position(world.positions, height)
+
+
+def with_map(world: World, config: StaticConfig) -> World:
+    """``world`` with the :class:`MapTables` of unknown-boundary search (``World.mapping``),
+    for ``config``'s views and primary scan.  The lines of sight (one ray per voxel and
+    position) are cached on disk like ``World.visible``."""
+    inputs = (
+        np.asarray(world.occupancy),
+        np.asarray(world.origin, np.float32),
+        float(world.voxel_size),
+        np.asarray(cameras(world)),
+        float(config.max_range_m),
+        config.ray_samples,
+    )
+
+    def compute():
+        sees = _sees_table(*(jnp.asarray(x) for x in inputs[:2]), *inputs[2:3],
+                           jnp.asarray(inputs[3]), *inputs[4:])  # fmt: skip
+        return {"sees": np.asarray(sees).reshape(len(inputs[3]), -1)}
+
+    sees = jnp.asarray(disk_cache.cached_arrays("map_sees", inputs, compute)["sees"])
+    scan = _scan_table(world, sees, config)
+    free = jnp.int32(np.size(world.occupancy) - int(np.asarray(world.occupancy).sum()))
+    return dataclasses.replace(world, mapping=MapTables(sees, scan, free))
+
+
+@functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
+def _sees_table(occupancy, origin, voxel_size, cams, max_range, samples) -> jax.Array:
+    """bool[P, X, Y, Z]: :func:`jaxsearch.known_map.sees_voxels` from each camera."""
+    return jax.lax.map(
+        lambda cam: known_map.sees_voxels(occupancy, origin, voxel_size, cam, max_range, samples),
+        cams,
+    )
+
+
+def _axes(world: World, config: StaticConfig, position, view) -> jax.Array:
+    angles = jnp.asarray(config.view_angles())
+    return geometry.camera_axes(world.position_yaw[position], angles[view, 0], angles[view, 1])
+
+
+def look_seen(world: World, config: StaticConfig, sees_row: jax.Array, position, view) -> jax.Array:
+    """bool[N]: the voxels a look from ``position`` (i32[]) with ``view`` (i32[]) maps: those
+    of ``sees_row`` (bool[N], the position's lines of sight) inside the view's frustum."""
+    cam = cameras(world)[position]
+    frustum = known_map.in_view(
+        world.shape, world.origin, world.voxel_size, cam,
+        _axes(world, config, position, view), config.fov_h_rad, config.fov_v_rad,
+    )  # fmt: skip
+    return sees_row & frustum.reshape(-1)
+
+
+def near_field(world: World, config: StaticConfig, position) -> jax.Array:
+    """bool[N]: the voxels the robot knows where it stands at ``position`` (i32[]): centres
+    within ``config.near_field_m`` (horizontally) of it and below ``robot_height_m``."""
+    centres = geometry.voxel_centres(world.shape, world.origin, world.voxel_size)
+    d2 = jnp.sum((centres[:, :2] - world.positions[position]) ** 2, axis=-1)
+    return (d2 <= config.near_field_m**2) & (centres[:, 2] < _built(world, "robot_height_m"))
+
+
+def mark(known: jax.Array, seen: jax.Array, occupancy: jax.Array) -> jax.Array:
+    """u8[N]: the map ``known`` with the voxels of ``seen`` (bool[N]) known free or occupied
+    as the true ``occupancy`` (bool[X, Y, Z]) says."""
+    truth = jnp.where(occupancy.reshape(-1), OCCUPIED, FREE).astype(jnp.uint8)
+    return jnp.where(seen, truth, known)
+
+
+def _camera_voxels(world: World) -> jax.Array:
+    """i32[P]: the flat index of each position's camera voxel (-1 outside the grid)."""
+    shape = jnp.asarray(world.shape)
+    idx = geometry.point_to_voxel(cameras(world), world.origin, world.voxel_size)
+    inside = jnp.all((idx >= 0) & (idx < shape), axis=-1)
+    flat = (idx[:, 0] * shape[1] + idx[:, 1]) * shape[2] + idx[:, 2]
+    return jnp.where(inside, flat, -1)
+
+
+def grow_region(
+    known: jax.Array, old: jax.Array, visited: jax.Array, world: World, params: Params
+) -> jax.Array:
+    """bool[N]: the region for the map ``known`` (u8[N]): the known free voxels inside the
+    viewing spheres of the ``visited`` positions (bool[P]) that known free voxels inside them
+    connect to a visited camera, grown from the ``old`` region (bool[N], which it contains)."""
+    centres = geometry.voxel_centres(world.shape, world.origin, world.voxel_size)
+    d2 = jnp.sum((centres[None] - cameras(world)[:, None]) ** 2, axis=-1)  # P, N
+    radius2 = jnp.asarray(params.viewing_radius_m, jnp.float32) ** 2
+    within = jnp.any(visited[:, None] & (d2 <= radius2), axis=0)
+    cams = _camera_voxels(world)
+    n = known.shape[0]
+    seeds = old | jnp.zeros((n,), bool).at[jnp.where(cams >= 0, cams, n)].max(visited, mode="drop")
+    passable = (known == FREE) & within
+    return region.flood_fill(passable.reshape(world.shape), seeds.reshape(world.shape)).reshape(-1)
+
+
+def admitted(
+    p: jax.Array,
+    p_out: jax.Array,
+    old: jax.Array,
+    new: jax.Array,
+    world: World,
+    params: Params,
+) -> tuple[jax.Array, jax.Array]:
+    """(p', p_out'): the belief (f32[A], p_out f32[]) after the region grew from ``old`` to
+    ``new`` (bool[N] each): each admissible voxel that joined takes its prior share of p_out
+    (see the module docstring; :func:`jaxsearch.belief.admit_from_outside`)."""
+    was = old[world.admissible_index]
+    joining = new[world.admissible_index] & ~was
+    num_a = jnp.float32(world.num_admissible)
+    p0 = jnp.asarray(params.p_out, jnp.float32)
+    outside = num_a - jnp.sum(was, dtype=jnp.float32) + p0 * num_a / (1.0 - p0)
+    return belief.admit_from_outside(p, p_out, joining, outside)
+
+
+def _inflate(blocked: jax.Array, radius_cells: float) -> jax.Array:
+    """:func:`jaxsearch.grids.inflate` for a traced bool[X, Y]: the cells within
+    ``radius_cells`` (centre to centre) of a blocked cell."""
+    r = int(math.floor(radius_cells))
+    nx, ny = blocked.shape
+    padded = jnp.pad(blocked, r)
+    out = blocked
+    for dx in range(-r, r + 1):
+        for dy in range(-r, r + 1):
+            if dx * dx + dy * dy <= radius_cells**2 and (dx or dy):
+                out = out | jax.lax.slice(padded, (r - dx, r - dy), (r - dx + nx, r - dy + ny))
+    return out
+
+
+def known_floor(known: jax.Array, world: World) -> jax.Array:
+    """bool[X, Y]: the floor cells where the robot's centre may stand by the map ``known``
+    (u8[N]): every voxel from the floor to ``robot_height_m`` within the robot's radius plus
+    half a voxel is known free (:func:`jaxsearch.grids.floor_map` on the known map)."""
+    nx, ny, nz = world.shape
+    vs = world.voxel_size
+    oz = world.origin[2]
+    layer = jnp.arange(nz)
+    first = jnp.maximum(0, jnp.floor(-oz / vs + 1e-9).astype(jnp.int32))
+    low = jnp.ceil((_built(world, "robot_height_m") - oz) / vs).astype(jnp.int32)
+    body = (layer >= first) & (layer < low)
+    grid = known.reshape(world.shape)
+    blocked = jnp.any(body & (grid != FREE), axis=2)
+    return ~_inflate(blocked, _built(world, "robot_radius_m") / vs + 0.5)
+
+
+def position_cells(world: World) -> jax.Array:
+    """i32[P, 2]: the floor cell of each candidate position."""
+    return jnp.floor((world.positions - world.origin[:2]) / world.voxel_size).astype(jnp.int32)
+
+
+def travel_row(state, world: World) -> jax.Array:
+    """f32[P]: the travel (m) from an episode's position (unbatched ``state``) to each
+    position: over the known floor with unknown boundaries (``known_travel_m``; inf:
+    unreachable), else over the true free floor (``World.travel_distance_m``)."""
+    if state.known_travel_m.shape[-1]:
+        return state.known_travel_m
+    return world.travel_distance_m[state.position]
+
+
+def known_travel(known: jax.Array, world: World, position) -> jax.Array:
+    """f32[P]: the shortest path (m) from ``position`` (i32[]) to each position over
+    :func:`known_floor` (8-connected, as ``World.travel_distance_m`` over the true floor);
+    +inf where the known floor does not reach."""
+    cells = position_cells(world)
+    floor = known_floor(known, world)
+    field = geodesic_distance_field(floor, cells[position][None], world.voxel_size)
+    return field[0][cells[:, 0], cells[:, 1]]
+
+
+@dataclasses.dataclass(frozen=True)
+class MapStart:
+    """An unknown-boundary episode's map state at its start position (no leading axis).
+
+    Attributes:
+        known: u8[N] the map (the near field); region: bool[N]; visited: bool[P];
+        p: f32[A], p_out: f32[] the belief over the region; travel: f32[P] known travel (m).
+    """
+
+    known: jax.Array
+    region: jax.Array
+    visited: jax.Array
+    p: jax.Array
+    p_out: jax.Array
+    travel: jax.Array
+
+
+def start(world: World, config: StaticConfig, params: Params, position) -> MapStart:
+    """The map, region and belief of an episode that starts at ``position`` (i32[])."""
+    n = int(np.prod(world.shape))
+    known = mark(jnp.zeros((n,), jnp.uint8), near_field(world, config, position), world.occupancy)
+    visited = jnp.zeros((world.num_positions,), bool).at[position].set(True)
+    reg = grow_region(known, jnp.zeros((n,), bool), visited, world, params)
+    p0 = jnp.zeros((world.num_admissible,), jnp.float32)
+    p, p_out = admitted(p0, jnp.float32(1.0), jnp.zeros((n,), bool), reg, world, params)
+    return MapStart(known, reg, visited, p, p_out, known_travel(known, world, position))
+
+
+def scanning(state, world: World, config: StaticConfig) -> jax.Array:
+    """bool[]: the episode's next look belongs to its primary scan (unknown boundaries): no
+    move yet, every look so far a scan look, and the scan has a view left."""
+    k = config.primary_scan_looks
+    if config.boundaries != "unknown" or k == 0:
+        return jnp.bool_(False)
+    view = world.mapping.scan_views[state.position, jnp.minimum(state.scan_looks, k - 1)]
+    return (
+        (state.moves == 0)
+        & (state.scan_looks == state.actions)
+        & (state.scan_looks < k)
+        & (view >= 0)
+    )
+
+
+def with_scan(state, action, world: World, config: StaticConfig):
+    """The :class:`~jaxsearch.types.Action` of an episode (unbatched) with the primary scan
+    first: while :func:`scanning`, a look with the scan's next view, whatever the policy
+    decided; otherwise ``action``."""
+    if config.boundaries != "unknown" or config.primary_scan_looks == 0:
+        return action
+    k = config.primary_scan_looks
+    view = world.mapping.scan_views[state.position, jnp.minimum(state.scan_looks, k - 1)]
+    scan = scanning(state, world, config)
+    return type(action)(
+        move=action.move & ~scan,
+        position=action.position,
+        view=jnp.where(scan, jnp.maximum(view, 0), action.view),
+    )
+
+
+def _scan_table(world: World, sees: jax.Array, config: StaticConfig) -> jax.Array:
+    """i32[P, K]: the primary scan from each start position (see the module docstring)."""
+    k = config.primary_scan_looks
+    num_v = config.num_views
+    if k == 0:
+        return jnp.zeros((world.num_positions, 0), jnp.int32)
+
+    @jax.jit
+    def one(position, sees_row):
+        seen = jax.vmap(lambda v: look_seen(world, config, sees_row, position, v))(
+            jnp.arange(num_v)
+        )  # V, N
+        known = mark(jnp.zeros(sees_row.shape, jnp.uint8), near_field(world, config, position),
+                     world.occupancy)  # fmt: skip
+
+        def step(known, _):
+            gain = jnp.sum(seen & (known == UNKNOWN)[None], axis=1)
+            view = jnp.argmax(gain).astype(jnp.int32)  # the first of the largest
+            ok = gain[view] > 0
+            known = jnp.where(ok, mark(known, seen[view], world.occupancy), known)
+            return known, jnp.where(ok, view, -1)
+
+        _, views = jax.lax.scan(step, known, None, length=k)
+        # once a step maps nothing, every later one does too: the map stops changing
+        return views
+
+    return jnp.stack([one(jnp.int32(j), sees[j]) for j in range(world.num_positions)])

@@ -1,0 +1,213 @@
+"""The NumPy oracle of unknown-boundary search (:mod:`jaxsearch.boundaries`): the same rules,
+one episode at a time, in float64, with its own ray marching, connected components for the
+region and a dilation for the robot's disc (SciPy's ``ndimage``, a test dependency), Dijkstra
+over the known floor and primary scan."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jaxsearch.reference.search import (
+    EpisodeOutcome,
+    ReferenceSearch,
+    camera_axes,
+    dijkstra,
+    first_best,
+    in_frustum,
+)
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+def sees_all(occupancy, origin, voxel_size, cam, max_range_m, samples) -> np.ndarray:
+    """bool[N]: line of sight from ``cam`` to every voxel centre (C order) within range, the
+    voxel's own samples excepted."""
+    occ = np.asarray(occupancy, bool)
+    shape = np.array(occ.shape)
+    idx = np.indices(occ.shape).reshape(3, -1).T
+    centres = np.asarray(origin, np.float64) + (idx + 0.5) * voxel_size
+    own = np.arange(len(centres))
+    frac = np.arange(1, samples + 1) / (samples + 1)
+    out = np.linalg.norm(centres - cam, axis=1) <= max_range_m
+    for s in range(0, len(centres), 2048):
+        seg = centres[s : s + 2048] - cam
+        pts = cam + frac[None, :, None] * seg[:, None, :]
+        ijk = np.floor((pts - origin) / voxel_size).astype(np.int64)
+        inside = np.all((ijk >= 0) & (ijk < shape), axis=-1)
+        ijk = np.clip(ijk, 0, shape - 1)
+        flat = np.ravel_multi_index((ijk[..., 0], ijk[..., 1], ijk[..., 2]), occ.shape)
+        hit = inside & occ.reshape(-1)[flat] & (flat != own[s : s + 2048, None])
+        out[s : s + 2048] &= ~hit.any(axis=1)
+    return out
+
+
+def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Cells within ``radius_cells`` (centre to centre) of a blocked cell."""
+    from scipy import ndimage
+
+    r = int(math.floor(radius_cells))
+    dx, dy = np.mgrid[-r : r + 1, -r : r + 1]
+    disc = dx * dx + dy * dy <= radius_cells**2
+    return ndimage.binary_dilation(blocked, structure=disc)
+
+
+def connected(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """The passable voxels in a 6-connected component of passable voxels holding a seed."""
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(passable, structure=ndimage.generate_binary_structure(3, 1))
+    keep = np.unique(labels[seeds & passable])
+    return np.isin(labels, keep[keep > 0])
+
+
+class ReferenceUnknownSearch(ReferenceSearch):
+    """:class:`ReferenceSearch` with unknown boundaries (``config.boundaries`` "unknown")."""
+
+    def __init__(self, world, config, params, probe_half_m=None):
+        super().__init__(world, config, params, probe_half_m)
+        self.shape = tuple(int(n) for n in np.shape(world.occupancy))
+        idx = np.indices(self.shape).reshape(3, -1).T
+        self.all_centres = self.origin + (idx + 0.5) * self.voxel_size
+        self.occ_flat = self.occupancy.reshape(-1)
+        self.adm_index = np.asarray(world.admissible_index)
+        built = dict(world.built_with)
+        self.robot_height = float(built["robot_height_m"])
+        self.robot_radius = float(built["robot_radius_m"])
+        self.sees = [
+            sees_all(self.occupancy, self.origin, self.voxel_size, cam, config.max_range_m,
+                     config.ray_samples)
+            for cam in self.cams
+        ]  # fmt: skip
+        self.cells = np.floor((self.positions - self.origin[:2]) / self.voxel_size).astype(int)
+        cam_ijk = np.floor((self.cams - self.origin) / self.voxel_size).astype(int)
+        self.cam_voxel = [
+            int(np.ravel_multi_index(tuple(v), self.shape))
+            if all(0 <= v[a] < self.shape[a] for a in range(3)) else -1
+            for v in cam_ijk
+        ]  # fmt: skip
+        self.free_voxels = int((~self.occ_flat).sum())
+        self.scan = [self.scan_views(j) for j in range(len(self.cams))]
+
+    def seen_by(self, pos: int, view: int) -> np.ndarray:
+        """bool[N]: the voxels a look maps."""
+        pan, tilt = self.angles[view]
+        x, y, z = ((self.all_centres - self.cams[pos]) @ camera_axes(self.yaw[pos], pan, tilt).T).T
+        cfg = self.config
+        return self.sees[pos] & in_frustum(x, y, z, cfg.fov_h_rad, cfg.fov_v_rad)
+
+    def near_field(self, pos: int) -> np.ndarray:
+        d = np.linalg.norm(self.all_centres[:, :2] - self.positions[pos], axis=1)
+        return (d <= self.config.near_field_m) & (self.all_centres[:, 2] < self.robot_height)
+
+    def mark(self, known: np.ndarray, seen: np.ndarray) -> np.ndarray:
+        known = known.copy()
+        known[seen] = np.where(self.occ_flat[seen], OCCUPIED, FREE)
+        return known
+
+    def scan_views(self, pos: int) -> list[int]:
+        """The primary scan from ``pos``: the views that map the most unknown voxels."""
+        known = self.mark(np.zeros(len(self.occ_flat), np.uint8), self.near_field(pos))
+        seen = [self.seen_by(pos, v) for v in range(len(self.angles))]
+        views = []
+        for _ in range(self.config.primary_scan_looks):
+            gain = np.array([(s & (known == UNKNOWN)).sum() for s in seen])
+            if gain.max() == 0:
+                break
+            views.append(int(np.argmax(gain)))
+            known = self.mark(known, seen[views[-1]])
+        return views
+
+    def grow(self, known, region, visited) -> np.ndarray:
+        r = float(self.params.viewing_radius_m)
+        within = np.zeros(len(known), bool)
+        seeds = region.copy()
+        for j in visited:
+            within |= np.linalg.norm(self.all_centres - self.cams[j], axis=1) <= r
+            if self.cam_voxel[j] >= 0:
+                seeds[self.cam_voxel[j]] = True
+        passable = (known == FREE) & within
+        grown = connected(passable.reshape(self.shape), seeds.reshape(self.shape))
+        return grown.reshape(-1)
+
+    def admit(self, p, p_out, old, new):
+        was, now = old[self.adm_index], new[self.adm_index]
+        n = len(self.adm_index)
+        p0 = float(self.params.p_out)
+        share = p_out / (n - was.sum() + p0 * n / (1.0 - p0))
+        joining = now & ~was
+        p = p.copy()
+        p[joining] = share
+        return p, p_out - share * joining.sum()
+
+    def travel_from(self, known, pos) -> np.ndarray:
+        """The known floor's shortest paths (m) from ``pos`` to each position."""
+        grid = known.reshape(self.shape)
+        first = max(0, int(math.floor(-self.origin[2] / self.voxel_size + 1e-9)))
+        low = int(math.ceil((self.robot_height - self.origin[2]) / self.voxel_size))
+        blocked = (grid[:, :, first:low] != FREE).any(axis=2)
+        floor = ~inflate(blocked, self.robot_radius / self.voxel_size + 0.5)
+        dist = dijkstra(floor, tuple(self.cells[pos]), self.voxel_size)
+        return dist[self.cells[:, 0], self.cells[:, 1]]
+
+    def where_to_move_known(self, p, pos, travel) -> int:
+        """As :meth:`ReferenceSearch.where_to_move` over the known floor's travel; -1: none
+        reachable."""
+        prm = self.params
+        score = self.union @ p
+        if bool(prm.move_by_cost):
+            score = score / (travel / float(prm.speed_m_per_s) + float(prm.look_time_s))
+        score[~np.isfinite(travel)] = -np.inf
+        score[pos] = -np.inf
+        return first_best(score) if np.isfinite(score.max()) else -1
+
+    def run_episode(self, start_position, target_index, target_yaw, detect_u) -> EpisodeOutcome:
+        prm, cfg = self.params, self.config
+        n_vox = len(self.occ_flat)
+        pos = int(start_position)
+        visited = [pos]
+        known = self.mark(np.zeros(n_vox, np.uint8), self.near_field(pos))
+        region = self.grow(known, np.zeros(n_vox, bool), visited)
+        p, p_out = self.admit(np.zeros(len(self.centers)), 1.0, np.zeros(n_vox, bool), region)
+        pan = tilt = 0.0
+        time_s = distance = 0.0
+        moves = scan_looks = 0
+        views: list[int] = []
+        positions: list[int] = []
+        found = just_moved = False
+        while len(views) < cfg.max_actions:
+            scanning = moves == 0 and scan_looks == len(views) and scan_looks < len(self.scan[pos])
+            target = -1
+            if not scanning and not just_moved and self.must_move(p, pos):
+                travel = self.travel_from(known, pos)  # only where a move is considered
+                target = self.where_to_move_known(p, pos, travel)
+            if target >= 0:  # a move: map the near field where the robot arrives
+                distance += travel[target]
+                time_s += travel[target] / float(prm.speed_m_per_s)
+                pos, moves, just_moved = target, moves + 1, True
+                visited.append(pos)
+                known = self.mark(known, self.near_field(pos))
+                grown = self.grow(known, region, visited)
+                p, p_out = self.admit(p, p_out, region, grown)
+                region = grown
+                continue
+            just_moved = False
+            view = self.scan[pos][scan_looks] if scanning else self.where_to_look(p, pos, pan, tilt)
+            scan_looks += scanning
+            known = self.mark(known, self.seen_by(pos, view))
+            grown = self.grow(known, region, visited)
+            p, p_out = self.admit(p, p_out, region, grown)
+            region = grown
+            time_s += self.look_costs(pan, tilt)[view]
+            pan, tilt = self.angles[view]
+            if self.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
+                found = True
+                break
+            p, p_out = self.after_miss(p, p_out, pos, view)
+        return EpisodeOutcome(
+            found, len(views), time_s, distance, moves, views, positions, p_out,
+            scan_looks=scan_looks,
+            region_voxels=int(region.sum()),
+            map_known_fraction=float((known == FREE).sum() / self.free_voxels),
+        )  # fmt: skip
