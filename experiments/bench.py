@@ -400,11 +400,19 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--mode", choices=("abstract", "rendered", "attention"), default="abstract")
     ap.add_argument("--reference-frames", type=int, default=4, help="NumPy AIM frames (attention)")
+    ap.add_argument(
+        "--boundaries",
+        choices=("known", "unknown", "both"),
+        default="known",
+        help="abstract: StaticConfig.boundaries; both: each batch with known and with unknown "
+        "boundaries in the same run, and their ratio",
+    )
+    ap.add_argument("--voxel-mm", type=float, default=50.0, help="StaticConfig.voxel_size_m in mm")
     a = ap.parse_args(argv)
     if a.quick:
         a.batches = [1, 1024]
         a.reference_episodes = min(a.reference_episodes, 50)
-    config = StaticConfig()
+    config = StaticConfig(voxel_size_m=a.voxel_mm / 1000.0)
     params = Params()
     key = jax.random.PRNGKey(a.seed)
     records = []
@@ -447,19 +455,44 @@ def main(argv=None) -> int:
             records.append({**common, **rec, "device": "numpy-cpu"})
             write_records(a.json, records)
             print(f"{name}: reference {rec['episode_steps_per_s']:.0f} steps/s", file=sys.stderr)
+        kinds = ("known", "unknown") if a.boundaries == "both" else (a.boundaries,)
         for batch in a.batches:
             options = run_options(a, batch)
-            rec = bench_jax(world, config, options, params, batch, key, a.devices)
-            layout = sim.table_layout(world, config, options)
-            records.append({**common, **rec, "devices": a.devices, "layout": layout})
-            write_records(a.json, records)
-            print(
-                f"{name}: jaxsearch batch {batch}: {rec['episode_steps_per_s']:.0f} steps/s",
-                file=sys.stderr,
-            )
+            for kind in kinds:  # the same batch with each, one after the other
+                cfg = config.replace(boundaries=kind)
+                here = sim.mapped_world(world, cfg)
+                rec = bench_jax(here, cfg, options, params, batch, key, a.devices)
+                layout = sim.table_layout(here, cfg, options)
+                records.append(
+                    {**common, **rec, "devices": a.devices, "layout": layout, "boundaries": kind}
+                )
+                write_records(a.json, records)
+                print(
+                    f"{name}: jaxsearch {kind} batch {batch}: "
+                    f"{rec['episode_steps_per_s']:.0f} steps/s",
+                    file=sys.stderr,
+                )
     print_table(records)
+    print_boundary_ratios(records)
     write_records(a.json, records)
     return 0
+
+
+def print_boundary_ratios(records: list[dict]) -> None:
+    """Unknown-boundary episode-steps per second over known-boundary ones, per scene and
+    batch measured with both in the run."""
+    rate = {
+        (r["scene"], r["batch"], r.get("boundaries")): r["episode_steps_per_s"]
+        for r in records
+        if r["impl"] == "jaxsearch"
+    }
+    for (scene, batch, kind), unknown in rate.items():
+        known = rate.get((scene, batch, "known"))
+        if kind == "unknown" and known:
+            print(
+                f"{scene} batch {batch}: unknown boundaries {unknown:.0f} episode-steps/s, "
+                f"{unknown / known:.3f}x the known-boundary rate"
+            )
 
 
 def write_records(path: Path | None, records: list[dict]) -> None:
@@ -482,9 +515,10 @@ def print_table(records: list[dict]) -> None:
         base = ref.get(r["scene"])
         ratio = f"{r['episode_steps_per_s'] / base['episode_steps_per_s']:.2f}x" if base else "-"
         attention = " + attention" if r.get("attention") else ""
+        unknown = " unknown boundaries" if r.get("boundaries") == "unknown" else ""
         print(
             f"| {r['scene']} | {r['voxels']} | {r['admissible']} | "
-            f"{r['impl']} {r.get('mode', '')}{attention} | {r['batch']} | "
+            f"{r['impl']} {r.get('mode', '')}{attention}{unknown} | {r['batch']} | "
             f"{r['episode_steps_per_s']:.0f} | {r['episodes_per_s']:.1f} | {ratio} | "
             f"{r['compile_s']:.1f} | {r['peak_bytes'] / max(r['batch'], 1) / 1e6:.1f} |"
         )

@@ -42,6 +42,16 @@ def test_bench_records_reference_and_batches_and_the_plot_reads_them(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_bench_measures_unknown_boundaries_beside_known_ones(tmp_path):
+    out = tmp_path / "bench.json"
+    args = "--scenes room --batches 8 --reference-episodes 0 --boundaries both --voxel-mm 100"
+    table = run("bench.py", *args.split(), "--json", str(out))
+    recs = json.loads(out.read_text())["records"]
+    assert [r["boundaries"] for r in recs] == ["known", "unknown"]
+    assert all(r["episode_steps_per_s"] > 0 and r["voxels"] == 40 * 30 * 20 for r in recs)
+    assert "unknown boundaries" in table and "x the known-boundary rate" in table
+
+
 def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
     out = tmp_path / "floor.json"
     args = "--scene room --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 --layouts sparse dense"

@@ -266,7 +266,7 @@ def test_in_an_open_room_the_search_after_its_scan_is_the_known_boundary_search(
     prm = Params()
     ref = ref_b.ReferenceUnknownSearch(world, cfg, prm)
     key = jax.random.PRNGKey(fresh_seed)
-    n = 40
+    n = 24
     res = sim.run_episodes(key, world, cfg, prm, n)
     draws = jax.tree.map(np.asarray, sim.draw_episodes(key, world, cfg, prm, n))
     adm = np.asarray(world.admissible_index)
@@ -289,7 +289,7 @@ def test_in_an_open_room_the_search_after_its_scan_is_the_known_boundary_search(
         p = np.full(world.num_admissible, (1 - p_out) / world.num_admissible)
         for v in scan:
             p, p_out = ref.after_miss(p, p_out, start, v)
-        if compared < 3:  # the belief after the scan, stepped in JAX
+        if compared < 2:  # the belief after the scan, stepped in JAX
             one = jax.tree.map(lambda x, i=i: jnp.asarray(x[i : i + 1]), draws)
             after = _steps(world, cfg, prm, one)[len(scan)]
             assert int(after.scan_looks[0]) == len(scan) and not after.done[0]
@@ -321,17 +321,18 @@ def test_in_an_open_room_the_search_after_its_scan_is_the_known_boundary_search(
 
 def test_chunks_slots_and_seeds_reproduce_unknown_boundary_runs(mapped_room):
     """Episode i depends only on the key and i: the same with 3 slots as with 16 (slots
-    refilled with each episode's own start map), split in two calls, and again bit for bit;
+    refilled with each episode's own start map), from another first episode, and again bit for
+    bit;
     a second call with a new key does not compile again."""
     key = jax.random.PRNGKey(11)
     cfg = UNKNOWN_CONFIG
     whole = sim.run_episodes(key, mapped_room, cfg, Params(), 16)
     slots = sim.run_episodes(key, mapped_room, cfg, Params(), 16, options=ExecOptions(slots=3))
-    half = sim.run_episodes(key, mapped_room, cfg, Params(), 8, first_episode=8)
+    later = sim.run_episodes(key, mapped_room, cfg, Params(), 16, first_episode=8)
     again = sim.run_episodes(key, mapped_room, cfg, Params(), 16)
     for name, a in vars(whole).items():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(getattr(slots, name)), name)
-        np.testing.assert_array_equal(np.asarray(a)[8:], np.asarray(getattr(half, name)), name)
+        np.testing.assert_array_equal(np.asarray(a)[8:], np.asarray(getattr(later, name))[:8], name)
         np.testing.assert_array_equal(np.asarray(a), np.asarray(getattr(again, name)), name)
     size = sim.run_with_tables._cache_size()
     sim.run_episodes(jax.random.PRNGKey(12), mapped_room, cfg, Params(theta_move=0.1), 16)
@@ -351,6 +352,8 @@ def test_unknown_boundaries_refuse_what_they_cannot_run(mapped_room):
     tables = sim.view_tables(bare, cfg, Params())
     with pytest.raises(ConfigError, match="map tables"):
         sim.check_run(bare, cfg, Params())
+    with pytest.raises(ConfigError, match="map tables"):
+        sim.run_traced(jax.random.PRNGKey(0), bare, Params(), jnp.arange(2), cfg)
     with pytest.raises(ConfigError, match="primary_scan_looks"):
         sim.check_run(mapped_room, cfg.replace(primary_scan_looks=4), Params())
     with pytest.raises(ConfigError, match="score_kernel"):

@@ -89,7 +89,9 @@ def run_traced(
     policy: Policy = GREEDY,
 ) -> EpisodeResult:
     """Dense view tables and episodes in one traced function, so that the whole run can be
-    vmapped (parameter sweeps) or differentiated over ``params``, the model profile included."""
+    vmapped (parameter sweeps) or differentiated over ``params``, the model profile included.
+    Unknown boundaries need a world with map tables (:func:`mapped_world`)."""
+    check_map(world, config, options)
     tables = planner.build_view_tables(world, config, params.model)
     return run_with_tables(key, world, tables, params, episodes, config, options, policy)
 
