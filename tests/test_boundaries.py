@@ -163,12 +163,9 @@ def test_episodes_take_the_references_decisions(scene, mapped_room, fresh_seed):
     within 0.5% (float32 against float64; at most 2 of 200 may part from the oracle, where a
     look's centre lies within float32's reach of a frustum plane or a ray's sample on a voxel
     face)."""
-    world = (
-        mapped_room
-        if scene == "room"
-        else boundaries.with_map(_door_world(UNKNOWN_CONFIG), UNKNOWN_CONFIG)
-    )
-    _compare(world, UNKNOWN_CONFIG, Params(), jax.random.PRNGKey(fresh_seed), 200, 2)
+    cfg = UNKNOWN_CONFIG.replace(max_actions=24)  # the world's tables do not depend on it
+    world = mapped_room if scene == "room" else boundaries.with_map(_door_world(cfg), cfg)
+    _compare(world, cfg, Params(), jax.random.PRNGKey(fresh_seed), 200, 2)
 
 
 @pytest.mark.slow
