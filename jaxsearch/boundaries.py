@@ -327,28 +327,28 @@ def with_scan(state, action, world: World, config: StaticConfig):
 
 def _scan_table(world: World, sees: jax.Array, config: StaticConfig) -> jax.Array:
     """i32[P, K]: the primary scan from each start position (see the module docstring)."""
-    k = config.primary_scan_looks
-    num_v = config.num_views
-    if k == 0:
+    if config.primary_scan_looks == 0:
         return jnp.zeros((world.num_positions, 0), jnp.int32)
+    return jnp.stack(
+        [_scan_from(world, config, jnp.int32(j), sees[j]) for j in range(world.num_positions)]
+    )
 
-    @jax.jit
-    def one(position, sees_row):
-        seen = jax.vmap(lambda v: look_seen(world, config, sees_row, position, v))(
-            jnp.arange(num_v)
-        )  # V, N
-        known = mark(jnp.zeros(sees_row.shape, jnp.uint8), near_field(world, config, position),
-                     world.occupancy)  # fmt: skip
 
-        def step(known, _):
-            gain = jnp.sum(seen & (known == UNKNOWN)[None], axis=1)
-            view = jnp.argmax(gain).astype(jnp.int32)  # the first of the largest
-            ok = gain[view] > 0
-            known = jnp.where(ok, mark(known, seen[view], world.occupancy), known)
-            return known, jnp.where(ok, view, -1)
+@functools.partial(jax.jit, static_argnames=("config",))
+def _scan_from(world: World, config: StaticConfig, position, sees_row) -> jax.Array:
+    """i32[K]: the primary scan from ``position``: each step the view that maps the most
+    voxels not yet known (the first of the largest), -1 once none maps anything (from then on
+    the map stops changing, so every later step is -1 too)."""
+    views = jnp.arange(config.num_views)
+    seen = jax.vmap(lambda v: look_seen(world, config, sees_row, position, v))(views)  # V, N
+    start = near_field(world, config, position)
+    known = mark(jnp.zeros(sees_row.shape, jnp.uint8), start, world.occupancy)
 
-        _, views = jax.lax.scan(step, known, None, length=k)
-        # once a step maps nothing, every later one does too: the map stops changing
-        return views
+    def step(known, _):
+        gain = jnp.sum(seen & (known == UNKNOWN)[None], axis=1)
+        view = jnp.argmax(gain).astype(jnp.int32)
+        ok = gain[view] > 0
+        known = jnp.where(ok, mark(known, seen[view], world.occupancy), known)
+        return known, jnp.where(ok, view, -1)
 
-    return jnp.stack([one(jnp.int32(j), sees[j]) for j in range(world.num_positions)])
+    return jax.lax.scan(step, known, None, length=config.primary_scan_looks)[1]
