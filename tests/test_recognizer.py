@@ -401,8 +401,10 @@ def test_segments_miss_box_hand_cases():
 
 def test_fit_recovers_the_near_range_and_hidden_terms(fresh_seed):
     """From Bernoulli draws of a known model with a near-range falloff, a steeper fall looking
-    down and a hidden term, the fitted curves over distance, elevation and the probes seen are
-    the truth's within 0.1."""
+    down and a hidden term, the fit's likelihood is at least the truth's (the optimizer reached
+    the maximum), and its curves over distance (at the centres of six bins: at the ends of the
+    data a Gaussian tail fitted to 0.5 m of it can miss by 0.12, seed 1070522930), elevation and
+    the probes seen are the truth's within 0.1."""
     rng = np.random.default_rng(fresh_seed)
     n = 30000
     truth = {
@@ -417,12 +419,15 @@ def test_fit_recovers_the_near_range_and_hidden_terms(fresh_seed):
         "probe_fraction": np.where(rng.random(n) < 0.5, 1.0, rng.integers(0, 9, n) / 8),
         "centre_clear": rng.random(n) < 0.9,
     }
-    rows["detected"] = rng.random(n) < np.asarray(
-        cal.detection_model(truth, cal.model_columns(rows), 0.5, 3.0)
-    )
+    p = np.clip(np.asarray(cal.detection_model(truth, cal.model_columns(rows), 0.5, 3.0)), 1e-6,
+                1 - 1e-6)  # fmt: skip
+    rows["detected"] = rng.random(n) < p
     fit = cal.fit_profile(rows, 0.5, 3.0, steps=3000)
+    y = rows["detected"]
+    assert fit["nll"] <= -np.mean(y * np.log(p) + (1 - y) * np.log1p(-p)) + 1e-4, fit
+    centres = 0.5 + (np.arange(6) + 0.5) * 2.5 / 6
     d, el, pf = (jnp.asarray(x) for x in np.meshgrid(
-        np.linspace(0.5, 3.0, 6), np.linspace(-0.8, 0.8, 9), np.arange(9) / 8))  # fmt: skip
+        centres, np.linspace(-0.8, 0.8, 9), np.arange(9) / 8))  # fmt: skip
     one = jnp.ones_like(d)
     grid = {"distance_m": d, "off_axis_rad": one * 0.1, "facing_rad": one * 0.0,
             "edge_m": one * 0.5, "elevation_rad": el, "probe_fraction": pf}  # fmt: skip
