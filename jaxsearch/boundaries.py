@@ -25,10 +25,13 @@ knowledge is partial.  Per episode, of static shape (N = X * Y * Z voxels, C ord
   as :func:`jaxsearch.grids.floor_map` judges the true floor; travel is the shortest path over
   that floor (``known_travel_m``: infinite where unreachable).
 * **The primary scan**: at the start position, before the look-move loop, up to
-  ``StaticConfig.primary_scan_looks`` looks, each with the view that maps the most voxels not
-  yet known (ties: lowest index), until a view would map none.  The sequence depends only on
-  the start position, so it is tabulated (``MapTables.scan_views``).  Its looks are ordinary
-  looks: each can find the target and each updates the belief.
+  ``StaticConfig.primary_scan_looks`` looks, each with the view whose frustum, within the
+  stereo range, covers the most voxels that neither the near field nor an earlier scan view
+  covered (ties: lowest index), until a view would cover none.  The robot chooses them before
+  it has seen anything, so the choice uses geometry alone, not what the views will see (the
+  scene's occupancy); the sequence depends only on the start position and is tabulated
+  (``MapTables.scan_views``).  Its looks are ordinary looks: each can find the target and each
+  updates the belief.
 
 A look maps first, then its region grows and admits its new voxels, then eq. (2) takes the
 miss over the region (so a voxel the look saw for the first time is updated by it).
@@ -64,6 +67,7 @@ __all__ = [
     "scanning",
     "start",
     "travel_row",
+    "view_cover",
     "with_scan",
     "with_map",
 ]
@@ -122,7 +126,7 @@ def with_map(world: World, config: StaticConfig) -> World:
         return {"sees": np.asarray(sees).reshape(len(inputs[3]), -1)}
 
     sees = jnp.asarray(disk_cache.cached_arrays("map_sees", inputs, compute)["sees"])
-    scan = _scan_table(world, sees, config)
+    scan = _scan_table(world, config)
     free = jnp.int32(np.size(world.occupancy) - int(np.asarray(world.occupancy).sum()))
     return dataclasses.replace(world, mapping=MapTables(sees, scan, free))
 
@@ -325,30 +329,42 @@ def with_scan(state, action, world: World, config: StaticConfig):
     )
 
 
-def _scan_table(world: World, sees: jax.Array, config: StaticConfig) -> jax.Array:
+def _scan_table(world: World, config: StaticConfig) -> jax.Array:
     """i32[P, K]: the primary scan from each start position (see the module docstring)."""
     if config.primary_scan_looks == 0:
         return jnp.zeros((world.num_positions, 0), jnp.int32)
     return jnp.stack(
-        [_scan_from(world, config, jnp.int32(j), sees[j]) for j in range(world.num_positions)]
+        [_scan_from(world, config, jnp.int32(j)) for j in range(world.num_positions)]
     )
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def _scan_from(world: World, config: StaticConfig, position, sees_row) -> jax.Array:
-    """i32[K]: the primary scan from ``position``: each step the view that maps the most
-    voxels not yet known (the first of the largest), -1 once none maps anything (from then on
-    the map stops changing, so every later step is -1 too)."""
-    views = jnp.arange(config.num_views)
-    seen = jax.vmap(lambda v: look_seen(world, config, sees_row, position, v))(views)  # V, N
-    start = near_field(world, config, position)
-    known = mark(jnp.zeros(sees_row.shape, jnp.uint8), start, world.occupancy)
+def view_cover(world: World, config: StaticConfig, position, view) -> jax.Array:
+    """bool[N]: the voxels whose centres lie inside the frustum of ``view`` (i32[]) from
+    ``position`` (i32[]) within the stereo range: what the look could map, occlusion aside."""
+    cam = cameras(world)[position]
+    centres = geometry.voxel_centres(world.shape, world.origin, world.voxel_size)
+    near = jnp.sum((centres - cam) ** 2, axis=-1) <= config.max_range_m**2
+    frustum = known_map.in_view(
+        world.shape, world.origin, world.voxel_size, cam,
+        _axes(world, config, position, view), config.fov_h_rad, config.fov_v_rad,
+    )  # fmt: skip
+    return near & frustum.reshape(-1)
 
-    def step(known, _):
-        gain = jnp.sum(seen & (known == UNKNOWN)[None], axis=1)
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _scan_from(world: World, config: StaticConfig, position) -> jax.Array:
+    """i32[K]: the primary scan from ``position``: each step the view that covers the most
+    voxels not yet covered (:func:`view_cover`; the first of the largest), -1 once none covers
+    anything new (from then on nothing changes, so every later step is -1 too)."""
+    views = jnp.arange(config.num_views)
+    cover = jax.vmap(lambda v: view_cover(world, config, position, v))(views)  # V, N
+
+    def step(covered, _):
+        gain = jnp.sum(cover & ~covered[None], axis=1)
         view = jnp.argmax(gain).astype(jnp.int32)
         ok = gain[view] > 0
-        known = jnp.where(ok, mark(known, seen[view], world.occupancy), known)
-        return known, jnp.where(ok, view, -1)
+        covered = covered | (ok & cover[view])
+        return covered, jnp.where(ok, view, -1)
 
-    return jax.lax.scan(step, known, None, length=config.primary_scan_looks)[1]
+    return jax.lax.scan(step, near_field(world, config, position), None,
+                        length=config.primary_scan_looks)[1]  # fmt: skip

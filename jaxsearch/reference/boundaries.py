@@ -90,12 +90,18 @@ class ReferenceUnknownSearch(ReferenceSearch):
         self.free_voxels = int((~self.occ_flat).sum())
         self.scan = [self.scan_views(j) for j in range(len(self.cams))]
 
-    def seen_by(self, pos: int, view: int) -> np.ndarray:
-        """bool[N]: the voxels a look maps."""
+    def cover(self, pos: int, view: int) -> np.ndarray:
+        """bool[N]: the voxel centres inside a look's frustum within the stereo range."""
         pan, tilt = self.angles[view]
-        x, y, z = ((self.all_centres - self.cams[pos]) @ camera_axes(self.yaw[pos], pan, tilt).T).T
+        rel = self.all_centres - self.cams[pos]
+        x, y, z = (rel @ camera_axes(self.yaw[pos], pan, tilt).T).T
         cfg = self.config
-        return self.sees[pos] & in_frustum(x, y, z, cfg.fov_h_rad, cfg.fov_v_rad)
+        near = np.sum(rel**2, axis=1) <= cfg.max_range_m**2
+        return near & in_frustum(x, y, z, cfg.fov_h_rad, cfg.fov_v_rad)
+
+    def seen_by(self, pos: int, view: int) -> np.ndarray:
+        """bool[N]: the voxels a look maps: those it covers with a line of sight."""
+        return self.sees[pos] & self.cover(pos, view)
 
     def near_field(self, pos: int) -> np.ndarray:
         d = np.linalg.norm(self.all_centres[:, :2] - self.positions[pos], axis=1)
@@ -107,16 +113,17 @@ class ReferenceUnknownSearch(ReferenceSearch):
         return known
 
     def scan_views(self, pos: int) -> list[int]:
-        """The primary scan from ``pos``: the views that map the most unknown voxels."""
-        known = self.mark(np.zeros(len(self.occ_flat), np.uint8), self.near_field(pos))
-        seen = [self.seen_by(pos, v) for v in range(len(self.angles))]
+        """The primary scan from ``pos``: each view the one that covers the most voxels that
+        neither the near field nor an earlier view covered (geometry alone)."""
+        covered = self.near_field(pos)
+        cover = [self.cover(pos, v) for v in range(len(self.angles))]
         views = []
         for _ in range(self.config.primary_scan_looks):
-            gain = np.array([(s & (known == UNKNOWN)).sum() for s in seen])
+            gain = np.array([(c & ~covered).sum() for c in cover])
             if gain.max() == 0:
                 break
             views.append(int(np.argmax(gain)))
-            known = self.mark(known, seen[views[-1]])
+            covered = covered | cover[views[-1]]
         return views
 
     def grow(self, known, region, visited) -> np.ndarray:
