@@ -333,9 +333,7 @@ def _scan_table(world: World, config: StaticConfig) -> jax.Array:
     """i32[P, K]: the primary scan from each start position (see the module docstring)."""
     if config.primary_scan_looks == 0:
         return jnp.zeros((world.num_positions, 0), jnp.int32)
-    return jnp.stack(
-        [_scan_from(world, config, jnp.int32(j)) for j in range(world.num_positions)]
-    )
+    return jnp.stack([_scan_from(world, config, jnp.int32(j)) for j in range(world.num_positions)])
 
 
 def view_cover(world: World, config: StaticConfig, position, view) -> jax.Array:
