@@ -81,7 +81,8 @@ class MapTables:
 
     Attributes:
         sees: bool[P, N] line of sight from the camera at each position to each voxel centre of
-            the grid within ``max_range_m`` (:func:`jaxsearch.known_map.sees_voxels`).
+            the grid within ``max_range_m`` (:func:`jaxsearch.known_map.sees_voxels`); bool[P, 0]
+            where the looks map from depth frames instead (``with_map(lines_of_sight=False)``).
         scan_views: i32[P, K] the primary scan's views from each start position, K =
             ``primary_scan_looks``; -1 once no view would map anything new.
         free_voxels: i32[] the grid's truly free voxels (the denominator of the map's share).
@@ -107,10 +108,17 @@ def cameras(world: World) -> jax.Array:
     return geometry.camera_position(world.positions, height)
 
 
-def with_map(world: World, config: StaticConfig) -> World:
+def with_map(world: World, config: StaticConfig, lines_of_sight: bool = True) -> World:
     """``world`` with the :class:`MapTables` of unknown-boundary search (``World.mapping``),
     for ``config``'s views and primary scan.  The lines of sight (one ray per voxel and
-    position) are cached on disk like ``World.visible``."""
+    position) are cached on disk like ``World.visible``; ``lines_of_sight`` False leaves them
+    out (``sees`` bool[P, 0]) for searches whose looks map from their frames' depth
+    (:class:`jaxsearch.rendered.RenderedSearch`, a robot session)."""
+    scan = _scan_table(world, config)
+    free = jnp.int32(np.size(world.occupancy) - int(np.asarray(world.occupancy).sum()))
+    if not lines_of_sight:
+        empty = jnp.zeros((world.num_positions, 0), bool)
+        return dataclasses.replace(world, mapping=MapTables(empty, scan, free))
     inputs = (
         np.asarray(world.occupancy),
         np.asarray(world.origin, np.float32),
@@ -126,8 +134,6 @@ def with_map(world: World, config: StaticConfig) -> World:
         return {"sees": np.asarray(sees).reshape(len(inputs[3]), -1)}
 
     sees = jnp.asarray(disk_cache.cached_arrays("map_sees", inputs, compute)["sees"])
-    scan = _scan_table(world, config)
-    free = jnp.int32(np.size(world.occupancy) - int(np.asarray(world.occupancy).sum()))
     return dataclasses.replace(world, mapping=MapTables(sees, scan, free))
 
 
@@ -185,7 +191,9 @@ def grow_region(
 ) -> jax.Array:
     """bool[N]: the region for the map ``known`` (u8[N]): the known free voxels inside the
     viewing spheres of the ``visited`` positions (bool[P]) that known free voxels inside them
-    connect to a visited camera, grown from the ``old`` region (bool[N], which it contains)."""
+    connect to a visited camera, grown from the ``old`` region (bool[N]), and the old region
+    itself: a region only grows, also where a depth frame relabels one of its voxels occupied
+    (:mod:`jaxsearch.depth_map`; its mass stays, as the belief's everywhere in the region)."""
     centres = geometry.voxel_centres(world.shape, world.origin, world.voxel_size)
     d2 = jnp.sum((centres[None] - cameras(world)[:, None]) ** 2, axis=-1)  # P, N
     radius2 = jnp.asarray(params.viewing_radius_m, jnp.float32) ** 2
@@ -194,7 +202,8 @@ def grow_region(
     n = known.shape[0]
     seeds = old | jnp.zeros((n,), bool).at[jnp.where(cams >= 0, cams, n)].max(visited, mode="drop")
     passable = (known == FREE) & within
-    return region.flood_fill(passable.reshape(world.shape), seeds.reshape(world.shape)).reshape(-1)
+    grown = region.flood_fill(passable.reshape(world.shape), seeds.reshape(world.shape))
+    return grown.reshape(-1) | old
 
 
 def admitted(

@@ -37,15 +37,17 @@ METRICS = (
 )
 
 
-def _condition(cols: dict[str, np.ndarray], on: bool) -> dict[str, np.ndarray]:
-    keep = cols["attention"].astype(bool) == on
+def condition(cols: dict[str, np.ndarray], on: bool, by: str = "attention"):
+    """The rows of ``cols`` whose bool column ``by`` is ``on``."""
+    keep = cols[by].astype(bool) == on
     return {k: v[keep] for k, v in cols.items()}
 
 
-def pairs(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Paired columns: one entry per (scene, placement) present in both conditions, with
-    ``*_off`` and ``*_on`` for found, actions, time_s, distance_m, moved."""
-    off, on = _condition(cols, False), _condition(cols, True)
+def pairs(cols: dict[str, np.ndarray], by: str = "attention") -> dict[str, np.ndarray]:
+    """Paired columns: one entry per (scene, placement) present in both conditions (the bool
+    column ``by`` False and True), with ``*_off`` and ``*_on`` for found, actions, time_s,
+    distance_m, moved."""
+    off, on = condition(cols, False, by), condition(cols, True, by)
     key_off = {
         (s, int(p)): i for i, (s, p) in enumerate(zip(off["scene"], off["placement"], strict=True))
     }
@@ -67,7 +69,7 @@ def summarize_paired(cols: dict[str, np.ndarray]) -> dict[str, Any]:
     """Table I for both conditions plus the paired comparison (a JSON-able dict)."""
     out: dict[str, Any] = {"conditions": {}}
     for label, on in (("off", False), ("on", True)):
-        c = _condition(cols, on)
+        c = condition(cols, on)
         found = c["found"].astype(bool)
         moved = c["moved"].astype(bool)
         cond: dict[str, Any] = {
@@ -183,21 +185,27 @@ def format_comparison(summaries: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def plot_distributions(cols: dict[str, np.ndarray], path) -> None:
-    """PNG: histograms of actions, time and distance per condition (found episodes)."""
+def plot_distributions(
+    cols: dict[str, np.ndarray],
+    path,
+    by: str = "attention",
+    names: tuple[str, str] = ("without attention", "with attention"),
+) -> None:
+    """PNG: histograms of actions, time and distance per condition (the bool column ``by``
+    False and True, called ``names``; found episodes)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    conditions = (_condition(cols, False), _condition(cols, True))
+    conditions = (condition(cols, False, by), condition(cols, True, by))
     found = [{k: v[c["found"].astype(bool)] for k, v in c.items()} for c in conditions]
     for ax, (metric, label, scale) in zip(axes, METRICS, strict=True):
         data = [c[metric] * scale for c in found]
         hi = max((float(d.max()) for d in data if len(d)), default=1.0)
         bins = np.linspace(0, hi, 30)
-        for d, name in zip(data, ("without attention", "with attention"), strict=True):
+        for d, name in zip(data, names, strict=True):
             mean = f"mean {d.mean():.2f}" if len(d) else "none found"
             ax.hist(d, bins=bins, alpha=0.55, label=f"{name} ({mean})")
         ax.set_xlabel(label)
@@ -208,26 +216,32 @@ def plot_distributions(cols: dict[str, np.ndarray], path) -> None:
     plt.close(fig)
 
 
-def plot_paired(cols: dict[str, np.ndarray], path) -> None:
-    """PNG: per placement, actions with attention minus actions without (found in both)."""
+def plot_paired(
+    cols: dict[str, np.ndarray],
+    path,
+    by: str = "attention",
+    names: tuple[str, str] = ("without attention", "with attention"),
+) -> None:
+    """PNG: per placement, the actions of condition ``by`` True minus those of False (found in
+    both), the conditions called ``names``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    p = pairs(cols)
+    p = pairs(cols, by)
     both = p["found_off"].astype(bool) & p["found_on"].astype(bool)
     diff = (p["actions_on"] - p["actions_off"])[both]
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     lo, hi = (int(diff.min()), int(diff.max())) if len(diff) else (-1, 1)
     ax.hist(diff, bins=np.arange(lo - 0.5, hi + 1.5), color="tab:purple")
     ax.axvline(0, color="k", lw=1)
-    ax.set_xlabel("actions with attention - actions without (per placement)")
+    ax.set_xlabel(f"actions {names[1]} - actions {names[0]} (per placement)")
     ax.set_ylabel("placements found in both")
     title = "no placement found in both conditions"
     if len(diff):
         title = (
-            f"fewer {np.mean(diff < 0):.0%}, same {np.mean(diff == 0):.0%}, "
+            f"{names[1]}: fewer {np.mean(diff < 0):.0%}, same {np.mean(diff == 0):.0%}, "
             f"more {np.mean(diff > 0):.0%}"
         )
     ax.set_title(title, fontsize=10)

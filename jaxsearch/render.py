@@ -132,6 +132,30 @@ class Renderer:
             jnp.asarray(yaw, f32), jnp.asarray(pan, f32), jnp.asarray(tilt, f32)
         )
 
+    def environment_depth(self, x, y, yaw, pan, tilt) -> jax.Array:
+        """f32[H, W] z-depth (m; NaN where nothing is hit) of the scene without the target
+        cube, from base pose (x, y, yaw) and pan, tilt (rad): what a map of the environment
+        is made from (unknown-boundary search maps the scene, not the target).  Traceable."""
+        cam, axes = self.camera_pose(x, y, yaw, pan, tilt)
+        slot = np.asarray(next(g for g in self.primitives if g.kind == raycast.BOX).ids).tolist()
+        slot = slot.index(self._target)
+        prims = tuple(
+            dataclasses.replace(g, active=g.active.at[slot].set(False))
+            if g.kind == raycast.BOX
+            else g
+            for g in self.primitives
+        )
+        unit, along = self._unit_rays(axes)
+        dist, geom = raycast.cast(prims, cam, unit)
+        return jnp.where(geom >= 0, dist * along, jnp.nan).reshape(self.height, self.width)
+
+    def _unit_rays(self, axes: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(f32[H * W, 3] unit pixel rays in the world, f32[H * W] their cosine to the optical
+        axis) for camera ``axes``."""
+        world_dirs = jnp.matmul(self._rays, axes, precision=HIGH)  # (N, 3), camera z = 1
+        unit = world_dirs / jnp.linalg.norm(world_dirs, axis=-1, keepdims=True)
+        return unit, jnp.sum(unit * axes[2], axis=-1)
+
     def box_geom(self, name: str) -> int:
         """Geom id of the scene's box geom ``name`` (one that ``boxes`` may move)."""
         if name not in self.geom_names:
@@ -163,8 +187,7 @@ class Renderer:
             prims = tuple(_place(g, box_ids.index(geom), pos, rot) for g in prims)
             xpos = xpos.at[geom].set(pos)
             xmat = xmat.at[geom].set(rot)
-        world_dirs = jnp.matmul(self._rays, axes, precision=HIGH)  # (N, 3), camera z = 1
-        unit = world_dirs / jnp.linalg.norm(world_dirs, axis=-1, keepdims=True)
+        unit, along = self._unit_rays(axes)
         dist, geom = raycast.cast(prims, cam, unit)
         hit = geom >= 0
         g = jnp.maximum(geom, 0)
@@ -179,7 +202,7 @@ class Renderer:
         tex = _texture(self._kind[g], self._size[g], local)
         color = self._rgba[g, :3] * (tex * shade)[:, None]
         color = jnp.where(hit[:, None], jnp.clip(color, 0.0, 1.0), 0.0)
-        zdepth = jnp.where(hit, dist * jnp.sum(unit * axes[2], axis=-1), jnp.nan)
+        zdepth = jnp.where(hit, dist * along, jnp.nan)
         h, w = self.height, self.width
         frame = Frame(
             rgb=color.reshape(h, w, 3),

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import program_cache, sim
+from jaxsearch import boundaries, depth_map, program_cache, sim
 from jaxsearch.attention import Attention, AttentionConfig, look_saliency
 from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.errors import SceneError
@@ -166,15 +166,11 @@ class RenderedSearch:
     ):
         self.scene = scene
         self.config = config or StaticConfig()
-        if self.config.boundaries != "known":
-            raise ConfigError(
-                f"StaticConfig.boundaries = {self.config.boundaries!r}: rendered search runs with "
-                'known boundaries so far (allowed "known"); unknown boundaries run in abstract '
-                "mode (jaxsearch.sim.run_episodes)"
-            )
         self.support = support
         full = world if world is not None else voxelize(scene, self.config)
         self.world = belief_world(full, support)
+        if self.config.boundaries == "unknown":  # each look maps from its frame's depth
+            self.world = boundaries.with_map(self.world, self.config, lines_of_sight=False)
         c = self.config
         self.renderer = Renderer(scene, c.image_width, c.image_height, c.fov_h_rad)
         self.recognizer = Recognizer(
@@ -231,7 +227,22 @@ class RenderedSearch:
         )
         rec = self.recognize(frame)
         on_target = geoms[rec.row, rec.col] == self.renderer.target_geom
-        return Observation(rec.detected, self.saliency(frame, params), on_target)
+        mapped = self.look_map(look) if self.config.boundaries == "unknown" else None
+        return Observation(rec.detected, self.saliency(frame, params), on_target, mapped)
+
+    def look_map(self, look: Look) -> jax.Array:
+        """u8[N]: what a look shows of the occupancy (:func:`jaxsearch.depth_map.frame_map`),
+        from the scene's depth without the target cube (the map is of the environment; with
+        the cube in it the voxels under it would stay hidden, and the belief could never reach
+        them)."""
+        w, c = self.world, self.config
+        xy = w.positions[look.position]
+        yaw = w.position_yaw[look.position]
+        depth = self.renderer.environment_depth(xy[0], xy[1], yaw, look.pan, look.tilt)
+        cam, axes = self.renderer.camera_pose(xy[0], xy[1], yaw, look.pan, look.tilt)
+        frame = Frame(jnp.zeros(depth.shape + (3,)), depth,
+                      jnp.asarray(self.renderer.intrinsics), cam, axes)  # fmt: skip
+        return depth_map.frame_map(frame, w.shape, w.origin, w.voxel_size, c.max_range_m)
 
     def saliency(self, frame: Frame, params: Params) -> jax.Array:
         """Voxel saliency f32[A] of a frame (:func:`look_saliency`)."""
@@ -288,7 +299,8 @@ class RenderedSearch:
         state after each decision, as dicts of NumPy values: ``p`` f32[A], ``p_out``,
         ``position``, ``pan``, ``tilt``, ``actions``, ``moved_now`` (the decision was a move),
         ``found`` and ``saliency`` f32[A] (the voxel saliency the look's frame gave; zeros for
-        moves and with attention off).  The decisions are those of :meth:`run_draws`."""
+        moves and with attention off); with unknown boundaries also ``known_map`` u8[N] and
+        ``region`` bool[N].  The decisions are those of :meth:`run_draws`."""
         params, tables = self._prepare(params)
         state = sim.reset_from_draws(draws, self.world, self.config, params, None, True)
         out = []
@@ -298,7 +310,8 @@ class RenderedSearch:
                 {
                     **{k: np.asarray(getattr(state, k)) for k in ("p", "p_out", "position",
                                                                    "pan", "tilt", "actions",
-                                                                   "found")},
+                                                                   "found", "known_map",
+                                                                   "region")},
                     "moved_now": bool(moved),
                     "saliency": np.asarray(sal),
                 }
@@ -308,13 +321,16 @@ class RenderedSearch:
     @functools.partial(jax.jit, static_argnums=0)
     def _trace_step(self, state, draws, tables, params):
         scores = score_position(tables, state.position, state.p)
-        action = self.policy.decide(state, scores, self.world, self.config, params)
+        action = boundaries.with_scan(
+            state, self.policy.decide(state, scores, self.world, self.config, params),
+            self.world, self.config,
+        )  # fmt: skip
         obs = self.observe(draws, sim.look_of(state, action, self.config), params)
         sal = jnp.where(action.move, 0.0, obs.saliency)
         new = sim.apply(
             state,
             action,
-            Observation(obs.found, sal, obs.on_target),
+            Observation(obs.found, sal, obs.on_target, obs.mapped),
             self.world,
             tables,
             self.config,

@@ -116,6 +116,27 @@ def scene_key(seed: int, scene: str) -> jax.Array:
     return jax.random.fold_in(run_key(seed), zlib.crc32(scene.encode()) & 0x7FFFFFFF)
 
 
+def check_study(out_dir, episodes: int, scenes, seed: int, chunk: int) -> tuple[str, ...]:
+    """The checks of a paired study's arguments, before any work (ValueError or SceneError
+    naming the field); returns the scenes with set names expanded (:func:`expand_scenes`)."""
+    scenes = expand_scenes(scenes)
+    if episodes < 1:
+        raise ValueError(f"episodes = {episodes} must be >= 1 (placements per scene)")
+    if chunk < 1:
+        raise ValueError(f"chunk = {chunk} must be >= 1")
+    repeated = sorted({s for s in scenes if list(scenes).count(s) > 1})
+    if repeated:  # the same placements again: every pair would count twice
+        raise ValueError(f"scenes: {', '.join(repeated)} given more than once; name each once")
+    check_seed(seed)  # the seed's range
+    for scene in scenes:  # each scene exists
+        if builtin_mjcf_path(scene) is None and not Path(scene).is_file():
+            raise SceneError(f"scenes: no scene file or built-in MJCF scene named {scene!r}")
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise ValueError(f"--out {out_dir}: is a file; give a folder")
+    results.check_writable(Path(out_dir) / "episodes.parquet")
+    return scenes
+
+
 def condition_params(base: Params, attention: bool, kappa: float) -> Params:
     return base.replace(attention=AttentionParams(enabled=attention, kappa=kappa))
 
@@ -153,21 +174,7 @@ def run_table1(
     fixes off one at a time for ablations, as does ``frame_edges`` (:data:`FRAME_EDGES`); all
     five are recorded too.
     """
-    scenes = expand_scenes(scenes)
-    if episodes < 1:
-        raise ValueError(f"episodes = {episodes} must be >= 1 (placements per scene)")
-    if chunk < 1:
-        raise ValueError(f"chunk = {chunk} must be >= 1")
-    repeated = sorted({s for s in scenes if list(scenes).count(s) > 1})
-    if repeated:  # the same placements again: every pair would count twice
-        raise ValueError(f"scenes: {', '.join(repeated)} given more than once; name each once")
-    check_seed(seed)  # the seed's range, before any work
-    for scene in scenes:  # each scene exists, before any work
-        if builtin_mjcf_path(scene) is None and not Path(scene).is_file():
-            raise SceneError(f"scenes: no scene file or built-in MJCF scene named {scene!r}")
-    if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise ValueError(f"--out {out_dir}: is a file; give a folder")
-    results.check_writable(Path(out_dir) / "episodes.parquet")
+    scenes = check_study(out_dir, episodes, scenes, seed, chunk)
     out = Path(out_dir)
     chunk = min(chunk, episodes)
     config = StaticConfig(
@@ -202,49 +209,71 @@ def run_table1(
     chunks = results.open_checkpoints(out / "chunks", fingerprint, resume)
     total = 2 * episodes * len(scenes)
 
-    def search_in(scene: str) -> RenderedSearch:
-        return RenderedSearch(
+    def conditions_in(scene: str) -> list[Condition]:
+        search = RenderedSearch(
             load(scene), config, options=options, attention_config=attention, support=support
         )
+        return [
+            Condition(search, condition_params(base, on, kappa), {"attention": on})
+            for on in (False, True)
+        ]
 
     with tqdm(total=total, unit="ep", disable=not progress, desc="table1") as bar:
         parts = [
             part
             for scene in scenes
-            for part in _scene_chunks(scene, search_in, chunks, episodes, chunk, seed, base,
-                                      kappa, bar)
-        ]  # fmt: skip
+            for part in paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar)
+        ]
     cols = results.concat_columns(parts)
     return write_outputs(cols, out, fingerprint)
 
 
-def _scene_chunks(scene, search_in, chunks, episodes, chunk, seed, base, kappa, bar):
-    """The chunks of one scene's placements (each both conditions), read where a valid one is
-    on disk, else searched (in ``search_in(scene)``, built at the first missing chunk) and
-    written."""
-    search = None
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One condition of a paired study: its search, its params and the columns (name ->
+    value, the same for every row) that mark its rows."""
+
+    search: RenderedSearch
+    params: Params
+    marks: dict[str, Any]
+
+
+def paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar):
+    """The chunks of one scene's placements (each with every condition's rows, in order),
+    read where a valid one is on disk, else searched and written.  ``conditions_in(scene)``
+    gives the :class:`Condition` list, built at the first missing chunk; placement i of every
+    condition is episode i of ``scene_key(seed, scene)``, so the conditions share its draws
+    (checked: the same start, target voxel and yaw)."""
+    conditions = None
     key = scene_key(seed, scene)
     for start in range(0, episodes, chunk):
         path = chunks / f"{scene}-{start:09d}.parquet"
         n = min(chunk, episodes - start)
-        ids = np.tile(np.arange(start, start + n, dtype=np.int64), 2)  # off, then on
+        count = 2 if conditions is None else len(conditions)
+        ids = np.tile(np.arange(start, start + n, dtype=np.int64), count)
         done = results.read_chunk(path, ids) if path.exists() else None
         if done is not None:
-            bar.update(2 * n)
+            bar.update(count * n)
             yield done
             continue
-        if search is None:
-            search = search_in(scene)
+        if conditions is None:
+            conditions = conditions_in(scene)
         rows = []
-        for attention in (False, True):
-            prm = condition_params(base, attention, kappa)
-            res = search.run(key, prm, chunk, first_episode=start)
-            cols = results.episode_rows(res, search.world, seed)
-            cols["false_alarm"] = search.false_alarms(res)
+        for cond in conditions:
+            res = cond.search.run(key, cond.params, chunk, first_episode=start)
+            boundaries = cond.search.config.boundaries
+            cols = results.episode_rows(res, cond.search.world, seed, boundaries)
+            cols["false_alarm"] = cond.search.false_alarms(res)
             cols["placement"] = cols["episode"]
-            cols["attention"] = np.full(len(cols["episode"]), attention)
+            for name, value in cond.marks.items():
+                cols[name] = np.full(len(cols["episode"]), value)
             rows.append({k: v[:n] for k, v in cols.items()})
             bar.update(n)
+        for other in rows[1:]:
+            for name in ("start_position", "target_x_m", "target_y_m", "target_z_m",
+                         "target_yaw_rad"):  # fmt: skip
+                if name in other and not np.array_equal(other[name], rows[0][name]):
+                    raise RuntimeError(f"{scene}: the conditions drew different {name}")
         part = results.concat_columns(rows)
         results.write_chunk(part, path)
         yield part

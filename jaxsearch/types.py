@@ -147,11 +147,15 @@ class Observation:
         on_target: bool[] the detection was on the target (rendered mode: the best match's
             centre pixel shows the target cube), or None where the observer cannot tell (the
             abstract truth detects only the target; a real camera has no ground truth).
+        mapped: u8[N] what the look's frame showed of the occupancy (unknown boundaries:
+            :func:`jaxsearch.depth_map.frame_map`; 0 nothing, 1 free, 2 occupied), or None
+            (abstract mode maps by its lines of sight, :func:`jaxsearch.boundaries.look_seen`).
     """
 
     found: jax.Array
     saliency: jax.Array | None = None
     on_target: jax.Array | None = None
+    mapped: jax.Array | None = None
 
 
 @pytree_dataclass

@@ -1,4 +1,4 @@
-"""``jaxsearch table1``, ``jaxsearch merge`` and ``jaxsearch render``."""
+"""``jaxsearch table1``, ``jaxsearch table2``, ``jaxsearch merge`` and ``jaxsearch render``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from jaxsearch.config import ConfigError
 
-__all__ = ["cmd_merge", "cmd_render", "cmd_table1"]
+__all__ = ["cmd_merge", "cmd_render", "cmd_table1", "cmd_table2"]
 
 
 def cmd_table1(a: argparse.Namespace) -> int:
@@ -43,6 +43,36 @@ def cmd_table1(a: argparse.Namespace) -> int:
     print((Path(a.out) / "table1.md").read_text().rstrip())
     print(
         f"\nwrote {a.out}/ (episodes.parquet, summary.json, table1.md, PNGs) in "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
+    return 0
+
+
+def cmd_table2(a: argparse.Namespace) -> int:
+    from jaxsearch.table2 import run_table2
+
+    if a.episodes < 1:
+        raise ConfigError(f"--episodes = {a.episodes} must be >= 1 (placements per scene)")
+    if a.chunk < 1:
+        raise ConfigError(f"--chunk = {a.chunk} must be >= 1 (placements per chunk)")
+    t0 = time.perf_counter()
+    run_table2(
+        a.out,
+        a.episodes,
+        tuple(a.scenes),
+        seed=a.seed,
+        chunk=a.chunk,
+        max_actions=a.max_actions,
+        kappa=a.kappa,
+        theta_move=a.theta_move,
+        primary_scan_looks=a.primary_scan,
+        viewing_radius_m=a.viewing_radius,
+        resume=a.resume,
+        progress=not a.quiet,
+    )
+    print((Path(a.out) / "table2.md").read_text().rstrip())
+    print(
+        f"\nwrote {a.out}/ (episodes.parquet, summary.json, table2.md, PNGs) in "
         f"{time.perf_counter() - t0:.0f} s"
     )
     return 0

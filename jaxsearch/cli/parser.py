@@ -39,13 +39,13 @@ def _command(module: str, name: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``jaxsearch`` parser: run, table1, merge, render, robot."""
+    """The ``jaxsearch`` parser: run, table1, table2, merge, render, robot."""
     parser = argparse.ArgumentParser(
         prog="jaxsearch",
         description="Batch simulator for active visual search (Rasouli & Tsotsos; Ye & Tsotsos).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_run, _add_table1, _add_merge, _add_render, _add_robot):
+    for add in (_add_run, _add_table1, _add_table2, _add_merge, _add_render, _add_robot):
         add(sub)
     return parser
 
@@ -169,6 +169,35 @@ def _add_table1(sub) -> None:
     t1.add_argument("--resume", action="store_true", help="continue an interrupted run")
     t1.add_argument("--quiet", action="store_true", help="no progress bar")
     t1.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table1"))
+
+
+def _add_table2(sub) -> None:
+    t2 = sub.add_parser(
+        "table2",
+        help="the paper's Table II: paired rendered searches with known and unknown boundaries",
+        description="Paired Monte Carlo reproduction of Table II in the built-in offices "
+        "(attention on, study placement): each placement searched knowing the boundaries and "
+        "not; writes episodes.parquet, summary.json, table2.md and PNG plots into --out.",
+    )
+    t2.add_argument("--episodes", type=int, default=8, help="placements per scene (default 8)")
+    t2.add_argument("--out", default="results/table2-quick", help="output folder")
+    t2.add_argument(
+        "--scenes",
+        nargs="+",
+        default=["office1", "office2", "office3"],
+        help="MJCF scenes, or a set of built-in ones: offices (office1-3) or paperlike "
+        "(office4-9, 4 x 4 to 5 x 5 m)",
+    )
+    t2.add_argument("--seed", type=int, default=0)
+    t2.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
+    for flag in ("--max-actions", "--kappa", "--theta-move", "--primary-scan",
+                 "--viewing-radius"):  # fmt: skip
+        f = model_flag(flag)
+        default = f.default
+        t2.add_argument(flag, type=type(default), default=default, help=f"{f.help} ({default})")
+    t2.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    t2.add_argument("--quiet", action="store_true", help="no progress bar")
+    t2.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table2"))
 
 
 def _add_merge(sub) -> None:

@@ -62,10 +62,49 @@ def connected(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     return np.isin(labels, keep[keep > 0])
 
 
+def frame_map(depth, intrinsics, cam_pos, cam_axes, shape, origin, voxel_size, max_range_m):
+    """u8[N]: :func:`jaxsearch.depth_map.frame_map` ray by ray in float64: each pixel's ray
+    sampled every half voxel; a sample at least half a voxel short of the surface (and within
+    the range) marks its voxel free, the surface point a hundredth of a voxel deep marks its
+    voxel occupied (where within the range); occupied wins."""
+    fx, fy, cx, cy = (float(x) for x in intrinsics)
+    axes = np.asarray(cam_axes, np.float64)
+    cam = np.asarray(cam_pos, np.float64)
+    origin = np.asarray(origin, np.float64)
+    step = voxel_size / 2
+    t = (np.arange(int(np.ceil(max_range_m / step))) + 0.5) * step
+    free, occupied = set(), set()
+
+    def voxel(p):
+        idx = np.floor((p - origin) / voxel_size).astype(int)
+        if all(0 <= idx[a] < shape[a] for a in range(3)):
+            return int(np.ravel_multi_index(tuple(idx), shape))
+        return None
+
+    for v, u in np.ndindex(*np.shape(depth)):
+        d = float(depth[v, u])
+        if not np.isfinite(d) or d <= 0:
+            continue
+        ray = np.array([(u + 0.5 - cx) / fx, -(v + 0.5 - cy) / fy, 1.0])
+        length = d * np.linalg.norm(ray)
+        direction = (ray / np.linalg.norm(ray)) @ axes
+        for tk in t[t <= min(length - step, max_range_m)]:
+            free.add(voxel(cam + tk * direction))
+        if length <= max_range_m:
+            occupied.add(voxel(cam + (length + 0.01 * voxel_size) * direction))
+    out = np.zeros(int(np.prod(shape)), np.uint8)
+    out[[i for i in free if i is not None]] = FREE
+    out[[i for i in occupied if i is not None]] = OCCUPIED
+    return out
+
+
 class ReferenceUnknownSearch(ReferenceSearch):
     """:class:`ReferenceSearch` with unknown boundaries (``config.boundaries`` "unknown")."""
 
-    def __init__(self, world, config, params, probe_half_m=None):
+    def __init__(self, world, config, params, probe_half_m=None, lines_of_sight=True):
+        """``lines_of_sight`` False skips the ray marching: the oracle then grows regions,
+        plans moves and scans but cannot map a look itself (a rendered search's maps come from
+        its frames)."""
         super().__init__(world, config, params, probe_half_m)
         self.shape = tuple(int(n) for n in np.shape(world.occupancy))
         idx = np.indices(self.shape).reshape(3, -1).T
@@ -78,7 +117,7 @@ class ReferenceUnknownSearch(ReferenceSearch):
         self.sees = [
             sees_all(self.occupancy, self.origin, self.voxel_size, cam, config.max_range_m,
                      config.ray_samples)
-            for cam in self.cams
+            for cam in (self.cams if lines_of_sight else [])
         ]  # fmt: skip
         self.cells = np.floor((self.positions - self.origin[:2]) / self.voxel_size).astype(int)
         cam_ijk = np.floor((self.cams - self.origin) / self.voxel_size).astype(int)
@@ -136,7 +175,7 @@ class ReferenceUnknownSearch(ReferenceSearch):
                 seeds[self.cam_voxel[j]] = True
         passable = (known == FREE) & within
         grown = connected(passable.reshape(self.shape), seeds.reshape(self.shape))
-        return grown.reshape(-1)
+        return grown.reshape(-1) | region  # a voxel relabelled occupied stays in
 
     def admit(self, p, p_out, old, new):
         was, now = old[self.adm_index], new[self.adm_index]

@@ -98,19 +98,36 @@ def _map_summary(known: jax.Array, region: jax.Array, world: World) -> dict:
 
 
 def _remap_after(
-    state: EpisodeState, action: Action, world: World, config: StaticConfig, params: Params
+    state: EpisodeState,
+    action: Action,
+    obs: Observation,
+    world: World,
+    config: StaticConfig,
+    params: Params,
 ) -> EpisodeState:
     """Unknown boundaries: the state with the map of ``action``: a look maps what it sees
-    (and counts as a scan look while :func:`jaxsearch.boundaries.scanning`); a move maps the
-    near field where the robot arrives and marks the position visited.  The region then grows
-    and admits its new voxels' prior mass, and the known travel from where the robot then
-    stands is recomputed (its position itself changes in :func:`apply`)."""
+    (``obs.mapped`` where its frame gave a map, else its lines of sight; it counts as a scan
+    look while :func:`jaxsearch.boundaries.scanning`); a move maps the near field where the
+    robot arrives and marks the position visited.  The region then grows and admits its new
+    voxels' prior mass, and the known travel from where the robot then stands is recomputed
+    (its position itself changes in :func:`apply`)."""
     here = jnp.where(action.move, action.position, state.position)
-    sees = world.mapping.sees[state.position]
-    look = boundaries.look_seen(world, config, sees, state.position, action.view)
-    seen = jnp.where(action.move, boundaries.near_field(world, config, here), look)
+    arrived = boundaries.mark(
+        state.known_map, boundaries.near_field(world, config, here), world.occupancy
+    )
+    if obs.mapped is None:
+        if world.mapping.sees.shape[-1] == 0:
+            raise ValueError(
+                "World.mapping has no lines of sight (with_map(lines_of_sight=False)): its "
+                "looks must map from their frames (Observation.mapped)"
+            )
+        sees = world.mapping.sees[state.position]
+        look = boundaries.look_seen(world, config, sees, state.position, action.view)
+        looked = boundaries.mark(state.known_map, look, world.occupancy)
+    else:
+        looked = jnp.where(obs.mapped > 0, obs.mapped, state.known_map)
     visited = state.visited.at[here].set(True)
-    known = boundaries.mark(state.known_map, seen, world.occupancy)
+    known = jnp.where(action.move, arrived, looked)
     grown = boundaries.grow_region(known, state.region, visited, world, params)
     p, p_out = boundaries.admitted(state.p, state.p_out, state.region, grown, world, params)
     scan = ~action.move & boundaries.scanning(state, world, config)
@@ -177,7 +194,7 @@ def apply(
     dist = boundaries.travel_row(state, world)[action.position]
     now = state
     if config.boundaries == "unknown":  # first, map what the look sees or where the robot stands
-        now = _remap_after(state, action, world, config, params)
+        now = _remap_after(state, action, obs, world, config, params)
         norm = None  # the region's new voxels are not in the scores' sums
     moved = replace(
         now,

@@ -1,0 +1,98 @@
+"""Table II experiment: paired known / unknown-boundary rendered searches, outputs, resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxsearch import results
+from jaxsearch.cli import main
+from jaxsearch.table2 import PAPER_TABLE2, format_table2, summarize_table2
+
+ARGS = ["--scenes", "office1", "--episodes", "2", "--chunk", "1", "--max-actions", "6",
+        "--primary-scan", "3", "--quiet"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table2")
+    assert main(["table2", "--out", str(out), *ARGS]) == 0
+    return out
+
+
+def test_table2_writes_paired_rows_table_and_plots(run):
+    """Each placement is searched with known and unknown boundaries from the same draws; the
+    rows say which, the unknown ones carry their scan and map, and the outputs hold the
+    paper's values beside ours."""
+    cols = results.read_table(run / "episodes.parquet")
+    assert len(cols["episode"]) == 4
+    known = cols["boundaries"] == "known"
+    assert known.sum() == 2 and (cols["boundaries"][~known] == "unknown").all()
+    for name in ("start_position", "target_x_m", "target_y_m", "target_z_m", "target_yaw_rad"):
+        np.testing.assert_array_equal(cols[name][known], cols[name][~known])
+    assert (cols["primary_scan_looks"][known] == 0).all()
+    assert (cols["map_known_fraction_final"][known] == 1.0).all()
+    scan = cols["primary_scan_looks"][~known]
+    assert ((scan >= 1) & (scan <= 3)).all() and (scan <= cols["actions"][~known]).all()
+    frac = cols["map_known_fraction_final"][~known]
+    assert ((frac > 0) & (frac < 1)).all()
+    assert (cols["region_voxels_final"][~known] < cols["region_voxels_final"][known]).all()
+    meta = json.loads((run / "summary.json").read_text())
+    assert meta["run"]["experiment"] == "table2" and meta["command"] == "table2"
+    assert meta["run"]["unknown_config"]["boundaries"] == "unknown"
+    assert meta["run"]["unknown_config"]["primary_scan_looks"] == 3
+    assert meta["summary"]["paired"]["placements"] == 2
+    table = (run / "table2.md").read_text()
+    assert "(paper 8.5)" in table and "(paper 19)" in table and "(paper 3.77)" in table
+    for png in ("distributions.png", "paired.png"):
+        assert (run / png).stat().st_size > 1000
+
+
+def test_a_resumed_table2_reads_its_chunks_and_a_new_one_refuses_them(run, capsys):
+    """--resume computes nothing again (its rows are the chunks'); without it the folder is
+    refused with a one-line error."""
+    before = results.read_table(run / "episodes.parquet")
+    (run / "episodes.parquet").unlink()
+    assert main(["table2", "--out", str(run), *ARGS, "--resume"]) == 0
+    after = results.read_table(run / "episodes.parquet")
+    for k, v in before.items():
+        np.testing.assert_array_equal(after[k], v, err_msg=k)
+    capsys.readouterr()
+    assert main(["table2", "--out", str(run), *ARGS]) == 2
+    assert "resume" in capsys.readouterr().err
+
+
+def test_the_summary_pairs_placements_by_boundaries(fresh_seed):
+    """On hand-made rows: the paired counts, differences and ratio are those of the rows."""
+    rng = np.random.default_rng(fresh_seed)
+    n = 40
+    found = rng.random((2, n)) < 0.8
+    actions = rng.integers(1, 30, (2, n))
+    cols = {
+        "scene": np.array(["a"] * (2 * n)),
+        "placement": np.tile(np.arange(n), 2),
+        "boundaries": np.array(["known"] * n + ["unknown"] * n),
+        "found": found.reshape(-1),
+        "actions": actions.reshape(-1),
+        "time_s": actions.reshape(-1) * 30.0,
+        "distance_m": rng.random(2 * n) * 5,
+        "moved": rng.random(2 * n) < 0.5,
+        "primary_scan_looks": np.r_[np.zeros(n, int), np.full(n, 12)],
+        "map_known_fraction_final": np.r_[np.ones(n), rng.random(n)],
+        "false_alarm": np.zeros(2 * n, bool),
+    }
+    s = summarize_table2(cols)
+    both = found[0] & found[1]
+    pr = s["paired"]
+    assert pr["found_in_both"] == both.sum()
+    assert pr["found_known_only"] == (found[0] & ~found[1]).sum()
+    assert pr["more_actions_unknown"][0] == pytest.approx((actions[1] > actions[0])[both].mean())
+    diff = (actions[1] - actions[0])[both]
+    assert pr["actions_unknown_minus_known"][0] == pytest.approx(diff.mean())
+    ratio = actions[1][both].mean() / actions[0][both].mean()
+    assert pr["actions_ratio_of_means"] == pytest.approx(ratio)
+    c = s["conditions"]
+    assert c["unknown"]["actions"][0] == pytest.approx(actions[1][found[1]].mean())
+    assert c["known"]["found"] == found[0].sum()
+    assert s["paper"]["table2"] == PAPER_TABLE2
+    assert f"{c['known']['found']} / {n}" in format_table2(s)
