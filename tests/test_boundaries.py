@@ -359,13 +359,9 @@ def test_unknown_boundaries_refuse_what_they_cannot_run(mapped_room):
     one = jax.tree.map(lambda x: x[0], draws)
     with pytest.raises(ConfigError, match="prior"):
         sim.reset_from_draws(one, mapped_room, cfg, Params(), (jnp.ones(3), jnp.float32(0)))
-    from jaxsearch.rendered import RenderedSearch
-    from jaxsearch.robot.session import Searcher
-
-    with pytest.raises(ConfigError, match="boundaries"):  # before the scene is read
-        RenderedSearch(None, cfg)
-    with pytest.raises(ConfigError, match="boundaries"):
-        Searcher(mapped_room, cfg, Params(), None, None)
+    no_sight = boundaries.with_map(bare, cfg, lines_of_sight=False)
+    with pytest.raises(ValueError, match="Observation.mapped"):  # its looks need frames
+        sim.run_episodes(jax.random.PRNGKey(0), no_sight, cfg, Params(), 2)
     del tables
 
 

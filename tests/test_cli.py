@@ -61,7 +61,7 @@ def test_run_writes_rows_config_and_table(tmp_path, capsys):
 
 def test_unknown_boundary_run_records_its_model_and_columns(tmp_path, capsys):
     """``--boundaries unknown``: the rows carry the mode and the map's columns, the record its
-    config, and the table a line on the scan and the map; rendered mode refuses it."""
+    config, and the table a line on the scan and the map."""
     out = tmp_path / "u.parquet"
     argv = SMALL_RUN.split() + ["--boundaries", "unknown", "--primary-scan", "6"]
     assert main(argv + ["--viewing-radius", "4", "--out", str(out)]) == 0
@@ -83,9 +83,6 @@ def test_unknown_boundary_run_records_its_model_and_columns(tmp_path, capsys):
     rows = results.read_table(known)
     assert set(rows["boundaries"]) == {"known"} and (rows["primary_scan_looks"] == 0).all()
     assert (rows["map_known_fraction_final"] == 1).all()
-    bad = ["run", "--mode", "rendered", "--boundaries", "unknown", "--out", str(out)]
-    assert main(bad) == 2
-    assert "abstract mode" in capsys.readouterr().err
 
 
 def test_bad_arguments_give_clear_errors(tmp_path, capsys):

@@ -255,3 +255,21 @@ def test_console_run_on_recorded_frames_makes_the_same_decisions(recorded, tmp_p
     assert [(d["kind"], d["position"], d["view"], d["found"]) for d in console] == [
         (d.kind, d.position, d.view, d.found) for d in decisions
     ]
+
+
+def test_an_unknown_boundary_session_scans_maps_and_replays_to_every_decision(tmp_path):
+    """With unknown boundaries a session starts with its primary scan, maps each frame's
+    depth, and its replay from the stored frames (millimetre depth) makes every decision
+    again."""
+    config = StaticConfig(max_actions=6, boundaries="unknown", primary_scan_looks=3)
+    folder = tmp_path / "unknown"
+    log, decisions = record_sim("office1", folder, 0, 0, rendered_params(), config)
+    _, searcher = searcher_for("office1", config, rendered_params())
+    start = int(log.meta["start_position"])
+    scan = [int(v) for v in np.asarray(searcher.world.mapping.scan_views[start]) if v >= 0]
+    logged = SessionLog(folder).decisions()
+    assert log.meta["config"]["boundaries"] == "unknown"
+    first = logged[: len(scan)]
+    assert [(d["kind"], d["view"]) for d in first] == [("look", v) for v in scan[: len(first)]]
+    out = replay(folder)
+    assert out["mismatches"] == [] and out["matching"] == len(logged) == len(decisions)

@@ -127,11 +127,6 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
         raise
     if a.attention and getattr(a, "mode", "rendered") != "rendered":
         raise ConfigError("--attention needs frames: use it with --mode rendered")
-    if config.boundaries == "unknown" and getattr(a, "mode", "abstract") != "abstract":
-        raise ConfigError(
-            "--boundaries unknown runs in abstract mode (--mode abstract); a rendered search "
-            "that maps from its frames' depth is not built yet"
-        )
     backend = jax.default_backend()
     if config.boundaries == "unknown" and a.score_kernel == "auto":
         backend = "cpu"  # XLA's scoring: the region changes the belief between the passes

@@ -288,7 +288,8 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
         help="known (default): the robot knows the search region; unknown (the paper's section "
         "V): it maps obstacles as it looks, searches the union of its viewing spheres that known "
         "free space reaches, starts with a primary scan and moves only over the known floor "
-        "(abstract mode)",
+        "(abstract mode: by lines of sight; rendered mode and robot sessions: from the frames' "
+        "depth)",
     )
     groups["attention"].add_argument(
         "--attention",

@@ -4,8 +4,13 @@
 ``planner.score_position`` + the policy's ``decide`` (where to look or go next), the
 recognizer's verdict and :func:`jaxsearch.attention.look_saliency` on a frame (an
 :class:`~jaxsearch.sim.Observation`), and :func:`jaxsearch.sim.apply` (the belief update,
-eq. (2), and the saliency update).  :func:`run_session` loops: decide, command
-the driver (point the pan-tilt or move the base), take a frame, perceive, update, log.
+eq. (2), and the saliency update).  With unknown boundaries (``StaticConfig.boundaries``) the
+session also starts with the primary scan and maps each frame's depth
+(:func:`jaxsearch.depth_map.frame_map`: everything the camera shows, the target too, since a
+robot cannot tell it apart before it recognizes it; where the robot stands it takes the near
+field from the world it was given, the stand-in for its short-range sensing).
+:func:`run_session` loops: decide, command the driver (point the pan-tilt or move the base),
+take a frame, perceive, update, log.
 
 The log (:class:`SessionLog`) is a folder: ``session.json`` (scene, config, params, the
 start), ``decisions.jsonl`` (one line per decision, flushed and fsynced as it is made),
@@ -27,10 +32,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsearch import geometry, sim
+from jaxsearch import boundaries, depth_map, geometry, sim
 from jaxsearch.attention import look_saliency
 from jaxsearch.config import (
-    ConfigError,
     Params,
     StaticConfig,
     config_to_dict,
@@ -100,12 +104,9 @@ class Searcher:
         attention,
         policy: Policy = GREEDY,
     ):
-        if config.boundaries != "known":
-            raise ConfigError(
-                f"StaticConfig.boundaries = {config.boundaries!r}: a robot session runs with "
-                'known boundaries so far (allowed "known"); mapping from its depth frames is '
-                "not built yet"
-            )
+        unknown = config.boundaries == "unknown"
+        if unknown and world.mapping is None:  # the looks map from the camera's depth
+            world = boundaries.with_map(world, config, lines_of_sight=False)
         self.world, self.config = world, config
         self.params = canonical_params(params)
         tables = sim.view_tables(world, config, self.params)
@@ -113,7 +114,8 @@ class Searcher:
 
         def decide(state, prm):
             scores = score_position(tables, state.position, state.p)
-            return policy.decide(state, scores, world, config, prm)
+            action = policy.decide(state, scores, world, config, prm)
+            return boundaries.with_scan(state, action, world, config)
 
         def perceive(frame, prm):
             def one(fr):
@@ -122,7 +124,12 @@ class Searcher:
 
             # as a loop body (map_frames): XLA's CPU backend failed to compile this top-level
             found, sal = map_frames(one, jax.tree.map(lambda x: x[None], frame))
-            return sim.Observation(found=found[0], saliency=sal[0])
+            mapped = None
+            if unknown:  # everything the frame's depth shows, the target included
+                mapped = depth_map.frame_map(
+                    frame, world.shape, world.origin, world.voxel_size, config.max_range_m
+                )
+            return sim.Observation(found=found[0], saliency=sal[0], mapped=mapped)
 
         def advance(state, action, obs, prm):
             return sim.apply(state, action, obs, world, tables, config, prm)
@@ -158,9 +165,15 @@ class Searcher:
         return self._advance(state, action, obs, self.params)
 
     def no_observation(self) -> sim.Observation:
-        """The observation given with a move (no frame)."""
+        """The observation given with a move (no frame; with unknown boundaries an empty map,
+        so that moves and looks share one compiled update)."""
+        mapped = None
+        if self.config.boundaries == "unknown":
+            mapped = jnp.zeros((int(np.prod(self.world.shape)),), jnp.uint8)
         return sim.Observation(
-            found=jnp.bool_(False), saliency=jnp.zeros((self.world.num_admissible,), jnp.float32)
+            found=jnp.bool_(False),
+            saliency=jnp.zeros((self.world.num_admissible,), jnp.float32),
+            mapped=mapped,
         )
 
 
