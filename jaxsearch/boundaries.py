@@ -165,9 +165,15 @@ def look_seen(world: World, config: StaticConfig, sees_row: jax.Array, position,
 def near_field(world: World, config: StaticConfig, position) -> jax.Array:
     """bool[N]: the voxels the robot knows where it stands at ``position`` (i32[]): centres
     within ``config.near_field_m`` (horizontally) of it and below ``robot_height_m``."""
-    centres = geometry.voxel_centres(world.shape, world.origin, world.voxel_size)
-    d2 = jnp.sum((centres[:, :2] - world.positions[position]) ** 2, axis=-1)
-    return (d2 <= config.near_field_m**2) & (centres[:, 2] < _built(world, "robot_height_m"))
+    nx, ny, nz = world.shape
+    o, vs = world.origin, world.voxel_size
+    xy = world.positions[position]
+    dx = o[0] + (jnp.arange(nx, dtype=jnp.float32) + 0.5) * vs - xy[0]
+    dy = o[1] + (jnp.arange(ny, dtype=jnp.float32) + 0.5) * vs - xy[1]
+    z = o[2] + (jnp.arange(nz, dtype=jnp.float32) + 0.5) * vs
+    near = dx[:, None] ** 2 + dy[None, :] ** 2 <= config.near_field_m**2  # X, Y
+    low = z < _built(world, "robot_height_m")
+    return (near[:, :, None] & low[None, None, :]).reshape(-1)
 
 
 def mark(known: jax.Array, seen: jax.Array, occupancy: jax.Array) -> jax.Array:

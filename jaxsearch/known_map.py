@@ -73,10 +73,15 @@ def in_view(
     """bool[X, Y, Z]: the voxels whose centres lie inside the frustum of a camera at
     ``cam_pos`` (f32[3], m) with axes ``cam_axes`` (f32[3, 3], rows right, up, forward) and
     fields of view ``fov_h``, ``fov_v`` (rad) (:func:`jaxsearch.geometry.in_frustum`)."""
-    centres = geometry.voxel_centres(shape, origin, voxel_size)
     cam = jnp.asarray(cam_pos, jnp.float32)
-    coords = jnp.matmul(centres - cam, cam_axes.T, precision=jax.lax.Precision.HIGHEST)
-    return geometry.in_frustum(coords, fov_h, fov_v).reshape(shape)
+    origin = jnp.asarray(origin, jnp.float32)
+    # a grid's centres are separable: each camera coordinate is a sum of one term per axis
+    # (the products of the 3 x 3 matmul, summed in its order), so no per-voxel matmul
+    offsets = [origin[a] + (jnp.arange(n, dtype=jnp.float32) + 0.5) * voxel_size - cam[a]
+               for a, n in enumerate(shape)]  # fmt: skip
+    x, y, z = (offsets[a] * cam_axes[:, a][:, None] for a in range(3))  # each f32[3, n_a]
+    coords = x[:, :, None, None] + y[:, None, :, None] + z[:, None, None, :]  # 3, X, Y, Z
+    return geometry.in_frustum(jnp.moveaxis(coords, 0, -1), fov_h, fov_v)
 
 
 def look_reveals(

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from jaxsearch import geometry
 
-__all__ = ["flood_fill", "sphere_mask", "viewing_region"]
+__all__ = ["flood_fill", "pack_z", "sphere_mask", "unpack_z", "viewing_region"]
 
 
 def sphere_mask(
@@ -35,35 +35,69 @@ def sphere_mask(
     return d2 <= jnp.asarray(radius_m, jnp.float32) ** 2
 
 
-def _grow(mask: jax.Array) -> jax.Array:
-    """``mask`` and its 6 face neighbours (no wrap at the grid's faces)."""
-    out = mask
-    for axis in range(3):
-        pad = [(0, 0)] * 3
-        pad[axis] = (1, 1)
-        padded = jnp.pad(mask, pad)
-        n = mask.shape[axis]
-        lower = jax.lax.slice_in_dim(padded, 0, n, axis=axis)
-        upper = jax.lax.slice_in_dim(padded, 2, n + 2, axis=axis)
-        out = out | lower | upper
-    return out
+BITS = 32
+"""Voxels per packed word: a column's z voxels, 32 to a uint32 (:func:`pack_z`)."""
+
+
+def pack_z(mask: jax.Array) -> jax.Array:
+    """u32[X, Y, W]: ``mask`` bool[X, Y, Z] with each column's voxels packed along z, W =
+    ceil(Z / 32) words, voxel z at bit z % 32 of word z // 32 (bits past Z are 0)."""
+    nx, ny, nz = mask.shape
+    words = -(-nz // BITS)
+    padded = jnp.pad(mask, ((0, 0), (0, 0), (0, words * BITS - nz)))
+    bits = padded.reshape(nx, ny, words, BITS).astype(jnp.uint32)
+    return jnp.sum(bits << jnp.arange(BITS, dtype=jnp.uint32), axis=-1, dtype=jnp.uint32)
+
+
+def unpack_z(packed: jax.Array, nz: int) -> jax.Array:
+    """bool[X, Y, Z]: the inverse of :func:`pack_z` for ``nz`` (static) voxels a column."""
+    nx, ny, words = packed.shape
+    bits = (packed[..., None] >> jnp.arange(BITS, dtype=jnp.uint32)) & jnp.uint32(1)
+    return bits.reshape(nx, ny, words * BITS)[..., :nz].astype(bool)
+
+
+def _shift(a: jax.Array, axis: int, step: int) -> jax.Array:
+    """``a`` moved by ``step`` (+1 or -1) cells along ``axis``, zeros coming in."""
+    n = a.shape[axis]
+    pad = [(0, 0)] * a.ndim
+    pad[axis] = (1, 0) if step > 0 else (0, 1)
+    start = 0 if step > 0 else 1
+    return jax.lax.slice_in_dim(jnp.pad(a, pad), start, start + n, axis=axis)
+
+
+def _grow_packed(filled: jax.Array, passable: jax.Array) -> jax.Array:
+    """One step of the fill on packed columns (u32[X, Y, W] each): ``filled`` and its 6 face
+    neighbours within ``passable``, and in the same step every passable voxel above a filled
+    one in the same run of its word (an addition carries a seed's bit up through the run)."""
+    one = jnp.uint32(1)
+    out = filled
+    for axis in (0, 1):
+        out = out | _shift(filled, axis, 1) | _shift(filled, axis, -1)
+    up = (filled << one) | (_shift(filled, 2, 1) >> jnp.uint32(BITS - 1))
+    down = (filled >> one) | (_shift(filled, 2, -1) << jnp.uint32(BITS - 1))
+    out = (out | up | down) & passable
+    runs = ((out + passable) ^ passable) & passable  # up through each run a seed is in
+    return out | runs
 
 
 def flood_fill(passable: jax.Array, seeds: jax.Array) -> jax.Array:
     """bool[X, Y, Z]: the voxels of ``passable`` that a 6-connected path of ``passable`` voxels
-    links to a voxel of ``seeds & passable`` (bool[X, Y, Z] each).  Grows one face step at a
-    time until nothing changes (a ``lax.while_loop``: as many steps as the longest path, no
-    host round trip); jit- and vmap-safe."""
+    links to a voxel of ``seeds & passable`` (bool[X, Y, Z] each).  Grows a face step at a time
+    (and up a column's run of passable voxels at once) until nothing changes, on columns packed
+    32 voxels to a word (:func:`pack_z`): a ``lax.while_loop`` of about as many steps as the
+    longest path, no host round trip; jit- and vmap-safe."""
     passable = jnp.asarray(passable, bool)
-    start = jnp.asarray(seeds, bool) & passable
+    nz = passable.shape[2]
+    free = pack_z(passable)
+    start = pack_z(jnp.asarray(seeds, bool)) & free
 
     def body(carry):
         filled, _ = carry
-        grown = _grow(filled) & passable
+        grown = _grow_packed(filled, free)
         return grown, jnp.any(grown != filled)
 
-    filled, _ = jax.lax.while_loop(lambda c: c[1], body, (start, jnp.any(start)))
-    return filled
+    filled, _ = jax.lax.while_loop(lambda c: c[1], body, (start, jnp.any(start != 0)))
+    return unpack_z(filled, nz)
 
 
 def viewing_region(

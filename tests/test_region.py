@@ -25,11 +25,28 @@ def _camera(rng):
 
 
 def test_flood_fill_equals_the_breadth_first_search(rng):
-    for density in (0.45, 0.6, 0.8):
-        passable = rng.random(SHAPE) < density
-        seeds = rng.random(SHAPE) < 0.01
-        got = np.asarray(region.flood_fill(jnp.asarray(passable), jnp.asarray(seeds)))
-        np.testing.assert_array_equal(got, ref_region.flood_fill(passable, seeds))
+    """In one packed word a column (6 voxels) and across words (70 voxels: three words, the
+    last partly used; runs that cross a word's edge, seeds at either end of a run)."""
+    for shape in (SHAPE, (5, 4, 70)):
+        for density in (0.45, 0.6, 0.8, 0.95):
+            passable = rng.random(shape) < density
+            seeds = rng.random(shape) < 0.01
+            got = np.asarray(region.flood_fill(jnp.asarray(passable), jnp.asarray(seeds)))
+            np.testing.assert_array_equal(got, ref_region.flood_fill(passable, seeds))
+    column = np.zeros((1, 1, 70), bool)
+    column[0, 0, 20:50] = True  # one run across the first word's edge, seeded at its top
+    seeds = np.zeros_like(column)
+    seeds[0, 0, 49] = True
+    got = np.asarray(region.flood_fill(jnp.asarray(column), jnp.asarray(seeds)))
+    np.testing.assert_array_equal(got, column)
+
+
+def test_packing_is_lossless(rng):
+    for shape in ((3, 2, 1), (3, 2, 32), (2, 3, 33), (4, 1, 70)):
+        mask = rng.random(shape) < 0.5
+        packed = region.pack_z(jnp.asarray(mask))
+        assert packed.dtype == jnp.uint32 and packed.shape == (*shape[:2], -(-shape[2] // 32))
+        np.testing.assert_array_equal(np.asarray(region.unpack_z(packed, shape[2])), mask)
 
 
 def test_viewing_region_equals_the_reference_and_stays_in_the_sphere_and_free_space(rng):

@@ -110,12 +110,14 @@ def test_the_analysis_notebook_runs_on_a_fresh_results_folder(uninterrupted, cac
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")  # cleared in git
     os.environ["JAXSEARCH_RESULTS"] = str(uninterrupted)
     os.environ["JAXSEARCH_COMPARE"] = str(uninterrupted)
+    os.environ["JAXSEARCH_TABLE2"] = str(uninterrupted / "no-table2")  # tests/test_table2.py
     try:
         where = {"metadata": {"path": str(ROOT / "notebooks")}}
         NotebookClient(nb, timeout=900, kernel_name="python3", resources=where).execute()
     finally:
         os.environ.pop("JAXSEARCH_RESULTS", None)
         os.environ.pop("JAXSEARCH_COMPARE", None)
+        os.environ.pop("JAXSEARCH_TABLE2", None)
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)

@@ -96,3 +96,31 @@ def test_the_summary_pairs_placements_by_boundaries(fresh_seed):
     assert c["known"]["found"] == found[0].sum()
     assert s["paper"]["table2"] == PAPER_TABLE2
     assert f"{c['known']['found']} / {n}" in format_table2(s)
+
+
+def test_the_notebooks_table2_section_and_figure3_run_on_a_fresh_folder(run):
+    """The analysis notebook's Table II section (from its heading on; it stands alone): the
+    table beside the paper's, the plots and Figure 3, the traced search making the run's
+    decisions."""
+    import os
+    from pathlib import Path
+
+    import nbformat
+    from nbclient import NotebookClient
+
+    root = Path(__file__).resolve().parents[1]
+    nb = nbformat.read(root / "notebooks" / "analysis.ipynb", as_version=4)
+    first = next(i for i, c in enumerate(nb.cells) if c.source.startswith("## Table II"))
+    nb.cells = nb.cells[first:]
+    os.environ["JAXSEARCH_TABLE2"] = str(run)
+    try:
+        where = {"metadata": {"path": str(root / "notebooks")}}
+        NotebookClient(nb, timeout=900, kernel_name="python3", resources=where).execute()
+    finally:
+        os.environ.pop("JAXSEARCH_TABLE2", None)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    shown = [o.get("data", {}).get("text/markdown", "") for o in outputs]
+    assert any("(paper 19)" in t for t in shown)
+    pngs = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(pngs) == 3  # the two plots and Figure 3
