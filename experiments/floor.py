@@ -175,6 +175,7 @@ def main(argv=None) -> int:
         "rate as multiples of it (in the same run)",
     )
     ap.add_argument("--quick", action="store_true", help="CPU sizes: slots 256, tile 32")
+    ap.add_argument("--voxel-mm", type=float, default=50.0, help="StaticConfig.voxel_size_m in mm")
     ap.add_argument("--json", type=Path, default=None)
     add_kernel_options(ap)
     a = ap.parse_args(argv)
@@ -185,13 +186,13 @@ def main(argv=None) -> int:
     bw = bandwidth(a.bandwidth_mib << 20)
     print(f"machine: {machine()}\nmeasured bandwidth: {bw / 1e9:.0f} GB/s", flush=True)
     records = []
-    world = load_world(a.scene, StaticConfig())
+    config = StaticConfig(voxel_size_m=a.voxel_mm / 1000.0)
+    world = load_world(a.scene, config)
     reference = None
     if a.reference_episodes > 0:
-        reference = bench_reference(world, StaticConfig(), Params(), a.reference_episodes, key)
+        reference = bench_reference(world, config, Params(), a.reference_episodes, key)
         print(f"reference: {reference['episode_steps_per_s']:.0f} looks/s", flush=True)
     grid = itertools.product(a.layouts, a.tiles, a.slots, a.precisions, a.kernels)
-    config = StaticConfig()
     for layout, tile, slots, precision, kernel_name in grid:
         options = ExecOptions(
             slots=slots,
@@ -216,6 +217,7 @@ def main(argv=None) -> int:
             "admissible": world.num_admissible,
             "slots": slots,
             "tile": tile,
+            "voxel_size_m": config.voxel_size_m,
             "bandwidth_Bps": bw,
             "fixed_looks_per_s": fixed["looks_per_s"],
             "streamed_looks_per_s": streamed["looks_per_s"],

@@ -54,10 +54,12 @@ def test_bench_measures_unknown_boundaries_beside_known_ones(tmp_path):
 
 def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
     out = tmp_path / "floor.json"
-    args = "--scene room --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 --layouts sparse dense"
+    args = "--scene room --voxel-mm 100 --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 "
+    args += "--layouts sparse dense"
     table = run("floor.py", *args.split(), "--json", str(out))
     recs = json.loads(out.read_text())["records"]
     assert [r["layout"] for r in recs] == ["sparse", "dense"]
+    assert {r["voxel_size_m"] for r in recs} == {0.1}
     for r in recs:
         assert r["bandwidth_Bps"] > 1e8
         assert 0 < r["fraction_of_floor"] < 1
@@ -72,7 +74,8 @@ def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
 
 def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
     out = tmp_path / "floor.json"
-    args = "--scene room --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 --layouts dense"
+    args = "--scene room --voxel-mm 100 --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 "
+    args += "--layouts dense"
     run("floor.py", *args.split(), "--kernels", "pallas_interpret", "--voxel-splits", "2",
         "--lanes", "16", "--num-stages", "2", "--json", str(out))  # fmt: skip
     (rec,) = json.loads(out.read_text())["records"]

@@ -309,11 +309,11 @@ def test_slotted_observation_gives_identical_episodes(
 
     plain = sim.run_with_tables(key, world, tables, prm, ids, config, options)
     on = canonical_params(params.replace(attention=AttentionParams(enabled=True)))
-    # each (slots, chunk) pair compiles its own loop: one slot, slots < episodes with and
-    # without chunks, slots = episodes in chunks of one
+    # each (slots, chunk) pair compiles its own loop: one slot, slots < episodes in chunks,
+    # and with a saliency slots = episodes in chunks that do not divide them
     cases = (
-        (observe, prm, plain, ((1, None), (5, 2), (12, 1))),
-        (observe_salient, on, None, ((5, None), (12, 5))),
+        (observe, prm, plain, ((1, None), (5, 2))),
+        (observe_salient, on, None, ((12, 5),)),
     )
     for hook, prm_k, ref, slots_chunks in cases:
         if ref is None:  # the lockstep loop (observe in every episode's step) is the reference

@@ -1,6 +1,7 @@
 """Rendered-mode episodes: a frame per look, the recognizer decides, the planner is unchanged."""
 
 import dataclasses
+import functools
 import itertools
 
 import jax
@@ -140,6 +141,15 @@ def test_the_belief_lives_only_where_the_target_fits(search, fresh_seed):
         RenderedSearch(search.scene, search.config, world=full, support="everywhere")
 
 
+@functools.cache
+def _frame_of(search):
+    """``search._frame``, jitted once per search (the tests below render many frames)."""
+    return jax.jit(search._frame)
+
+
+_saliency = jax.jit(voxel_saliency, static_argnums=5)
+
+
 def _look_at(search, target, min_pixels=100):
     """A frame (and its geom ids) of ``target`` (admissible index) from the first candidate
     position 1.5-4 m away whose view of it shows at least ``min_pixels`` of the cube."""
@@ -151,7 +161,7 @@ def _look_at(search, target, min_pixels=100):
             continue
         pan = np.arctan2(d[1], d[0]) - float(w.position_yaw[p])
         tilt = np.arctan2(d[2], np.hypot(d[0], d[1]))
-        frame, geoms = search._frame(
+        frame, geoms = _frame_of(search)(
             jnp.int32(p), jnp.float32(pan), jnp.float32(tilt), jnp.int32(target), jnp.float32(0.3)
         )
         mask = np.asarray(geoms) == search.renderer.target_geom
@@ -188,7 +198,7 @@ def test_salient_target_pixels_raise_the_target_voxel_by_the_surface_rule(
         salient = jnp.asarray(mask, jnp.float32)
         near = {}
         for rule, h in (("surface", half), ("point", None)):
-            raised = np.flatnonzero(np.asarray(voxel_saliency(frame, salient, w, 0.0, 5.0, h)))
+            raised = np.flatnonzero(np.asarray(_saliency(frame, salient, w, 0.0, 5.0, h)))
             gaps = np.linalg.norm(centres[raised] - centres[target], axis=1)
             near[rule] = gaps.min() if raised.size else np.inf  # the point rule may raise none
         assert near["surface"] <= overlap + 1e-4, (target, near)
