@@ -86,11 +86,14 @@ def params() -> Params:
     return Params()
 
 
-# Seconds each module took on the 2-core VM (2026-12-14), used only to hand the modules to the
+# Seconds each module took on the 2-core VM (2026-12-14; the unknown-boundary modules
+# 2026-12-18), used only to hand the modules to the
 # two xdist workers largest first (``--no-loadscope-reorder`` keeps this order), so that both
 # finish together; xdist's own order, by number of tests, left one worker alone for minutes.
 MODULE_SECONDS = {
     "test_boundaries.py": 250,
+    "test_table2.py": 100,
+    "test_depth_map.py": 60,
     "test_bench.py": 217,
     "test_episode.py": 157,
     "test_robot_session.py": 109,

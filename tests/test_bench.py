@@ -23,33 +23,31 @@ def run(script: str, *args: str) -> str:
 
 
 def test_bench_records_reference_and_batches_and_the_plot_reads_them(tmp_path):
+    """The NumPy reference, then each batch with known and with unknown boundaries one after
+    the other (``--boundaries both``) and their ratio; the scaling plot reads the records."""
     out = tmp_path / "bench.json"
-    args = "--scenes room --batches 1 16 --reference-episodes 2 --layout sparse --json"
-    table = run("bench.py", *args.split(), str(out))
+    args = "--scenes room --voxel-mm 100 --batches 1 16 --reference-episodes 2 --layout sparse"
+    table = run("bench.py", *args.split(), "--boundaries", "both", "--json", str(out))
     doc = json.loads(out.read_text())
     assert doc["machine"].startswith("cpu")
     recs = doc["records"]
-    assert [r["impl"] for r in recs] == ["reference", "jaxsearch", "jaxsearch"]
+    assert [r["impl"] for r in recs] == ["reference"] + ["jaxsearch"] * 4
     for r in recs:
         assert SCHEMA <= set(r), SCHEMA - set(r)
         assert r["episode_steps_per_s"] > 0 and r["episodes_per_s"] > 0 and r["peak_bytes"] > 0
-        assert r["voxels"] == 80 * 60 * 40 and r["mode"] == "abstract" and not r["attention"]
-    assert [r["batch"] for r in recs[1:]] == [1, 16]
+        assert r["voxels"] == 40 * 30 * 20 and r["mode"] == "abstract" and not r["attention"]
+    assert [(r["batch"], r["boundaries"]) for r in recs[1:]] == [
+        (1, "known"),
+        (1, "unknown"),
+        (16, "known"),
+        (16, "unknown"),
+    ]
     assert all(r["layout"] == "sparse" for r in recs[1:])
     assert "| room |" in table and "vs reference" in table
+    assert "unknown boundaries" in table and "x the known-boundary rate" in table
     png = tmp_path / "scaling.png"
     run("scaling_plot.py", str(out), "--out", str(png))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_bench_measures_unknown_boundaries_beside_known_ones(tmp_path):
-    out = tmp_path / "bench.json"
-    args = "--scenes room --batches 8 --reference-episodes 0 --boundaries both --voxel-mm 100"
-    table = run("bench.py", *args.split(), "--json", str(out))
-    recs = json.loads(out.read_text())["records"]
-    assert [r["boundaries"] for r in recs] == ["known", "unknown"]
-    assert all(r["episode_steps_per_s"] > 0 and r["voxels"] == 40 * 30 * 20 for r in recs)
-    assert "unknown boundaries" in table and "x the known-boundary rate" in table
 
 
 def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
