@@ -86,31 +86,37 @@ def params() -> Params:
     return Params()
 
 
-# Seconds each module took on the 2-core VM (2026-12-14; the unknown-boundary modules
-# 2026-12-18), used only to hand the modules to the
-# two xdist workers largest first (``--no-loadscope-reorder`` keeps this order), so that both
-# finish together; xdist's own order, by number of tests, left one worker alone for minutes.
+# Seconds each module took on the 2-core VM (2026-12-18, both workers busy), used only to hand
+# the modules to the two xdist workers largest first (``--no-loadscope-reorder`` keeps this
+# order), so that both finish together; xdist's own order, by number of tests, left one worker
+# alone for minutes.
 MODULE_SECONDS = {
-    "test_boundaries.py": 250,
-    "test_table2.py": 100,
-    "test_depth_map.py": 60,
-    "test_bench.py": 217,
-    "test_episode.py": 157,
-    "test_robot_session.py": 109,
-    "test_recognizer.py": 103,
-    "test_parallel.py": 87,
-    "test_attention_episodes.py": 76,
-    "test_table1.py": 120,
-    "test_rendered.py": 110,
-    "test_tile_kernel.py": 62,
-    "test_cli.py": 50,
-    "test_attention.py": 40,
-    "test_render.py": 30,
+    "test_episode.py": 271,
+    "test_boundaries.py": 265,
+    "test_rendered.py": 187,
+    "test_bench.py": 181,
+    "test_attention.py": 155,
+    "test_attention_episodes.py": 154,
+    "test_table1.py": 144,
+    "test_robot_session.py": 130,
+    "test_recognizer.py": 126,
+    "test_parallel.py": 122,
+    "test_table2.py": 86,
+    "test_cli.py": 78,
+    "test_tile_kernel.py": 76,
+    "test_placement.py": 51,
+    "test_depth_map.py": 50,
     "test_robot_stereo.py": 24,
-    "test_bad_inputs.py": 60,
-    "test_belief.py": 16,
-    "test_placement.py": 60,
-    "test_paired.py": 1,
+    "test_probes.py": 23,
+    "test_bad_inputs.py": 23,
+    "test_scenes.py": 22,
+    "test_planner.py": 19,
+    "test_render.py": 18,
+    "test_belief.py": 18,
+    "test_world.py": 17,
+    "test_geometry.py": 14,
+    "test_architecture.py": 12,
+    "test_raycast.py": 12,
 }
 
 

@@ -121,4 +121,4 @@ def test_rendered_unknown_search_grows_its_region_as_the_oracle_and_keeps_its_ma
         np.testing.assert_array_equal(new_region, oracle.grow(new_known, region, visited))
         assert float(step["p"].sum() + step["p_out"]) == pytest.approx(1.0, abs=1e-5)
         known, region = new_known, new_region
-    assert len(trace) == s.config.max_actions or trace[-1]["found"]
+    assert int(trace[-1]["actions"]) == s.config.max_actions or trace[-1]["found"]
