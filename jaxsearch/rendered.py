@@ -22,6 +22,11 @@ beyond the recognizer's range.  The target's template is a rendered close-up of 
 (:func:`target_template`), so the colour model is learned from pixels like the ones searched.
 With attention off the pipeline is skipped (``lax.cond``), so it costs nothing.
 
+Unknown boundaries (``StaticConfig.boundaries``): each look also maps what the scene's depth
+shows (:meth:`RenderedSearch.look_map`, :func:`jaxsearch.depth_map.frame_map`), from a second
+ray cast without the target cube, and the search starts with the primary scan
+(:mod:`jaxsearch.boundaries`).
+
 The loop stays on device.  Each iteration renders the frames of the episodes that look in it,
 at most ``frames_per_iteration`` of them (lowest index first; the others wait an iteration,
 which changes no result), ``frames_per_batch`` at a time, so finished and moving episodes cost

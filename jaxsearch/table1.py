@@ -222,7 +222,7 @@ def run_table1(
         parts = [
             part
             for scene in scenes
-            for part in paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar)
+            for part in paired_chunks(scene, conditions_in, 2, chunks, episodes, chunk, seed, bar)
         ]
     cols = results.concat_columns(parts)
     return write_outputs(cols, out, fingerprint)
@@ -238,10 +238,11 @@ class Condition:
     marks: dict[str, Any]
 
 
-def paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar):
-    """The chunks of one scene's placements (each with every condition's rows, in order),
-    read where a valid one is on disk, else searched and written.  ``conditions_in(scene)``
-    gives the :class:`Condition` list, built at the first missing chunk; placement i of every
+def paired_chunks(scene, conditions_in, count, chunks, episodes, chunk, seed, bar):
+    """The chunks of one scene's placements (each with the rows of every one of the ``count``
+    conditions, in order), read where a valid one is on disk, else searched and written.
+    ``conditions_in(scene)`` gives the :class:`Condition` list (``count`` long), built at the
+    first missing chunk; placement i of every
     condition is episode i of ``scene_key(seed, scene)``, so the conditions share its draws
     (checked: the same start, target voxel and yaw)."""
     conditions = None
@@ -249,7 +250,6 @@ def paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar):
     for start in range(0, episodes, chunk):
         path = chunks / f"{scene}-{start:09d}.parquet"
         n = min(chunk, episodes - start)
-        count = 2 if conditions is None else len(conditions)
         ids = np.tile(np.arange(start, start + n, dtype=np.int64), count)
         done = results.read_chunk(path, ids) if path.exists() else None
         if done is not None:
@@ -258,6 +258,8 @@ def paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar):
             continue
         if conditions is None:
             conditions = conditions_in(scene)
+            if len(conditions) != count:
+                raise ValueError(f"{len(conditions)} conditions; expected {count}")
         rows = []
         for cond in conditions:
             res = cond.search.run(key, cond.params, chunk, first_episode=start)

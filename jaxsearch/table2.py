@@ -115,7 +115,7 @@ def run_table2(
         parts = [
             part
             for scene in scenes
-            for part in paired_chunks(scene, conditions_in, chunks, episodes, chunk, seed, bar)
+            for part in paired_chunks(scene, conditions_in, 2, chunks, episodes, chunk, seed, bar)
         ]
     return write_outputs(results.concat_columns(parts), out, fingerprint)
 
