@@ -13,14 +13,29 @@ from jaxsearch.config import ConfigError
 __all__ = ["cmd_merge", "cmd_render", "cmd_table1", "cmd_table2"]
 
 
-def cmd_table1(a: argparse.Namespace) -> int:
-    from jaxsearch.table1 import run_table1
-
+def _check_study_flags(a: argparse.Namespace) -> float:
+    """ConfigError for a paired study's bad counts, before any work; the start time."""
     if a.episodes < 1:
         raise ConfigError(f"--episodes = {a.episodes} must be >= 1 (placements per scene)")
     if a.chunk < 1:
         raise ConfigError(f"--chunk = {a.chunk} must be >= 1 (placements per chunk)")
-    t0 = time.perf_counter()
+    return time.perf_counter()
+
+
+def _report_study(out: str, table: str, t0: float) -> int:
+    """Print a finished study's table and what it wrote."""
+    print((Path(out) / table).read_text().rstrip())
+    print(
+        f"\nwrote {out}/ (episodes.parquet, summary.json, {table}, PNGs) in "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
+    return 0
+
+
+def cmd_table1(a: argparse.Namespace) -> int:
+    from jaxsearch.table1 import run_table1
+
+    t0 = _check_study_flags(a)
     run_table1(
         a.out,
         a.episodes,
@@ -40,22 +55,13 @@ def cmd_table1(a: argparse.Namespace) -> int:
         resume=a.resume,
         progress=not a.quiet,
     )
-    print((Path(a.out) / "table1.md").read_text().rstrip())
-    print(
-        f"\nwrote {a.out}/ (episodes.parquet, summary.json, table1.md, PNGs) in "
-        f"{time.perf_counter() - t0:.0f} s"
-    )
-    return 0
+    return _report_study(a.out, "table1.md", t0)
 
 
 def cmd_table2(a: argparse.Namespace) -> int:
     from jaxsearch.table2 import run_table2
 
-    if a.episodes < 1:
-        raise ConfigError(f"--episodes = {a.episodes} must be >= 1 (placements per scene)")
-    if a.chunk < 1:
-        raise ConfigError(f"--chunk = {a.chunk} must be >= 1 (placements per chunk)")
-    t0 = time.perf_counter()
+    t0 = _check_study_flags(a)
     run_table2(
         a.out,
         a.episodes,
@@ -70,12 +76,7 @@ def cmd_table2(a: argparse.Namespace) -> int:
         resume=a.resume,
         progress=not a.quiet,
     )
-    print((Path(a.out) / "table2.md").read_text().rstrip())
-    print(
-        f"\nwrote {a.out}/ (episodes.parquet, summary.json, table2.md, PNGs) in "
-        f"{time.perf_counter() - t0:.0f} s"
-    )
-    return 0
+    return _report_study(a.out, "table2.md", t0)
 
 
 def cmd_merge(a: argparse.Namespace) -> int:

@@ -121,6 +121,17 @@ def _add_run(sub) -> None:
     run.set_defaults(func=_command("jaxsearch.cli.run", "cmd_run"))
 
 
+def _add_scenes(p) -> None:
+    """A paired study's ``--scenes``."""
+    p.add_argument(
+        "--scenes",
+        nargs="+",
+        default=["office1", "office2", "office3"],
+        help="MJCF scenes, or a set of built-in ones: offices (office1-3) or paperlike "
+        "(office4-9, 4 x 4 to 5 x 5 m)",
+    )
+
+
 def _add_table1(sub) -> None:
     t1 = sub.add_parser(
         "table1",
@@ -130,13 +141,7 @@ def _add_table1(sub) -> None:
     )
     t1.add_argument("--episodes", type=int, default=8, help="placements per scene (default 8)")
     t1.add_argument("--out", default="results/table1-quick", help="output folder")
-    t1.add_argument(
-        "--scenes",
-        nargs="+",
-        default=["office1", "office2", "office3"],
-        help="MJCF scenes, or a set of built-in ones: offices (office1-3) or paperlike "
-        "(office4-9, 4 x 4 to 5 x 5 m)",
-    )
+    _add_scenes(t1)
     t1.add_argument(
         "--placement",
         choices=PLACEMENTS,
@@ -181,13 +186,7 @@ def _add_table2(sub) -> None:
     )
     t2.add_argument("--episodes", type=int, default=8, help="placements per scene (default 8)")
     t2.add_argument("--out", default="results/table2-quick", help="output folder")
-    t2.add_argument(
-        "--scenes",
-        nargs="+",
-        default=["office1", "office2", "office3"],
-        help="MJCF scenes, or a set of built-in ones: offices (office1-3) or paperlike "
-        "(office4-9, 4 x 4 to 5 x 5 m)",
-    )
+    _add_scenes(t2)
     t2.add_argument("--seed", type=int, default=0)
     t2.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
     for flag in ("--max-actions", "--kappa", "--theta-move", "--primary-scan",
