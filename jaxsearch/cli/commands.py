@@ -22,6 +22,15 @@ def _check_study_flags(a: argparse.Namespace) -> float:
     return time.perf_counter()
 
 
+def _study_args(a: argparse.Namespace) -> dict:
+    """The arguments every paired study takes from its flags."""
+    return {
+        "out_dir": a.out, "episodes": a.episodes, "scenes": tuple(a.scenes), "seed": a.seed,
+        "chunk": a.chunk, "max_actions": a.max_actions, "kappa": a.kappa,
+        "theta_move": a.theta_move, "resume": a.resume, "progress": not a.quiet,
+    }  # fmt: skip
+
+
 def _report_study(out: str, table: str, t0: float) -> int:
     """Print a finished study's table and what it wrote."""
     print((Path(out) / table).read_text().rstrip())
@@ -37,14 +46,7 @@ def cmd_table1(a: argparse.Namespace) -> int:
 
     t0 = _check_study_flags(a)
     run_table1(
-        a.out,
-        a.episodes,
-        tuple(a.scenes),
-        seed=a.seed,
-        chunk=a.chunk,
-        max_actions=a.max_actions,
-        kappa=a.kappa,
-        theta_move=a.theta_move,
+        **_study_args(a),
         position_spacing_m=a.position_spacing,
         placement=a.placement,
         support=a.support,
@@ -52,8 +54,6 @@ def cmd_table1(a: argparse.Namespace) -> int:
         saliency_rule=a.saliency_rule,
         aim_basis=a.aim_basis,
         frame_edges=a.frame_edges,
-        resume=a.resume,
-        progress=not a.quiet,
     )
     return _report_study(a.out, "table1.md", t0)
 
@@ -63,18 +63,9 @@ def cmd_table2(a: argparse.Namespace) -> int:
 
     t0 = _check_study_flags(a)
     run_table2(
-        a.out,
-        a.episodes,
-        tuple(a.scenes),
-        seed=a.seed,
-        chunk=a.chunk,
-        max_actions=a.max_actions,
-        kappa=a.kappa,
-        theta_move=a.theta_move,
+        **_study_args(a),
         primary_scan_looks=a.primary_scan,
         viewing_radius_m=a.viewing_radius,
-        resume=a.resume,
-        progress=not a.quiet,
     )
     return _report_study(a.out, "table2.md", t0)
 

@@ -132,6 +132,19 @@ def _add_scenes(p) -> None:
     )
 
 
+def _add_study_flags(p, model_flags: tuple[str, ...]) -> None:
+    """A paired study's --seed, --chunk, --resume, --quiet and model flags: the action budget,
+    kappa, theta_move and ``model_flags``, each with the model's default."""
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
+    for flag in ("--max-actions", "--kappa", "--theta-move", *model_flags):
+        f = model_flag(flag)
+        default = f.default
+        p.add_argument(flag, type=type(default), default=default, help=f"{f.help} ({default})")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def _add_table1(sub) -> None:
     t1 = sub.add_parser(
         "table1",
@@ -165,14 +178,7 @@ def _add_table1(sub) -> None:
     )  # fmt: skip
     for flag, choices, text in variants:
         ablation.add_argument(flag, choices=choices, default=choices[0], help=text)
-    t1.add_argument("--seed", type=int, default=0)
-    t1.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
-    for flag in ("--max-actions", "--kappa", "--theta-move", "--position-spacing"):
-        f = model_flag(flag)
-        default = f.default
-        t1.add_argument(flag, type=type(default), default=default, help=f"{f.help} ({default})")
-    t1.add_argument("--resume", action="store_true", help="continue an interrupted run")
-    t1.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_study_flags(t1, ("--position-spacing",))
     t1.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table1"))
 
 
@@ -187,15 +193,7 @@ def _add_table2(sub) -> None:
     t2.add_argument("--episodes", type=int, default=8, help="placements per scene (default 8)")
     t2.add_argument("--out", default="results/table2-quick", help="output folder")
     _add_scenes(t2)
-    t2.add_argument("--seed", type=int, default=0)
-    t2.add_argument("--chunk", type=int, default=64, help="placements per chunk / checkpoint")
-    for flag in ("--max-actions", "--kappa", "--theta-move", "--primary-scan",
-                 "--viewing-radius"):  # fmt: skip
-        f = model_flag(flag)
-        default = f.default
-        t2.add_argument(flag, type=type(default), default=default, help=f"{f.help} ({default})")
-    t2.add_argument("--resume", action="store_true", help="continue an interrupted run")
-    t2.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_study_flags(t2, ("--primary-scan", "--viewing-radius"))
     t2.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table2"))
 
 
