@@ -202,7 +202,8 @@ def test_the_region_grows_only_through_known_free_space(fresh_seed):
     exactly the known free voxels inside the visited viewing spheres that known free voxels
     connect to a visited camera (the oracle's connected components); nothing of room B joins
     before a door voxel is known free, though the near field of a position beside the wall
-    knows free voxels behind it; p is 0 outside the region and sum p + p_out = 1; every move
+    knows free voxels behind it (at the start, before any look: the first look may see the
+    door); p is 0 outside the region and sum p + p_out = 1; every move
     goes to a position the known floor reaches, by its shortest path over the known floor."""
     cfg = UNKNOWN_CONFIG.replace(max_actions=24)
     world = boundaries.with_map(_door_world(cfg), cfg)
@@ -223,22 +224,27 @@ def test_the_region_grows_only_through_known_free_space(fresh_seed):
     states = _steps(world, cfg, prm, draws)
     adm = np.asarray(world.admissible_index)
     behind_unjoined = False
-    for before, after in zip(states[:-1], states[1:], strict=True):
+    for t, after in enumerate(states):
         for e in range(8):
-            if before.done[e]:
+            if t > 0 and states[t - 1].done[e]:
                 continue
-            k0, k1 = before.known_map[e], after.known_map[e]
-            assert np.all(k1[k0 > 0] == k0[k0 > 0]) and (k1 > 0).sum() >= (k0 > 0).sum()
-            assert np.all(after.region[e][before.region[e]])
+            k1, region = after.known_map[e], after.region[e]
             visited = np.flatnonzero(after.visited[e])
-            want = ref.grow(k1, np.zeros_like(after.region[e]), list(visited))
-            np.testing.assert_array_equal(after.region[e], want)
-            if not (after.region[e] & door).any():
-                assert not (after.region[e] & room_b).any()
-            b_known = (k1 == 1) & room_b & ~after.region[e]
+            np.testing.assert_array_equal(
+                region, ref.grow(k1, np.zeros_like(region), list(visited))
+            )
+            if not (region & door).any():
+                assert not (region & room_b).any()
+            b_known = (k1 == 1) & room_b & ~region
             behind_unjoined |= bool(b_known.any() and not (k1[door] == 1).any())
-            assert (after.p[e][~after.region[e][adm]] == 0).all()
+            assert (after.p[e][~region[adm]] == 0).all()
             np.testing.assert_allclose(after.p[e].sum() + after.p_out[e], 1.0, rtol=2e-5)
+            if t == 0:
+                continue
+            before = states[t - 1]
+            k0 = before.known_map[e]
+            assert np.all(k1[k0 > 0] == k0[k0 > 0]) and (k1 > 0).sum() >= (k0 > 0).sum()
+            assert np.all(region[before.region[e]])
             if after.moves[e] > before.moves[e]:
                 there = int(after.position[e])
                 travel = ref.travel_from(k0, int(before.position[e]))
