@@ -8,6 +8,8 @@ n=${1:-20}
 logs=${2:-flake-logs}
 shift 2 || shift $#
 mkdir -p "$logs"
+# one compilation cache for all repetitions: the seeds change, the programs mostly do not
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$(realpath "$logs")/jit-cache}
 failed=0
 for i in $(seq 1 "$n"); do
   log="$logs/run-$i.log"
