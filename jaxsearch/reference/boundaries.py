@@ -221,6 +221,8 @@ class ReferenceUnknownSearch(ReferenceSearch):
         moves = scan_looks = 0
         views: list[int] = []
         positions: list[int] = []
+        times: list[float] = []
+        dists: list[float] = []
         found = just_moved = False
         while len(views) < cfg.max_actions:
             scanning = moves == 0 and scan_looks == len(views) and scan_looks < len(self.scan[pos])
@@ -247,6 +249,8 @@ class ReferenceUnknownSearch(ReferenceSearch):
             region = grown
             time_s += self.look_costs(pan, tilt)[view]
             pan, tilt = self.angles[view]
+            times.append(time_s)
+            dists.append(distance)
             if self.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
                 found = True
                 break
@@ -256,4 +260,6 @@ class ReferenceUnknownSearch(ReferenceSearch):
             scan_looks=scan_looks,
             region_voxels=int(region.sum()),
             map_known_fraction=float((known == FREE).sum() / self.free_voxels),
+            look_time_s=times,
+            look_distance_m=dists,
         )  # fmt: skip

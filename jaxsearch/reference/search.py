@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -188,6 +188,8 @@ class EpisodeOutcome:
     scan_looks: int = 0
     region_voxels: int = -1  # unknown boundaries only
     map_known_fraction: float = 1.0
+    look_time_s: list[float] = field(default_factory=list)  # time when each look ends
+    look_distance_m: list[float] = field(default_factory=list)
 
 
 def first_best(scores: np.ndarray, rtol: float = 1e-5) -> int:
@@ -331,6 +333,8 @@ class ReferenceSearch:
         moves = 0
         views: list[int] = []
         positions: list[int] = []
+        times: list[float] = []
+        dists: list[float] = []
         found = False
         while len(views) < self.config.max_actions:
             new = self.where_to_move(p, pos) if self.must_move(p, pos) else -1
@@ -342,14 +346,53 @@ class ReferenceSearch:
             view = self.where_to_look(p, pos, pan, tilt)
             time_s += self.look_costs(pan, tilt)[view]
             pan, tilt = self.angles[view]
+            times.append(time_s)
+            dists.append(distance)
             if self.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
                 found = True
                 break
             p, p_out = self.after_miss(p, p_out, pos, view)
-        return EpisodeOutcome(found, len(views), time_s, distance, moves, views, positions, p_out)
+        return EpisodeOutcome(
+            found, len(views), time_s, distance, moves, views, positions, p_out,
+            look_time_s=times, look_distance_m=dists,
+        )  # fmt: skip
 
     def logged_look(self, pos, view, views, positions, detect_u, target_index, target_yaw):
         """Log a look (``views``, ``positions``) and draw its detection: True when found."""
         views.append(view)
         positions.append(pos)
         return bool(detect_u[len(views) - 1] < self.true_b(pos, view, target_index, target_yaw))
+
+
+def expected_outcome(search: ReferenceSearch, start_position, target_index, target_yaw) -> dict:
+    """The exact outcome distribution of one abstract episode (``jaxsearch.sim.expected``),
+    in float64: the search in which every look misses, the truth's b of each of its looks, and
+    from them P(found within look k) (``found_by``, K = max_actions values), ``p_found`` and the
+    expected looks, time (s) and distance (m) of the searches that find the target."""
+    k_max = search.config.max_actions
+    out = search.run_episode(start_position, target_index, target_yaw, np.full(k_max, 2.0))
+    b = [
+        search.true_b(p, v, target_index, target_yaw)
+        for p, v in zip(out.positions, out.views, strict=True)
+    ]
+    found_by, at, missed = [], [], 1.0
+    for bk in b + [0.0] * (k_max - len(b)):
+        at.append(missed * bk)
+        missed *= 1.0 - bk
+        found_by.append(1.0 - missed)
+    p_found = found_by[-1]
+
+    def given_found(values):  # values: one per look; at: K values, 0 past the last look
+        if p_found <= 0:
+            return math.nan
+        return sum(a * v for a, v in zip(at, values, strict=False)) / p_found
+
+    return {
+        "look_b": b,
+        "found_by": np.array(found_by),
+        "p_found": p_found,
+        "actions": given_found(range(1, len(b) + 1)),
+        "time_s": given_found(out.look_time_s),
+        "distance_m": given_found(out.look_distance_m),
+        "outcome": out,
+    }

@@ -23,6 +23,7 @@ from jaxsearch.sim.draws import (
     placement_draws,
     run_key,
 )
+from jaxsearch.sim.expected import ExpectedOutcome, expected_outcomes, expected_with_tables
 from jaxsearch.sim.loop import iteration, run_batch
 from jaxsearch.sim.run import (
     DEFAULT_OPTIONS,
@@ -69,6 +70,7 @@ __all__ = [
     "Draws",
     "EpisodeResult",
     "EpisodeState",
+    "ExpectedOutcome",
     "Look",
     "Observation",
     "abstract_observation",
@@ -82,6 +84,8 @@ __all__ = [
     "check_run",
     "defers_update",
     "draw_episode",
+    "expected_outcomes",
+    "expected_with_tables",
     "draw_episodes",
     "draw_ids",
     "episode_key",

@@ -1,0 +1,150 @@
+"""Exact expected outcomes (jaxsearch.sim.expected): against the NumPy reference, against the
+hard simulator's outcomes over many detection draws of the same placements, and their
+invariants."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsearch import boundaries, sim
+from jaxsearch.config import (
+    AttentionParams,
+    ConfigError,
+    DetectionProfile,
+    Params,
+    StaticConfig,
+)
+from jaxsearch.policies import GREEDY
+from jaxsearch.reference import ReferenceSearch, expected_outcome
+from jaxsearch.reference.boundaries import ReferenceUnknownSearch
+from jaxsearch.scene_world import load_world
+
+# a truth less sure than the model (a study variable): several looks matter, p_found < 1
+WEAK_TRUTH = Params(truth=DetectionProfile(b_max=0.45))
+
+
+def as_np(tree):
+    return jax.tree.map(np.asarray, tree)
+
+
+def _check_against_reference(ex, ref, draws, n):
+    for i in range(n):
+        want = expected_outcome(
+            ref, int(draws.start_position[i]), int(draws.target_index[i]),
+            float(draws.target_yaw[i]),
+        )  # fmt: skip
+        looks = len(want["look_b"])
+        assert int(ex.looks[i]) == looks, f"episode {i}"
+        np.testing.assert_allclose(ex.look_b[i][:looks], want["look_b"], atol=2e-6)
+        assert (ex.look_b[i][looks:] == 0).all()
+        np.testing.assert_allclose(ex.found_by[i], want["found_by"], atol=1e-5)
+        out = want["outcome"]
+        np.testing.assert_allclose(ex.look_time_s[i][:looks], out.look_time_s, rtol=1e-5)
+        np.testing.assert_allclose(ex.look_distance_m[i][:looks], out.look_distance_m, atol=1e-4)
+        for name in ("actions", "time_s", "distance_m"):
+            got, exp = float(getattr(ex, name)[i]), want[name]
+            if math.isnan(exp):
+                assert math.isnan(got), (i, name)
+            else:
+                assert math.isclose(got, exp, rel_tol=1e-4, abs_tol=1e-4), (i, name, got, exp)
+
+
+def test_the_curve_equals_the_references(coarse_room, coarse_config, fresh_seed):
+    """40 episodes in the built-in room at 100 mm, the truth weaker than the model: the same
+    looks (their b), times, distances, P(found within look k) and expected outcomes as the
+    NumPy reference's all-miss search (float32 against float64)."""
+    key = jax.random.PRNGKey(fresh_seed)
+    ex = as_np(sim.expected_outcomes(key, coarse_room, coarse_config, WEAK_TRUTH, 40))
+    draws = as_np(sim.draw_episodes(key, coarse_room, coarse_config, WEAK_TRUTH, 40))
+    _check_against_reference(ex, ReferenceSearch(coarse_room, coarse_config, WEAK_TRUTH), draws, 40)
+    assert ((ex.p_found > 0.0) & (ex.p_found < 0.99)).sum() >= 10  # the weak truth misses
+
+
+def test_the_curve_with_unknown_boundaries_equals_the_references(fresh_seed):
+    """The same with unknown boundaries (primary scan, map, region), 16 episodes."""
+    cfg = StaticConfig(voxel_size_m=0.1, max_actions=24, boundaries="unknown")
+    world = boundaries.with_map(load_world("room", cfg), cfg)
+    key = jax.random.PRNGKey(fresh_seed)
+    ex = as_np(sim.expected_outcomes(key, world, cfg, WEAK_TRUTH, 16))
+    draws = as_np(sim.draw_episodes(key, world, cfg, WEAK_TRUTH, 16))
+    _check_against_reference(ex, ReferenceUnknownSearch(world, cfg, WEAK_TRUTH), draws, 16)
+
+
+def test_the_hard_simulator_draws_from_the_curve(coarse_room, coarse_config, fresh_seed):
+    """Six placements, each searched 400 times by the hard simulator with fresh detection
+    draws: each search that finds the target at look k ends at the curve's time and distance
+    of look k; those that do not find it take every look of the all-miss search; the empirical
+    P(found within look k) and the mean looks of the found searches agree with the curve
+    within 5 standard errors (binomial, and the curve's own spread of looks)."""
+    cfg, prm, reps = coarse_config, WEAK_TRUTH, 400
+    key = jax.random.PRNGKey(fresh_seed)
+    placements = sim.draw_episodes(key, coarse_room, cfg, prm, 6)
+    ex = as_np(sim.expected_outcomes(key, coarse_room, cfg, prm, 6))
+    draws = jax.tree.map(lambda x: jnp.repeat(x, reps, axis=0), placements)
+    u = jax.random.uniform(jax.random.fold_in(key, 7), draws.detect_u.shape)
+    draws = sim.Draws(**{**vars(draws), "detect_u": u})
+    tables = sim.view_tables(coarse_room, cfg, prm)
+    run = jax.jit(
+        lambda d: sim.run_batch(d, coarse_room, tables, cfg, prm, sim.DEFAULT_OPTIONS, GREEDY)
+    )
+    final = as_np(run(draws))
+    for i in range(6):
+        rows = slice(i * reps, (i + 1) * reps)
+        found, looks = final.found[rows], final.actions[rows]
+        at = looks[found] - 1
+        np.testing.assert_allclose(final.time_s[rows][found], ex.look_time_s[i][at], rtol=1e-5)
+        np.testing.assert_allclose(
+            final.distance_m[rows][found], ex.look_distance_m[i][at], atol=1e-4
+        )
+        assert (looks[~found] == ex.looks[i]).all()
+        curve = ex.found_by[i]
+        emp = np.array([(found & (looks <= k + 1)).mean() for k in range(cfg.max_actions)])
+        se = np.sqrt(curve * (1 - curve) / reps)
+        assert (np.abs(emp - curve) <= 5 * se + 1e-6).all(), (i, emp, curve)
+        if found.sum() >= 30:
+            p_at = np.diff(np.concatenate([[0.0], curve]))
+            ks = np.arange(1, cfg.max_actions + 1)
+            var = (p_at * ks**2).sum() / curve[-1] - ex.actions[i] ** 2
+            se_mean = math.sqrt(max(var, 0.0) / found.sum())
+            assert abs(looks[found].mean() - ex.actions[i]) <= 5 * se_mean + 1e-6, i
+
+
+def test_invariants_chunks_and_one_compilation(coarse_room, coarse_config, fresh_seed):
+    """P(found within look k) rises from 0 to p_found and stays in [0, 1]; the chance of
+    finding at each look sums to p_found; the looks' times rise; episode i depends only on the
+    seed and i (two chunks, or other slots, give the same curves); new params and a new
+    first episode reuse the compilation."""
+    cfg = coarse_config.replace(max_actions=19)  # a config no other test uses
+    key = jax.random.PRNGKey(fresh_seed)
+    sim.expected_with_tables.clear_cache()
+    first = as_np(sim.expected_outcomes(key, coarse_room, cfg, Params(), 6))
+    second = as_np(sim.expected_outcomes(key, coarse_room, cfg, WEAK_TRUTH, 6, first_episode=6))
+    assert sim.expected_with_tables._cache_size() == 1  # one per number of episodes
+    whole = as_np(sim.expected_outcomes(key, coarse_room, cfg, WEAK_TRUTH, 12))
+    np.testing.assert_array_equal(second.found_by, whole.found_by[6:])
+    np.testing.assert_array_equal(second.episode, np.arange(6, 12))
+    assert (first.p_found >= whole.p_found[:6] - 1e-6).all()  # the sure truth finds more
+    options = sim.DEFAULT_OPTIONS.replace(slots=5)
+    slotted = as_np(sim.expected_outcomes(key, coarse_room, cfg, WEAK_TRUTH, 12, options=options))
+    np.testing.assert_array_equal(slotted.found_by, whole.found_by)
+    fb = whole.found_by
+    assert (fb >= 0).all() and (fb <= 1).all() and (np.diff(fb, axis=1) >= -1e-7).all()
+    np.testing.assert_array_equal(whole.p_found, fb[:, -1])
+    miss_before = np.concatenate([np.ones((12, 1)), 1 - fb[:, :-1]], axis=1)
+    np.testing.assert_allclose((whole.look_b * miss_before).sum(1), whole.p_found, atol=1e-5)
+    for i in range(12):
+        t = whole.look_time_s[i][: whole.looks[i]]
+        assert (np.diff(t) > 0).all() and np.isnan(whole.look_time_s[i][whole.looks[i] :]).all()
+
+
+def test_bad_arguments_are_refused(coarse_room, coarse_config):
+    """The run's checks, naming the field: attention needs frames; episodes >= 1."""
+    key = jax.random.PRNGKey(0)
+    with pytest.raises(ConfigError, match="num_episodes"):
+        sim.expected_outcomes(key, coarse_room, coarse_config, Params(), 0)
+    on = Params(attention=AttentionParams(enabled=True))
+    with pytest.raises(ConfigError, match="attention.enabled"):
+        sim.expected_outcomes(key, coarse_room, coarse_config, on, 2)
