@@ -53,9 +53,9 @@ def _check_against_reference(ex, ref, draws, n):
 
 
 def test_the_curve_equals_the_references(coarse_room, coarse_config, fresh_seed):
-    """40 episodes in the built-in room at 100 mm, the truth weaker than the model: the same
-    looks (their b), times, distances, P(found within look k) and expected outcomes as the
-    NumPy reference's all-miss search (float32 against float64)."""
+    """40 episodes in the built-in room at 100 mm, the truth weaker than the model, every look
+    of the budget: the same looks (their b), times, distances, P(found within look k) and
+    expected outcomes as the NumPy reference's all-miss search (float32 against float64)."""
     key = jax.random.PRNGKey(fresh_seed)
     ex = as_np(sim.expected_outcomes(key, coarse_room, coarse_config, WEAK_TRUTH, 40))
     draws = as_np(sim.draw_episodes(key, coarse_room, coarse_config, WEAK_TRUTH, 40))

@@ -88,31 +88,44 @@ def miss_search(
     params: Params,
     options: ExecOptions,
     policy: Policy,
-) -> tuple[EpisodeState, jax.Array, jax.Array]:
+) -> tuple[EpisodeState, jax.Array, jax.Array, jax.Array]:
     """The searches of a batch (``draws`` with a leading axis E) in which every look misses:
-    (final state, time_s f32[E, K], distance_m f32[E, K]) with the time (s) and distance (m)
-    at the end of each look k (NaN past the last).  The same loop as
-    :func:`jaxsearch.sim.run_batch` (:func:`jaxsearch.sim.iteration`), on device."""
+    (final state, b, time_s, distance_m), each f32[E, K]: the truth's detection probability of
+    look k and the time (s) and distance (m) at its end (b 0 and the others NaN past the last
+    look).  The same loop as :func:`jaxsearch.sim.run_batch` (:func:`jaxsearch.sim.iteration`),
+    on device."""
     k_max = config.max_actions
     draws = replace(draws, detect_u=jnp.full_like(draws.detect_u, MISS_U))
     state = jax.vmap(lambda d: reset_from_draws(d, world, config, params))(draws)
     tables, state = loop_inputs(tables, state, options)
     iterate = iteration(world, tables, config, params, options, policy)
+    look_b = jax.vmap(
+        lambda st, d: true_detection(
+            world, config, params, st.position, st.pan, st.tilt, d.target_index, d.target_yaw
+        )
+    )
     e = state.actions.shape[0]
     rows = jnp.arange(e)
     nan = jnp.full((e, k_max), jnp.nan, jnp.float32)
+    logs = (jnp.zeros((e, k_max), jnp.float32), nan, nan)
 
     def body(carry):
-        s, times, dists = carry
+        s, logs = carry
         new = iterate(s, draws)
         looked = new.actions > s.actions
         k = jnp.minimum(s.actions, k_max - 1)
-        times = times.at[rows, k].set(jnp.where(looked, new.time_s, times[rows, k]))
-        dists = dists.at[rows, k].set(jnp.where(looked, new.distance_m, dists[rows, k]))
-        return new, times, dists
+        b = jnp.where(looked, look_b(new, draws), 0.0)
+        values = (b, new.time_s, new.distance_m)
+        logs = tuple(
+            log.at[rows, k].set(jnp.where(looked, v, log[rows, k]))
+            for log, v in zip(logs, values, strict=True)
+        )
+        return new, logs
 
-    final, times, dists = jax.lax.while_loop(lambda c: jnp.any(~c[0].done), body, (state, nan, nan))
-    return final, times, dists
+    final, (b, times, dists) = jax.lax.while_loop(
+        lambda c: jnp.any(~c[0].done), body, (state, logs)
+    )
+    return final, b, times, dists
 
 
 def outcome_of_looks(
@@ -146,20 +159,8 @@ def outcome_of_looks(
     )
 
 
-def _look_b(world, config, params, draws, state) -> jax.Array:
-    """f32[K]: the truth's b of each logged look of one episode (0 where none was taken)."""
-    angles = jnp.asarray(config.view_angles())
-    views = jnp.maximum(state.view_log, 0)
-    one = lambda j, pan, tilt: true_detection(  # noqa: E731
-        world, config, params, j, pan, tilt, draws.target_index, draws.target_yaw
-    )
-    b = jax.vmap(one)(jnp.maximum(state.position_log, 0), angles[views, 0], angles[views, 1])
-    return jnp.where(state.view_log >= 0, b, 0.0)
-
-
 def _expected_batch(draws, episodes, world, tables, config, params, options, policy):
-    final, times, dists = miss_search(draws, world, tables, config, params, options, policy)
-    b = jax.vmap(lambda d, s: _look_b(world, config, params, d, s))(draws, final)
+    final, b, times, dists = miss_search(draws, world, tables, config, params, options, policy)
     return jax.vmap(outcome_of_looks)(episodes, b, times, dists, final.actions)
 
 
@@ -204,7 +205,12 @@ def expected_outcomes(
     """The exact outcome distributions of ``num_episodes`` abstract episodes: those of
     :func:`jaxsearch.sim.run_episodes` with the same arguments (the same placements; episode i
     depends only on ``key`` and i), each over all its detection draws.  Fields have a leading
-    axis of length ``num_episodes``; see :class:`ExpectedOutcome`."""
+    axis of length ``num_episodes``; see :class:`ExpectedOutcome`.
+
+    The hard simulator's searches stop at detection; these take every look of the budget (a
+    look that misses the target seldom makes the next one more likely to see it, so the
+    chance of missing it rarely becomes negligible before the budget ends), so they cost up
+    to max_actions / (mean looks) times as much."""
     world = mapped_world(world, config)
     check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
