@@ -26,10 +26,8 @@ import dataclasses
 import datetime
 import json
 import math
-import os
 import platform
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -180,6 +178,7 @@ def plot(rows: dict, fit: dict, rc, path: Path, occ_rows: dict | None = None) ->
 def main(argv: list[str] | None = None) -> int:
     from jaxsearch import calibration as cal
     from jaxsearch.recognizer import RecognizerConfig
+    from jaxsearch.results import atomic_write, write_parquet
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--samples", type=int, default=4096)
@@ -215,11 +214,12 @@ def main(argv: list[str] | None = None) -> int:
         from jaxsearch.rendered import target_template
 
         template = target_template()
-        fd, tmp = tempfile.mkstemp(dir=args.template.parent, suffix=".npy")
-        with os.fdopen(fd, "wb") as fh:
-            np.save(fh, template)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, args.template)
+
+        def save(tmp):
+            with open(tmp, "wb") as fh:
+                np.save(fh, template)
+
+        atomic_write(args.template, save)
         print(f"wrote {args.template}: template {template.shape}")
         return 0
     if args.samples < 16:
@@ -257,19 +257,12 @@ def main(argv: list[str] | None = None) -> int:
             "python": platform.python_version(),
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(record, fh, indent=1)
-    os.replace(tmp, args.out)
+    atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(record, indent=1)))
     if args.rows is not None:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        pq.write_table(pa.table({k: np.asarray(v) for k, v in rows.items()}), args.rows)
+        write_parquet({k: np.asarray(v) for k, v in rows.items()}, args.rows)
         if occ_rows is not None:
             occ_path = args.rows.with_suffix(".occluded.parquet")
-            pq.write_table(pa.table({k: np.asarray(v) for k, v in occ_rows.items()}), occ_path)
+            write_parquet({k: np.asarray(v) for k, v in occ_rows.items()}, occ_path)
     if args.plot is not None:
         plot(rows, fit, rc, args.plot, occ_rows)
     s = record["summary"]

@@ -90,7 +90,7 @@ def check_writable(path: Path, flag: str = "--out") -> None:
         raise ConfigError(f"{flag} {path}: the folder {parent} is not writable")
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -108,7 +108,7 @@ def _atomic_write(path: Path, write) -> None:
 def write_parquet(columns: dict[str, np.ndarray], path: Path) -> None:
     """Write columns to Parquet atomically (temporary file, then rename)."""
     table = pa.table(columns)
-    _atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
 
 def write_csv(columns: dict[str, np.ndarray], path: Path) -> None:
@@ -116,7 +116,7 @@ def write_csv(columns: dict[str, np.ndarray], path: Path) -> None:
     import pyarrow.csv as pacsv
 
     table = pa.table(columns)
-    _atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp))
+    atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp))
 
 
 def write_json(obj: Any, path: Path) -> None:
@@ -127,7 +127,7 @@ def write_json(obj: Any, path: Path) -> None:
             json.dump(obj, f, indent=2, sort_keys=True, default=str)
             f.write("\n")
 
-    _atomic_write(path, w)
+    atomic_write(path, w)
 
 
 CHECKSUM_KEY = b"jaxsearch.sha256"
@@ -152,7 +152,7 @@ def write_chunk(columns: dict[str, np.ndarray], path: Path) -> None:
     table = pa.table(columns)
     digest = columns_digest(_table_columns(table))  # as they read back
     table = table.replace_schema_metadata({CHECKSUM_KEY: digest.encode()})
-    _atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
 
 def read_chunk(path: Path, episodes: np.ndarray) -> dict[str, np.ndarray] | None:

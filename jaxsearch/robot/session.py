@@ -187,7 +187,7 @@ def camera_pose(
     return np.asarray(pos, np.float32), np.asarray(axes, np.float32)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as fh:
         fh.write(data)
@@ -208,7 +208,7 @@ class SessionLog:
             # a folder whose session failed before its first decision is taken again
             (self.folder / "frames").mkdir(parents=True, exist_ok=True)
             (self.folder / "belief").mkdir(exist_ok=True)
-            _atomic_write(self.folder / "session.json", json.dumps(meta, indent=2).encode())
+            atomic_write(self.folder / "session.json", json.dumps(meta, indent=2).encode())
             (self.folder / "decisions.jsonl").touch()
 
     @property
@@ -230,7 +230,7 @@ class SessionLog:
             ok, buf = cv2.imencode(".png", img.astype(np.uint16) if suffix else img)
             if not ok:
                 raise SessionError(f"could not encode frame {step}{suffix}")
-            _atomic_write(self.folder / "frames" / f"{step:04d}{suffix}.png", buf.tobytes())
+            atomic_write(self.folder / "frames" / f"{step:04d}{suffix}.png", buf.tobytes())
         return self.load_frame(step, frame.intrinsics, frame.cam_pos, frame.cam_axes)
 
     def load_frame(self, step: int, intrinsics, cam_pos, cam_axes) -> Frame:
