@@ -21,7 +21,7 @@ from jaxsearch import results
 from jaxsearch.config import ExecOptions, Params, StaticConfig, config_to_dict, params_to_dict
 from jaxsearch.parallel import run_episodes_sharded
 from jaxsearch.policies import GREEDY, Policy
-from jaxsearch.sim import DEFAULT_OPTIONS, mapped_world, run_episodes, run_key
+from jaxsearch.sim import DEFAULT_OPTIONS, expected_outcomes, mapped_world, run_episodes, run_key
 from jaxsearch.world import World
 
 
@@ -74,6 +74,7 @@ def run_monte_carlo(
     devices: int | None = 1,
     options: ExecOptions = DEFAULT_OPTIONS,
     policy: Policy = GREEDY,
+    expected: bool = False,
 ) -> dict[str, np.ndarray]:
     """Run episodes ``first_episode .. first_episode + num_episodes - 1`` and return their
     result columns (episode order).
@@ -82,7 +83,10 @@ def run_monte_carlo(
     rendered-mode episodes instead of abstract ones and adds a ``false_alarm`` column.
     ``devices`` (abstract mode): local devices to split each chunk over
     (:func:`jaxsearch.parallel.run_episodes_sharded`; None = all); results do not depend on it,
-    nor on ``options``.  ``policy`` decides the looks and moves (the search's own, if given)."""
+    nor on ``options``.  ``policy`` decides the looks and moves (the search's own, if given).
+    ``expected`` (abstract mode) adds each episode's exact outcome distribution over its
+    detection draws (:func:`jaxsearch.sim.expected_outcomes`, on one device): the columns
+    :data:`jaxsearch.results.EXPECTED_COLUMNS`."""
     if num_episodes < 1:
         raise ValueError(f"num_episodes = {num_episodes} must be >= 1")
     chunk = max(1, min(int(chunk), int(num_episodes)))
@@ -93,6 +97,11 @@ def run_monte_carlo(
     fingerprint["episodes"] = int(num_episodes)
     if search is not None and devices not in (1, None):
         raise ValueError(f"devices = {devices}: rendered mode runs on one device")
+    if search is not None and expected:
+        raise ValueError("expected = True: abstract mode only (a rendered look's verdict is "
+                         "the recognizer's, not a draw)")  # fmt: skip
+    if expected:
+        fingerprint["expected"] = True
     if search is None:
         world = mapped_world(world, config)  # unknown boundaries: once, not per chunk
     if checkpoint_dir is not None:
@@ -118,6 +127,9 @@ def run_monte_carlo(
                     key, world, config, params, chunk, start, devices, options, policy
                 )
             cols = results.episode_rows(res, world, seed, config.boundaries)
+            if expected:
+                ex = expected_outcomes(key, world, config, params, chunk, start, options, policy)
+                cols.update(results.expected_rows(ex))
             if search is not None:
                 cols["false_alarm"] = search.false_alarms(res)
             cols["attention"] = np.full(len(cols["episode"]), bool(params.attention.enabled))

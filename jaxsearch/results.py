@@ -298,6 +298,62 @@ def summarize(columns: dict[str, np.ndarray]) -> dict[str, Any]:
     return out
 
 
+EXPECTED_COLUMNS = ("p_found", "expected_actions", "expected_time_s", "expected_distance_m")
+"""The columns of :func:`expected_rows` (``jaxsearch run --expected``)."""
+
+
+def expected_rows(outcome) -> dict[str, np.ndarray]:
+    """Columns of a batch of :class:`jaxsearch.sim.expected.ExpectedOutcome`: ``p_found`` (the
+    chance the search finds the target within the budget) and the expected actions, time (s)
+    and distance (m) of the searches that find it (NaN where p_found is 0)."""
+    return {
+        "p_found": np.asarray(outcome.p_found, np.float64),
+        "expected_actions": np.asarray(outcome.actions, np.float64),
+        "expected_time_s": np.asarray(outcome.time_s, np.float64),
+        "expected_distance_m": np.asarray(outcome.distance_m, np.float64),
+    }
+
+
+def ratio_ci95(num: np.ndarray, den: np.ndarray) -> tuple[float, float, float]:
+    """(R, low, high): sum(num) / sum(den) with a 95% interval by the delta method, the
+    episodes independent (nan if n < 2 or sum(den) = 0)."""
+    num, den = np.asarray(num, np.float64), np.asarray(den, np.float64)
+    n = len(num)
+    if n == 0 or den.sum() <= 0:
+        return (math.nan, math.nan, math.nan)
+    r = float(num.sum() / den.sum())
+    if n < 2:
+        return (r, math.nan, math.nan)
+    resid = num - r * den
+    half = 1.96 * float(resid.std(ddof=1)) / (math.sqrt(n) * float(den.mean()))
+    return (r, r - half, r + half)
+
+
+def summarize_expected(columns: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The variance-reduced estimates of a run with :data:`EXPECTED_COLUMNS`: success as the
+    mean of ``p_found``, and the mean actions, time (s) and distance (m) of found searches as
+    ratio estimators sum(p_found * expected) / sum(p_found), each with its 95% interval.  They
+    estimate what :func:`summarize`'s success and overall means estimate, from the same
+    placements, without the spread of the detection draws."""
+    p = np.asarray(columns["p_found"], np.float64)
+    out: dict[str, Any] = {"episodes": int(len(p)), "success": mean_ci95(p)}
+    for metric in ("actions", "time_s", "distance_m"):
+        value = np.nan_to_num(np.asarray(columns[f"expected_{metric}"], np.float64))
+        out[metric] = ratio_ci95(p * value, p)
+    return out
+
+
+def format_expected(summary: dict[str, Any]) -> str:
+    """One line of :func:`summarize_expected`."""
+    s = summary
+    return (
+        "exact expectation over each episode's detection draws (--expected): found "
+        f"{format_ci(s['success'], 100.0)} %; over found searches: actions "
+        f"{format_ci(s['actions'])}, time (min) {format_ci(s['time_s'], 1.0 / 60.0)}, "
+        f"distance (m) {format_ci(s['distance_m'])}"
+    )
+
+
 def format_ci(ci: tuple[float, float, float], scale: float = 1.0) -> str:
     """``mean [lo, hi]`` of a (mean, lo, hi) interval times ``scale``, 2 decimals ("-" for NaN)."""
     m, lo, hi = (v * scale for v in ci)

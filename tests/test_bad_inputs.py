@@ -283,6 +283,7 @@ def test_more_episodes_than_their_rows_fit_are_refused_before_any_work(capsys, t
         (["--d-max", "9"], "--d-max = 9.0: "),
         (["--scene", "random:1:nanxnan"], "width and depth nan x nan m; allowed finite"),
         (["--scene", "nowhere"], "built-in scenes: floor, hall, office, office1, office2"),
+        (["--expected", "--mode", "rendered"], "--expected with --mode rendered: abstract mode"),
     ],
 )
 def test_run_errors_name_the_flag_and_its_unit(args, message, capsys, tmp_path):

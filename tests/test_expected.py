@@ -148,3 +148,42 @@ def test_bad_arguments_are_refused(coarse_room, coarse_config):
     on = Params(attention=AttentionParams(enabled=True))
     with pytest.raises(ConfigError, match="attention.enabled"):
         sim.expected_outcomes(key, coarse_room, coarse_config, on, 2)
+
+
+def test_monte_carlo_rows_carry_the_expectation_and_resume(coarse_room, coarse_config, tmp_path):
+    """``run_monte_carlo(expected=True)`` (``jaxsearch run --expected``): each row carries its
+    episode's p_found and expected actions, time and distance, the same as
+    :func:`sim.expected_outcomes` of the run's key; chunks resume to the same rows, and the
+    checkpoints of a run without the columns are not reused for one with them."""
+    from jaxsearch import results
+    from jaxsearch.montecarlo import run_monte_carlo
+
+    cfg, prm = coarse_config, WEAK_TRUTH
+    folder = tmp_path / "chunks"
+    cols = run_monte_carlo(coarse_room, cfg, prm, 12, 5, chunk=8, progress=False,
+                           checkpoint_dir=folder, expected=True)  # fmt: skip
+    ex = as_np(sim.expected_outcomes(sim.run_key(5), coarse_room, cfg, prm, 12))
+    np.testing.assert_array_equal(cols["p_found"], ex.p_found.astype(np.float64))
+    np.testing.assert_array_equal(cols["expected_time_s"], ex.time_s.astype(np.float64))
+    again = run_monte_carlo(coarse_room, cfg, prm, 12, 5, chunk=8, progress=False,
+                            checkpoint_dir=folder, resume=True, expected=True)  # fmt: skip
+    for name in results.EXPECTED_COLUMNS:
+        np.testing.assert_array_equal(again[name], cols[name])
+    with pytest.raises(ValueError, match="other expected"):
+        run_monte_carlo(coarse_room, cfg, prm, 12, 5, chunk=8, progress=False,
+                        checkpoint_dir=folder, resume=True)  # fmt: skip
+    summary = results.summarize_expected(cols)
+    assert math.isclose(summary["success"][0], float(np.mean(cols["p_found"])), rel_tol=1e-12)
+    assert "exact expectation" in results.format_expected(summary)
+
+
+def test_the_ratio_estimator_by_hand():
+    """sum(num) / sum(den) with its delta-method interval, on three hand-made episodes: R =
+    6 / 4; residuals num - R den = (-0.5, 0.5, 0), sd 0.5; half width 1.96 * 0.5 /
+    (sqrt(3) * 4 / 3)."""
+    from jaxsearch.results import ratio_ci95
+
+    r, lo, hi = ratio_ci95(np.array([1.0, 2.0, 3.0]), np.array([1.0, 1.0, 2.0]))
+    half = 1.96 * 0.5 / (math.sqrt(3) * 4 / 3)
+    assert math.isclose(r, 1.5) and math.isclose(hi - r, half) and math.isclose(r - lo, half)
+    assert all(math.isnan(v) for v in ratio_ci95(np.array([1.0]), np.array([0.0])))

@@ -110,6 +110,13 @@ def _add_run(sub) -> None:
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
+        "--expected",
+        action="store_true",
+        help="abstract mode: add each episode's exact chance of finding the target within the "
+        "budget and its expected actions, time and distance given found (over all its "
+        "detection draws; a second search per episode, to the budget)",
+    )
+    run.add_argument(
         "--mode",
         choices=("abstract", "rendered"),
         default="abstract",

@@ -109,6 +109,11 @@ def cmd_run(a: argparse.Namespace) -> int:
     if out.suffix not in (".parquet", ".csv"):
         raise ConfigError(f"--out {out}: use a .parquet or .csv file name")
     check_seed(a.seed)  # the seed's range, before any work
+    if a.expected and a.mode != "abstract":
+        raise ConfigError(
+            f"--expected with --mode {a.mode}: abstract mode only (a rendered look's verdict "
+            "is the recognizer's, not a draw from b)"
+        )
     row_bytes = 8 * (2 * a.max_actions + 24)  # one result row, its logs included
     if a.episodes * row_bytes > physical_memory_bytes() // 2:
         raise ConfigError(
@@ -158,6 +163,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         devices=1 if run.search is not None else a.devices,
         options=run.options,
         policy=run.policy,
+        expected=a.expected,
     )
     wall = time.perf_counter() - t0
     process = {"id": rank, "count": procs, "first_episode": first, "episodes": count}
@@ -172,6 +178,8 @@ def _write_outputs(a, run: RunSetup, cols, out: Path, process: dict, wall: float
     summary = results.summarize(cols)
     if "false_alarm" in cols:
         summary["false_alarms"] = int(sum(bool(x) for x in cols["false_alarm"]))
+    if "p_found" in cols:
+        summary["expected"] = results.summarize_expected(cols)
     if run.config.boundaries == "unknown":
         summary["unknown_boundaries"] = {
             "primary_scan_looks": float(np.mean(cols["primary_scan_looks"])),
@@ -195,6 +203,8 @@ def _write_outputs(a, run: RunSetup, cols, out: Path, process: dict, wall: float
     results.write_json(meta, out.with_suffix(".json"))
     title = f"{run.world.name} ({a.mode}): {a.episodes} episodes, seed {a.seed}"
     print(results.format_summary(summary, title=title))
+    if "expected" in summary:
+        print(results.format_expected(summary["expected"]))
     if "false_alarms" in summary:
         print(f"false alarms (found, but the match was not the target): {summary['false_alarms']}")
     if "unknown_boundaries" in summary:
