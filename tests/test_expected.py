@@ -187,3 +187,27 @@ def test_the_ratio_estimator_by_hand():
     half = 1.96 * 0.5 / (math.sqrt(3) * 4 / 3)
     assert math.isclose(r, 1.5) and math.isclose(hi - r, half) and math.isclose(r - lo, half)
     assert all(math.isnan(v) for v in ratio_ci95(np.array([1.0]), np.array([0.0])))
+
+
+def test_the_variance_experiment_measures_both_estimators(tmp_path):
+    """experiments/expected_variance.py at a tiny size: both estimators of every quantity,
+    their half-widths and spreads over the runs, the ratios and the compute ratio, in JSON."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "experiments" / "expected_variance.py"
+    spec = importlib.util.spec_from_file_location("expected_variance", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "v.json"
+    args = ["--runs", "3", "--episodes", "16", "--max-actions", "12", "--json", str(out)]
+    assert script.main(args) == 0
+    record = json.loads(out.read_text())
+    assert record["runs"] == 3 and record["compute_ratio_expected_to_hard"] > 0
+    for q in ("success", "actions", "time_s"):
+        row = record["quantities"][q]
+        assert row["hard"]["half_width"] > 0 and row["expected"]["half_width"] > 0
+        assert math.isclose(
+            row["half_width_ratio"], row["expected"]["half_width"] / row["hard"]["half_width"]
+        )
