@@ -483,3 +483,57 @@ def test_the_occlusion_report_is_the_model_of_the_probes_and_zero_where_the_cent
     assert sum(r["n"] for r in shipped["by_visible_fraction"]) == record["occluded_samples"]
     hidden = shipped["by_visible_fraction"][0]
     assert hidden["rate"] == 0 and hidden["predicted"] == 0  # wholly hidden: never found
+
+
+def _variants_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "experiments" / "calibration_variants.py"
+    spec = importlib.util.spec_from_file_location("calibration_variants", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return script
+
+
+def test_calibration_variants_neutralize_the_shipped_terms_and_recover_a_signed_limit(
+    fresh_seed, tmp_path
+):
+    """experiments/calibration_variants.py: with the variant's own values set to the shipped
+    shape (equal facing limits; a near gate of width -> 0), each variant is the shipped model
+    on random conditions; fitted to Bernoulli draws of a model whose facing limit is 40 deg on
+    one side and 50 on the other, ``signed_facing`` recovers both within 2 deg; its command
+    writes every variant's report."""
+    script = _variants_script()
+    rng = np.random.default_rng(fresh_seed)
+    n = 20000
+    rows = {
+        **_in_range_conditions(rng, n, max_facing_rad=1.2),
+        "probe_fraction": np.ones(n),
+        "centre_clear": np.ones(n, bool),
+    }
+    fit = {k: v for k, v in cal.load_profile()["fit"].items() if k not in ("nll", "nll_start")}
+    cols = cal.model_columns(rows)
+    shipped = np.asarray(cal.detection_model(fit, cols, 0.5, 3.0))
+    same = {**fit, "facing_limit_neg_rad": fit["facing_limit_rad"], "gate_width_m": 1e-9}
+    for variant in [("signed_facing",), ("soft_gate",)]:
+        got = np.asarray(script.variant_model(same, cols, variant, 0.5, 3.0))
+        np.testing.assert_allclose(got, shipped, atol=1e-5)
+    truth = {**same, "facing_limit_rad": math.radians(50), "facing_limit_neg_rad": math.radians(40)}
+    p = np.asarray(script.variant_model(truth, cols, ("signed_facing",), 0.5, 3.0))
+    rows["detected"] = rng.random(n) < p
+    values, _ = script.fit_variant(rows, fit, ("signed_facing",), 0.5, 3.0, steps=1500)
+    assert abs(math.degrees(values["facing_limit_rad"]) - 50) < 2, values
+    assert abs(math.degrees(values["facing_limit_neg_rad"]) - 40) < 2, values
+    from jaxsearch.results import write_parquet
+
+    write_parquet({k: np.asarray(v) for k, v in rows.items()}, tmp_path / "rows.parquet")
+    out = tmp_path / "v.json"
+    assert script.main(["--rows", str(tmp_path / "rows.parquet"), "--steps", "20",
+                        "--json", str(out)]) == 0  # fmt: skip
+    import json
+
+    record = json.loads(out.read_text())
+    assert len(record["variants"]) == 5 and record["frames"] == n
+    for v in record["variants"].values():
+        assert v["bins"] and {"observed", "predicted", "z"} <= set(v["bins"][0])
