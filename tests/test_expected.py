@@ -2,6 +2,7 @@
 hard simulator's outcomes over many detection draws of the same placements, and their
 invariants."""
 
+import dataclasses
 import math
 
 import jax
@@ -17,6 +18,7 @@ from jaxsearch.config import (
     Params,
     StaticConfig,
 )
+from jaxsearch.params import canonical_params
 from jaxsearch.policies import GREEDY
 from jaxsearch.reference import ReferenceSearch, expected_outcome
 from jaxsearch.reference.boundaries import ReferenceUnknownSearch
@@ -211,3 +213,31 @@ def test_the_variance_experiment_measures_both_estimators(tmp_path):
         assert math.isclose(
             row["half_width_ratio"], row["expected"]["half_width"] / row["hard"]["half_width"]
         )
+
+
+def test_the_curve_is_differentiable_in_the_truths_parameters(
+    coarse_room, coarse_config, fresh_seed
+):
+    """d mean(p_found) / d (truth's b_max, sigma_d_m, alpha_plateau_rad), the looks held
+    (they are the model's, not the truth's), equals central finite differences of the same
+    function within 2%, and is finite."""
+    cfg = coarse_config
+    key = jax.random.PRNGKey(fresh_seed)
+    base = WEAK_TRUTH
+    tables = sim.view_tables(coarse_room, cfg, base)
+    episodes = jnp.arange(8, dtype=jnp.int32)
+
+    def mean_found(x):
+        truth = dataclasses.replace(base.truth, b_max=x[0], sigma_d_m=x[1], alpha_plateau_rad=x[2])
+        prm = canonical_params(base.replace(truth=truth))
+        ex = sim.expected_with_tables(key, coarse_room, tables, prm, episodes, cfg)
+        return jnp.mean(ex.p_found)
+
+    x = jnp.asarray([0.45, 1.0, 0.35], jnp.float32)
+    grad = np.asarray(jax.grad(mean_found)(x))
+    assert np.isfinite(grad).all() and np.abs(grad).max() > 0
+    h = np.array([1e-3, 1e-2, 1e-2], np.float32)
+    for i in range(3):
+        step = jnp.zeros(3).at[i].set(h[i])
+        fd = (float(mean_found(x + step)) - float(mean_found(x - step))) / (2 * h[i])
+        assert math.isclose(grad[i], fd, rel_tol=0.02, abs_tol=1e-4), (i, grad[i], fd)

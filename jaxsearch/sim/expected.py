@@ -13,8 +13,10 @@ and the expected looks, time and distance of the searches that find the target w
 budget follow from the times and distances at which each look ends.  The hard simulator
 (:func:`jaxsearch.sim.run_episodes`) draws one of these outcomes per episode; this gives their
 distribution.  Abstract mode only: there b is a probability; in rendered mode the recognizer's
-verdict on a frame is deterministic.  Everything is traced (no host round trip), so the curve is
-as differentiable in the truth's parameters as b is, given the looks.
+verdict on a frame is deterministic.  Everything is traced (no host round trip); the curve is
+differentiable in the truth's parameters (``Params.truth``, through b), the looks and their
+costs held fixed: the decisions come from a ``lax.while_loop``, which reverse mode does not
+enter (gradients through the decisions are a relaxed policy's, not this module's).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ __all__ = [
     "ExpectedOutcome",
     "expected_outcomes",
     "expected_with_tables",
+    "look_detection",
     "miss_search",
     "outcome_of_looks",
 ]
@@ -88,44 +91,45 @@ def miss_search(
     params: Params,
     options: ExecOptions,
     policy: Policy,
-) -> tuple[EpisodeState, jax.Array, jax.Array, jax.Array]:
+) -> tuple[EpisodeState, jax.Array, jax.Array]:
     """The searches of a batch (``draws`` with a leading axis E) in which every look misses:
-    (final state, b, time_s, distance_m), each f32[E, K]: the truth's detection probability of
-    look k and the time (s) and distance (m) at its end (b 0 and the others NaN past the last
-    look).  The same loop as :func:`jaxsearch.sim.run_batch` (:func:`jaxsearch.sim.iteration`),
-    on device."""
+    (final state, time_s, distance_m), the last two f32[E, K]: the time (s) and distance (m)
+    at the end of each look k (NaN past the last; the looks are the state's ``view_log`` and
+    ``position_log``).  The same loop as :func:`jaxsearch.sim.run_batch`
+    (:func:`jaxsearch.sim.iteration`), on device."""
     k_max = config.max_actions
     draws = replace(draws, detect_u=jnp.full_like(draws.detect_u, MISS_U))
     state = jax.vmap(lambda d: reset_from_draws(d, world, config, params))(draws)
     tables, state = loop_inputs(tables, state, options)
     iterate = iteration(world, tables, config, params, options, policy)
-    look_b = jax.vmap(
-        lambda st, d: true_detection(
-            world, config, params, st.position, st.pan, st.tilt, d.target_index, d.target_yaw
-        )
-    )
     e = state.actions.shape[0]
     rows = jnp.arange(e)
     nan = jnp.full((e, k_max), jnp.nan, jnp.float32)
-    logs = (jnp.zeros((e, k_max), jnp.float32), nan, nan)
 
     def body(carry):
-        s, logs = carry
+        s, times, dists = carry
         new = iterate(s, draws)
         looked = new.actions > s.actions
         k = jnp.minimum(s.actions, k_max - 1)
-        b = jnp.where(looked, look_b(new, draws), 0.0)
-        values = (b, new.time_s, new.distance_m)
-        logs = tuple(
-            log.at[rows, k].set(jnp.where(looked, v, log[rows, k]))
-            for log, v in zip(logs, values, strict=True)
-        )
-        return new, logs
+        times = times.at[rows, k].set(jnp.where(looked, new.time_s, times[rows, k]))
+        dists = dists.at[rows, k].set(jnp.where(looked, new.distance_m, dists[rows, k]))
+        return new, times, dists
 
-    final, (b, times, dists) = jax.lax.while_loop(
-        lambda c: jnp.any(~c[0].done), body, (state, logs)
+    return jax.lax.while_loop(lambda c: jnp.any(~c[0].done), body, (state, nan, nan))
+
+
+def look_detection(
+    world: World, config: StaticConfig, params: Params, draws: Draws, state: EpisodeState
+) -> jax.Array:
+    """f32[K]: the truth's detection probability (``params.truth``) of each look one episode
+    logged (``state.view_log``, ``state.position_log``), 0 where none was taken."""
+    angles = jnp.asarray(config.view_angles())
+    views = jnp.maximum(state.view_log, 0)
+    one = lambda j, pan, tilt: true_detection(  # noqa: E731
+        world, config, params, j, pan, tilt, draws.target_index, draws.target_yaw
     )
-    return final, b, times, dists
+    b = jax.vmap(one)(jnp.maximum(state.position_log, 0), angles[views, 0], angles[views, 1])
+    return jnp.where(state.view_log >= 0, b, 0.0)
 
 
 def outcome_of_looks(
@@ -160,7 +164,11 @@ def outcome_of_looks(
 
 
 def _expected_batch(draws, episodes, world, tables, config, params, options, policy):
-    final, b, times, dists = miss_search(draws, world, tables, config, params, options, policy)
+    """The loop decides with its parameters held (no gradient flows through a while_loop);
+    the looks' b is a differentiable function of the truth's."""
+    held = jax.lax.stop_gradient(params)
+    final, times, dists = miss_search(draws, world, tables, config, held, options, policy)
+    b = jax.vmap(lambda d, s: look_detection(world, config, params, d, s))(draws, final)
     return jax.vmap(outcome_of_looks)(episodes, b, times, dists, final.actions)
 
 
