@@ -26,6 +26,7 @@ from jaxsearch import paired, results
 from jaxsearch.calibration import rendered_params
 from jaxsearch.config import (
     ExecOptions,
+    Params,
     StaticConfig,
     config_to_dict,
     options_to_dict,
@@ -42,7 +43,7 @@ from jaxsearch.table1 import (
     paired_chunks,
 )
 
-__all__ = ["PAPER_TABLE2", "format_table2", "run_table2", "summarize_table2"]
+__all__ = ["PAPER_TABLE2", "conditions", "format_table2", "run_table2", "summarize_table2"]
 
 PAPER_TABLE2 = {
     "known": {"actions": 8.5, "time_s": 417.44, "distance_m": 3.07},
@@ -57,6 +58,22 @@ METRICS = (
 )
 BY = "unknown"  # the bool condition column the paired analysis splits on (derived, not stored)
 NAMES = ("known boundaries", "unknown boundaries")
+
+
+def conditions(
+    max_actions: int = 60,
+    kappa: float = 20.0,
+    theta_move: float = 0.05,
+    primary_scan_looks: int = 12,
+    viewing_radius_m: float = 5.0,
+) -> tuple[StaticConfig, StaticConfig, Params]:
+    """(known-boundary config, unknown-boundary config, params) of the experiment: Table I's
+    attentive search (calibrated profile, study placement, ``kappa``, ``theta_move``), the
+    unknown condition with its primary scan and viewing radius."""
+    known = StaticConfig(max_actions=max_actions, placement="study")
+    unknown = known.replace(boundaries="unknown", primary_scan_looks=primary_scan_looks)
+    base = rendered_params().replace(theta_move=theta_move, viewing_radius_m=viewing_radius_m)
+    return known, unknown, condition_params(base, True, kappa)
 
 
 def run_table2(
@@ -83,11 +100,10 @@ def run_table2(
     scenes = check_study(out_dir, episodes, scenes, seed, chunk)
     out = Path(out_dir)
     chunk = min(chunk, episodes)
-    known = StaticConfig(max_actions=max_actions, placement="study")
-    unknown = known.replace(boundaries="unknown", primary_scan_looks=primary_scan_looks)
+    known, unknown, params = conditions(
+        max_actions, kappa, theta_move, primary_scan_looks, viewing_radius_m
+    )
     options = ExecOptions(slots=chunk)
-    base = rendered_params().replace(theta_move=theta_move, viewing_radius_m=viewing_radius_m)
-    params = condition_params(base, True, kappa)
     fingerprint = {
         "experiment": "table2",
         "version": results.package_version(),

@@ -101,7 +101,7 @@ MODULE_SECONDS = {
     "test_robot_session.py": 130,
     "test_recognizer.py": 126,
     "test_parallel.py": 122,
-    "test_table2.py": 86,
+    "test_table2.py": 110,
     "test_cli.py": 78,
     "test_expected.py": 70,
     "test_tile_kernel.py": 76,

@@ -124,3 +124,45 @@ def test_the_notebooks_table2_section_and_figure3_run_on_a_fresh_folder(run):
     assert any("(paper 19)" in t for t in shown)
     pngs = [o for o in outputs if "image/png" in o.get("data", {})]
     assert len(pngs) == 3  # the two plots and Figure 3
+
+
+def _knobs_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "experiments" / "table2_knobs.py"
+    spec = importlib.util.spec_from_file_location("table2_knobs", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return script
+
+
+def test_a_knob_searches_the_baselines_placements_and_pairs_with_them(run, tmp_path, capsys):
+    """experiments/table2_knobs.py against a table2 run: the knob's searches are its unknown
+    condition's placements (same start and target), the report pairs each with the baseline's
+    unknown row, its paired difference is the rows' own, and placements that differ are
+    refused."""
+    script = _knobs_script()
+    out = tmp_path / "knobs"
+    args = ["--baseline", str(run), "--out", str(out), "--episodes", "2", "--chunk", "1",
+            "--scenes", "office1", "--max-actions", "6", "--primary-scan", "3",
+            "--knobs", "radius3", "--quiet"]  # fmt: skip
+    assert script.main(args) == 0
+    assert "viewing radius 3 m" in capsys.readouterr().out
+    record = json.loads((out / "knobs.json").read_text())["knobs"]["radius3"]
+    assert record["placements"] == 2 and (out / "knobs.md").exists()
+    base = results.read_table(run / "episodes.parquet")
+    parts = [results.read_table(f) for f in sorted((out / "radius3").glob("*.parquet"))]
+    knob = results.concat_columns(parts)
+    unknown = base["boundaries"] == "unknown"
+    order = np.argsort(base["placement"][unknown])
+    for name in ("start_position", "target_x_m", "target_yaw_rad"):
+        np.testing.assert_array_equal(knob[name], base[name][unknown][order])
+    both = knob["found"].astype(bool) & base["found"][unknown][order].astype(bool)
+    diff = knob["actions"][both] - base["actions"][unknown][order][both]
+    assert record["found_in_both"] == int(both.sum())
+    if both.any():
+        assert np.isclose(record["actions_minus_baseline"][0], diff.mean())
+    moved = {**knob, "target_x_m": knob["target_x_m"] + 1.0}
+    with pytest.raises(SystemExit, match="target_x_m"):
+        script.compare(moved, base)
