@@ -46,7 +46,8 @@ def _check_against_reference(ex, ref, draws, n):
         out = want["outcome"]
         np.testing.assert_allclose(ex.look_time_s[i][:looks], out.look_time_s, rtol=1e-5)
         np.testing.assert_allclose(ex.look_distance_m[i][:looks], out.look_distance_m, atol=1e-4)
-        for name in ("actions", "time_s", "distance_m"):
+        names = ("actions", "time_s", "distance_m", "all_actions", "all_time_s", "all_distance_m")
+        for name in names:
             got, exp = float(getattr(ex, name)[i]), want[name]
             if math.isnan(exp):
                 assert math.isnan(got), (i, name)
@@ -78,9 +79,10 @@ def test_the_curve_with_unknown_boundaries_equals_the_references(fresh_seed):
 def test_the_hard_simulator_draws_from_the_curve(coarse_room, coarse_config, fresh_seed):
     """Six placements, each searched 400 times by the hard simulator with fresh detection
     draws: each search that finds the target at look k ends at the curve's time and distance
-    of look k; those that do not find it take every look of the all-miss search; the empirical
-    P(found within look k) and the mean looks of the found searches agree with the curve
-    within 5 standard errors (binomial, and the curve's own spread of looks)."""
+    of look k; those that do not find it take every look of the all-miss search and end at its
+    time; the empirical P(found within look k), the mean looks of the found searches and the
+    mean time of all searches agree with the curve within 5 standard errors (binomial, and the
+    curve's own spread)."""
     cfg, prm, reps = coarse_config, WEAK_TRUTH, 400
     key = jax.random.PRNGKey(fresh_seed)
     placements = sim.draw_episodes(key, coarse_room, cfg, prm, 6)
@@ -102,6 +104,13 @@ def test_the_hard_simulator_draws_from_the_curve(coarse_room, coarse_config, fre
             final.distance_m[rows][found], ex.look_distance_m[i][at], atol=1e-4
         )
         assert (looks[~found] == ex.looks[i]).all()
+        end = ex.look_time_s[i][ex.looks[i] - 1]
+        np.testing.assert_allclose(final.time_s[rows][~found], end, rtol=1e-5)
+        p_at = np.diff(np.concatenate([[0.0], ex.found_by[i]]))
+        t = np.nan_to_num(ex.look_time_s[i])
+        second = (p_at * t**2).sum() + (1 - ex.p_found[i]) * end**2
+        se_all = math.sqrt(max(second - ex.all_time_s[i] ** 2, 0.0) / reps)
+        assert abs(final.time_s[rows].mean() - ex.all_time_s[i]) <= 5 * se_all + 1e-3, i
         curve = ex.found_by[i]
         emp = np.array([(found & (looks <= k + 1)).mean() for k in range(cfg.max_actions)])
         se = np.sqrt(curve * (1 - curve) / reps)

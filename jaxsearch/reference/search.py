@@ -387,6 +387,10 @@ def expected_outcome(search: ReferenceSearch, start_position, target_index, targ
             return math.nan
         return sum(a * v for a, v in zip(at, values, strict=False)) / p_found
 
+    def over_all(values):  # a search that misses ends with its last look
+        found = sum(a * v for a, v in zip(at, values, strict=False))
+        return found + (1.0 - p_found) * (values[-1] if len(values) else 0.0)
+
     return {
         "look_b": b,
         "found_by": np.array(found_by),
@@ -394,5 +398,8 @@ def expected_outcome(search: ReferenceSearch, start_position, target_index, targ
         "actions": given_found(range(1, len(b) + 1)),
         "time_s": given_found(out.look_time_s),
         "distance_m": given_found(out.look_distance_m),
+        "all_actions": over_all(list(range(1, len(b) + 1))),
+        "all_time_s": over_all(out.look_time_s),
+        "all_distance_m": over_all(out.look_distance_m),
         "outcome": out,
     }

@@ -68,6 +68,9 @@ class ExpectedOutcome:
         actions, time_s, distance_m: f32[] the expected looks, time (s) and distance (m) of the
             search given that it finds the target within the budget (NaN where p_found = 0),
             the quantities the hard simulator's tables average over found searches.
+        all_actions, all_time_s, all_distance_m: f32[] the same expected over every outcome,
+            a search that does not find the target counted at the end of its last look (the
+            mean cost of a search within the budget, found or not).
         looks: i32[] the looks of the all-miss search (the budget, unless it ended early).
     """
 
@@ -80,6 +83,9 @@ class ExpectedOutcome:
     actions: jax.Array
     time_s: jax.Array
     distance_m: jax.Array
+    all_actions: jax.Array
+    all_time_s: jax.Array
+    all_distance_m: jax.Array
     looks: jax.Array
 
 
@@ -145,9 +151,16 @@ def outcome_of_looks(
     ks = jnp.arange(1, b.shape[0] + 1, dtype=jnp.float32)
     safe = jnp.where(p_found > 0, p_found, 1.0)
 
+    def found_sum(values):
+        return jnp.sum(at * jnp.where(at > 0, values, 0.0))  # no NaN past the last look
+
     def given_found(values):
-        total = jnp.sum(at * jnp.where(at > 0, values, 0.0))  # no NaN past the last look
-        return jnp.where(p_found > 0, total / safe, jnp.nan)
+        return jnp.where(p_found > 0, found_sum(values) / safe, jnp.nan)
+
+    last = jnp.maximum(looks - 1, 0)
+
+    def over_all(values, at_end):
+        return found_sum(values) + (1.0 - p_found) * jnp.where(looks > 0, at_end, 0.0)
 
     return ExpectedOutcome(
         episode=episode,
@@ -159,6 +172,9 @@ def outcome_of_looks(
         actions=given_found(ks),
         time_s=given_found(times),
         distance_m=given_found(dists),
+        all_actions=over_all(ks, looks.astype(jnp.float32)),
+        all_time_s=over_all(times, times[last]),
+        all_distance_m=over_all(dists, dists[last]),
         looks=looks,
     )
 
