@@ -14,6 +14,7 @@ from jaxsearch.reference.attention import (
     saliency_update_bounded,
     voxel_saliency,
 )
+from jaxsearch.reference.expected import expected_outcome
 from jaxsearch.reference.placement import study_pick, study_sites
 from jaxsearch.reference.recognizer import recognize
 from jaxsearch.reference.search import (
@@ -22,7 +23,6 @@ from jaxsearch.reference.search import (
     camera_axes,
     detection,
     dijkstra,
-    expected_outcome,
     faces,
     first_best,
     line_of_sight,
