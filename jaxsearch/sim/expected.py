@@ -33,7 +33,13 @@ from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.sim.draws import draw_ids
 from jaxsearch.sim.loop import iteration
 from jaxsearch.sim.placement import StudySites
-from jaxsearch.sim.run import check_abstract_run, mapped_world, target_sites, view_tables
+from jaxsearch.sim.run import (
+    check_abstract_run,
+    map_in_chunks,
+    mapped_world,
+    target_sites,
+    view_tables,
+)
 from jaxsearch.sim.scoring import loop_inputs
 from jaxsearch.sim.step import reset_from_draws
 from jaxsearch.sim.truth import true_detection
@@ -203,17 +209,12 @@ def expected_with_tables(
     """The expected outcomes of the episodes numbered ``episodes`` (i32[N]) of the run with
     base key ``key`` (the same draws as :func:`jaxsearch.sim.run_with_tables`), given the view
     tables, ``options.slots`` episodes at a time."""
-    num = episodes.shape[0]
-    chunk = min(options.slots, num)
-    num_chunks = -(-num // chunk)
-    padded = jnp.concatenate([episodes, jnp.zeros((num_chunks * chunk - num,), jnp.int32)])
 
     def one_chunk(ids):
         draws = draw_ids(key, world, config, params, ids, candidates)
         return _expected_batch(draws, ids, world, tables, config, params, options, policy)
 
-    out = jax.lax.map(one_chunk, padded.reshape(num_chunks, chunk))
-    return jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], out)
+    return map_in_chunks(one_chunk, episodes, options.slots)
 
 
 def expected_outcomes(

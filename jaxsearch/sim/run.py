@@ -39,12 +39,25 @@ __all__ = [
     "run_episode",
     "run_episodes",
     "run_traced",
+    "map_in_chunks",
     "mapped_world",
     "run_with_tables",
     "table_layout",
     "target_sites",
     "view_tables",
 ]
+
+
+def map_in_chunks(fn, episodes: jax.Array, chunk: int):
+    """``fn(ids)`` (a pytree with leading axis len(ids)) over ``episodes`` (i32[N]) in
+    ``lax.map`` chunks of at most ``chunk`` (static), concatenated: leading axis N (the last
+    chunk is padded with episode 0 and the padding dropped)."""
+    num = episodes.shape[0]
+    chunk = min(chunk, num)
+    num_chunks = -(-num // chunk)
+    padded = jnp.concatenate([episodes, jnp.zeros((num_chunks * chunk - num,), jnp.int32)])
+    out = jax.lax.map(fn, padded.reshape(num_chunks, chunk))
+    return jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], out)
 
 
 @functools.partial(jax.jit, static_argnames=("config", "options", "policy", "observe"))
@@ -65,15 +78,9 @@ def run_with_tables(
     ``candidates`` (i32[K] admissible indices) restricts where targets are drawn (for "study"
     placement: the scene's :class:`~jaxsearch.sim.placement.StudySites`); ``observe`` is the
     observer (None: the abstract truth)."""
-    num = episodes.shape[0]
-    chunk = min(options.slots, num)
-    num_chunks = -(-num // chunk)
-    padded = jnp.concatenate([episodes, jnp.zeros((num_chunks * chunk - num,), jnp.int32)])
-    drawn = jax.lax.map(  # in chunks: a placement's draw has temporaries of its own
-        lambda ids: draw_ids(key, world, config, params, ids, candidates),
-        padded.reshape(num_chunks, chunk),
+    draws = map_in_chunks(  # in chunks: a placement's draw has temporaries of its own
+        lambda ids: draw_ids(key, world, config, params, ids, candidates), episodes, options.slots
     )
-    draws = jax.tree.map(lambda x: x.reshape((num_chunks * chunk,) + x.shape[2:])[:num], drawn)
     final = run_stream(draws, world, tables, config, params, options, policy, observe)
     return jax.vmap(result_of)(episodes, draws, final)
 
