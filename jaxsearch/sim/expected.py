@@ -28,18 +28,12 @@ import jax.numpy as jnp
 
 from jaxsearch import planner
 from jaxsearch.config import DEFAULT_OPTIONS, ExecOptions, Params, StaticConfig
-from jaxsearch.params import canonical_params, pytree_dataclass
+from jaxsearch.params import pytree_dataclass
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.sim.draws import draw_ids
 from jaxsearch.sim.loop import iteration
 from jaxsearch.sim.placement import StudySites
-from jaxsearch.sim.run import (
-    check_abstract_run,
-    map_in_chunks,
-    mapped_world,
-    target_sites,
-    view_tables,
-)
+from jaxsearch.sim.run import abstract_inputs, map_in_chunks
 from jaxsearch.sim.scoring import loop_inputs
 from jaxsearch.sim.step import reset_from_draws
 from jaxsearch.sim.truth import true_detection
@@ -236,12 +230,8 @@ def expected_outcomes(
     look that misses the target seldom makes the next one more likely to see it, so the
     chance of missing it rarely becomes negligible before the budget ends), so they cost up
     to max_actions / (mean looks) times as much."""
-    world = mapped_world(world, config)
-    check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
-    episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
-    params = canonical_params(params)
-    tables = view_tables(world, config, params, options)
-    sites = target_sites(world, config)
+    inputs = abstract_inputs(world, config, params, num_episodes, first_episode, options, policy)
+    world, params, episodes, tables, sites = inputs
     return expected_with_tables(
         key, world, tables, params, episodes, config, options, policy, sites
     )

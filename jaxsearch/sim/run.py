@@ -31,6 +31,7 @@ from jaxsearch.world import World
 
 __all__ = [
     "DEFAULT_OPTIONS",
+    "abstract_inputs",
     "check_abstract_run",
     "check_episodes",
     "check_policy",
@@ -318,13 +319,21 @@ def run_episodes(
 
     Returns an :class:`EpisodeResult` whose fields have a leading axis of length ``num_episodes``.
     """
+    inputs = abstract_inputs(world, config, params, num_episodes, first_episode, options, policy)
+    world, params, episodes, tables, sites = inputs
+    return run_with_tables(key, world, tables, params, episodes, config, options, policy, sites)
+
+
+def abstract_inputs(world, config, params, num_episodes, first_episode, options, policy):
+    """(world, params, episodes, tables, sites): an abstract run's arguments checked and made
+    ready for a jitted entry point (the world with map tables when needed, canonical params,
+    the episode numbers i32[N], the view tables, where targets are drawn)."""
     world = mapped_world(world, config)
     check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)
     tables = view_tables(world, config, params, options)
-    sites = target_sites(world, config)
-    return run_with_tables(key, world, tables, params, episodes, config, options, policy, sites)
+    return world, params, episodes, tables, target_sites(world, config)
 
 
 def target_sites(world: World, config: StaticConfig) -> StudySites | None:
