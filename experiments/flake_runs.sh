@@ -3,6 +3,7 @@
 #   bash experiments/flake_runs.sh [N=20] [LOG_DIR=flake-logs] [extra pytest args, e.g. -m "not slow"]
 # One line per repetition (its pytest summary); a failing repetition keeps its log, whose
 # report names each failed test's seed and the command that replays it (tests/conftest.py).
+# FLAKE_WORKERS (default 2) sets pytest-xdist's worker count.
 set -u
 n=${1:-20}
 logs=${2:-flake-logs}
@@ -13,11 +14,11 @@ export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$(realpath "$logs"
 failed=0
 for i in $(seq 1 "$n"); do
   log="$logs/run-$i.log"
-  python -m pytest -q -n 2 --dist loadscope --fresh-seeds-only -p no:cacheprovider "$@" \
+  python -m pytest -q -n "${FLAKE_WORKERS:-2}" --dist loadscope --fresh-seeds-only -p no:cacheprovider "$@" \
     tests >"$log" 2>&1
   rc=$?
   echo "repetition $i: exit $rc: $(tail -n 1 "$log")"
   if [ "$rc" -ne 0 ]; then failed=$((failed + 1)); grep -h "replay:" "$log"; else rm "$log"; fi
 done
-echo "$failed of $n repetitions failed"
+echo "$failed of $n repetitions failed at $(git rev-parse --short HEAD 2>/dev/null || cat COMMIT 2>/dev/null)"
 [ "$failed" -eq 0 ]
