@@ -24,9 +24,11 @@ __all__ = [
     "DetectionProfile",
     "Params",
     "canonical_params",
+    "field_names",
     "params_from_dict",
     "params_to_dict",
     "pytree_dataclass",
+    "with_fields",
 ]
 
 
@@ -236,3 +238,36 @@ def canonical_params(params: Params) -> Params:
         return jnp.asarray(x, jnp.float32)
 
     return jax.tree.map(conv, params)
+
+
+def field_names(params: Params) -> list[str]:
+    """The dotted names of every field of ``params`` ("theta_move", "model.b_max", ...)."""
+    names = []
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if dataclasses.is_dataclass(value):
+            names += [f"{f.name}.{sub}" for sub in field_names(value)]
+        else:
+            names.append(f.name)
+    return names
+
+
+def with_fields(params: Params, values: dict[str, Any]) -> Params:
+    """A copy of ``params`` with the dotted fields of ``values`` replaced ({"theta_move": x,
+    "model.b_max": y}); values may be traced (to differentiate with respect to some fields).
+    ConfigError for a name that is not a field, listing the names."""
+    names = field_names(params)
+    unknown = sorted(set(values) - set(names))
+    if unknown:
+        raise ConfigError(f"Params field(s) {unknown} unknown; allowed {', '.join(names)}")
+    nested: dict[str, dict[str, Any]] = {}
+    top: dict[str, Any] = {}
+    for name, value in values.items():
+        head, _, rest = name.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            top[name] = value
+    for head, sub in nested.items():
+        top[head] = dataclasses.replace(getattr(params, head), **sub)
+    return dataclasses.replace(params, **top)

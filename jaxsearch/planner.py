@@ -240,6 +240,44 @@ def score_episodes(
     return _split(tables, untile(out, tile_rows, num_e))
 
 
+def mix_views(
+    tables: ViewTables,
+    position: jax.Array,
+    weights: jax.Array,
+    active: jax.Array,
+    options: ExecOptions = DEFAULT_OPTIONS,
+) -> jax.Array:
+    """sum_v weights[e, v] b_v(position[e]) for each episode of a batch, f32[E, A]: a mixture
+    of the views' detection functions (dense tables), the transpose of the scoring product.
+
+    By the tiles of :func:`score_episodes`: each tile of episodes that share a position takes
+    one (tile x V) @ (V x A) product with that position's view rows, so neither the product
+    nor its gradient gathers the V rows per episode.  Inactive episodes get zeros.
+
+    Args:
+        position: i32[E]; weights: f32[E, V]; active: bool[E].
+    """
+    if isinstance(tables, SparseViewTables):
+        raise ValueError("mix_views needs dense view tables (ViewTables)")
+    num_e = weights.shape[0]
+    width = tables.blocks.shape[-1]
+    tile = score_tile(options, num_e, tables.num_positions)
+    tile_rows, tile_position = tile_layout(position, active, tables.num_positions, tile)
+
+    def one(t):
+        pos, rows = tile_position[t], tile_rows[t]
+
+        def product():
+            block = jax.lax.dynamic_index_in_dim(tables.blocks, pos, keepdims=False)
+            w = weights.at[rows].get(mode="clip")  # T, V
+            return jnp.matmul(w, block[: tables.num_views], precision=_HI)
+
+        return jax.lax.cond(pos >= 0, product, lambda: jnp.zeros((tile, width), jnp.float32))
+
+    out = jax.lax.map(one, jnp.arange(tile_position.shape[0]))
+    return untile(out, tile_rows, num_e)
+
+
 def _kernel_scores(tables, position, p, active, tile, options, miss=None):
     """:func:`score_episodes` (and with ``miss``, :func:`score_episodes_after_misses`) through
     the Pallas kernel."""

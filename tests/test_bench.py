@@ -134,3 +134,17 @@ def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path, fresh_see
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 2 and "different episodes" in proc.stderr
+
+
+def test_gradient_bench_times_the_gradient_against_forward_runs(tmp_path):
+    """experiments/bench_gradient.py: every call timed, finite gradients, ratios to the hard
+    forward run, records written."""
+    out = tmp_path / "grad.json"
+    table = run("bench_gradient.py", "--batch", "4", "--looks", "8", "--json", str(out))
+    records = json.loads(out.read_text())["records"]
+    assert [r["call"] for r in records] == [
+        "forward", "all-miss", "relaxed", "gradient", "gradient+tables"
+    ]  # fmt: skip
+    assert all(r["run_s"] > 0 and r["x_forward"] > 0 for r in records)
+    assert records[0]["x_forward"] == 1.0 and records[3]["peak_bytes"] > 0
+    assert "| gradient+tables |" in table

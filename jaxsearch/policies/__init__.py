@@ -10,6 +10,10 @@ current position (P_Psi(f) and the cover of every view, the union mass of every 
 loop then observes the chosen look and applies the action (:func:`jaxsearch.sim.apply`), the same
 for every policy.  Pass a policy to :func:`jaxsearch.sim.run_episodes` (``policy=``) or
 ``jaxsearch run --policy NAME``.
+
+A relaxed policy (:class:`RelaxedGreedy`) also has ``weights(state, scores, world, config,
+params) -> DecisionWeights``, the smooth stand-ins of its decisions that the relaxed searches
+differentiate through (:mod:`jaxsearch.sim.relaxed`).
 """
 
 from __future__ import annotations
@@ -19,10 +23,20 @@ from typing import Protocol
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
 from jaxsearch.policies.greedy import Greedy
+from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
 from jaxsearch.types import Action, EpisodeState
 from jaxsearch.world import World
 
-__all__ = ["GREEDY", "POLICIES", "Greedy", "Policy", "by_name"]
+__all__ = [
+    "GREEDY",
+    "POLICIES",
+    "RELAXED",
+    "DecisionWeights",
+    "Greedy",
+    "Policy",
+    "RelaxedGreedy",
+    "by_name",
+]
 
 
 class Policy(Protocol):
@@ -42,6 +56,10 @@ class Policy(Protocol):
 
 GREEDY = Greedy()
 """The paper's policy and the default everywhere."""
+
+RELAXED = RelaxedGreedy()
+"""Greedy relaxed for gradients (straight-through, temperature 0.1): the relaxed searches'
+default (:mod:`jaxsearch.sim.relaxed`); in the hard loop it decides exactly as GREEDY."""
 
 POLICIES: dict[str, Policy] = {GREEDY.name: GREEDY}
 

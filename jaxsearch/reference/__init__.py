@@ -14,9 +14,10 @@ from jaxsearch.reference.attention import (
     saliency_update_bounded,
     voxel_saliency,
 )
-from jaxsearch.reference.expected import expected_outcome
+from jaxsearch.reference.expected import expected_outcome, outcome_of_looks
 from jaxsearch.reference.placement import study_pick, study_sites
 from jaxsearch.reference.recognizer import recognize
+from jaxsearch.reference.relaxed import soft_outcome
 from jaxsearch.reference.search import (
     EpisodeOutcome,
     ReferenceSearch,
@@ -45,10 +46,12 @@ __all__ = [
     "first_best",
     "fuse",
     "line_of_sight",
+    "outcome_of_looks",
     "probe_share",
     "recognize",
     "saliency_update",
     "saliency_update_bounded",
+    "soft_outcome",
     "study_pick",
     "study_sites",
     "pixel_voxels",

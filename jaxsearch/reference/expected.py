@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxsearch.reference.search import ReferenceSearch
 
-__all__ = ["expected_outcome"]
+__all__ = ["expected_outcome", "outcome_of_looks"]
 
 
 def expected_outcome(search: ReferenceSearch, start_position, target_index, target_yaw) -> dict:
@@ -23,6 +23,15 @@ def expected_outcome(search: ReferenceSearch, start_position, target_index, targ
         search.true_b(p, v, target_index, target_yaw)
         for p, v in zip(out.positions, out.views, strict=True)
     ]
+    return {**outcome_of_looks(b, out.look_time_s, out.look_distance_m, k_max), "outcome": out}
+
+
+def outcome_of_looks(b, times, dists, k_max: int) -> dict:
+    """The outcome distribution of a search from its looks' detection probabilities ``b``,
+    the times (s) and distances (m) at which they end (one value per look taken) and the
+    budget ``k_max``: ``look_b``, ``found_by`` (K values), ``p_found`` and the expected looks,
+    time and distance given found and over every outcome (a miss counted at its last look)."""
+    b = list(b)
     found_by, at, missed = [], [], 1.0
     for bk in b + [0.0] * (k_max - len(b)):
         at.append(missed * bk)
@@ -39,15 +48,15 @@ def expected_outcome(search: ReferenceSearch, start_position, target_index, targ
         found = sum(a * v for a, v in zip(at, values, strict=False))
         return found + (1.0 - p_found) * (values[-1] if len(values) else 0.0)
 
+    looks = list(range(1, len(b) + 1))
     return {
         "look_b": b,
         "found_by": np.array(found_by),
         "p_found": p_found,
-        "actions": given_found(range(1, len(b) + 1)),
-        "time_s": given_found(out.look_time_s),
-        "distance_m": given_found(out.look_distance_m),
-        "all_actions": over_all(list(range(1, len(b) + 1))),
-        "all_time_s": over_all(out.look_time_s),
-        "all_distance_m": over_all(out.look_distance_m),
-        "outcome": out,
+        "actions": given_found(looks),
+        "time_s": given_found(times),
+        "distance_m": given_found(dists),
+        "all_actions": over_all(looks),
+        "all_time_s": over_all(list(times)),
+        "all_distance_m": over_all(list(dists)),
     }

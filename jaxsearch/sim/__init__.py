@@ -25,6 +25,7 @@ from jaxsearch.sim.draws import (
 )
 from jaxsearch.sim.expected import ExpectedOutcome, expected_outcomes, expected_with_tables
 from jaxsearch.sim.loop import iteration, run_batch
+from jaxsearch.sim.relaxed import relaxed_outcomes, relaxed_traced, relaxed_with_tables
 from jaxsearch.sim.run import (
     DEFAULT_OPTIONS,
     check_abstract_run,
@@ -97,6 +98,9 @@ __all__ = [
     "miss_normalizers",
     "placement_draws",
     "refill_rows",
+    "relaxed_outcomes",
+    "relaxed_traced",
+    "relaxed_with_tables",
     "reset_from_draws",
     "result_of",
     "run_batch",
