@@ -103,7 +103,7 @@ MODULE_SECONDS = {
     "test_parallel.py": 122,
     "test_table2.py": 110,
     "test_cli.py": 78,
-    "test_relaxed.py": 95,
+    "test_relaxed.py": 110,
     "test_expected.py": 70,
     "test_tile_kernel.py": 76,
     "test_placement.py": 51,

@@ -4,6 +4,7 @@ oracle and tends to the hard decisions as the temperature falls; gradients throu
 decisions equal finite differences and stay finite over a whole budget."""
 
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -235,3 +236,13 @@ def test_with_fields_replaces_dotted_fields():
     assert prm.truth.b_max == 0.45 and prm.model.sigma_d_m == WEAK_TRUTH.model.sigma_d_m
     names = field_names(WEAK_TRUTH)
     assert "attention.kappa" in names and "truth.hidden_rate" in names and "p_out" in names
+
+
+def test_the_documented_example_runs():
+    """docs/relaxed.md's example: a value and a finite, non-zero gradient."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "relaxed.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    printed = []
+    exec(compile(code, "docs/relaxed.md", "exec"), {"print": printed.append})  # noqa: S102
+    value, grad = (float(x) for x in printed[0])
+    assert 0.0 < value <= 1.0 and math.isfinite(grad) and grad != 0.0
