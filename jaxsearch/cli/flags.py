@@ -99,6 +99,32 @@ def fit_scoring(
     return xla
 
 
+def _params_file(a: argparse.Namespace, params: Params) -> Params:
+    """The Params of ``--params FILE`` (a file of :func:`jaxsearch.tuning.write_params`, e.g.
+    ``jaxsearch tune``'s), or ``params`` without it.  A flag that sets a Params field away
+    from its default beside ``--params`` is refused: the file sets them all."""
+    path = getattr(a, "params_file", None)
+    if path is None:
+        return params
+    changed = [
+        f.flag for f in MODEL_FLAGS if f.owner != "config" and getattr(a, flag_dest(f)) != f.default
+    ]
+    changed += [
+        flag for flag in ("--move-by-cost", "--attention") if getattr(a, flag[2:].replace("-", "_"))
+    ]
+    if changed:
+        raise ConfigError(
+            f"{', '.join(changed)} with --params {path}: the file sets every model parameter; "
+            "give one or the other"
+        )
+    from jaxsearch.tuning import read_params
+
+    loaded = read_params(path)
+    if bool(loaded.attention.enabled) and getattr(a, "mode", "rendered") != "rendered":
+        raise ConfigError(f"--params {path}: attention.enabled needs frames: use --mode rendered")
+    return loaded
+
+
 def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, ExecOptions]:
     import jax
 
@@ -125,6 +151,7 @@ def config_and_params(a: argparse.Namespace) -> tuple[StaticConfig, Params, Exec
                     f"{f.flag} = {getattr(a, flag_dest(f))}: {exc}{unit.get(f.unit, '')}"
                 ) from exc
         raise
+    params = _params_file(a, params)
     if a.attention and getattr(a, "mode", "rendered") != "rendered":
         raise ConfigError("--attention needs frames: use it with --mode rendered")
     backend = jax.default_backend()

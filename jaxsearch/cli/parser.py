@@ -39,13 +39,14 @@ def _command(module: str, name: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``jaxsearch`` parser: run, table1, table2, merge, render, robot."""
+    """The ``jaxsearch`` parser: run, tune, table1, table2, merge, render, robot."""
     parser = argparse.ArgumentParser(
         prog="jaxsearch",
         description="Batch simulator for active visual search (Rasouli & Tsotsos; Ye & Tsotsos).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_run, _add_table1, _add_table2, _add_merge, _add_render, _add_robot):
+    adders = (_add_run, _add_tune, _add_table1, _add_table2, _add_merge, _add_render, _add_robot)
+    for add in adders:
         add(sub)
     return parser
 
@@ -124,8 +125,90 @@ def _add_run(sub) -> None:
         "the pixel recognizer decides, with b calibrated to it (--d-min/--d-max/--facing-deg "
         "do not apply)",
     )
+    _add_params_file(run)
     add_model_args(run)
     run.set_defaults(func=_command("jaxsearch.cli.run", "cmd_run"))
+
+
+TUNE_FIELDS = (
+    "theta_move", "p_out", "model.b_max", "model.d_plateau_m", "model.sigma_d_m",
+    "model.alpha_plateau_rad", "model.sigma_alpha_rad",
+)  # fmt: skip
+"""jaxsearch.tuning.TUNABLE's names (tested equal), for the parser without importing JAX."""
+
+
+def _add_tune(sub) -> None:
+    tune = sub.add_parser(
+        "tune",
+        help="tune planner parameters by gradient through relaxed searches, then judge them "
+        "in the hard simulator on held-out placements",
+        description="Maximize an objective of the relaxed expected outcome of training "
+        "placements (abstract mode, known boundaries) over planner fields with an optax "
+        "optimizer; then run the defaults and the tuned parameters on held-out placements "
+        "of another seed, paired. Writes tune.json (every step; --resume continues it), "
+        "params.json (the best step's, for jaxsearch run --params), evaluation.md / .json, "
+        "curve.png and run.json into --out.",
+    )
+    tune.add_argument("--scene", default="room", help="as jaxsearch run (default room)")
+    tune.add_argument("--episodes", type=int, default=64, help="training placements (64)")
+    tune.add_argument("--seed", type=int, default=0, help="the training placements' seed (0)")
+    tune.add_argument("--steps", type=int, default=30, help="optimizer steps (30)")
+    tune.add_argument(
+        "--fields",
+        nargs="+",
+        choices=TUNE_FIELDS,
+        default=["theta_move", "model.b_max", "model.sigma_d_m"],
+        metavar="FIELD",
+        help=f"Params fields to tune, of: {', '.join(TUNE_FIELDS)} (default theta_move "
+        "model.b_max model.sigma_d_m)",
+    )
+    tune.add_argument(
+        "--objective",
+        choices=("found", "time"),
+        default="found",
+        help="found (default): mean P(found within the budget); time: minus the mean "
+        "expected search time",
+    )
+    tune.add_argument("--optimizer", default="adam", help="any optax optimizer (default adam)")
+    tune.add_argument("--learning-rate", type=float, default=0.1, help="(0.1)")
+    tune.add_argument("--temperature", type=float, default=0.5, help="the relaxed policy's (0.5)")
+    tune.add_argument(
+        "--relaxation",
+        choices=("straight_through", "soft"),
+        default="straight_through",
+        help="straight_through (default): each step's objective is the hard search's exact "
+        "expected outcome; soft: the mixture's",
+    )
+    tune.add_argument(
+        "--evaluate",
+        type=int,
+        default=512,
+        help="held-out placements for the hard-simulator comparison (512; 0: none)",
+    )
+    tune.add_argument("--eval-seed", type=int, default=None, help="their seed (--seed + 1)")
+    tune.add_argument("--out", default="results/tune", help="output folder (results/tune)")
+    tune.add_argument("--resume", action="store_true", help="continue an interrupted tuning")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_params_file(tune)
+    add_model_args(tune)
+    tune.set_defaults(
+        func=_command("jaxsearch.cli.tune", "cmd_tune"),
+        mode="abstract",
+        chunk=DEFAULT_SLOTS,
+        score_kernel="xla",
+        score_precision="highest",
+    )
+
+
+def _add_params_file(p) -> None:
+    p.add_argument(
+        "--params",
+        dest="params_file",
+        default=None,
+        metavar="FILE",
+        help="every model parameter from a JSON file (jaxsearch tune's params.json); the "
+        "model flags that set parameters then stay at their defaults",
+    )
 
 
 def _add_scenes(p) -> None:

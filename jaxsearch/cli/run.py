@@ -30,7 +30,7 @@ from jaxsearch.scenes.mjcf import check_grid_size, physical_memory_bytes
 from jaxsearch.sim import check_seed
 from jaxsearch.world import World
 
-__all__ = ["LARGE_GRID", "RunSetup", "cmd_run", "set_up_run"]
+__all__ = ["LARGE_GRID", "RunSetup", "build_world", "cmd_run", "set_up_run"]
 
 LARGE_GRID = 20_000_000
 """Voxels above which ``jaxsearch run`` says that building the world can take minutes."""
@@ -60,6 +60,21 @@ class RunSetup:
     search: object | None  # a RenderedSearch in rendered mode
 
 
+def build_world(name: str, config: StaticConfig) -> World:
+    """The abstract-mode world of ``--scene NAME`` (its grid's size checked first; a note on
+    stderr when building it can take minutes)."""
+    scene = resolve(name)
+    voxels = check_grid_size(scene, config.voxel_size_m)
+    if voxels > LARGE_GRID:
+        print(
+            f"scene {scene.name}: {voxels:.3g} voxels; building its world (line of sight "
+            "from every candidate position) can take minutes",
+            file=sys.stderr,
+            flush=True,
+        )
+    return voxelize(scene, config)
+
+
 def set_up_run(a: argparse.Namespace) -> RunSetup:
     """The world (or rendered search), config, params, options and policy of ``a``; "auto"
     scoring fitted to the scene, and ``--chunk 0`` sized to the device's memory."""
@@ -74,16 +89,7 @@ def set_up_run(a: argparse.Namespace) -> RunSetup:
         search = RenderedSearch(resolve(a.scene), config, options=options, policy=policy)
         world = search.world
     else:
-        scene = resolve(a.scene)
-        voxels = check_grid_size(scene, config.voxel_size_m)
-        if voxels > LARGE_GRID:
-            print(
-                f"scene {scene.name}: {voxels:.3g} voxels; building its world (line of sight "
-                "from every candidate position) can take minutes",
-                file=sys.stderr,
-                flush=True,
-            )
-        world = voxelize(scene, config)
+        world = build_world(a.scene, config)
     options = fit_scoring(a, world, config, options)
     if a.chunk == 0:  # sized from the device's memory and the per-episode footprint
         slots = parallel.slots_for_memory(world, config, params, options)

@@ -25,7 +25,12 @@ from jaxsearch.sim.draws import (
 )
 from jaxsearch.sim.expected import ExpectedOutcome, expected_outcomes, expected_with_tables
 from jaxsearch.sim.loop import iteration, run_batch
-from jaxsearch.sim.relaxed import relaxed_outcomes, relaxed_traced, relaxed_with_tables
+from jaxsearch.sim.relaxed import (
+    check_relaxed,
+    relaxed_outcomes,
+    relaxed_traced,
+    relaxed_with_tables,
+)
 from jaxsearch.sim.run import (
     DEFAULT_OPTIONS,
     check_abstract_run,
@@ -82,6 +87,7 @@ __all__ = [
     "check_map",
     "check_seed",
     "check_policy",
+    "check_relaxed",
     "check_run",
     "defers_update",
     "draw_episode",

@@ -1,0 +1,386 @@
+"""Planner parameters tuned by gradient through relaxed searches, and judged in the hard simulator.
+
+:func:`tune` maximizes an objective of the relaxed expected outcome
+(:mod:`jaxsearch.sim.relaxed`) of a fixed set of training placements over chosen planner
+fields, with an optax optimizer.  Each field is optimized through a reparameterization that
+keeps it in its range (:class:`FieldRange`: a logistic map onto a bounded range, an exponential
+onto a half-line).  :func:`evaluate` then compares two parameter sets in the *hard* simulator
+(:func:`jaxsearch.sim.run_episodes`) on the same held-out placements: paired differences with
+95% intervals.  The relaxed objective is a surrogate; only the held-out comparison says whether
+tuning helped.
+
+Only the planner's fields are tunable (:data:`TUNABLE`): the move threshold, the prior mass
+outside the region and the robot's model of its detector.  The truth (``Params.truth``) and the
+physical costs (look time, speeds) are the world's: tuning them would change the task.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsearch import results, sim
+from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.params import (
+    canonical_params,
+    params_from_dict,
+    params_to_dict,
+    with_fields,
+)
+from jaxsearch.policies import RelaxedGreedy
+from jaxsearch.world import World
+
+__all__ = [
+    "OBJECTIVES",
+    "TUNABLE",
+    "TUNE_POLICY",
+    "FieldRange",
+    "TuneResult",
+    "evaluate",
+    "format_evaluation",
+    "make_optimizer",
+    "objective_value",
+    "read_params",
+    "tune",
+    "write_params",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldRange:
+    """Where a tunable field lives: (lo, hi) open, through lo + (hi - lo) sigmoid(u); or, with
+    ``hi`` None, (lo, inf) through lo + exp(u)."""
+
+    lo: float
+    hi: float | None
+
+    def to_value(self, u: jax.Array) -> jax.Array:
+        """The value of free coordinate u, kept 1e-6 (relative) inside the range, where
+        float32 would round a saturated map onto a bound (p_out = 1 is no prior)."""
+        if self.hi is None:
+            return self.lo + jnp.maximum(jnp.exp(u), 1e-6)
+        share = jnp.clip(jax.nn.sigmoid(u), 1e-6, 1.0 - 1e-6)
+        return self.lo + (self.hi - self.lo) * share
+
+    def to_free(self, x: float) -> float:
+        """The unconstrained u of a value strictly inside the range (ConfigError otherwise)."""
+        if self.hi is None:
+            return math.log(x - self.lo)
+        s = (x - self.lo) / (self.hi - self.lo)
+        return math.log(s / (1.0 - s))
+
+    def contains(self, x: float) -> bool:
+        return x > self.lo and (self.hi is None or x < self.hi)
+
+    def describe(self) -> str:
+        return f"({self.lo:g}, {'inf' if self.hi is None else f'{self.hi:g}'})"
+
+
+TUNABLE: dict[str, FieldRange] = {
+    "theta_move": FieldRange(0.0, 1.0),
+    "p_out": FieldRange(0.0, 1.0),
+    "model.b_max": FieldRange(0.0, 1.0),
+    "model.d_plateau_m": FieldRange(0.0, None),
+    "model.sigma_d_m": FieldRange(0.0, None),
+    "model.alpha_plateau_rad": FieldRange(0.0, math.pi / 2),
+    "model.sigma_alpha_rad": FieldRange(0.0, None),
+}
+"""The planner's fields that :func:`tune` can change, and their ranges."""
+
+TUNE_POLICY = RelaxedGreedy(temperature=0.5, mode="straight_through")
+""":func:`tune`'s relaxation: straight-through, so that every step's objective is the exact
+expected outcome of the hard greedy search (the gradient is the mixture's at temperature 0.5:
+docs/tuning.md)."""
+
+OBJECTIVES = ("found", "time")
+"""``found``: mean P(found within the budget); ``time``: minus the mean expected search time
+over every outcome (a search that misses counted at its last look), in hours."""
+
+
+def objective_value(outcome: sim.ExpectedOutcome, objective: str) -> jax.Array:
+    """The scalar to maximize of a batch of (relaxed) expected outcomes."""
+    if objective == "found":
+        return jnp.mean(outcome.p_found)
+    return -jnp.mean(outcome.all_time_s) / 3600.0
+
+
+def make_optimizer(name: str, learning_rate: float):
+    """The optax optimizer ``optax.<name>(learning_rate)`` (ConfigError for an unknown name)."""
+    import optax
+
+    make = getattr(optax, name, None)
+    if not callable(make) or name.startswith("_"):
+        raise ConfigError(f"optimizer = {name!r}: not an optax optimizer (e.g. adam, sgd, lion)")
+    try:
+        return make(learning_rate)
+    except TypeError as exc:
+        msg = f"optimizer = {name!r}: optax.{name}(learning_rate) failed: {exc}"
+        raise ConfigError(msg) from None
+
+
+def _field_value(params: Params, name: str) -> float:
+    value = params
+    for part in name.split("."):
+        value = getattr(value, part)
+    return float(np.asarray(value))
+
+
+def _check_fields(fields: tuple[str, ...], params: Params) -> None:
+    if not fields:
+        raise ConfigError(f"fields: give at least one of {', '.join(TUNABLE)}")
+    for name in fields:
+        if name not in TUNABLE:
+            raise ConfigError(f"fields: {name!r} is not tunable; allowed {', '.join(TUNABLE)}")
+        x, rng = _field_value(params, name), TUNABLE[name]
+        if not rng.contains(x):
+            raise ConfigError(
+                f"Params.{name} = {x:g}: tuning starts strictly inside {rng.describe()}"
+            )
+    if len(set(fields)) != len(fields):
+        raise ConfigError(f"fields: {list(fields)} names a field twice")
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """What :func:`tune` gives: ``params``, the parameters of the step with the highest
+    objective (step 0 is the start, so never worse on the training placements), ``best_step``
+    its number, ``last`` the parameters after the last update, and ``steps``, one record per
+    step (step, objective, the fields' values, the gradient's norm in the free coordinates)."""
+
+    params: Params
+    best_step: int
+    last: Params
+    steps: list[dict[str, Any]]
+
+
+def _value_fn(key, world, config, params, episodes, fields, objective, policy, options, sites):
+    """u (f32[F], free coordinates) -> objective of the relaxed search at those fields."""
+    ranges = [TUNABLE[f] for f in fields]
+    traced = any(f.startswith("model.") for f in fields)
+    tables = None if traced else sim.view_tables(world, config, params, options)
+
+    def value(u):
+        values = {f: r.to_value(u[i]) for i, (f, r) in enumerate(zip(fields, ranges, strict=True))}
+        prm = with_fields(params, values)
+        if traced:
+            out = sim.relaxed_traced(key, world, prm, episodes, config, options, policy, sites)
+        else:
+            out = sim.relaxed_with_tables(
+                key, world, tables, prm, episodes, config, options, policy, sites
+            )
+        return objective_value(out, objective)
+
+    return value
+
+
+def tune(
+    world: World,
+    config: StaticConfig,
+    params: Params,
+    fields: tuple[str, ...],
+    *,
+    episodes: int = 64,
+    seed: int = 0,
+    steps: int = 50,
+    objective: str = "found",
+    optimizer: str = "adam",
+    learning_rate: float = 0.05,
+    policy: RelaxedGreedy = TUNE_POLICY,
+    options: ExecOptions = DEFAULT_OPTIONS,
+    record: Path | None = None,
+    progress: bool = True,
+    on_step: Callable[[dict[str, Any]], None] | None = None,
+) -> TuneResult:
+    """Tune ``fields`` (names of :data:`TUNABLE`) of ``params`` for ``objective`` over the
+    relaxed searches of the training placements 0..episodes-1 of ``seed`` (the placements of
+    ``jaxsearch run --seed SEED``), ``steps`` steps of ``optax.<optimizer>(learning_rate)`` in
+    the fields' free coordinates (full batch: the same placements every step).  With the
+    default straight-through ``policy`` each step's objective is the exact expected outcome of
+    the hard search at that step's parameters, and the best step's are returned.
+
+    ``record``: a JSON file rewritten atomically after every step (the steps so far, and the
+    optimizer's state), from which a later call with the same arguments resumes.
+    """
+    if objective not in OBJECTIVES:
+        raise ConfigError(f"objective = {objective!r}; allowed {', '.join(OBJECTIVES)}")
+    if not (isinstance(steps, int) and 1 <= steps <= 100_000):
+        raise ConfigError(f"steps = {steps!r}; allowed 1..100000")
+    if not (isinstance(episodes, int) and 1 <= episodes <= 1_000_000):
+        raise ConfigError(f"episodes = {episodes!r}; allowed 1..1000000")
+    if not (learning_rate > 0 and math.isfinite(learning_rate)):
+        raise ConfigError(f"learning_rate = {learning_rate!r}; allowed > 0")
+    sim.check_seed(seed)
+    sim.check_relaxed(config, options, policy)
+    params = canonical_params(params)
+    fields = tuple(fields)
+    _check_fields(fields, params)
+    opt = make_optimizer(optimizer, learning_rate)
+    key = jax.random.PRNGKey(seed)
+    world = sim.mapped_world(world, config)
+    sim.check_abstract_run(world, config, params, episodes, 0, options, policy)
+    ids = jnp.arange(episodes, dtype=jnp.int32)
+    sites = sim.target_sites(world, config)
+    value = _value_fn(key, world, config, params, ids, fields, objective, policy, options, sites)
+
+    @jax.jit
+    def step(u, state):
+        v, g = jax.value_and_grad(value)(u)
+        updates, state = opt.update(-g, state, u)  # ascent: optax minimizes
+        return u + updates, state, v, g
+
+    u = jnp.asarray([TUNABLE[f].to_free(_field_value(params, f)) for f in fields], jnp.float32)
+    state = opt.init(u)
+    spec = {
+        "fields": list(fields), "episodes": episodes, "seed": seed, "objective": objective,
+        "optimizer": optimizer, "learning_rate": learning_rate,
+        "temperature": policy.temperature, "mode": policy.mode,
+        "params": params_to_dict(params), "world": world.name,
+    }  # fmt: skip
+    done: list[dict[str, Any]] = []
+    if record is not None and record.exists():
+        u, state, done = _resume(record, spec, state)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=steps, initial=len(done), unit="step", desc="tune", disable=not progress)
+    for i in range(len(done), steps):
+        new_u, state, v, g = step(u, state)
+        values = [float(TUNABLE[f].to_value(u[j])) for j, f in enumerate(fields)]
+        row = {
+            "step": i, "objective": float(v), "grad_norm": float(jnp.linalg.norm(g)),
+            **dict(zip(fields, values, strict=True)),
+        }  # fmt: skip
+        if not all(math.isfinite(x) for x in (row["objective"], row["grad_norm"])):
+            raise FloatingPointError(f"tune: step {i} gave objective {v} and gradient {g}")
+        done.append(row)
+        u = new_u
+        if record is not None:
+            leaves = [np.asarray(x).tolist() for x in jax.tree.leaves(state)]
+            results.write_json(
+                {**spec, "steps": done, "u": np.asarray(u).tolist(), "state": leaves}, record
+            )
+        bar.update(1)
+        bar.set_postfix(objective=f"{row['objective']:.4g}")
+        if on_step is not None:
+            on_step(row)
+    bar.close()
+    last = {f: float(TUNABLE[f].to_value(u[j])) for j, f in enumerate(fields)}
+    best = max(done, key=lambda r: r["objective"])
+    tuned = with_fields(params, {f: best[f] for f in fields})
+    return TuneResult(tuned, best["step"], with_fields(params, last), done)
+
+
+def _resume(record: Path, spec: dict, state):
+    """(u, optimizer state, steps) of a record written by :func:`tune` with the same spec."""
+    saved = json.loads(record.read_text())
+    differs = [k for k in spec if saved.get(k) != json.loads(json.dumps(spec[k]))]
+    if differs:
+        raise ConfigError(
+            f"{record}: a tuning record of other settings ({', '.join(differs)} differ); "
+            "remove it or give another --out"
+        )
+    leaves = jax.tree.leaves(state)
+    treedef = jax.tree.structure(state)
+    restored = [
+        jnp.asarray(x, dtype=leaf.dtype) for x, leaf in zip(saved["state"], leaves, strict=True)
+    ]
+    return (
+        jnp.asarray(saved["u"], jnp.float32),
+        jax.tree.unflatten(treedef, restored),
+        saved["steps"],
+    )
+
+
+def evaluate(
+    world: World,
+    config: StaticConfig,
+    candidates: dict[str, Params],
+    *,
+    episodes: int,
+    seed: int,
+    options: ExecOptions = DEFAULT_OPTIONS,
+) -> dict[str, Any]:
+    """The hard simulator's outcome of each parameter set in ``candidates`` (name -> Params)
+    on the same ``episodes`` placements of ``seed``, and the paired differences of each against
+    the first: success, and the mean actions and time (s) of every search (a miss counted at the
+    end of its budget), with 95% intervals."""
+    key = jax.random.PRNGKey(seed)
+    runs = {
+        name: sim.run_episodes(key, world, config, prm, episodes, 0, options)
+        for name, prm in candidates.items()
+    }
+    base_name = next(iter(runs))
+    base = runs[base_name]
+    out: dict[str, Any] = {"episodes": episodes, "seed": seed, "baseline": base_name, "sets": {}}
+    for name, res in runs.items():
+        if not np.array_equal(np.asarray(res.target_index), np.asarray(base.target_index)):
+            raise AssertionError("evaluate: the parameter sets saw different placements")
+        found = np.asarray(res.found, np.float64)
+        row = {
+            "success": results.wilson_ci95(int(found.sum()), len(found)),
+            "actions": results.mean_ci95(np.asarray(res.actions, np.float64)),
+            "time_s": results.mean_ci95(np.asarray(res.time_s, np.float64)),
+        }
+        if name != base_name:
+            for metric, x, y in (
+                ("success", found, np.asarray(base.found, np.float64)),
+                ("actions", np.asarray(res.actions), np.asarray(base.actions)),
+                ("time_s", np.asarray(res.time_s), np.asarray(base.time_s)),
+            ):
+                row[f"{metric}_diff"] = results.mean_ci95(
+                    np.asarray(x, np.float64) - np.asarray(y, np.float64)
+                )
+        out["sets"][name] = row
+    return out
+
+
+def format_evaluation(ev: dict[str, Any]) -> str:
+    """A Markdown table of :func:`evaluate`'s result."""
+    ci = results.format_ci
+    lines = [
+        f"held-out placements: {ev['episodes']} (seed {ev['seed']}), hard simulator; "
+        f"differences paired against {ev['baseline']}",
+        "",
+        "| params | success (%) | mean actions | mean time (s) | success diff (pts) "
+        "| actions diff | time diff (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, r in ev["sets"].items():
+        diffs = [
+            ci(r[k], scale) if k in r else "-"
+            for k, scale in (("success_diff", 100.0), ("actions_diff", 1.0), ("time_s_diff", 1.0))
+        ]
+        lines.append(
+            f"| {name} | {ci(r['success'], 100.0)} | {ci(r['actions'])} | {ci(r['time_s'])} | "
+            + " | ".join(diffs)
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def write_params(params: Params, path: Path) -> None:
+    """``params`` as JSON (:func:`jaxsearch.params.params_to_dict`), atomically: the file
+    ``jaxsearch run --params FILE`` reads."""
+    results.write_json(params_to_dict(params), path)
+
+
+def read_params(path: Path) -> Params:
+    """The Params of a file written by :func:`write_params` (ConfigError naming the file and
+    the problem otherwise)."""
+    try:
+        raw = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--params {path}: cannot read a JSON params file ({exc})") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"--params {path}: expected a JSON object of Params fields")
+    try:
+        return params_from_dict(raw)
+    except (TypeError, ConfigError) as exc:
+        raise ConfigError(f"--params {path}: {exc}") from None
