@@ -104,7 +104,7 @@ MODULE_SECONDS = {
     "test_table2.py": 110,
     "test_cli.py": 78,
     "test_relaxed.py": 110,
-    "test_tuning.py": 65,
+    "test_tuning.py": 80,
     "test_expected.py": 70,
     "test_tile_kernel.py": 76,
     "test_placement.py": 51,

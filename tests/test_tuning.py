@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -124,7 +125,8 @@ def _cli(*args, cwd):
 def test_jaxsearch_tune_writes_its_record_and_run_reads_its_params(tmp_path):
     """End to end: tune writes the record, both params files, the curve, the held-out table
     and run.json; ``jaxsearch run --params`` runs with the tuned values (recorded); a second
-    tune into the same folder needs --resume; --params beside a model flag is refused."""
+    tune into the same folder needs --resume; --params beside a model flag is refused; the
+    tuning notebook runs on the folder."""
     out = tmp_path / "tune"
     common = ["--scene", "room", "--voxel-mm", "100", "--max-actions", "20"]
     proc = _cli(
@@ -163,3 +165,26 @@ def test_jaxsearch_tune_writes_its_record_and_run_reads_its_params(tmp_path):
     )  # fmt: skip
     assert both.returncode == 2 and "--theta-move with --params" in both.stderr
     assert "Traceback" not in again.stderr + both.stderr
+    _run_notebook(out)
+
+
+def _run_notebook(folder):
+    """notebooks/tuning.ipynb on a fresh tune folder: no error, the curves drawn, the held-out
+    table shown."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    root = Path(__file__).resolve().parents[1]
+    nb = nbformat.read(root / "notebooks" / "tuning.ipynb", as_version=4)
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")  # cleared in git
+    os.environ["JAXSEARCH_TUNING"] = str(folder)
+    try:
+        where = {"metadata": {"path": str(root / "notebooks")}}
+        NotebookClient(nb, timeout=900, kernel_name="python3", resources=where).execute()
+    finally:
+        os.environ.pop("JAXSEARCH_TUNING", None)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert sum("image/png" in o.get("data", {}) for o in outputs) == 2
+    shown = [o.get("data", {}).get("text/markdown", "") for o in outputs]
+    assert any("| tuned |" in t for t in shown)
