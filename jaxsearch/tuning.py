@@ -36,6 +36,7 @@ from jaxsearch.params import (
     with_fields,
 )
 from jaxsearch.policies import RelaxedGreedy
+from jaxsearch.viewtables import build_view_tables
 from jaxsearch.world import World
 
 __all__ = [
@@ -48,6 +49,8 @@ __all__ = [
     "format_evaluation",
     "make_optimizer",
     "objective_value",
+    "per_episode_objective",
+    "score_function_surrogate",
     "read_params",
     "tune",
     "write_params",
@@ -161,22 +164,50 @@ class TuneResult:
     steps: list[dict[str, Any]]
 
 
+def per_episode_objective(outcome: sim.ExpectedOutcome, objective: str) -> jax.Array:
+    """f32[E]: each episode's share of :func:`objective_value` (its mean)."""
+    if objective == "found":
+        return outcome.p_found
+    return -outcome.all_time_s / 3600.0
+
+
+def score_function_surrogate(f: jax.Array, log_prob: jax.Array) -> jax.Array:
+    """The score-function surrogate of mean(f) over sampled decisions: its gradient is an
+    unbiased estimate of that of E[mean f] (f: f32[E] each episode's objective along its
+    drawn decisions, differentiable in what the decisions do not change; log_prob: f32[E]
+    their log-probability), with each episode's baseline the mean of the others'
+    (leave-one-out, which keeps it unbiased)."""
+    n = f.shape[0]
+    baseline = (jnp.sum(f) - f) / max(n - 1, 1)
+    return jnp.mean(f + jax.lax.stop_gradient(f - baseline) * log_prob)
+
+
 def _value_fn(key, world, config, params, episodes, fields, objective, policy, options, sites):
-    """u (f32[F], free coordinates) -> objective of the relaxed search at those fields."""
+    """(u, sample_key) -> (value to differentiate, objective to record): u f32[F] the fields'
+    free coordinates.  Straight-through and soft: both the relaxed search's objective.
+    Score function: the surrogate of the sampled searches, and the exact objective of the
+    hard search (a straight-through forward pass, not differentiated)."""
     ranges = [TUNABLE[f] for f in fields]
     traced = any(f.startswith("model.") for f in fields)
     tables = None if traced else sim.view_tables(world, config, params, options)
+    exact = RelaxedGreedy(policy.temperature, "straight_through")
 
-    def value(u):
+    def outcome(u, pol, sample_key):
         values = {f: r.to_value(u[i]) for i, (f, r) in enumerate(zip(fields, ranges, strict=True))}
         prm = with_fields(params, values)
-        if traced:
-            out = sim.relaxed_traced(key, world, prm, episodes, config, options, policy, sites)
-        else:
-            out = sim.relaxed_with_tables(
-                key, world, tables, prm, episodes, config, options, policy, sites
-            )
-        return objective_value(out, objective)
+        tabs = build_view_tables(world, config, prm.model) if traced else tables
+        return sim.relaxed_with_tables(
+            key, world, tabs, prm, episodes, config, options, pol, sites, sample_key
+        )
+
+    def value(u, sample_key):
+        if policy.mode != "score_function":
+            v = objective_value(outcome(u, policy, sample_key), objective)
+            return v, v
+        out = outcome(u, policy, sample_key)
+        f = per_episode_objective(out, objective)
+        hard = objective_value(outcome(jax.lax.stop_gradient(u), exact, None), objective)
+        return score_function_surrogate(f, out.log_prob), hard
 
     return value
 
@@ -230,9 +261,11 @@ def tune(
     sites = sim.target_sites(world, config)
     value = _value_fn(key, world, config, params, ids, fields, objective, policy, options, sites)
 
+    sample_base = jax.random.fold_in(key, 2**31 - 2)  # the score function's draws
+
     @jax.jit
-    def step(u, state):
-        v, g = jax.value_and_grad(value)(u)
+    def step(u, state, i):
+        (_, v), g = jax.value_and_grad(value, has_aux=True)(u, jax.random.fold_in(sample_base, i))
         updates, state = opt.update(-g, state, u)  # ascent: optax minimizes
         return u + updates, state, v, g
 
@@ -251,7 +284,7 @@ def tune(
 
     bar = tqdm(total=steps, initial=len(done), unit="step", desc="tune", disable=not progress)
     for i in range(len(done), steps):
-        new_u, state, v, g = step(u, state)
+        new_u, state, v, g = step(u, state, i)
         values = [float(TUNABLE[f].to_value(u[j])) for j, f in enumerate(fields)]
         row = {
             "step": i, "objective": float(v), "grad_norm": float(jnp.linalg.norm(g)),

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import sim
+from jaxsearch import sim, tuning
 from jaxsearch.config import (
     DEFAULT_OPTIONS,
     ConfigError,
@@ -139,11 +139,15 @@ def _objective(world, config, draws, policy):
     def value(x, actions=None):
         prm = with_fields(base, dict(zip(GRAD_FIELDS, x, strict=True)))
         tables = build_view_tables(world, config, prm.model)
-        final, look_b, times, dists, taken = relaxed_search(
-            draws, world, tables, config, prm, DEFAULT_OPTIONS, policy, actions
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(9), i))(jnp.arange(n))
+        final, look_b, times, dists, taken, log_prob = relaxed_search(
+            draws, world, tables, config, prm, DEFAULT_OPTIONS, policy, actions, keys
         )
         out = jax.vmap(outcome_of_looks)(jnp.arange(n), look_b, times, dists, final.actions)
-        return jnp.mean(out.p_found) - jnp.mean(out.all_time_s) / 3600.0, taken
+        f = out.p_found - out.all_time_s / 3600.0
+        if policy.mode == "score_function":
+            return tuning.score_function_surrogate(f, log_prob), taken
+        return jnp.mean(f), taken
 
     return value
 
@@ -180,7 +184,7 @@ def test_gradients_through_decisions_equal_finite_differences(
         assert err.max() <= 0.03 * np.abs(fd * scale).max() + 1e-6, (point, grad, fd)
 
 
-@pytest.mark.parametrize("mode", ["straight_through", "soft"])
+@pytest.mark.parametrize("mode", ["straight_through", "soft", "score_function"])
 def test_gradients_are_finite_over_a_whole_budget(mode, fresh_seed):
     """60 looks (up to 120 iterations, each checkpointed), the default temperature, 4 episodes
     in the room at 100 mm: every gradient is finite and some non-zero, and the second call
@@ -246,3 +250,63 @@ def test_the_documented_example_runs():
     exec(compile(code, "docs/relaxed.md", "exec"), {"print": printed.append})  # noqa: S102
     value, grad = (float(x) for x in printed[0])
     assert 0.0 < value <= 1.0 and math.isfinite(grad) and grad != 0.0
+
+
+def test_the_score_function_surrogate_is_unbiased_on_a_toy(fresh_seed):
+    """Decisions x ~ Bernoulli(sigmoid(a)) with f(x) = c_x + d a: the mean gradient of the
+    surrogate over 200 000 samples equals d/da E[f] = sigmoid'(a) (c_1 - c_0) + d within 5
+    standard errors (the leave-one-out baseline keeps it unbiased)."""
+    rng = np.random.default_rng(fresh_seed)
+    a0, c0, c1, d = (float(x) for x in rng.normal(size=4))
+    n, reps = 20_000, 10
+    keys = jax.random.split(jax.random.PRNGKey(fresh_seed), reps)
+
+    def estimate(key):
+        x = jax.random.uniform(key, (n,)) < jax.nn.sigmoid(a0)
+
+        def surrogate(a):
+            p = jax.nn.sigmoid(a)
+            log_prob = jnp.where(x, jnp.log(p), jnp.log1p(-p))
+            return tuning.score_function_surrogate(jnp.where(x, c1, c0) + d * a, log_prob)
+
+        return jax.grad(surrogate)(jnp.float32(a0))
+
+    grads = np.asarray(jax.vmap(estimate)(keys), np.float64)
+    s = 1.0 / (1.0 + math.exp(-a0))
+    want = s * (1 - s) * (c1 - c0) + d
+    se = grads.std(ddof=1) / math.sqrt(reps)
+    assert abs(grads.mean() - want) <= 5 * se + 1e-6, (grads.mean(), want, se)
+
+
+def test_score_function_searches_draw_their_decisions(coarse_room, coarse_config, fresh_seed):
+    """At temperature 1e-3 the drawn decisions are greedy's at >= 95% of looks (ties aside)
+    and their log-probability is about 0; at 0.5 they differ somewhere and it is negative;
+    episode i's draws depend only on the keys and i (a sub-range gives the same), and a
+    second call gives the same."""
+    key = jax.random.PRNGKey(fresh_seed)
+    prm, tables, draws = _inputs(coarse_room, coarse_config, fresh_seed, 16)
+    hard, _, _ = miss_search(
+        draws, coarse_room, tables, coarse_config, prm, DEFAULT_OPTIONS, GREEDY
+    )
+    sites = sim.target_sites(coarse_room, coarse_config)
+    ids = jnp.arange(16, dtype=jnp.int32)
+    for temperature in (1e-3, 0.5):
+        policy = RelaxedGreedy(temperature, "score_function")
+        keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(ids)
+        final, *_, log_prob = relaxed_search(
+            draws, coarse_room, tables, coarse_config, prm, DEFAULT_OPTIONS, policy,
+            sample_keys=keys,
+        )  # fmt: skip
+        same = np.asarray(final.view_log) == np.asarray(hard.view_log)
+        if temperature == 1e-3:
+            assert same.mean() >= 0.95, same.mean()
+            assert (np.asarray(log_prob) > -0.05 * 60).all()
+        else:
+            assert not same.all() and (np.asarray(log_prob) < 0).all()
+        run = lambda e, pol=policy: relaxed_with_tables(  # noqa: E731
+            key, coarse_room, tables, prm, e, coarse_config, policy=pol, candidates=sites,
+            sample_key=jax.random.PRNGKey(3),
+        )  # fmt: skip
+        whole, tail = run(ids), run(ids[10:])
+        np.testing.assert_array_equal(np.asarray(whole.log_prob[10:]), np.asarray(tail.log_prob))
+        np.testing.assert_array_equal(np.asarray(run(ids).p_found), np.asarray(whole.p_found))

@@ -174,10 +174,13 @@ def _add_tune(sub) -> None:
     tune.add_argument("--temperature", type=float, default=0.5, help="the relaxed policy's (0.5)")
     tune.add_argument(
         "--relaxation",
-        choices=("straight_through", "soft"),
+        choices=("straight_through", "soft", "score_function"),
         default="straight_through",
-        help="straight_through (default): each step's objective is the hard search's exact "
-        "expected outcome; soft: the mixture's",
+        help="straight_through (default): the gradient of the weights' mixture along the "
+        "hard search; soft: the mixture's search; score_function: decisions drawn from the "
+        "weights, the gradient estimated by the score function (unbiased for the drawn "
+        "policy). The recorded objective is the hard search's exact expected outcome, but "
+        "with soft (the mixture's)",
     )
     tune.add_argument(
         "--evaluate",

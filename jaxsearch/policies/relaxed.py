@@ -34,7 +34,7 @@ from jaxsearch.world import World
 
 __all__ = ["MODES", "DecisionWeights", "RelaxedGreedy", "safe_log"]
 
-MODES = ("straight_through", "soft")
+MODES = ("straight_through", "soft", "score_function")
 _TINY = 1e-30  # below every positive score the planner makes in float32
 _NEG = -1e30  # the log of a zero score: its weight underflows to 0 at any T <= 1e7
 
@@ -65,8 +65,10 @@ class DecisionWeights:
 class RelaxedGreedy:
     """Greedy with smooth decision weights at temperature ``temperature`` (> 0), relaxed as
     ``mode``: "straight_through" (the forward pass is the hard search, bit for bit; gradients
-    flow as if the weights were used) or "soft" (the search follows the weights' mixture; its
-    hard bookkeeping follows their argmax).  See :mod:`jaxsearch.sim.relaxed`."""
+    flow as if the weights were used), "soft" (the search follows the weights' mixture; its
+    hard bookkeeping follows their argmax) or "score_function" (the relaxed searches sample
+    each decision from the weights, :meth:`sample`, and the gradient of the expected objective
+    over those samples is estimated by the score function).  See :mod:`jaxsearch.sim.relaxed`."""
 
     temperature: float = 0.1
     mode: str = "straight_through"
@@ -112,3 +114,22 @@ class RelaxedGreedy:
         gate = jax.nn.sigmoid((safe_log(params.theta_move) - safe_log(jnp.max(scores.cover))) / t)
         can = ~state.just_moved & anywhere
         return DecisionWeights(view=view, move=jnp.where(can, gate, 0.0), position=position)
+
+    def sample(
+        self, key: jax.Array, weights: DecisionWeights, action: Action
+    ) -> tuple[Action, jax.Array]:
+        """(action, log-probability f32[]): a decision of one episode drawn from its weights:
+        move with probability ``weights.move``, to a position drawn from ``weights.position``;
+        else look with a view drawn from ``weights.view``.  ``action`` (the hard one) gives
+        the position where none is reachable."""
+        k_move, k_view, k_pos = jax.random.split(key, 3)
+        move = jax.random.uniform(k_move) < weights.move
+        view = jax.random.categorical(k_view, safe_log(weights.view)).astype(jnp.int32)
+        anywhere = jnp.any(weights.position > 0)
+        drawn = jax.random.categorical(k_pos, safe_log(weights.position)).astype(jnp.int32)
+        position = jnp.where(anywhere, drawn, action.position)
+        tiny = 1e-30
+        gate = jnp.where(move, weights.move, 1.0 - weights.move)
+        choice = jnp.where(move, weights.position[position], weights.view[view])
+        log_prob = jnp.log(jnp.maximum(gate, tiny)) + jnp.log(jnp.maximum(choice, tiny))
+        return Action(move=move, position=position, view=view), log_prob

@@ -72,6 +72,8 @@ class ExpectedOutcome:
             a search that does not find the target counted at the end of its last look (the
             mean cost of a search within the budget, found or not).
         looks: i32[] the looks of the all-miss search (the budget, unless it ended early).
+        log_prob: f32[] the log-probability of the decisions a sampling relaxation took
+            (:mod:`jaxsearch.sim.relaxed`, "score_function"); 0 otherwise.
     """
 
     episode: jax.Array
@@ -87,6 +89,7 @@ class ExpectedOutcome:
     all_time_s: jax.Array
     all_distance_m: jax.Array
     looks: jax.Array
+    log_prob: jax.Array
 
 
 def miss_search(
@@ -139,11 +142,17 @@ def look_detection(
 
 
 def outcome_of_looks(
-    episode: jax.Array, b: jax.Array, times: jax.Array, dists: jax.Array, looks: jax.Array
+    episode: jax.Array,
+    b: jax.Array,
+    times: jax.Array,
+    dists: jax.Array,
+    looks: jax.Array,
+    log_prob: jax.Array | None = None,
 ) -> ExpectedOutcome:
     """The :class:`ExpectedOutcome` of one episode from its looks' detection probabilities
     ``b`` (f32[K], 0 past the last look), the times (s) and distances (m) at which they end
-    (f32[K] each) and the number of looks (i32[])."""
+    (f32[K] each), the number of looks (i32[]) and the decisions' log-probability (f32[],
+    default 0)."""
     miss = jnp.cumprod(1.0 - b)
     found_by = 1.0 - miss
     at = b * jnp.concatenate([jnp.ones((1,), b.dtype), miss[:-1]])  # P(found at look k)
@@ -176,6 +185,7 @@ def outcome_of_looks(
         all_time_s=over_all(times, times[last]),
         all_distance_m=over_all(dists, dists[last]),
         looks=looks,
+        log_prob=jnp.float32(0.0) if log_prob is None else log_prob,
     )
 
 

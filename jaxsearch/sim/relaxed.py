@@ -81,6 +81,8 @@ def mixture(mode: str, hard: jax.Array, values: jax.Array, weights: jax.Array) -
     a term that is zero in value and carries the weights' gradient; "soft": the weighted sum."""
     if mode == "soft":
         return jnp.tensordot(weights, values, axes=1, precision=_HI)
+    if mode == "score_function":  # the sampled decision itself
+        return hard
     delta = weights - jax.lax.stop_gradient(weights)  # exactly 0.0
     return hard + jnp.tensordot(delta, values, axes=1, precision=_HI)
 
@@ -127,6 +129,8 @@ def relaxed_step(
     b_true = mixture(mode, truth(*angles[view]), truth(angles[:, 0], angles[:, 1]), weights.view)
     if mode == "soft":
         g = weights.move
+    elif mode == "score_function":
+        g = action.move.astype(jnp.float32)
     else:
         g = action.move.astype(jnp.float32) + (weights.move - jax.lax.stop_gradient(weights.move))
     stay = 1.0 - g
@@ -164,6 +168,8 @@ def mixed_b(
     if mode == "soft":
         return planner.mix_views(tables, state.position, w, active, options)
     hard = jax.vmap(tables.b)(state.position, action.view)
+    if mode == "score_function":
+        return hard
     delta = w - jax.lax.stop_gradient(w)  # exactly 0.0
     return hard + planner.mix_views(tables, state.position, delta, active, options)
 
@@ -177,7 +183,8 @@ def relaxed_search(
     options: ExecOptions,
     policy: RelaxedGreedy,
     actions: Action | None = None,
-) -> tuple[EpisodeState, jax.Array, jax.Array, jax.Array, Action]:
+    sample_keys: jax.Array | None = None,
+) -> tuple[EpisodeState, jax.Array, jax.Array, jax.Array, Action, jax.Array]:
     """The relaxed all-miss searches of a batch (``draws`` with a leading axis E):
     (final state, look_b, time_s, distance_m, taken), look_b, time_s and distance_m f32[E, K]:
     each look's relaxed detection probability, and the time (s) and distance (m) when it ends
@@ -187,7 +194,12 @@ def relaxed_search(
     ``actions`` (optional, as ``taken``) replays given hard actions instead of the policy's
     (its weights still come from the states): the relaxed search along fixed decisions, a
     function that is smooth in the parameters (its gradient at the parameters that chose the
-    decisions is the relaxed search's own: an argmax has no derivative)."""
+    decisions is the relaxed search's own: an argmax has no derivative).
+
+    With ``policy.mode`` "score_function" each decision is drawn from the weights
+    (``policy.sample``) with the episodes' ``sample_keys`` (one key per episode, folded with
+    the iteration), and the sixth value, f32[E], is the log-probability of the drawn
+    decisions (0 in the other modes)."""
     k_max = config.max_actions
     draws = replace(draws, detect_u=jnp.full_like(draws.detect_u, MISS_U))
     state = jax.vmap(lambda d: reset_from_draws(d, world, config, params))(draws)
@@ -201,12 +213,21 @@ def relaxed_search(
         )
     )
 
+    sampling = policy.mode == "score_function"
+    if sampling and sample_keys is None and actions is None:
+        raise ValueError("relaxed_search: the score_function mode samples: give sample_keys")
+    draw = jax.vmap(lambda k, w, a: policy.sample(k, w, a))
+
     def iterate(carry, forced):
-        s, look_b, times, dists = carry
+        s, look_b, times, dists, log_prob, i = carry
         scores = score_states(tables, s, options)
         action = decide(s, scores) if forced is None else forced
-        norm = miss_normalizers(tables, s, scores, action.view)
         weights = weigh(s, scores)
+        if sampling and forced is None:
+            keys = jax.vmap(lambda k: jax.random.fold_in(k, i))(sample_keys)
+            action, lp = draw(keys, weights, action)
+            log_prob = log_prob + jnp.where(s.done, 0.0, lp)
+        norm = miss_normalizers(tables, s, scores, action.view)
         b = mixed_b(tables, s, action, weights, options, policy.mode)
         new, q = step(s, action, weights, scores, norm, b, draws)
         k = jnp.minimum(s.actions, k_max - 1)
@@ -215,7 +236,7 @@ def relaxed_search(
         look_b = look_b.at[rows, k].set(a + q - a * q)  # 1 - (1 - a)(1 - q), exact for a = 0
         times = times.at[rows, k].set(jnp.where(looked, new.time_s, times[rows, k]))
         dists = dists.at[rows, k].set(jnp.where(looked, new.distance_m, dists[rows, k]))
-        return (new, look_b, times, dists), action
+        return (new, look_b, times, dists, log_prob, i + 1), action
 
     idle = Action(
         move=jnp.zeros((e,), bool), position=jnp.zeros((e,), jnp.int32),
@@ -228,16 +249,22 @@ def relaxed_search(
         return jax.lax.cond(busy, iterate, lambda c, _: (c, idle), carry, forced)
 
     nan = jnp.full((e, k_max), jnp.nan, jnp.float32)
-    start = (state, jnp.zeros((e, k_max), jnp.float32), nan, nan)
-    (final, look_b, times, dists), taken = jax.lax.scan(body, start, actions, length=2 * k_max)
-    return final, look_b, times, dists, taken
-
-
-def _relaxed_batch(draws, episodes, world, tables, config, params, options, policy):
-    final, look_b, times, dists, _ = relaxed_search(
-        draws, world, tables, config, params, options, policy
+    zero = jnp.zeros((e,), jnp.float32)
+    start = (state, jnp.zeros((e, k_max), jnp.float32), nan, nan, zero, jnp.int32(0))
+    (final, look_b, times, dists, log_prob, _), taken = jax.lax.scan(
+        body, start, actions, length=2 * k_max
     )
-    return jax.vmap(outcome_of_looks)(episodes, look_b, times, dists, final.actions)
+    return final, look_b, times, dists, taken, log_prob
+
+
+def _relaxed_batch(draws, episodes, world, tables, config, params, options, policy, sample_key):
+    keys = None
+    if policy.mode == "score_function":
+        keys = jax.vmap(lambda i: jax.random.fold_in(sample_key, i))(episodes)
+    final, look_b, times, dists, _, log_prob = relaxed_search(
+        draws, world, tables, config, params, options, policy, sample_keys=keys
+    )
+    return jax.vmap(outcome_of_looks)(episodes, look_b, times, dists, final.actions, log_prob)
 
 
 @functools.partial(jax.jit, static_argnames=("config", "options", "policy"))
@@ -251,14 +278,21 @@ def relaxed_with_tables(
     options: ExecOptions = DEFAULT_OPTIONS,
     policy: RelaxedGreedy = RELAXED,
     candidates=None,
+    sample_key: jax.Array | None = None,
 ) -> ExpectedOutcome:
     """The relaxed expected outcomes of the episodes numbered ``episodes`` (i32[N]) of the run
     with base key ``key`` (the placements of :func:`jaxsearch.sim.run_with_tables`), given
-    dense view tables (no gradient flows into them), ``options.slots`` episodes at a time."""
+    dense view tables (no gradient flows into them), ``options.slots`` episodes at a time.
+    ``sample_key``: the score_function mode's decisions (episode i's from
+    ``fold_in(sample_key, i)``; default ``fold_in(key, 2**31 - 1)``)."""
+    if sample_key is None:
+        sample_key = jax.random.fold_in(key, 2**31 - 1)
 
     def one_chunk(ids):
         draws = draw_ids(key, world, config, params, ids, candidates)
-        return _relaxed_batch(draws, ids, world, tables, config, params, options, policy)
+        return _relaxed_batch(
+            draws, ids, world, tables, config, params, options, policy, sample_key
+        )
 
     return map_in_chunks(one_chunk, episodes, options.slots)
 
@@ -273,12 +307,13 @@ def relaxed_traced(
     options: ExecOptions = DEFAULT_OPTIONS,
     policy: RelaxedGreedy = RELAXED,
     candidates=None,
+    sample_key: jax.Array | None = None,
 ) -> ExpectedOutcome:
     """:func:`relaxed_with_tables` with the dense view tables built inside the traced function
     from ``params.model``, so that gradients reach the model's detection profile too."""
     tables = build_view_tables(world, config, params.model)
     return relaxed_with_tables(
-        key, world, tables, params, episodes, config, options, policy, candidates
+        key, world, tables, params, episodes, config, options, policy, candidates, sample_key
     )
 
 
