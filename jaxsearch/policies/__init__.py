@@ -22,6 +22,7 @@ from typing import Protocol
 
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
+from jaxsearch.policies.baselines import GreedyCost, Sweep
 from jaxsearch.policies.greedy import Greedy
 from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
 from jaxsearch.types import Action, EpisodeState
@@ -33,8 +34,10 @@ __all__ = [
     "RELAXED",
     "DecisionWeights",
     "Greedy",
+    "GreedyCost",
     "Policy",
     "RelaxedGreedy",
+    "Sweep",
     "by_name",
 ]
 
@@ -61,7 +64,8 @@ RELAXED = RelaxedGreedy()
 """Greedy relaxed for gradients (straight-through, temperature 0.1): the relaxed searches'
 default (:mod:`jaxsearch.sim.relaxed`); in the hard loop it decides exactly as GREEDY."""
 
-POLICIES: dict[str, Policy] = {GREEDY.name: GREEDY}
+POLICIES: dict[str, Policy] = {p.name: p for p in (GREEDY, GreedyCost(), Sweep())}
+"""Every policy ``jaxsearch run --policy NAME`` can name, by name."""
 
 
 def by_name(name: str) -> Policy:

@@ -16,6 +16,7 @@ from jaxsearch.reference.attention import (
 )
 from jaxsearch.reference.expected import expected_outcome, outcome_of_looks
 from jaxsearch.reference.placement import study_pick, study_sites
+from jaxsearch.reference.policies import run_sweep
 from jaxsearch.reference.recognizer import recognize
 from jaxsearch.reference.relaxed import soft_outcome
 from jaxsearch.reference.search import (
@@ -49,6 +50,7 @@ __all__ = [
     "outcome_of_looks",
     "probe_share",
     "recognize",
+    "run_sweep",
     "saliency_update",
     "saliency_update_bounded",
     "soft_outcome",

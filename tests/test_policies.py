@@ -1,0 +1,94 @@
+"""Baseline policies (jaxsearch.policies.baselines): each takes its NumPy reference's decisions
+on replayed draws, never an illegal one, and keeps the belief a distribution; greedy-cost is
+greedy with cost-aware moves bit for bit; every policy is selectable by name and recorded."""
+
+import json
+import math
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from jaxsearch import policies, sim
+from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.reference import ReferenceSearch, run_sweep
+from jaxsearch.scene_world import load_world
+
+
+def as_np(tree):
+    return jax.tree.map(np.asarray, tree)
+
+
+@pytest.fixture(scope="module")
+def office():
+    config = StaticConfig(voxel_size_m=0.1, max_actions=40)
+    return load_world("office", config), config
+
+
+def _check_outcome(out, res, i):
+    k = int(res.actions[i])
+    assert out.views == res.view_log[i][:k].tolist(), f"episode {i}"
+    assert out.positions == res.position_log[i][:k].tolist(), f"episode {i}"
+    assert out.found == bool(res.found[i]) and out.moves == int(res.moves[i]), f"episode {i}"
+    assert math.isclose(out.time_s, float(res.time_s[i]), rel_tol=1e-4)
+    assert math.isclose(out.distance_m, float(res.distance_m[i]), rel_tol=1e-4, abs_tol=1e-4)
+    assert math.isclose(out.final_p_out, float(res.final_p_out[i]), rel_tol=1e-3)
+
+
+def test_sweep_takes_its_references_decisions(office, fresh_seed):
+    """120 episodes in the office at 100 mm (14 positions, 40 looks: every view at a position,
+    then the nearest position not looked from): the same views, positions, moves, outcome and
+    costs as the NumPy reference; views in range, moves only to reachable positions."""
+    world, config = office
+    params = Params()
+    key = jax.random.PRNGKey(fresh_seed)
+    res = as_np(sim.run_episodes(key, world, config, params, 120, policy=policies.Sweep()))
+    draws = as_np(sim.draw_episodes(key, world, config, params, 120))
+    ref = ReferenceSearch(world, config, params)
+    for i in range(120):
+        out = run_sweep(
+            ref, int(draws.start_position[i]), int(draws.target_index[i]),
+            float(draws.target_yaw[i]), draws.detect_u[i],
+        )  # fmt: skip
+        _check_outcome(out, res, i)
+    k = res.actions
+    views = np.concatenate([res.view_log[i][: k[i]] for i in range(120)])
+    assert ((views >= 0) & (views < config.num_views)).all()
+    assert res.moves.max() >= 1 and np.isfinite(res.distance_m).all()
+    assert ((res.final_p_out > 0) & (res.final_p_out <= 1)).all()
+
+
+def test_greedy_cost_is_greedy_with_cost_aware_moves(office, fresh_seed):
+    """Bit for bit the rows of greedy with Params.move_by_cost on, the reference's decisions
+    with it on, and other rows than greedy's without it."""
+    world, config = office
+    key = jax.random.PRNGKey(fresh_seed)
+    cost = as_np(sim.run_episodes(key, world, config, Params(), 64, policy=policies.GreedyCost()))
+    flag = as_np(sim.run_episodes(key, world, config, Params(move_by_cost=True), 64))
+    for name in ("view_log", "position_log", "time_s", "distance_m", "final_p_out", "found"):
+        assert getattr(cost, name).tobytes() == getattr(flag, name).tobytes(), name
+    plain = as_np(sim.run_episodes(key, world, config, Params(), 64))
+    assert plain.position_log.tobytes() != cost.position_log.tobytes()
+    ref = ReferenceSearch(world, config, Params(move_by_cost=True))
+    draws = as_np(sim.draw_episodes(key, world, config, Params(), 64))
+    for i in range(64):
+        _check_outcome(ref.replay(draws, i), cost, i)
+
+
+def test_every_policy_is_named_and_recorded(tmp_path):
+    """``jaxsearch run --policy NAME`` for each policy: rows written, the name in the record;
+    an unknown name is a one-line error listing them."""
+    for name in policies.POLICIES:
+        out = tmp_path / f"{name}.parquet"
+        proc = subprocess.run(
+            [sys.executable, "-m", "jaxsearch.cli", "run", "--scene", "room", "--voxel-mm", "100",
+             "--episodes", "8", "--max-actions", "12", "--policy", name, "--quiet",
+             "--out", str(out)],
+            capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert json.loads(out.with_suffix(".json").read_text())["policy"] == name
+    with pytest.raises(ConfigError, match="policy = 'random'; allowed 'greedy', 'greedy-cost'"):
+        policies.by_name("random")
