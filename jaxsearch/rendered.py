@@ -49,6 +49,7 @@ from jaxsearch.errors import SceneError
 from jaxsearch.params import canonical_params
 from jaxsearch.planner import score_position
 from jaxsearch.policies import GREEDY, Policy
+from jaxsearch.policies import decide as decide_one
 from jaxsearch.recognizer import (
     TARGET_EDGE_M,
     Recognition,
@@ -327,7 +328,8 @@ class RenderedSearch:
     def _trace_step(self, state, draws, tables, params):
         scores = score_position(tables, state.position, state.p)
         action = boundaries.with_scan(
-            state, self.policy.decide(state, scores, self.world, self.config, params),
+            state,
+            decide_one(self.policy, state, scores, self.world, self.config, params, tables),
             self.world, self.config,
         )  # fmt: skip
         obs = self.observe(draws, sim.look_of(state, action, self.config), params)

@@ -105,7 +105,7 @@ MODULE_SECONDS = {
     "test_cli.py": 78,
     "test_relaxed.py": 110,
     "test_tuning.py": 80,
-    "test_policies.py": 55,
+    "test_policies.py": 150,
     "test_expected.py": 70,
     "test_tile_kernel.py": 76,
     "test_placement.py": 51,

@@ -148,3 +148,16 @@ def test_gradient_bench_times_the_gradient_against_forward_runs(tmp_path):
     assert all(r["run_s"] > 0 and r["x_forward"] > 0 for r in records)
     assert records[0]["x_forward"] == 1.0 and records[3]["peak_bytes"] > 0
     assert "| gradient+tables |" in table
+
+
+def test_policy_bench_times_every_policy(tmp_path):
+    """experiments/bench_policies.py: every registered policy and a lookahead setting, each
+    with looks per second and its ratio to greedy's."""
+    out = tmp_path / "policies.json"
+    table = run(
+        "bench_policies.py", "--scene", "room", "--batch", "4", "--looks", "6",
+        "--lookahead", "2x2", "--json", str(out),
+    )  # fmt: skip
+    names = [r["policy"] for r in json.loads(out.read_text())["records"]]
+    assert names == ["greedy", "greedy-cost", "sweep", "lookahead", "lookahead-h2-w2"]
+    assert "| lookahead-h2-w2 |" in table

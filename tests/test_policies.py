@@ -13,7 +13,7 @@ import pytest
 
 from jaxsearch import policies, sim
 from jaxsearch.config import ConfigError, Params, StaticConfig
-from jaxsearch.reference import ReferenceSearch, run_sweep
+from jaxsearch.reference import ReferenceLookahead, ReferenceSearch, run_sweep
 from jaxsearch.scene_world import load_world
 
 
@@ -92,3 +92,33 @@ def test_every_policy_is_named_and_recorded(tmp_path):
         assert json.loads(out.with_suffix(".json").read_text())["policy"] == name
     with pytest.raises(ConfigError, match="policy = 'random'; allowed 'greedy', 'greedy-cost'"):
         policies.by_name("random")
+
+
+def test_lookahead_of_one_look_is_greedy_bit_for_bit(office, fresh_seed):
+    """H = 1, W = 1: every row field of greedy's, byte for byte."""
+    world, config = office
+    key = jax.random.PRNGKey(fresh_seed)
+    one = as_np(sim.run_episodes(key, world, config, Params(), 48, policy=policies.Lookahead(1, 1)))
+    greedy = as_np(sim.run_episodes(key, world, config, Params(), 48))
+    for name in ("view_log", "position_log", "time_s", "distance_m", "final_p_out", "found"):
+        assert getattr(one, name).tobytes() == getattr(greedy, name).tobytes(), name
+
+
+def test_lookahead_takes_its_references_decisions(office, fresh_seed):
+    """100 episodes, H = 3, W = 4, 30 looks: the same decisions and outcomes as the float64
+    beam search of the reference; its looks differ from greedy's somewhere."""
+    world, _ = office
+    config = StaticConfig(voxel_size_m=0.1, max_actions=30)
+    params = Params()
+    key = jax.random.PRNGKey(fresh_seed)
+    policy = policies.Lookahead(3, 4)
+    assert policy.name == "lookahead-h3-w4" and policies.Lookahead().name == "lookahead"
+    res = as_np(sim.run_episodes(key, world, config, params, 100, policy=policy))
+    draws = as_np(sim.draw_episodes(key, world, config, params, 100))
+    ref = ReferenceLookahead(ReferenceSearch(world, config, params), 3, 4)
+    for i in range(100):
+        _check_outcome(ref.replay(draws, i), res, i)
+    greedy = as_np(sim.run_episodes(key, world, config, params, 100))
+    assert greedy.view_log.tobytes() != res.view_log.tobytes()
+    with pytest.raises(ConfigError, match="horizon = 0; allowed 1..8"):
+        policies.Lookahead(0, 4)

@@ -24,6 +24,7 @@ from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
 from jaxsearch.policies.baselines import GreedyCost, Sweep
 from jaxsearch.policies.greedy import Greedy
+from jaxsearch.policies.lookahead import Lookahead
 from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
 from jaxsearch.types import Action, EpisodeState
 from jaxsearch.world import World
@@ -35,10 +36,12 @@ __all__ = [
     "DecisionWeights",
     "Greedy",
     "GreedyCost",
+    "Lookahead",
     "Policy",
     "RelaxedGreedy",
     "Sweep",
     "by_name",
+    "decide",
 ]
 
 
@@ -64,7 +67,7 @@ RELAXED = RelaxedGreedy()
 """Greedy relaxed for gradients (straight-through, temperature 0.1): the relaxed searches'
 default (:mod:`jaxsearch.sim.relaxed`); in the hard loop it decides exactly as GREEDY."""
 
-POLICIES: dict[str, Policy] = {p.name: p for p in (GREEDY, GreedyCost(), Sweep())}
+POLICIES: dict[str, Policy] = {p.name: p for p in (GREEDY, GreedyCost(), Sweep(), Lookahead())}
 """Every policy ``jaxsearch run --policy NAME`` can name, by name."""
 
 
@@ -73,3 +76,11 @@ def by_name(name: str) -> Policy:
     if name not in POLICIES:
         raise ConfigError(f"policy = {name!r}; allowed {', '.join(repr(n) for n in POLICIES)}")
     return POLICIES[name]
+
+
+def decide(policy: Policy, state, scores, world, config, params, tables) -> Action:
+    """``policy.decide`` for one episode, with the view tables for a policy that reads them
+    (``needs_tables``, e.g. :class:`Lookahead`): what every loop calls."""
+    if getattr(policy, "needs_tables", False):
+        return policy.decide(state, scores, world, config, params, tables=tables)
+    return policy.decide(state, scores, world, config, params)

@@ -16,7 +16,7 @@ from jaxsearch.reference.attention import (
 )
 from jaxsearch.reference.expected import expected_outcome, outcome_of_looks
 from jaxsearch.reference.placement import study_pick, study_sites
-from jaxsearch.reference.policies import run_sweep
+from jaxsearch.reference.policies import ReferenceLookahead, run_sweep
 from jaxsearch.reference.recognizer import recognize
 from jaxsearch.reference.relaxed import soft_outcome
 from jaxsearch.reference.search import (
@@ -33,6 +33,7 @@ from jaxsearch.reference.search import (
 
 __all__ = [
     "EpisodeOutcome",
+    "ReferenceLookahead",
     "ReferenceSearch",
     "aim",
     "backproject",

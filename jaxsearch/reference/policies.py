@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxsearch.reference.search import EpisodeOutcome, ReferenceSearch, first_best
 
-__all__ = ["run_sweep"]
+__all__ = ["ReferenceLookahead", "run_sweep"]
 
 
 def run_sweep(
@@ -57,3 +57,67 @@ def run_sweep(
         found, len(views), time_s, distance, moves, views, positions, p_out,
         look_time_s=times, look_distance_m=dists,
     )  # fmt: skip
+
+
+def best_k(values: np.ndarray, k: int) -> list[int]:
+    """The indices of the k best values, each the lowest index among those within 1e-5
+    (relative) of the best left: first_best, k times."""
+    left = np.array(values, np.float64)
+    out = []
+    for _ in range(min(k, len(left))):
+        i = first_best(left)
+        out.append(i)
+        left[i] = -np.inf
+    return out
+
+
+class ReferenceLookahead(ReferenceSearch):
+    """The lookahead policy (:class:`jaxsearch.policies.Lookahead`) on a
+    :class:`ReferenceSearch`'s tables: greedy's moves, and each look the first view of the
+    best sequence of ``horizon`` looks by beam search of ``width`` (float64; ties to the lower
+    index among near-ties, as the JAX policy)."""
+
+    def __init__(self, search: ReferenceSearch, horizon: int, width: int):
+        self.__dict__.update(search.__dict__)  # the tables, not rebuilt
+        self.horizon, self.width = horizon, width
+
+    def where_to_look(self, p: np.ndarray, pos: int, pan: float, tilt: float) -> int:
+        b = self.b[pos]
+        num_v = len(self.angles)
+        detect = b @ p
+        cost0 = self.look_costs(pan, tilt)
+        value = detect / cost0
+        if self.horizon == 1:
+            return first_best(value)
+        p_out = 1.0 - p.sum()
+        slew = np.stack([self.look_costs(*a) for a in self.angles])
+        keep = best_k(value, self.width)
+        beams = []
+        for v in keep:
+            miss = p_out + p.sum() - detect[v]
+            beams.append({
+                "p": p * (1.0 - b[v]) / miss, "p_out": p_out / miss, "survival": miss,
+                "found": detect[v], "time": cost0[v], "first": int(v), "last": int(v),
+            })  # fmt: skip
+        for _ in range(self.horizon - 1):
+            cands = []
+            for w, beam in enumerate(beams):
+                det = b @ beam["p"]
+                for v in range(num_v):
+                    found = beam["found"] + beam["survival"] * det[v]
+                    time_s = beam["time"] + slew[beam["last"]][v]
+                    cands.append((found / time_s, w * num_v + v, w, v, det[v], found, time_s))
+            new = []
+            for i in best_k(np.array([c[0] for c in cands]), self.width):
+                _, _, w, v, det_v, found, time_s = cands[i]
+                beam = beams[w]
+                miss = beam["p_out"] + beam["p"].sum() - det_v
+                new.append({
+                    "p": beam["p"] * (1.0 - b[v]) / miss, "p_out": beam["p_out"] / miss,
+                    "survival": beam["survival"] * miss, "found": found, "time": time_s,
+                    "first": beam["first"], "last": v,
+                })  # fmt: skip
+            beams = new
+        value = np.array([bm["found"] / bm["time"] for bm in beams])
+        tied = value >= value.max() - 1e-5 * abs(value.max())
+        return min(bm["first"] for bm, t in zip(beams, tied, strict=True) if t)

@@ -45,6 +45,7 @@ from jaxsearch.frame import Frame
 from jaxsearch.params import canonical_params
 from jaxsearch.planner import score_position
 from jaxsearch.policies import GREEDY, Policy
+from jaxsearch.policies import decide as decide_one
 from jaxsearch.recognizer import map_frames
 from jaxsearch.world import World
 
@@ -114,7 +115,7 @@ class Searcher:
 
         def decide(state, prm):
             scores = score_position(tables, state.position, state.p)
-            action = policy.decide(state, scores, world, config, prm)
+            action = decide_one(policy, state, scores, world, config, prm, tables)
             return boundaries.with_scan(state, action, world, config)
 
         def perceive(frame, prm):

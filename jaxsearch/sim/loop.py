@@ -20,6 +20,7 @@ import jax.numpy as jnp
 from jaxsearch import boundaries, planner
 from jaxsearch.config import ExecOptions, Params, StaticConfig
 from jaxsearch.policies import Policy
+from jaxsearch.policies import decide as decide_one
 from jaxsearch.sim.scoring import (
     apply_pending,
     defers_update,
@@ -71,7 +72,7 @@ def iteration(
     look_fn = _observer(world, config, observe)
     decide = jax.vmap(
         lambda st, sc: boundaries.with_scan(
-            st, policy.decide(st, sc, world, config, params), world, config
+            st, decide_one(policy, st, sc, world, config, params, tables), world, config
         )
     )
     advance = jax.vmap(

@@ -50,6 +50,7 @@ from jaxsearch import belief, planner, sensor
 from jaxsearch.boundaries import travel_row
 from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.policies import RELAXED
+from jaxsearch.policies import decide as decide_one
 from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
 from jaxsearch.sim.draws import draw_ids
 from jaxsearch.sim.expected import MISS_U, ExpectedOutcome, outcome_of_looks
@@ -205,7 +206,7 @@ def relaxed_search(
     state = jax.vmap(lambda d: reset_from_draws(d, world, config, params))(draws)
     e = state.actions.shape[0]
     rows = jnp.arange(e)
-    decide = jax.vmap(lambda st, sc: policy.decide(st, sc, world, config, params))
+    decide = jax.vmap(lambda st, sc: decide_one(policy, st, sc, world, config, params, tables))
     weigh = jax.vmap(lambda st, sc: policy.weights(st, sc, world, config, params))
     step = jax.vmap(
         lambda st, a, w, sc, n, b, d: relaxed_step(
