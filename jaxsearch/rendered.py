@@ -329,7 +329,7 @@ class RenderedSearch:
         scores = score_position(tables, state.position, state.p)
         action = boundaries.with_scan(
             state,
-            decide_one(self.policy, state, scores, self.world, self.config, params, tables),
+            decide_one(self.policy, state, scores, self.world, self.config, params, tables, draws),
             self.world, self.config,
         )  # fmt: skip
         obs = self.observe(draws, sim.look_of(state, action, self.config), params)

@@ -36,6 +36,9 @@ class Draws:
         target_yaw: f32[] heading (rad) of the target's front face.
         findable: bool[] whether the truth can detect the target from some position and view.
         detect_u: f32[max_actions] uniform draws deciding each look's detection.
+        policy_u: f32[2 max_actions, 2] uniform draws for a policy that draws its decisions
+            (:class:`jaxsearch.policies.Random`; row d for decision d), or None where there
+            are none (a robot's session).
     """
 
     start_position: jax.Array
@@ -43,6 +46,7 @@ class Draws:
     target_yaw: jax.Array
     findable: jax.Array
     detect_u: jax.Array
+    policy_u: jax.Array | None = None
 
 
 @pytree_dataclass

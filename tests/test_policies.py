@@ -13,7 +13,7 @@ import pytest
 
 from jaxsearch import policies, sim
 from jaxsearch.config import ConfigError, Params, StaticConfig
-from jaxsearch.reference import ReferenceLookahead, ReferenceSearch, run_sweep
+from jaxsearch.reference import ReferenceLookahead, ReferenceSearch, run_random, run_sweep
 from jaxsearch.scene_world import load_world
 
 
@@ -90,8 +90,8 @@ def test_every_policy_is_named_and_recorded(tmp_path):
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert json.loads(out.with_suffix(".json").read_text())["policy"] == name
-    with pytest.raises(ConfigError, match="policy = 'random'; allowed 'greedy', 'greedy-cost'"):
-        policies.by_name("random")
+    with pytest.raises(ConfigError, match="policy = 'wander'; allowed 'greedy', 'greedy-cost'"):
+        policies.by_name("wander")
 
 
 def test_lookahead_of_one_look_is_greedy_bit_for_bit(office, fresh_seed):
@@ -122,3 +122,27 @@ def test_lookahead_takes_its_references_decisions(office, fresh_seed):
     assert greedy.view_log.tobytes() != res.view_log.tobytes()
     with pytest.raises(ConfigError, match="horizon = 0; allowed 1..8"):
         policies.Lookahead(0, 4)
+
+
+def test_random_takes_its_references_decisions(office, fresh_seed):
+    """100 episodes: the same decisions as the reference on the episodes' own policy draws;
+    views spread over all of them; the other draws (start, target, detection) are those of
+    every policy; a second run gives the same rows."""
+    world, config = office
+    params = Params()
+    key = jax.random.PRNGKey(fresh_seed)
+    res = as_np(sim.run_episodes(key, world, config, params, 100, policy=policies.Random()))
+    draws = as_np(sim.draw_episodes(key, world, config, params, 100))
+    ref = ReferenceSearch(world, config, params)
+    for i in range(100):
+        out = run_random(
+            ref, int(draws.start_position[i]), int(draws.target_index[i]),
+            float(draws.target_yaw[i]), draws.detect_u[i], draws.policy_u[i],
+        )  # fmt: skip
+        _check_outcome(out, res, i)
+    views = np.concatenate([res.view_log[i][: res.actions[i]] for i in range(100)])
+    assert len(np.unique(views)) == config.num_views and res.moves.max() >= 1
+    greedy = as_np(sim.run_episodes(key, world, config, params, 100))
+    assert greedy.target_index.tobytes() == res.target_index.tobytes()
+    again = as_np(sim.run_episodes(key, world, config, params, 100, policy=policies.Random()))
+    assert again.view_log.tobytes() == res.view_log.tobytes()

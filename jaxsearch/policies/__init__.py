@@ -22,7 +22,7 @@ from typing import Protocol
 
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
-from jaxsearch.policies.baselines import GreedyCost, Sweep
+from jaxsearch.policies.baselines import GreedyCost, Random, Sweep
 from jaxsearch.policies.greedy import Greedy
 from jaxsearch.policies.lookahead import Lookahead
 from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
@@ -38,6 +38,7 @@ __all__ = [
     "GreedyCost",
     "Lookahead",
     "Policy",
+    "Random",
     "RelaxedGreedy",
     "Sweep",
     "by_name",
@@ -67,7 +68,9 @@ RELAXED = RelaxedGreedy()
 """Greedy relaxed for gradients (straight-through, temperature 0.1): the relaxed searches'
 default (:mod:`jaxsearch.sim.relaxed`); in the hard loop it decides exactly as GREEDY."""
 
-POLICIES: dict[str, Policy] = {p.name: p for p in (GREEDY, GreedyCost(), Sweep(), Lookahead())}
+POLICIES: dict[str, Policy] = {
+    p.name: p for p in (GREEDY, GreedyCost(), Random(), Sweep(), Lookahead())
+}
 """Every policy ``jaxsearch run --policy NAME`` can name, by name."""
 
 
@@ -78,9 +81,13 @@ def by_name(name: str) -> Policy:
     return POLICIES[name]
 
 
-def decide(policy: Policy, state, scores, world, config, params, tables) -> Action:
+def decide(policy: Policy, state, scores, world, config, params, tables, draws=None) -> Action:
     """``policy.decide`` for one episode, with the view tables for a policy that reads them
-    (``needs_tables``, e.g. :class:`Lookahead`): what every loop calls."""
+    (``needs_tables``, e.g. :class:`Lookahead`) and the episode's draws for one that draws its
+    decisions (``needs_draws``, :class:`Random`): what every loop calls."""
+    extra = {}
     if getattr(policy, "needs_tables", False):
-        return policy.decide(state, scores, world, config, params, tables=tables)
-    return policy.decide(state, scores, world, config, params)
+        extra["tables"] = tables
+    if getattr(policy, "needs_draws", False):
+        extra["draws"] = draws
+    return policy.decide(state, scores, world, config, params, **extra)

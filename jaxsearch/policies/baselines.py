@@ -17,7 +17,7 @@ from jaxsearch.policies.greedy import Greedy
 from jaxsearch.types import Action, EpisodeState
 from jaxsearch.world import World
 
-__all__ = ["GreedyCost", "Sweep", "looks_here"]
+__all__ = ["GreedyCost", "Random", "Sweep", "looks_here"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,3 +80,37 @@ class Sweep:
         target = planner.first_best(jnp.where(pool, -travel, -jnp.inf))
         move = (since >= num_v) & ~state.just_moved & jnp.any(other)
         return Action(move=move, position=target, view=(since % num_v).astype(jnp.int32))
+
+
+@dataclasses.dataclass(frozen=True)
+class Random:
+    """The random floor: each look a uniformly random view; moves by greedy's Theta_move rule
+    (the best view here covers less than theta_move, and the robot did not just arrive) to a
+    uniformly random other reachable position.  Its randomness is the episode's
+    ``Draws.policy_u`` (row d for decision d = looks + moves so far), so it is reproducible
+    from the seed and the episode's number like every other draw (``needs_draws``)."""
+
+    name = "random"
+    needs_draws = True
+
+    def decide(
+        self,
+        state: EpisodeState,
+        scores: Scores,
+        world: World,
+        config: StaticConfig,
+        params: Params,
+        draws=None,
+    ) -> Action:
+        if draws is None or draws.policy_u is None:
+            raise ValueError("the random policy draws its decisions: it needs Draws.policy_u")
+        u = draws.policy_u[jnp.minimum(state.actions + state.moves, draws.policy_u.shape[0] - 1)]
+        num_v = scores.detect.shape[-1]
+        view = jnp.minimum(jnp.floor(u[0] * num_v), num_v - 1).astype(jnp.int32)
+        travel = travel_row(state, world)
+        other = jnp.isfinite(travel) & (jnp.arange(travel.shape[-1]) != state.position)
+        count = jnp.sum(other)
+        rank = jnp.minimum(jnp.floor(u[1] * count), jnp.maximum(count - 1, 0))
+        position = jnp.argmax(other & (jnp.cumsum(other) - 1 == rank)).astype(jnp.int32)
+        move = ~state.just_moved & planner.must_move(scores.cover, params) & (count > 0)
+        return Action(move=move, position=position, view=view)

@@ -16,7 +16,7 @@ from jaxsearch.reference.attention import (
 )
 from jaxsearch.reference.expected import expected_outcome, outcome_of_looks
 from jaxsearch.reference.placement import study_pick, study_sites
-from jaxsearch.reference.policies import ReferenceLookahead, run_sweep
+from jaxsearch.reference.policies import ReferenceLookahead, run_random, run_sweep
 from jaxsearch.reference.recognizer import recognize
 from jaxsearch.reference.relaxed import soft_outcome
 from jaxsearch.reference.search import (
@@ -51,6 +51,7 @@ __all__ = [
     "outcome_of_looks",
     "probe_share",
     "recognize",
+    "run_random",
     "run_sweep",
     "saliency_update",
     "saliency_update_bounded",

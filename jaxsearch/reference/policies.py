@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxsearch.reference.search import EpisodeOutcome, ReferenceSearch, first_best
 
-__all__ = ["ReferenceLookahead", "run_sweep"]
+__all__ = ["ReferenceLookahead", "run_random", "run_sweep"]
 
 
 def run_sweep(
@@ -53,6 +53,57 @@ def run_sweep(
             break
         p, p_out = search.after_miss(p, p_out, pos, view)
         since, just_moved = since + 1, False
+    return EpisodeOutcome(
+        found, len(views), time_s, distance, moves, views, positions, p_out,
+        look_time_s=times, look_distance_m=dists,
+    )  # fmt: skip
+
+
+def run_random(
+    search: ReferenceSearch,
+    start_position: int,
+    target_index: int,
+    target_yaw: float,
+    detect_u,
+    policy_u,
+) -> EpisodeOutcome:
+    """One episode of the random policy with the given draws (``policy_u``: the episode's
+    ``Draws.policy_u``, row d for decision d): a uniformly random view per look, moves by
+    greedy's Theta_move rule to a uniformly random other reachable position (the products
+    with the uniforms in float32, as the JAX policy)."""
+    prm, k_max = search.params, search.config.max_actions
+    n, num_v, num_p = len(search.centers), len(search.angles), len(search.cams)
+    u_all = np.asarray(policy_u, np.float32)
+    p_out = float(prm.p_out)
+    p = np.full(n, (1.0 - p_out) / n)
+    pos, pan, tilt = int(start_position), 0.0, 0.0
+    time_s = distance = 0.0
+    moves, just_moved, found = 0, False, False
+    views: list[int] = []
+    positions: list[int] = []
+    times: list[float] = []
+    dists: list[float] = []
+    while len(views) < k_max:
+        u = u_all[min(len(views) + moves, len(u_all) - 1)]
+        travel = search.travel[pos]
+        other = [j for j in range(num_p) if j != pos and math.isfinite(travel[j])]
+        if not just_moved and other and search.must_move(p, pos):
+            rank = min(int(np.floor(u[1] * np.float32(len(other)))), len(other) - 1)
+            new = other[rank]
+            distance += travel[new]
+            time_s += travel[new] / float(prm.speed_m_per_s)
+            pos, moves, just_moved = new, moves + 1, True
+            continue
+        view = min(int(np.floor(u[0] * np.float32(num_v))), num_v - 1)
+        time_s += search.look_costs(pan, tilt)[view]
+        pan, tilt = search.angles[view]
+        times.append(time_s)
+        dists.append(distance)
+        if search.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
+            found = True
+            break
+        p, p_out = search.after_miss(p, p_out, pos, view)
+        just_moved = False
     return EpisodeOutcome(
         found, len(views), time_s, distance, moves, views, positions, p_out,
         look_time_s=times, look_distance_m=dists,

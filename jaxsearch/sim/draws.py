@@ -62,7 +62,15 @@ def draw_episode(
         target_yaw=yaw[pick],
         findable=ok[pick],
         detect_u=jax.random.uniform(k_det, (config.max_actions,), jnp.float32),
+        policy_u=policy_draws(key, config),
     )
+
+
+def policy_draws(key: jax.Array, config: StaticConfig) -> jax.Array:
+    """f32[2 max_actions, 2]: an episode's uniforms for a policy that draws its decisions,
+    from ``fold_in(key, 1)`` (apart from the split that gives the other draws, which stay as
+    they were)."""
+    return jax.random.uniform(jax.random.fold_in(key, 1), (2 * config.max_actions, 2))
 
 
 def _target_tries(k_tgt, k_yaw, world, config, candidates):
@@ -121,6 +129,9 @@ def placement_draws(
         target_yaw=yaw,
         findable=findable,
         detect_u=jax.random.uniform(key, (n, config.max_actions), jnp.float32),
+        policy_u=jax.vmap(lambda i: policy_draws(jax.random.fold_in(key, i), config))(
+            jnp.arange(n)
+        ),
     )
 
 

@@ -71,8 +71,8 @@ def iteration(
     defer = defers_update(options, observe)
     look_fn = _observer(world, config, observe)
     decide = jax.vmap(
-        lambda st, sc: boundaries.with_scan(
-            st, decide_one(policy, st, sc, world, config, params, tables), world, config
+        lambda st, sc, d: boundaries.with_scan(
+            st, decide_one(policy, st, sc, world, config, params, tables, d), world, config
         )
     )
     advance = jax.vmap(
@@ -84,7 +84,7 @@ def iteration(
             sc, s = score_states_after_misses(tables, s, options)
         else:
             sc = score_states(tables, s, options)
-        action = decide(s, sc)
+        action = decide(s, sc, draws)
         unknown = config.boundaries == "unknown"  # its looks sum their own normalizers
         norm = None if unknown else miss_normalizers(tables, s, sc, action.view)
         if options.frames_per_iteration is None or observe is None:

@@ -206,7 +206,9 @@ def relaxed_search(
     state = jax.vmap(lambda d: reset_from_draws(d, world, config, params))(draws)
     e = state.actions.shape[0]
     rows = jnp.arange(e)
-    decide = jax.vmap(lambda st, sc: decide_one(policy, st, sc, world, config, params, tables))
+    decide = jax.vmap(
+        lambda st, sc, d: decide_one(policy, st, sc, world, config, params, tables, d)
+    )
     weigh = jax.vmap(lambda st, sc: policy.weights(st, sc, world, config, params))
     step = jax.vmap(
         lambda st, a, w, sc, n, b, d: relaxed_step(
@@ -222,7 +224,7 @@ def relaxed_search(
     def iterate(carry, forced):
         s, look_b, times, dists, log_prob, i = carry
         scores = score_states(tables, s, options)
-        action = decide(s, scores) if forced is None else forced
+        action = decide(s, scores, draws) if forced is None else forced
         weights = weigh(s, scores)
         if sampling and forced is None:
             keys = jax.vmap(lambda k: jax.random.fold_in(k, i))(sample_keys)
