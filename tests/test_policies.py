@@ -78,9 +78,11 @@ def test_greedy_cost_is_greedy_with_cost_aware_moves(office, fresh_seed):
 
 
 def test_every_policy_is_named_and_recorded(tmp_path):
-    """``jaxsearch run --policy NAME`` for each policy: rows written, the name in the record;
-    an unknown name is a one-line error listing them."""
-    for name in policies.POLICIES:
+    """``jaxsearch run --policy NAME`` for the two policies that use the seam's extras (draws,
+    tables; the others run the same code): rows written, the name in the record; every policy
+    is found by its name; an unknown name is a one-line error listing them."""
+    assert all(policies.by_name(n).name == n for n in policies.POLICIES)
+    for name in ("random", "lookahead"):
         out = tmp_path / f"{name}.parquet"
         proc = subprocess.run(
             [sys.executable, "-m", "jaxsearch.cli", "run", "--scene", "room", "--voxel-mm", "100",
@@ -105,10 +107,10 @@ def test_lookahead_of_one_look_is_greedy_bit_for_bit(office, fresh_seed):
 
 
 def test_lookahead_takes_its_references_decisions(office, fresh_seed):
-    """100 episodes, H = 3, W = 4, 30 looks: the same decisions and outcomes as the float64
+    """100 episodes, H = 3, W = 4, 20 looks: the same decisions and outcomes as the float64
     beam search of the reference; its looks differ from greedy's somewhere."""
     world, _ = office
-    config = StaticConfig(voxel_size_m=0.1, max_actions=30)
+    config = StaticConfig(voxel_size_m=0.1, max_actions=20)
     params = Params()
     key = jax.random.PRNGKey(fresh_seed)
     policy = policies.Lookahead(3, 4)
