@@ -11,7 +11,62 @@ import numpy as np
 
 from jaxsearch.reference.search import EpisodeOutcome, ReferenceSearch, first_best
 
-__all__ = ["ReferenceLookahead", "run_random", "run_sweep"]
+__all__ = ["ReferenceLookahead", "run_decisions", "run_random", "run_sweep"]
+
+
+def run_decisions(
+    search: ReferenceSearch,
+    start_position: int,
+    target_index: int,
+    target_yaw: float,
+    detect_u,
+    choose,
+) -> EpisodeOutcome:
+    """One episode, one decision per step as the search loop takes them: ``choose(episode)``
+    gives ("move", position) or ("look", view) from the episode so far (a dict: p, pos,
+    just_moved, since (looks since arriving), looks, moves, positions (looked from), travel
+    (from pos)); moves add the travel, looks their cost and eq. (2) after a miss."""
+    prm, k_max = search.params, search.config.max_actions
+    n = len(search.centers)
+    p_out = float(prm.p_out)
+    ep = {
+        "p": np.full(n, (1.0 - p_out) / n), "pos": int(start_position), "just_moved": False,
+        "since": 0, "moves": 0, "positions": [],
+    }  # fmt: skip
+    pan, tilt, time_s, distance, found = 0.0, 0.0, 0.0, 0.0, False
+    views: list[int] = []
+    times: list[float] = []
+    dists: list[float] = []
+    while len(views) < k_max:
+        ep.update(looks=len(views), travel=search.travel[ep["pos"]])
+        kind, choice = choose(ep)
+        if kind == "move":
+            distance += ep["travel"][choice]
+            time_s += ep["travel"][choice] / float(prm.speed_m_per_s)
+            ep.update(pos=choice, moves=ep["moves"] + 1, since=0, just_moved=True)
+            continue
+        time_s += search.look_costs(pan, tilt)[choice]
+        pan, tilt = search.angles[choice]
+        times.append(time_s)
+        dists.append(distance)
+        pos = ep["pos"]
+        if search.logged_look(
+            pos, choice, views, ep["positions"], detect_u, target_index, target_yaw
+        ):
+            found = True
+            break
+        ep["p"], p_out = search.after_miss(ep["p"], p_out, pos, choice)
+        ep.update(since=ep["since"] + 1, just_moved=False)
+    return EpisodeOutcome(
+        found, len(views), time_s, distance, ep["moves"], views, ep["positions"], p_out,
+        look_time_s=times, look_distance_m=dists,
+    )  # fmt: skip
+
+
+def _others(ep) -> list[int]:
+    """The reachable positions other than the current one."""
+    travel = ep["travel"]
+    return [j for j in range(len(travel)) if j != ep["pos"] and math.isfinite(travel[j])]
 
 
 def run_sweep(
@@ -19,44 +74,19 @@ def run_sweep(
 ) -> EpisodeOutcome:
     """One episode of the sweep policy with the given draws: at each position every view in
     index order, then a move to the nearest reachable position not looked from yet (the
-    nearest other one once all have been); one decision per step, as the search loop."""
-    prm, k_max = search.params, search.config.max_actions
-    n, num_v, num_p = len(search.centers), len(search.angles), len(search.cams)
-    p_out = float(prm.p_out)
-    p = np.full(n, (1.0 - p_out) / n)
-    pos, pan, tilt = int(start_position), 0.0, 0.0
-    time_s = distance = 0.0
-    moves, since, just_moved, found = 0, 0, False, False
-    views: list[int] = []
-    positions: list[int] = []
-    times: list[float] = []
-    dists: list[float] = []
-    while len(views) < k_max:
-        travel = search.travel[pos]
-        other = [j for j in range(num_p) if j != pos and math.isfinite(travel[j])]
-        if since >= num_v and not just_moved and other:
-            pool = [j for j in other if j not in positions] or other
-            score = np.full(num_p, -np.inf)
-            score[pool] = -travel[pool]
-            new = first_best(score)
-            distance += travel[new]
-            time_s += travel[new] / float(prm.speed_m_per_s)
-            pos, moves, since, just_moved = new, moves + 1, 0, True
-            continue
-        view = since % num_v
-        time_s += search.look_costs(pan, tilt)[view]
-        pan, tilt = search.angles[view]
-        times.append(time_s)
-        dists.append(distance)
-        if search.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
-            found = True
-            break
-        p, p_out = search.after_miss(p, p_out, pos, view)
-        since, just_moved = since + 1, False
-    return EpisodeOutcome(
-        found, len(views), time_s, distance, moves, views, positions, p_out,
-        look_time_s=times, look_distance_m=dists,
-    )  # fmt: skip
+    nearest other one once all have been)."""
+    num_v = len(search.angles)
+
+    def choose(ep):
+        other = _others(ep)
+        if ep["since"] >= num_v and not ep["just_moved"] and other:
+            pool = [j for j in other if j not in ep["positions"]] or other
+            score = np.full(len(ep["travel"]), -np.inf)
+            score[pool] = -ep["travel"][pool]
+            return "move", first_best(score)
+        return "look", ep["since"] % num_v
+
+    return run_decisions(search, start_position, target_index, target_yaw, detect_u, choose)
 
 
 def run_random(
@@ -71,43 +101,18 @@ def run_random(
     ``Draws.policy_u``, row d for decision d): a uniformly random view per look, moves by
     greedy's Theta_move rule to a uniformly random other reachable position (the products
     with the uniforms in float32, as the JAX policy)."""
-    prm, k_max = search.params, search.config.max_actions
-    n, num_v, num_p = len(search.centers), len(search.angles), len(search.cams)
+    num_v = len(search.angles)
     u_all = np.asarray(policy_u, np.float32)
-    p_out = float(prm.p_out)
-    p = np.full(n, (1.0 - p_out) / n)
-    pos, pan, tilt = int(start_position), 0.0, 0.0
-    time_s = distance = 0.0
-    moves, just_moved, found = 0, False, False
-    views: list[int] = []
-    positions: list[int] = []
-    times: list[float] = []
-    dists: list[float] = []
-    while len(views) < k_max:
-        u = u_all[min(len(views) + moves, len(u_all) - 1)]
-        travel = search.travel[pos]
-        other = [j for j in range(num_p) if j != pos and math.isfinite(travel[j])]
-        if not just_moved and other and search.must_move(p, pos):
+
+    def choose(ep):
+        u = u_all[min(ep["looks"] + ep["moves"], len(u_all) - 1)]
+        other = _others(ep)
+        if not ep["just_moved"] and other and search.must_move(ep["p"], ep["pos"]):
             rank = min(int(np.floor(u[1] * np.float32(len(other)))), len(other) - 1)
-            new = other[rank]
-            distance += travel[new]
-            time_s += travel[new] / float(prm.speed_m_per_s)
-            pos, moves, just_moved = new, moves + 1, True
-            continue
-        view = min(int(np.floor(u[0] * np.float32(num_v))), num_v - 1)
-        time_s += search.look_costs(pan, tilt)[view]
-        pan, tilt = search.angles[view]
-        times.append(time_s)
-        dists.append(distance)
-        if search.logged_look(pos, view, views, positions, detect_u, target_index, target_yaw):
-            found = True
-            break
-        p, p_out = search.after_miss(p, p_out, pos, view)
-        just_moved = False
-    return EpisodeOutcome(
-        found, len(views), time_s, distance, moves, views, positions, p_out,
-        look_time_s=times, look_distance_m=dists,
-    )  # fmt: skip
+            return "move", other[rank]
+        return "look", min(int(np.floor(u[0] * np.float32(num_v))), num_v - 1)
+
+    return run_decisions(search, start_position, target_index, target_yaw, detect_u, choose)
 
 
 def best_k(values: np.ndarray, k: int) -> list[int]:
