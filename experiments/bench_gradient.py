@@ -37,7 +37,7 @@ from bench import machine, timed_twice  # noqa: E402
 
 from jaxsearch import results, sim  # noqa: E402
 from jaxsearch.config import ExecOptions, Params, StaticConfig  # noqa: E402
-from jaxsearch.params import canonical_params, with_fields  # noqa: E402
+from jaxsearch.params import canonical_params, field_value, with_fields  # noqa: E402
 from jaxsearch.policies import RELAXED  # noqa: E402
 from jaxsearch.scene_world import load_world  # noqa: E402
 from jaxsearch.viewtables import build_view_tables  # noqa: E402
@@ -51,13 +51,6 @@ FIELDS = (
     "truth.b_max",
 )
 MODEL = ("model.b_max", "model.sigma_d_m")
-
-
-def _value(params, name: str) -> float:
-    """The value of a dotted Params field ("truth.b_max")."""
-    for part in name.split("."):
-        params = getattr(params, part)
-    return float(params)
 
 
 def peak_bytes(fn, *args) -> int:
@@ -84,7 +77,7 @@ def main(argv=None) -> int:
     tables = sim.view_tables(world, config, base, options)
     episodes = jnp.arange(a.batch, dtype=jnp.int32)
     sites = sim.target_sites(world, config)
-    x0 = jnp.asarray([_value(base, f) for f in FIELDS + MODEL], jnp.float32)
+    x0 = jnp.asarray([field_value(base, f) for f in FIELDS + MODEL], jnp.float32)
 
     def objective(out):
         return jnp.mean(out.p_found) - jnp.mean(out.all_time_s) / 3600.0

@@ -25,6 +25,7 @@ __all__ = [
     "Params",
     "canonical_params",
     "field_names",
+    "field_value",
     "params_from_dict",
     "params_to_dict",
     "pytree_dataclass",
@@ -250,6 +251,14 @@ def field_names(params: Params) -> list[str]:
         else:
             names.append(f.name)
     return names
+
+
+def field_value(params: Params, name: str) -> float:
+    """The value of the dotted field ``name`` of a concrete ``params`` ("model.b_max")."""
+    value = params
+    for part in name.split("."):
+        value = getattr(value, part)
+    return float(np.asarray(value))
 
 
 def with_fields(params: Params, values: dict[str, Any]) -> Params:

@@ -32,6 +32,7 @@ from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, 
 from jaxsearch.held_out import evaluate, format_evaluation
 from jaxsearch.params import (
     canonical_params,
+    field_value,
     params_from_dict,
     params_to_dict,
     with_fields,
@@ -130,20 +131,13 @@ def make_optimizer(name: str, learning_rate: float):
         raise ConfigError(msg) from None
 
 
-def _field_value(params: Params, name: str) -> float:
-    value = params
-    for part in name.split("."):
-        value = getattr(value, part)
-    return float(np.asarray(value))
-
-
 def _check_fields(fields: tuple[str, ...], params: Params) -> None:
     if not fields:
         raise ConfigError(f"fields: give at least one of {', '.join(TUNABLE)}")
     for name in fields:
         if name not in TUNABLE:
             raise ConfigError(f"fields: {name!r} is not tunable; allowed {', '.join(TUNABLE)}")
-        x, rng = _field_value(params, name), TUNABLE[name]
+        x, rng = field_value(params, name), TUNABLE[name]
         if not rng.contains(x):
             raise ConfigError(
                 f"Params.{name} = {x:g}: tuning starts strictly inside {rng.describe()}"
@@ -270,7 +264,7 @@ def tune(
         updates, state = opt.update(-g, state, u)  # ascent: optax minimizes
         return u + updates, state, v, g
 
-    u = jnp.asarray([TUNABLE[f].to_free(_field_value(params, f)) for f in fields], jnp.float32)
+    u = jnp.asarray([TUNABLE[f].to_free(field_value(params, f)) for f in fields], jnp.float32)
     state = opt.init(u)
     spec = {
         "fields": list(fields), "episodes": episodes, "seed": seed, "objective": objective,

@@ -38,7 +38,7 @@ def cmd_tune(a: argparse.Namespace) -> int:
     from jaxsearch import results, sim, tuning
     from jaxsearch.cli.flags import config_and_params
     from jaxsearch.cli.run import build_world
-    from jaxsearch.config import params_to_dict
+    from jaxsearch.config import config_to_dict, params_to_dict
     from jaxsearch.policies import RelaxedGreedy
 
     t0 = time.perf_counter()
@@ -90,7 +90,7 @@ def cmd_tune(a: argparse.Namespace) -> int:
     results.write_json(
         results.run_metadata(
             command="tune", scene=a.scene, world=world.name,
-            config=_config_dict(config), params=params_to_dict(params),
+            config=config_to_dict(config), params=params_to_dict(params),
             tuned=params_to_dict(res.params), best_step=res.best_step,
             fields=list(a.fields), seed=a.seed, eval_seed=eval_seed if a.evaluate else None,
             evaluate=a.evaluate, relaxation=a.relaxation, temperature=a.temperature,
@@ -100,9 +100,3 @@ def cmd_tune(a: argparse.Namespace) -> int:
     took = time.perf_counter() - t0
     print(f"\nwrote {out}/ (tune.json, params.json, curve.png, run.json) in {took:.0f} s")
     return 0
-
-
-def _config_dict(config) -> dict:
-    from jaxsearch.config import config_to_dict
-
-    return config_to_dict(config)
