@@ -18,7 +18,8 @@ for part in $parts; do
   check)
     run python experiments/gpu_check.py --scene office --episodes 400 --slots 200 \
       --score-kernel pallas --score-precision bf16x3
-    run python -m pytest -q -p no:cacheprovider tests/test_planner.py tests/test_tile_kernel.py ;;
+    run python -m pytest -q -p no:cacheprovider tests/test_planner.py tests/test_tile_kernel.py \
+      tests/test_depth_map.py ;;
   floor)
     for k in "highest xla" "bf16x3 pallas"; do
       set -- $k

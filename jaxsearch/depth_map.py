@@ -28,6 +28,8 @@ from jaxsearch.frame import Frame
 
 __all__ = ["INTO_SURFACE", "frame_map"]
 
+HIGHEST = jax.lax.Precision.HIGHEST  # float32 on a GPU too (its default is TF32 products)
+
 INTO_SURFACE = 0.01
 """How far past the measured surface (in voxel edges) a ray's end point is placed."""
 
@@ -56,7 +58,7 @@ def frame_map(
         axis=-1,
     ).reshape(-1, 3)
     along = jnp.linalg.norm(ray_cam, axis=-1)  # metres of ray per metre of z-depth
-    dirs = (ray_cam / along[:, None]) @ frame.cam_axes  # unit, world frame
+    dirs = jnp.matmul(ray_cam / along[:, None], frame.cam_axes, precision=HIGHEST)  # unit, world
     depth = frame.depth.reshape(-1)
     has = jnp.isfinite(depth) & (depth > 0)
     length = jnp.where(has, depth * along, 0.0)  # m along the ray to the surface
