@@ -234,8 +234,8 @@ def segments_miss_box(
     about z (the slab test in the box's frame; a segment touching it counts as blocked)."""
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     to_box = jnp.asarray([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    p0 = to_box @ (start - centre)
-    p1 = (ends - centre) @ to_box.T
+    p0 = jnp.matmul(to_box, start - centre, precision=jax.lax.Precision.HIGHEST)
+    p1 = jnp.matmul(ends - centre, to_box.T, precision=jax.lax.Precision.HIGHEST)
     step = p1 - p0
     tiny = jnp.where(step >= 0, 1e-12, -1e-12)
     inv = 1.0 / jnp.where(jnp.abs(step) < 1e-12, tiny, step)

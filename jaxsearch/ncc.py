@@ -97,7 +97,7 @@ def template_bank(config, focal_px: float, width: int, height: int) -> tuple[Tem
 
 def gray(rgb: jax.Array) -> jax.Array:
     """Luma f32[..., H, W] of rgb f32[..., H, W, 3]."""
-    return rgb @ jnp.asarray(LUMA, jnp.float32)
+    return jnp.matmul(rgb, jnp.asarray(LUMA, jnp.float32), precision=jax.lax.Precision.HIGHEST)
 
 
 def integral(image: jax.Array) -> jax.Array:

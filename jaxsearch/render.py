@@ -197,7 +197,9 @@ class Renderer:
         normal_local = _normals(self._type[g], self._size[g], local)
         normal = jnp.einsum("nij,nj->ni", rot, normal_local, precision=HIGH)
         normal = jnp.where(jnp.sum(normal * unit, -1, keepdims=True) > 0, -normal, normal)
-        shade = 0.25 + 0.45 * jnp.maximum(normal @ jnp.asarray(LIGHT, jnp.float32), 0.0)
+        shade = 0.25 + 0.45 * jnp.maximum(
+            jnp.matmul(normal, jnp.asarray(LIGHT, jnp.float32), precision=HIGH), 0.0
+        )
         shade = shade + 0.3 * jnp.abs(jnp.sum(normal * unit, -1))
         tex = _texture(self._kind[g], self._size[g], local)
         color = self._rgba[g, :3] * (tex * shade)[:, None]

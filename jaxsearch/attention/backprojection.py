@@ -29,6 +29,7 @@ from jaxsearch.attention.aim import check_unit_range
 DARK = 0.03  # R + G + B below this: no chromaticity
 DEFAULT_BINS = 16
 EM_ITERATIONS = 30
+HIGHEST = jax.lax.Precision.HIGHEST  # float32 products on a GPU too (its default is TF32)
 
 
 def chromaticity(rgb: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -63,9 +64,10 @@ def em_foreground(template: jax.Array, iterations: int = EM_ITERATIONS) -> jax.A
 
     def m_step(resp):
         n_k = jnp.sum(resp, axis=0) + 1e-6
-        mean = resp.T @ x / n_k[:, None]
+        mean = jnp.matmul(resp.T, x, precision=HIGHEST) / n_k[:, None]
         diff = x[None, :, :] - mean[:, None, :]  # (2, N, 3)
-        cov = jnp.einsum("kn,kni,knj->kij", resp.T, diff, diff) / n_k[:, None, None]
+        cov = jnp.einsum("kn,kni,knj->kij", resp.T, diff, diff, precision=HIGHEST)
+        cov = cov / n_k[:, None, None]
         cov = cov + 1e-4 * jnp.eye(3)
         return n_k / x.shape[0], mean, cov
 
