@@ -86,30 +86,30 @@ def params() -> Params:
     return Params()
 
 
-# Seconds each module took on the 2-core VM (2026-12-18, both workers busy), used only to hand
-# the modules to the two xdist workers largest first (``--no-loadscope-reorder`` keeps this
-# order), so that both finish together; xdist's own order, by number of tests, left one worker
-# alone for minutes.
+# Seconds each module took on the 2-core VM (2026-12-21, both workers busy; from --durations),
+# used only to hand the modules to the two xdist workers largest first
+# (``--no-loadscope-reorder`` keeps this order), so that both finish together; xdist's own
+# order, by number of tests, left one worker alone for minutes.
 MODULE_SECONDS = {
-    "test_episode.py": 271,
-    "test_boundaries.py": 265,
-    "test_rendered.py": 187,
-    "test_bench.py": 181,
-    "test_attention.py": 155,
-    "test_attention_episodes.py": 154,
-    "test_table1.py": 144,
-    "test_robot_session.py": 130,
-    "test_recognizer.py": 126,
-    "test_parallel.py": 122,
-    "test_table2.py": 110,
-    "test_cli.py": 78,
-    "test_relaxed.py": 95,
+    "test_episode.py": 290,
+    "test_bench.py": 235,
+    "test_rendered.py": 200,
+    "test_boundaries.py": 190,
+    "test_relaxed.py": 140,
+    "test_attention_episodes.py": 115,
+    "test_policies.py": 105,
+    "test_robot_session.py": 95,
+    "test_table1.py": 85,
+    "test_table2.py": 80,
     "test_tuning.py": 80,
-    "test_policies.py": 120,
-    "test_expected.py": 70,
-    "test_tile_kernel.py": 76,
-    "test_placement.py": 51,
-    "test_depth_map.py": 50,
+    "test_recognizer.py": 80,
+    "test_expected.py": 77,
+    "test_cli.py": 75,
+    "test_parallel.py": 70,
+    "test_attention.py": 65,
+    "test_tile_kernel.py": 50,
+    "test_placement.py": 30,
+    "test_depth_map.py": 30,
     "test_robot_stereo.py": 24,
     "test_probes.py": 23,
     "test_bad_inputs.py": 23,

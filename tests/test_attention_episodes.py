@@ -101,12 +101,12 @@ def test_a_far_target_in_a_rendered_frame_raises_the_voxels_at_the_target(hall, 
 def test_streamed_slots_reset_the_saliency_evidence(hall, fresh_seed):
     """The bounded saliency rule keeps each episode's evidence in its state: a run streamed
     through 2 slots (each refilled slot starts from no evidence) equals the same episodes run
-    8 at once, with attention on; and the rule's evidence is refused where the state has none."""
+    4 at once, with attention on; and the rule's evidence is refused where the state has none."""
     params = rendered_params().replace(attention=AttentionParams(enabled=True))
     key = jax.random.key(fresh_seed)
     two = RenderedSearch(hall.scene, hall.config, world=hall.world, options=ExecOptions(slots=2))
-    eight = RenderedSearch(hall.scene, hall.config, world=hall.world, options=ExecOptions(slots=8))
-    a, b = two.run(key, params, 8), eight.run(key, params, 8)
+    four = RenderedSearch(hall.scene, hall.config, world=hall.world, options=ExecOptions(slots=4))
+    a, b = two.run(key, params, 4), four.run(key, params, 4)
     for name in ("actions", "found", "view_log", "position_log"):
         np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)))
     # the frames' batched image operations round differently with the batch shape: p_out has

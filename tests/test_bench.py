@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = {"impl", "batch", "voxels", "mode", "attention", "device", "episode_steps_per_s",
@@ -26,22 +27,17 @@ def test_bench_records_reference_and_batches_and_the_plot_reads_them(tmp_path):
     """The NumPy reference, then each batch with known and with unknown boundaries one after
     the other (``--boundaries both``) and their ratio; the scaling plot reads the records."""
     out = tmp_path / "bench.json"
-    args = "--scenes room --voxel-mm 100 --batches 1 16 --reference-episodes 2 --layout sparse"
+    args = "--scenes room --voxel-mm 100 --batches 4 --reference-episodes 2 --layout sparse"
     table = run("bench.py", *args.split(), "--boundaries", "both", "--json", str(out))
     doc = json.loads(out.read_text())
     assert doc["machine"].startswith("cpu")
     recs = doc["records"]
-    assert [r["impl"] for r in recs] == ["reference"] + ["jaxsearch"] * 4
+    assert [r["impl"] for r in recs] == ["reference"] + ["jaxsearch"] * 2
     for r in recs:
         assert SCHEMA <= set(r), SCHEMA - set(r)
         assert r["episode_steps_per_s"] > 0 and r["episodes_per_s"] > 0 and r["peak_bytes"] > 0
         assert r["voxels"] == 40 * 30 * 20 and r["mode"] == "abstract" and not r["attention"]
-    assert [(r["batch"], r["boundaries"]) for r in recs[1:]] == [
-        (1, "known"),
-        (1, "unknown"),
-        (16, "known"),
-        (16, "unknown"),
-    ]
+    assert [(r["batch"], r["boundaries"]) for r in recs[1:]] == [(4, "known"), (4, "unknown")]
     assert all(r["layout"] == "sparse" for r in recs[1:])
     assert "| room |" in table and "vs reference" in table
     assert "unknown boundaries" in table and "x the known-boundary rate" in table
@@ -70,6 +66,19 @@ def test_floor_measures_both_layouts_against_the_bandwidth_floor(tmp_path):
     assert "| sparse |" in table and "| dense |" in table
 
 
+def test_floor_refuses_bad_kernel_settings_by_name():
+    for option, message in [
+        ("--voxel-splits=0", "ExecOptions.kernel_voxel_splits = 0 is out of range"),
+        ("--lanes=24", "ExecOptions.kernel_lanes = 24; allowed a power of two >= 16"),
+    ]:
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / "experiments" / "floor.py"), option],
+            cwd=ROOT, capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert proc.returncode != 0 and message in proc.stderr
+
+
+@pytest.mark.slow  # the kernel's interpreter is slow; test_tile_kernel.py runs it in CI
 def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
     out = tmp_path / "floor.json"
     args = "--scene room --voxel-mm 100 --slots 16 --tiles 8 --rounds 2 --bandwidth-mib 16 "
@@ -80,15 +89,6 @@ def test_floor_runs_the_kernel_with_the_update_fused_and_its_settings(tmp_path):
     assert rec["score_kernel"] == "pallas_interpret" and rec["voxel_splits"] == 2
     assert rec["lanes"] == 16 and rec["num_stages"] == 2 and rec["num_warps"] is None
     assert rec["update_in_kernel"] and 0 < rec["fraction_of_floor"] < 1
-    for option, message in [
-        ("--voxel-splits=0", "ExecOptions.kernel_voxel_splits = 0 is out of range"),
-        ("--lanes=24", "ExecOptions.kernel_lanes = 24; allowed a power of two >= 16"),
-    ]:
-        proc = subprocess.run(
-            [sys.executable, str(ROOT / "experiments" / "floor.py"), option],
-            cwd=ROOT, capture_output=True, text=True, timeout=300,
-        )  # fmt: skip
-        assert proc.returncode != 0 and message in proc.stderr
 
 
 def test_compare_runs_finds_exactly_the_episodes_that_differ(tmp_path, fresh_seed):

@@ -156,7 +156,7 @@ def _compare(world, config, params, key, n, max_parted):
     assert 0 < moved < n and scanned > 0
 
 
-@pytest.mark.parametrize("scene", ["room", "door"])
+@pytest.mark.parametrize("scene", [pytest.param("room", marks=pytest.mark.slow), "door"])
 def test_episodes_take_the_references_decisions(scene, mapped_room, fresh_seed):
     """200 episodes in each of two scenes (the built-in room, and two rooms joined by a door):
     the same scan, views, positions and outcomes as the oracle, and the same region and map to

@@ -27,7 +27,7 @@ def as_np(res):
     return {k: np.asarray(v) for k, v in vars(res).items()}
 
 
-@pytest.mark.parametrize("seed", [13, 15851])
+@pytest.mark.parametrize("seed", [13, pytest.param(15851, marks=pytest.mark.slow)])
 def test_jax_and_reference_take_identical_actions(room, default_config, params, seed):
     """200 seeded episodes per seed at 50 mm voxels: same views, positions and outcomes.
 

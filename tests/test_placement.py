@@ -12,7 +12,8 @@ from jaxsearch import reference, sim
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.rendered import belief_world, target_support
 from jaxsearch.scene_world import build_world, load_world, voxelize
-from jaxsearch.scenes import load, random_office
+from jaxsearch.scenes import load
+from jaxsearch.scenes.generate import office_with_target
 from jaxsearch.scenes.make_builtin import OFFICES
 from jaxsearch.scenes.procedural import SALIENT
 from jaxsearch.sim.placement import StudySites, study_pick, study_sites
@@ -49,8 +50,10 @@ def _angle_gap(a, b):
 
 def test_sites_equal_the_reference_in_a_random_office(fresh_seed):
     """Every site, its class and its facing, against the voxel-by-voxel reference, in a random
-    3.5 x 3 m office (furniture, distractors) of a fresh seed."""
-    world = build_world(random_office(fresh_seed, (3.5, 3.0)), CONFIG)
+    3.5 x 3 m office (furniture, distractors) of a fresh seed, redrawn as the generator does
+    where a layout leaves the robot no floor (:func:`office_with_target`)."""
+    spec, _ = office_with_target(fresh_seed, (3.5, 3.0), CONFIG)
+    world = build_world(spec, CONFIG)
     fits = target_clearance(world, HALF)
     sites = study_sites(world, CONFIG, fits)
     ref_index, ref_facing, ref_top = _reference_sites(world, fits, CONFIG)

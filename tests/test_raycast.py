@@ -68,8 +68,9 @@ def test_cast_matches_mjx_ray_on_every_primitive_type(model, fresh_seed):
         err = np.abs(got_d[same] - want_d[same])
         assert (err <= 1e-5 * np.maximum(want_d[same], 1.0)).mean() > 0.999
         # near-tangent rays: a float32 root of the quadratics moves by up to
-        # sqrt(eps_f32) * radius = 2.4e-4 * 0.5 m (the largest radius here)
-        assert err.max() <= np.sqrt(np.finfo(np.float32).eps) * 0.5, err.max()
+        # sqrt(eps_f32) * radius = 3.5e-4 * 0.5 m (the largest radius here), ours and MJX's
+        # each, so they may differ by twice that (seed 386472028 gave 3.0e-4)
+        assert err.max() <= 2 * np.sqrt(np.finfo(np.float32).eps) * 0.5, err.max()
         hit_kinds |= {int(m.geom_type[g]) for g in got_g[got_g >= 0]}
     assert hit_kinds == set(raycast.TYPES)  # every type was hit somewhere
 

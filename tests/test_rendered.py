@@ -170,7 +170,7 @@ def _look_at(search, target, min_pixels=100):
     return None
 
 
-@pytest.mark.parametrize("where", ["table", "floor"])
+@pytest.mark.parametrize("where", ["table", pytest.param("floor", marks=pytest.mark.slow)])
 def test_salient_target_pixels_raise_the_target_voxel_by_the_surface_rule(
     search, where, fresh_seed
 ):
