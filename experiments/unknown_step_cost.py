@@ -1,0 +1,99 @@
+"""Where an unknown-boundary step's time goes (issue 25's performance goal): each part of the
+map update (the look's mapping, the region's growth, its admission of prior mass, the known
+travel) timed alone over a batch, beside a whole loop iteration with known and with unknown
+boundaries, all in one run on one machine.
+
+    python experiments/unknown_step_cost.py [--scene office] [--voxel-mm 50] [--batch 64]
+
+The states are those after ``--steps`` loop iterations from the batch's start (a realistic
+map: the primary scan partly done).  Prints a Markdown table (ms per batch call, and the
+share of the unknown iteration)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+
+from jaxsearch import boundaries, sim
+from jaxsearch.config import ExecOptions, Params, StaticConfig
+from jaxsearch.params import canonical_params
+from jaxsearch.policies import GREEDY
+from jaxsearch.scene_world import load_world
+
+
+def timed(fn, *args, reps: int = 3) -> float:
+    """Seconds per call of jitted ``fn`` (after one compiling call), the best of ``reps``."""
+    jax.block_until_ready(fn(*args))
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scene", default="office")
+    ap.add_argument("--voxel-mm", type=float, default=50.0)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=6)
+    a = ap.parse_args(argv)
+    base = StaticConfig(voxel_size_m=a.voxel_mm / 1000.0)
+    params = canonical_params(Params())
+    options = ExecOptions(slots=a.batch)
+    world0 = load_world(a.scene, base)
+    key = jax.random.PRNGKey(0)
+    ids = jnp.arange(a.batch, dtype=jnp.int32)
+    rows = []
+    states = {}
+    for kind in ("known", "unknown"):
+        cfg = base.replace(boundaries=kind)
+        world = sim.mapped_world(world0, cfg)
+        tables = sim.view_tables(world, cfg, params, options)
+        draws = sim.draw_ids(key, world, cfg, params, ids)
+        state = jax.vmap(lambda d, w=world, c=cfg: sim.reset_from_draws(d, w, c, params))(draws)
+        step = jax.jit(sim.iteration(world, tables, cfg, params, options, GREEDY))
+        for _ in range(a.steps):
+            state = step(state, draws)
+        rows.append((f"loop iteration, {kind} boundaries", timed(step, state, draws)))
+        states[kind] = (world, cfg, state)
+    world, cfg, s = states["unknown"]
+    view = jnp.zeros((a.batch,), jnp.int32)
+
+    @jax.jit
+    def look(s):
+        def one(st, v):
+            seen = boundaries.look_seen(world, cfg, world.mapping.sees[st.position], st.position, v)
+            return boundaries.mark(st.known_map, seen, world.occupancy)
+
+        return jax.vmap(one)(s, view)
+
+    region = jax.jit(jax.vmap(lambda st: boundaries.grow_region(
+        st.known_map, st.region, st.visited, world, params)))  # fmt: skip
+    admit = jax.jit(jax.vmap(lambda st: boundaries.admitted(
+        st.p, st.p_out, st.region, st.region, world, params)))  # fmt: skip
+    travel = jax.jit(jax.vmap(lambda st: boundaries.known_travel(st.known_map, world, st.position)))
+    floor = jax.jit(jax.vmap(lambda st: boundaries.known_floor(st.known_map, world)))
+    rows += [
+        ("look's map (frustum x lines of sight, mark)", timed(look, s)),
+        ("region growth (spheres, flood fill)", timed(region, s)),
+        ("admission of prior mass", timed(admit, s)),
+        ("known floor (inflation)", timed(floor, s)),
+        ("known travel (floor + geodesic field)", timed(travel, s)),
+    ]
+    unknown = rows[1][1]
+    print(f"{a.scene} at {a.voxel_mm:g} mm, batch {a.batch}, after {a.steps} iterations, "
+          f"{jax.devices()[0].platform}")  # fmt: skip
+    print("| part | ms per batch call | share of the unknown iteration |")
+    print("| --- | ---: | ---: |")
+    for name, sec in rows:
+        print(f"| {name} | {1e3 * sec:.1f} | {sec / unknown:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
