@@ -161,3 +161,16 @@ def test_policy_bench_times_every_policy(tmp_path):
     names = [r["policy"] for r in json.loads(out.read_text())["records"]]
     assert names == ["greedy", "greedy-cost", "random", "sweep", "lookahead", "lookahead-h2-w2"]
     assert "| lookahead-h2-w2 |" in table
+
+
+def test_unknown_step_cost_times_every_part():
+    """experiments/unknown_step_cost.py: both loop iterations and each part of the map update
+    timed, the shares relative to the unknown iteration."""
+    table = run("unknown_step_cost.py", "--scene", "room", "--voxel-mm", "100", "--batch", "2",
+                "--steps", "1")  # fmt: skip
+    rows = [line.split("|")[1:-1] for line in table.splitlines() if line.startswith("| ")][2:]
+    names = [r[0].strip() for r in rows]
+    assert names[:2] == ["loop iteration, known boundaries", "loop iteration, unknown boundaries"]
+    assert len(rows) == 7 and all(float(r[1]) >= 0 for r in rows), table  # ms, rounded
+    assert float(rows[1][1]) > 0
+    assert float(rows[1][2]) == 1.0
