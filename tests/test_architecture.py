@@ -113,3 +113,41 @@ def test_every_package_curates_its_public_names_and_no_module_imports_a_private_
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("jaxsearch"):
                 private = [a.name for a in node.names if a.name.startswith("_")]
                 assert not private, f"{path.name} imports {private} from {node.module}"
+
+
+# Host code whose ``@`` multiplies NumPy arrays (checks, scene loading, basis learning); a
+# traced ``@`` on float32 runs in TF32 on a GPU (depth_map's did: issue 25's Table II robots
+# never moved there), so traced code writes ``jnp.matmul(..., precision=...)``.
+NUMPY_MATMUL_MODULES = {
+    "attention/basis.py",
+    "frame.py",
+    "robot/stereo.py",
+    "scenes/mjcf.py",
+    "sim/placement.py",
+}
+PRODUCTS = {"matmul", "einsum", "dot", "tensordot", "inner", "vdot", "dot_general"}
+
+
+def test_every_traced_product_names_its_precision():
+    """No ``@`` outside the NumPy host modules, and every jnp/lax product call names its
+    ``precision`` (a GPU's default for float32 products is TF32: 10 mantissa bits)."""
+    bare, unnamed = [], []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel.startswith("reference/"):  # the NumPy oracle
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult):
+                if rel not in NUMPY_MATMUL_MODULES:
+                    bare.append(f"{rel}:{node.lineno}")
+            elif (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr in PRODUCTS
+                and isinstance(node.func.value, ast.Name)
+                and node.func.value.id in ("jnp", "lax")
+                and not any(k.arg == "precision" for k in node.keywords)
+            ):
+                unnamed.append(f"{rel}:{node.lineno}")
+    assert not bare, f"@ in traced code (use jnp.matmul with a precision): {bare}"
+    assert not unnamed, f"products without a precision: {unnamed}"
