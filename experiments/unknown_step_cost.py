@@ -6,22 +6,29 @@ boundaries, all in one run on one machine.
     python experiments/unknown_step_cost.py [--scene office] [--voxel-mm 50] [--batch 64]
 
 The states are those after ``--steps`` loop iterations from the batch's start (a realistic
-map: the primary scan partly done).  Prints a Markdown table (ms per batch call, and the
+map: the primary scan partly done).  The admission is timed with the region unchanged (its
+work does not depend on how many voxels join).  Prints a Markdown table (ms per batch call, and the
 share of the unknown iteration)."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-from jaxsearch import boundaries, sim
-from jaxsearch.config import ExecOptions, Params, StaticConfig
-from jaxsearch.params import canonical_params
-from jaxsearch.policies import GREEDY
-from jaxsearch.scene_world import load_world
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench import machine  # noqa: E402
+
+from jaxsearch import boundaries, sim  # noqa: E402
+from jaxsearch.config import ExecOptions, Params, StaticConfig  # noqa: E402
+from jaxsearch.params import canonical_params  # noqa: E402
+from jaxsearch.policies import GREEDY  # noqa: E402
+from jaxsearch.scene_world import load_world  # noqa: E402
 
 
 def timed(fn, *args, reps: int = 3) -> float:
@@ -86,8 +93,8 @@ def main(argv=None) -> int:
         ("known travel (floor + geodesic field)", timed(travel, s)),
     ]
     unknown = rows[1][1]
-    print(f"{a.scene} at {a.voxel_mm:g} mm, batch {a.batch}, after {a.steps} iterations, "
-          f"{jax.devices()[0].platform}")  # fmt: skip
+    print(f"machine: {machine()}")
+    print(f"{a.scene} at {a.voxel_mm:g} mm, batch {a.batch}, after {a.steps} iterations")
     print("| part | ms per batch call | share of the unknown iteration |")
     print("| --- | ---: | ---: |")
     for name, sec in rows:

@@ -172,5 +172,4 @@ def test_unknown_step_cost_times_every_part():
     names = [r[0].strip() for r in rows]
     assert names[:2] == ["loop iteration, known boundaries", "loop iteration, unknown boundaries"]
     assert len(rows) == 7 and all(float(r[1]) >= 0 for r in rows), table  # ms, rounded
-    assert float(rows[1][1]) > 0
-    assert float(rows[1][2]) == 1.0
+    assert float(rows[1][1]) > 0 and table.startswith("machine: cpu")

@@ -309,6 +309,7 @@ def test_score_function_searches_draw_their_decisions(coarse_room, coarse_config
             assert not same.all() and (np.asarray(log_prob) < 0).all()
         assert (np.isfinite(log_prob) & (np.asarray(log_prob) <= 0)).all(), log_prob
     # at 0.5, where the draws decide (each temperature is a program of its own)
+    policy = RelaxedGreedy(0.5, "score_function")
     run = lambda e: relaxed_with_tables(  # noqa: E731
         key, coarse_room, tables, prm, e, coarse_config, policy=policy, candidates=sites,
         sample_key=jax.random.PRNGKey(3),
