@@ -191,7 +191,7 @@ class RenderedSearch:
         else:
             self.candidates = jnp.asarray(np.nonzero(fits)[0], jnp.int32)
         self.options = rendered_options(options or ExecOptions())
-        sim.check_policy(policy)
+        sim.check_policy(policy, self.config)
         self.policy = policy
         if template is None:
             template = np.load(TEMPLATE_PATH, allow_pickle=False)

@@ -11,7 +11,7 @@ import pytest
 
 from jaxsearch import boundaries, geometry, sim
 from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
-from jaxsearch.policies import GREEDY
+from jaxsearch.policies import GREEDY, Frontier
 from jaxsearch.reference import boundaries as ref_b
 from jaxsearch.reference.search import camera_axes
 from jaxsearch.scene_world import load_world
@@ -126,11 +126,13 @@ def test_admission_takes_each_voxels_prior_share(mapped_room, fresh_seed):
     np.testing.assert_allclose(float(q_out), p_out - share * joined.sum(), rtol=1e-4)
 
 
-def _compare(world, config, params, key, n, max_parted):
-    run = sim.run_episodes(key, world, config, params, n)
+def _compare(world, config, params, key, n, max_parted, policy=GREEDY, oracle=None):
+    """The episodes of ``policy`` against its oracle's (default greedy's), episode by episode;
+    returns the JAX run's results."""
+    run = sim.run_episodes(key, world, config, params, n, policy=policy)
     res = {k: np.asarray(v) for k, v in vars(run).items()}
     draws = jax.tree.map(np.asarray, sim.draw_episodes(key, world, config, params, n))
-    ref = ref_b.ReferenceUnknownSearch(world, config, params)
+    ref = (oracle or ref_b.ReferenceUnknownSearch)(world, config, params)
     parted, moved, scanned = 0, 0, 0
     for i in range(n):
         out = ref.replay(draws, i)
@@ -154,6 +156,7 @@ def _compare(world, config, params, key, n, max_parted):
         scanned += out.scan_looks == config.primary_scan_looks
     assert parted <= max_parted, f"{parted} of {n} episodes took other decisions"
     assert 0 < moved < n and scanned > 0
+    return res
 
 
 @pytest.mark.parametrize("scene", [pytest.param("room", marks=pytest.mark.slow), "door"])
@@ -173,6 +176,46 @@ def test_office_episodes_take_the_references_decisions(fresh_seed):
     """The same in the built-in 6 x 5 m office (14 positions, about 4 min on the 2-core VM)."""
     world = boundaries.with_map(load_world("office", UNKNOWN_CONFIG), UNKNOWN_CONFIG)
     _compare(world, UNKNOWN_CONFIG, Params(), jax.random.PRNGKey(fresh_seed), 200, 2)
+
+
+def test_frontier_episodes_take_the_references_decisions(fresh_seed):
+    """The frontier policy in the two-room world, 100 episodes: the oracle's scan, views,
+    positions and outcomes (at most 1 of 100 may part, as greedy's); it moves to open the map,
+    so its moves differ from greedy's in some episodes of the same draws."""
+    cfg = UNKNOWN_CONFIG.replace(max_actions=24)
+    world = boundaries.with_map(_door_world(cfg), cfg)
+    key = jax.random.PRNGKey(fresh_seed)
+    got = _compare(world, cfg, Params(), key, 100, 1, Frontier(), ref_b.ReferenceFrontier)
+    greedy = sim.run_episodes(key, world, cfg, Params(), 100)
+    moved = got["moves"] > 0
+    other = np.asarray(greedy.position_log) != got["position_log"]
+    assert other[moved].any(axis=1).sum() >= 5
+
+
+def test_the_frontier_and_its_shares_match_the_reference(mapped_room, fresh_seed):
+    """frontier and frontier_shares on a random map and random competing positions against
+    the oracle's dilation, spheres and nearest cameras (up to voxels within float32's reach of
+    a sphere or of the tie tolerance); a policy that needs unknown boundaries
+    refuses known ones, by name."""
+    rng = np.random.default_rng(fresh_seed)
+    cfg, w = UNKNOWN_CONFIG, mapped_room
+    ref = ref_b.ReferenceFrontier(w, cfg, Params(viewing_radius_m=2.0), lines_of_sight=False)
+    known = rng.choice(3, len(ref.occ_flat), p=[0.5, 0.3, 0.2]).astype(np.uint8)
+    edge = ref.frontier(known)
+    np.testing.assert_array_equal(np.asarray(boundaries.frontier(jnp.asarray(known), w)), edge)
+    assert 0 < edge.sum() < (known == 0).sum()
+    competing = rng.random(w.num_positions) < 0.6
+    competing[:2] = True
+    got = boundaries.frontier_shares(jnp.asarray(known), competing, w, ref.params)
+    want = ref.shares(known, competing)
+    d2 = np.sum((ref.all_centres[None] - ref.cams[:, None]) ** 2, axis=-1)[competing]
+    gap = np.diff(np.sort(d2, axis=0)[:2], axis=0)[0]  # nearest to second (m^2)
+    close = (np.abs(d2 - 4.0) < 1e-4).any(axis=0) | (np.abs(gap - boundaries.TIE_M2) < 1e-4)
+    assert np.abs(np.asarray(got) - want).sum() <= 2 * (close & edge).sum()
+    assert (want[~competing] == 0).all() and want.sum() > 0
+    known_cfg = cfg.replace(boundaries="known")
+    with pytest.raises(ConfigError, match="policy 'frontier' needs StaticConfig.boundaries"):
+        sim.check_run(load_world("room", known_cfg), known_cfg, Params(), policy=Frontier())
 
 
 def _steps(world, config, params, draws):

@@ -124,7 +124,7 @@ AIM_BASES = ("9px", "21px")
 SALIENCY_RULES = ("max", "product")
 """``StaticConfig.saliency_rule`` (:data:`jaxsearch.config.SALIENCY_RULES`); the first is the
 default."""
-POLICY_NAMES = ("greedy", "greedy-cost", "random", "sweep", "lookahead")
+POLICY_NAMES = ("greedy", "greedy-cost", "random", "sweep", "lookahead", "frontier")
 """The names of :data:`jaxsearch.policies.POLICIES`."""
 DEFAULT_POLICY = "greedy"
 

@@ -23,6 +23,7 @@ from typing import Protocol
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
 from jaxsearch.policies.baselines import GreedyCost, Random, Sweep
+from jaxsearch.policies.frontier import Frontier
 from jaxsearch.policies.greedy import Greedy
 from jaxsearch.policies.lookahead import Lookahead
 from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
@@ -34,6 +35,7 @@ __all__ = [
     "POLICIES",
     "RELAXED",
     "DecisionWeights",
+    "Frontier",
     "Greedy",
     "GreedyCost",
     "Lookahead",
@@ -69,7 +71,7 @@ RELAXED = RelaxedGreedy()
 default (:mod:`jaxsearch.sim.relaxed`); in the hard loop it decides exactly as GREEDY."""
 
 POLICIES: dict[str, Policy] = {
-    p.name: p for p in (GREEDY, GreedyCost(), Random(), Sweep(), Lookahead())
+    p.name: p for p in (GREEDY, GreedyCost(), Random(), Sweep(), Lookahead(), Frontier())
 }
 """Every policy ``jaxsearch run --policy NAME`` can name, by name."""
 

@@ -19,6 +19,7 @@ from jaxsearch.reference.search import (
 )
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+TIE_M2 = 1e-4  # as jaxsearch.boundaries.TIE_M2: squared distances this close are equal
 
 
 def sees_all(occupancy, origin, voxel_size, cam, max_range_m, samples) -> np.ndarray:
@@ -197,9 +198,10 @@ class ReferenceUnknownSearch(ReferenceSearch):
         dist = dijkstra(floor, tuple(self.cells[pos]), self.voxel_size)
         return dist[self.cells[:, 0], self.cells[:, 1]]
 
-    def where_to_move_known(self, p, pos, travel) -> int:
+    def where_to_move_known(self, p, pos, travel, known, visited) -> int:
         """As :meth:`ReferenceSearch.where_to_move` over the known floor's travel; -1: none
-        reachable."""
+        reachable (``known``, the map, and ``visited``, the positions so far, unused here:
+        :class:`ReferenceFrontier` reads them)."""
         prm = self.params
         score = self.union @ p
         if bool(prm.move_by_cost):
@@ -229,7 +231,7 @@ class ReferenceUnknownSearch(ReferenceSearch):
             target = -1
             if not scanning and not just_moved and self.must_move(p, pos):
                 travel = self.travel_from(known, pos)  # only where a move is considered
-                target = self.where_to_move_known(p, pos, travel)
+                target = self.where_to_move_known(p, pos, travel, known, visited)
             if target >= 0:  # a move: map the near field where the robot arrives
                 distance += travel[target]
                 time_s += travel[target] / float(prm.speed_m_per_s)
@@ -263,3 +265,40 @@ class ReferenceUnknownSearch(ReferenceSearch):
             look_time_s=times,
             look_distance_m=dists,
         )  # fmt: skip
+
+
+class ReferenceFrontier(ReferenceUnknownSearch):
+    """The frontier policy (:class:`jaxsearch.policies.Frontier`): greedy's looks and move rule,
+    moves to the reachable unvisited position with the largest share of the frontier
+    (:meth:`shares`, against the visited ones; among equal shares the nearest, then the lowest
+    index), greedy's position where none has a share."""
+
+    def frontier(self, known) -> np.ndarray:
+        """bool[N]: unknown voxels with a known free 6-neighbour (SciPy's dilation)."""
+        from scipy import ndimage
+
+        grid = known.reshape(self.shape)
+        cross = ndimage.generate_binary_structure(3, 1)
+        beside = ndimage.binary_dilation(grid == FREE, structure=cross)
+        return ((grid == UNKNOWN) & beside).reshape(-1)
+
+    def shares(self, known, competing) -> np.ndarray:
+        """int[P]: each competing position's share of the frontier (see
+        :func:`jaxsearch.boundaries.frontier_shares`)."""
+        d2 = np.sum((self.all_centres[None] - self.cams[:, None]) ** 2, axis=-1)  # P, N
+        d2 = np.where(np.asarray(competing)[:, None], d2, np.inf)
+        nearest = np.argmax(d2 <= d2.min(axis=0) + TIE_M2, axis=0)  # the first of the ties
+        edge = self.frontier(known) & (d2 <= float(self.params.viewing_radius_m) ** 2)
+        return np.array([(edge[j] & (nearest == j)).sum() if competing[j] else 0
+                         for j in range(len(d2))])  # fmt: skip
+
+    def where_to_move_known(self, p, pos, travel, known, visited) -> int:
+        greedy = super().where_to_move_known(p, pos, travel, known, visited)
+        seen = np.zeros(len(travel), bool)
+        seen[list(visited)] = True
+        fresh = np.isfinite(travel) & ~seen
+        opening = self.shares(known, fresh | seen)
+        most = opening[fresh].max() if fresh.any() else -1
+        if most <= 0:
+            return greedy
+        return first_best(np.where(fresh & (opening == most), -travel, -np.inf))

@@ -105,6 +105,7 @@ class Searcher:
         attention,
         policy: Policy = GREEDY,
     ):
+        sim.check_policy(policy, config)
         unknown = config.boundaries == "unknown"
         if unknown and world.mapping is None:  # the looks map from the camera's depth
             world = boundaries.with_map(world, config, lines_of_sight=False)

@@ -171,8 +171,16 @@ def view_tables(
     return tables
 
 
-def check_policy(policy) -> None:
-    """ConfigError unless ``policy`` is usable by the loop: a hashable object with ``decide``."""
+def check_policy(policy, config: StaticConfig | None = None) -> None:
+    """ConfigError unless ``policy`` is usable by the loop: a hashable object with ``decide``,
+    and, for a policy that names the boundaries it needs (``needs_boundaries``), ``config``'s."""
+    need = getattr(policy, "needs_boundaries", None)
+    if config is not None and need is not None and config.boundaries != need:
+        raise ConfigError(
+            f"policy {getattr(policy, 'name', type(policy).__name__)!r} needs "
+            f"StaticConfig.boundaries = {need!r} (jaxsearch run --boundaries {need}), got "
+            f"{config.boundaries!r}"
+        )
     if not callable(getattr(policy, "decide", None)):
         raise ConfigError(f"policy must have a decide method, got {type(policy).__name__}")
     try:
@@ -266,7 +274,7 @@ def check_run(
     check_compatible(config, params)
     check_probes(world, params)
     check_map(world, config, options)
-    check_policy(policy)
+    check_policy(policy, config)
     planner.check_score_kernel(options.score_kernel)  # first: a kernel off a GPU says so
     planner.check_score_precision(options.score_precision)
 
