@@ -3,9 +3,10 @@
     python experiments/bench_policies.py                                   # CPU, minutes
     python experiments/bench_policies.py --scene office --voxel-mm 50 --batch 4096   # GPU
 
-Every policy of ``jaxsearch.policies.POLICIES`` (and lookahead at the --lookahead H x W
-settings) runs the same ``--batch`` abstract episodes (``sim.run_episodes``, compile apart from
-run: :func:`bench.timed_twice`); the table gives looks per second, the ratio to greedy's, and
+Every policy of ``jaxsearch.policies.POLICIES`` that runs with ``--boundaries`` (frontier
+needs unknown ones), and lookahead at the --lookahead H x W settings, runs the same
+``--batch`` abstract episodes (``sim.run_episodes``, compile apart from run:
+:func:`bench.timed_twice`); the table gives looks per second, the ratio to greedy's, and
 success and mean looks, which differ because the policies do.
 """
 
@@ -34,13 +35,20 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--looks", type=int, default=60, help="StaticConfig.max_actions")
     ap.add_argument("--lookahead", nargs="*", default=["2x4", "3x8"], help="H x W settings")
+    ap.add_argument("--boundaries", default="known", choices=["known", "unknown"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
-    config = StaticConfig(voxel_size_m=a.voxel_mm / 1000.0, max_actions=a.looks)
-    world = load_world(a.scene, config)
+    config = StaticConfig(
+        voxel_size_m=a.voxel_mm / 1000.0, max_actions=a.looks, boundaries=a.boundaries
+    )
+    world = sim.mapped_world(load_world(a.scene, config), config)
     options = ExecOptions(slots=a.batch)
-    todo = dict(policies.POLICIES)
+    todo = {  # those that run with these boundaries (frontier: unknown only)
+        n: p
+        for n, p in policies.POLICIES.items()
+        if getattr(p, "needs_boundaries", a.boundaries) == a.boundaries
+    }
     for hw in a.lookahead:
         h, w = (int(x) for x in hw.split("x"))
         pol = policies.Lookahead(h, w)
@@ -59,7 +67,10 @@ def main(argv=None) -> int:
         })  # fmt: skip
     base = records[0]["looks_per_s"]
     print(f"machine: {machine()}")
-    print(f"{a.scene} at {a.voxel_mm:g} mm, {a.batch} episodes, budget {a.looks} looks")
+    print(
+        f"{a.scene} at {a.voxel_mm:g} mm, {a.boundaries} boundaries, {a.batch} episodes, "
+        f"budget {a.looks} looks"
+    )
     print("| policy | looks/s | x greedy | compile s | success | mean looks |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for r in records:

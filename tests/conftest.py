@@ -4,7 +4,16 @@ seeds of the tests that draw random inputs (printed when such a test fails)."""
 import os
 import secrets
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
+# XLA's CPU compiler, cheaper for tests (the suite is two-thirds compiling): the legacy
+# elemental emitters instead of the fusion emitters, no expensive LLVM passes, simpler copy
+# insertion.  None of them changes what a program computes (fast math stays off), only how
+# long it takes to compile and run: the compile time of test_policies.py's reference tests fell
+# from 27 s to 14 s (2026-12-22, the 2-core VM).  The jaxsearch command keeps XLA's defaults.
+os.environ.setdefault(
+    "XLA_FLAGS",
+    "--xla_cpu_multi_thread_eigen=true --xla_cpu_use_fusion_emitters=false "
+    "--xla_llvm_disable_expensive_passes=true --xla_cpu_copy_insertion_use_region_analysis=false",
+)
 # one persistent compilation cache for the session, shared with the subprocesses and notebook
 # kernels that the tests start (they inherit the environment): a program that a test compiled
 # is loaded, not compiled again, by a later process (tests/test_table1.py)

@@ -148,3 +148,56 @@ def test_random_takes_its_references_decisions(office, fresh_seed):
     assert greedy.target_index.tobytes() == res.target_index.tobytes()
     again = as_np(sim.run_episodes(key, world, config, params, 100, policy=policies.Random()))
     assert again.view_log.tobytes() == res.view_log.tobytes()
+
+
+def _study(*args):
+    """experiments/policies.py's main in this process (its compiled programs are shared)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "policies.py"
+    spec = importlib.util.spec_from_file_location("policy_study", path)
+    module = sys.modules.get(spec.name)
+    if module is None:
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # before running it: its dataclass looks itself up
+        spec.loader.exec_module(module)
+    return module.main(list(args))
+
+
+def test_the_policy_study_pairs_every_policy_of_a_cell_and_resumes(tmp_path, capsys):
+    """experiments/policies.py at a tiny size (office1 at 100 mm, abstract, both boundaries,
+    greedy and frontier): frontier only in the unknown cell, every policy of a cell on the same
+    placements, the outputs written; --resume computes nothing again, and without it the folder
+    is refused in one line."""
+    from jaxsearch import results
+
+    out = tmp_path / "study"
+    args = ["--out", str(out), "--episodes", "3", "--chunk", "3", "--max-actions", "14",
+            "--voxel-mm", "100", "--policies", "greedy", "frontier", "--quiet"]  # fmt: skip
+    assert _study(*args) == 0
+    cols = results.read_table(out / "episodes.parquet")
+    cells = sorted(set(zip(cols["boundaries"], cols["policy"], strict=True)))
+    assert cells == [("known", "greedy"), ("unknown", "frontier"), ("unknown", "greedy")]
+    unknown = cols["boundaries"] == "unknown"
+    for name in ("start_position", "target_x_m", "target_yaw_rad"):
+        a, b = (cols[name][unknown & (cols["policy"] == p)] for p in ("greedy", "frontier"))
+        np.testing.assert_array_equal(a, b)
+    summary = json.loads((out / "summary.json").read_text())["summary"]
+    assert set(summary) == {"abstract/known", "abstract/unknown"}
+    assert set(summary["abstract/unknown"]) == {"greedy", "frontier"}
+    vs = summary["abstract/unknown"]["greedy"]["vs_greedy"]  # greedy against itself
+    assert vs["found_in_both"] == 0 or vs["time_s_minus_greedy"][0] == 0.0
+    table = (out / "policies.md").read_text()
+    assert "## abstract/unknown" in table
+    assert table.index("| greedy | 3 |", table.index("unknown")) < table.index("| frontier | 3 |")
+    assert (out / "survival.png").stat().st_size > 1000
+    (out / "episodes.parquet").unlink()
+    assert _study(*args, "--resume") == 0
+    again = results.read_table(out / "episodes.parquet")
+    for k, v in cols.items():
+        np.testing.assert_array_equal(again[k], v, err_msg=k)
+    capsys.readouterr()
+    assert _study(*args) == 2
+    err = capsys.readouterr().err
+    assert "resume" in err and len(err.strip().splitlines()) == 1
