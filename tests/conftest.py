@@ -4,15 +4,18 @@ seeds of the tests that draw random inputs (printed when such a test fails)."""
 import os
 import secrets
 
-# XLA's CPU compiler, cheaper for tests (the suite is two-thirds compiling): the legacy
-# elemental emitters instead of the fusion emitters, no expensive LLVM passes, simpler copy
-# insertion.  None of them changes what a program computes (fast math stays off), only how
-# long it takes to compile and run: the compile time of test_policies.py's reference tests fell
-# from 27 s to 14 s (2026-12-22, the 2-core VM).  The jaxsearch command keeps XLA's defaults.
+# XLA's CPU compiler, cheaper for tests (the suite is two-thirds compiling): LLVM at -O1, the
+# legacy elemental emitters instead of the fusion emitters, no expensive LLVM passes, simpler
+# copy insertion.  Fast math stays off and the tests of bit-identical chunks, slots and devices
+# hold with them; results may still differ in their last bits from XLA's defaults (-O0 made
+# one chunk size's unknown-boundary rows differ from another's, so it is not used), which the
+# jaxsearch command keeps.  test_episode.py and test_relaxed.py together took 314 s with the
+# last three and 216 s with -O1 too (2026-12-22, the 2-core VM).
 os.environ.setdefault(
     "XLA_FLAGS",
-    "--xla_cpu_multi_thread_eigen=true --xla_cpu_use_fusion_emitters=false "
-    "--xla_llvm_disable_expensive_passes=true --xla_cpu_copy_insertion_use_region_analysis=false",
+    "--xla_cpu_multi_thread_eigen=true --xla_backend_optimization_level=1 "
+    "--xla_cpu_use_fusion_emitters=false --xla_llvm_disable_expensive_passes=true "
+    "--xla_cpu_copy_insertion_use_region_analysis=false",
 )
 # one persistent compilation cache for the session, shared with the subprocesses and notebook
 # kernels that the tests start (they inherit the environment): a program that a test compiled

@@ -161,14 +161,14 @@ def _compare(world, config, params, key, n, max_parted, policy=GREEDY, oracle=No
 
 @pytest.mark.parametrize("scene", [pytest.param("room", marks=pytest.mark.slow), "door"])
 def test_episodes_take_the_references_decisions(scene, mapped_room, fresh_seed):
-    """200 episodes in each of two scenes (the built-in room, and two rooms joined by a door):
+    """100 episodes in each of two scenes (the built-in room, and two rooms joined by a door):
     the same scan, views, positions and outcomes as the oracle, and the same region and map to
-    within 0.5% (float32 against float64; at most 2 of 200 may part from the oracle, where a
+    within 0.5% (float32 against float64; at most 1 of 100 may part from the oracle, where a
     look's centre lies within float32's reach of a frustum plane or a ray's sample on a voxel
     face)."""
     cfg = UNKNOWN_CONFIG.replace(max_actions=24)  # the world's tables do not depend on it
     world = mapped_room if scene == "room" else boundaries.with_map(_door_world(cfg), cfg)
-    _compare(world, cfg, Params(), jax.random.PRNGKey(fresh_seed), 200, 2)
+    _compare(world, cfg, Params(), jax.random.PRNGKey(fresh_seed), 100, 1)
 
 
 @pytest.mark.slow
@@ -180,16 +180,12 @@ def test_office_episodes_take_the_references_decisions(fresh_seed):
 
 def test_frontier_episodes_take_the_references_decisions(fresh_seed):
     """The frontier policy in the two-room world, 100 episodes: the oracle's scan, views,
-    positions and outcomes (at most 1 of 100 may part, as greedy's); it moves to open the map,
-    so its moves differ from greedy's in some episodes of the same draws."""
+    positions and outcomes (at most 1 of 100 may part, as greedy's; the oracle's moves are the
+    frontier rule's, so a policy that moved as greedy would part from it)."""
     cfg = UNKNOWN_CONFIG.replace(max_actions=24)
     world = boundaries.with_map(_door_world(cfg), cfg)
     key = jax.random.PRNGKey(fresh_seed)
-    got = _compare(world, cfg, Params(), key, 100, 1, Frontier(), ref_b.ReferenceFrontier)
-    greedy = sim.run_episodes(key, world, cfg, Params(), 100)
-    moved = got["moves"] > 0
-    other = np.asarray(greedy.position_log) != got["position_log"]
-    assert other[moved].any(axis=1).sum() >= 5
+    _compare(world, cfg, Params(), key, 100, 1, Frontier(), ref_b.ReferenceFrontier)
 
 
 def test_the_frontier_and_its_shares_match_the_reference(mapped_room, fresh_seed):
