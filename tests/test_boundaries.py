@@ -293,6 +293,7 @@ def test_the_region_grows_only_through_known_free_space(fresh_seed):
     assert behind_unjoined, "no state knew free voxels behind the wall before the door"
 
 
+@pytest.mark.slow  # the door scene's oracle test covers the decisions in CI
 def test_in_an_open_room_the_search_after_its_scan_is_the_known_boundary_search(fresh_seed):
     """An empty 3 x 3 m room fits in the first viewing sphere with nothing hidden: after a
     primary scan that goes on until no view maps anything new (at most all 30 views; 12 leave
