@@ -245,23 +245,26 @@ def format_study(summary: dict[str, Any], title: str) -> str:
     return "\n".join(lines)
 
 
-def plot_survival(cols: dict[str, np.ndarray], path: Path) -> None:
-    """The share of placements found by each search time, per policy, a panel per cell."""
+def plot_survival(cols: dict[str, np.ndarray], path: Path, order=None) -> None:
+    """The share of placements found by each search time, per policy (in ``order``, each in
+    the same colour in every panel), a panel per cell."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cells = sorted({(m, b) for m, b in zip(cols["mode"], cols["boundaries"], strict=True)})
+    names = list(order or dict.fromkeys(cols["policy"]))
     fig, axes = plt.subplots(1, len(cells), figsize=(5 * len(cells), 4), squeeze=False)
     for ax, (mode, kind) in zip(axes[0], cells, strict=True):
         in_cell = (cols["mode"] == mode) & (cols["boundaries"] == kind)
-        for name in dict.fromkeys(cols["policy"][in_cell]):
+        present = set(cols["policy"][in_cell])
+        for name in [n for n in names if n in present]:
             mine = in_cell & (cols["policy"] == name)
             t = np.sort(cols["time_s"][mine][cols["found"][mine].astype(bool)])
             share = np.arange(1, len(t) + 1) / max(int(mine.sum()), 1)
             ax.step(np.concatenate([[0.0], t]), np.concatenate([[0.0], share]), where="post",
-                    label=str(name))  # fmt: skip
+                    label=str(name), color=f"C{names.index(name) % 10}")  # fmt: skip
         ax.set(title=f"{mode}, {kind} boundaries", xlabel="search time (s)",
                ylabel="share of placements found", ylim=(0, 1))  # fmt: skip
         ax.legend(fontsize=8)
@@ -292,7 +295,7 @@ def write_outputs(cols: dict[str, np.ndarray], out: Path, fingerprint: dict) -> 
     )
     table = format_study(summary, title)
     results.atomic_write(out / "policies.md", lambda p: Path(p).write_text(table + "\n"))
-    plot_survival(cols, out / "survival.png")
+    plot_survival(cols, out / "survival.png", fingerprint["policies"])
     return summary
 
 
