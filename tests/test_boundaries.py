@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsearch import boundaries, geometry, sim
+from jaxsearch import boundaries, geometry, map_frontier, sim
 from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.policies import GREEDY, Frontier
 from jaxsearch.reference import boundaries as ref_b
@@ -198,15 +198,15 @@ def test_the_frontier_and_its_shares_match_the_reference(mapped_room, fresh_seed
     ref = ref_b.ReferenceFrontier(w, cfg, Params(viewing_radius_m=2.0), lines_of_sight=False)
     known = rng.choice(3, len(ref.occ_flat), p=[0.5, 0.3, 0.2]).astype(np.uint8)
     edge = ref.frontier(known)
-    np.testing.assert_array_equal(np.asarray(boundaries.frontier(jnp.asarray(known), w)), edge)
+    np.testing.assert_array_equal(np.asarray(map_frontier.frontier(jnp.asarray(known), w)), edge)
     assert 0 < edge.sum() < (known == 0).sum()
     competing = rng.random(w.num_positions) < 0.6
     competing[:2] = True
-    got = boundaries.frontier_shares(jnp.asarray(known), competing, w, ref.params)
+    got = map_frontier.frontier_shares(jnp.asarray(known), competing, w, ref.params)
     want = ref.shares(known, competing)
     d2 = np.sum((ref.all_centres[None] - ref.cams[:, None]) ** 2, axis=-1)[competing]
     gap = np.diff(np.sort(d2, axis=0)[:2], axis=0)[0]  # nearest to second (m^2)
-    close = (np.abs(d2 - 4.0) < 1e-4).any(axis=0) | (np.abs(gap - boundaries.TIE_M2) < 1e-4)
+    close = (np.abs(d2 - 4.0) < 1e-4).any(axis=0) | (np.abs(gap - map_frontier.TIE_M2) < 1e-4)
     assert np.abs(np.asarray(got) - want).sum() <= 2 * (close & edge).sum()
     assert (want[~competing] == 0).all() and want.sum() > 0
     known_cfg = cfg.replace(boundaries="known")

@@ -19,7 +19,7 @@ import dataclasses
 
 import jax.numpy as jnp
 
-from jaxsearch import boundaries, planner
+from jaxsearch import map_frontier, planner
 from jaxsearch.boundaries import travel_row
 from jaxsearch.config import Params, StaticConfig
 from jaxsearch.planner import Scores
@@ -37,7 +37,7 @@ class Frontier:
     Where to: the reachable position not visited yet with the largest share of the map's
     frontier (unknown voxels beside known free space) among those and the visited positions:
     the frontier voxels inside its viewing sphere (``params.viewing_radius_m``) nearer to its
-    camera than to theirs (:func:`jaxsearch.boundaries.frontier_shares`); of equal shares the
+    camera than to theirs (:func:`jaxsearch.map_frontier.frontier_shares`); of equal shares the
     nearest by travel, then the lowest index; greedy's position once no such position has a
     share.  Needs
     ``StaticConfig.boundaries`` "unknown" (with known boundaries nothing is unknown)."""
@@ -57,7 +57,9 @@ class Frontier:
         travel = travel_row(state, world)
         other = jnp.isfinite(travel) & (jnp.arange(travel.shape[-1]) != state.position)
         fresh = other & ~state.visited
-        opening = boundaries.frontier_shares(state.known_map, fresh | state.visited, world, params)
+        opening = map_frontier.frontier_shares(
+            state.known_map, fresh | state.visited, world, params
+        )
         most = jnp.max(jnp.where(fresh, opening, -1))
         pool = fresh & (opening == most)
         best = planner.first_best(jnp.where(pool, -travel, -jnp.inf))

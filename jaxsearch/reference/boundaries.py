@@ -19,7 +19,7 @@ from jaxsearch.reference.search import (
 )
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
-TIE_M2 = 1e-4  # as jaxsearch.boundaries.TIE_M2: squared distances this close are equal
+TIE_M2 = 1e-4  # as jaxsearch.map_frontier.TIE_M2: squared distances this close are equal
 
 
 def sees_all(occupancy, origin, voxel_size, cam, max_range_m, samples) -> np.ndarray:
@@ -284,7 +284,7 @@ class ReferenceFrontier(ReferenceUnknownSearch):
 
     def shares(self, known, competing) -> np.ndarray:
         """int[P]: each competing position's share of the frontier (see
-        :func:`jaxsearch.boundaries.frontier_shares`)."""
+        :func:`jaxsearch.map_frontier.frontier_shares`)."""
         d2 = np.sum((self.all_centres[None] - self.cams[:, None]) ** 2, axis=-1)  # P, N
         d2 = np.where(np.asarray(competing)[:, None], d2, np.inf)
         nearest = np.argmax(d2 <= d2.min(axis=0) + TIE_M2, axis=0)  # the first of the ties
