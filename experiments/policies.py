@@ -320,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     from jaxsearch.errors import SceneError
 
     try:
-        summary = run_study(
+        run_study(
             a.out, a.episodes, tuple(a.scenes), tuple(a.modes), tuple(a.boundaries),
             tuple(a.policies), a.seed, a.chunk, a.max_actions, a.resume, not a.quiet, a.voxel_mm,
         )  # fmt: skip
@@ -328,7 +328,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"policies: error: {exc}", file=sys.stderr)
         return 2
     print((a.out / "policies.md").read_text())
-    del summary
     return 0
 
 

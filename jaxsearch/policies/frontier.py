@@ -39,8 +39,8 @@ class Frontier:
     the frontier voxels inside its viewing sphere (``params.viewing_radius_m``) nearer to its
     camera than to theirs (:func:`jaxsearch.map_frontier.frontier_shares`); of equal shares the
     nearest by travel, then the lowest index; greedy's position once no such position has a
-    share.  Needs
-    ``StaticConfig.boundaries`` "unknown" (with known boundaries nothing is unknown)."""
+    share.  Needs ``StaticConfig.boundaries`` "unknown" (with known boundaries nothing is
+    unknown)."""
 
     name = "frontier"
     needs_boundaries = "unknown"
@@ -55,8 +55,7 @@ class Frontier:
     ) -> Action:
         greedy = Greedy().decide(state, scores, world, config, params)
         travel = travel_row(state, world)
-        other = jnp.isfinite(travel) & (jnp.arange(travel.shape[-1]) != state.position)
-        fresh = other & ~state.visited
+        fresh = jnp.isfinite(travel) & ~state.visited  # the current position is visited
         opening = map_frontier.frontier_shares(
             state.known_map, fresh | state.visited, world, params
         )
