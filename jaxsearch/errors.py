@@ -10,7 +10,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CameraError", "ConfigError", "SceneError", "SessionError", "check_range", "is_concrete"]
+__all__ = [
+    "CameraError",
+    "ConfigError",
+    "ExtraError",
+    "SceneError",
+    "SessionError",
+    "check_range",
+    "is_concrete",
+    "require_extra",
+]
 
 
 class ConfigError(ValueError):
@@ -27,6 +36,24 @@ class SessionError(RuntimeError):
 
 class CameraError(RuntimeError):
     """A camera or image source that cannot deliver a usable frame; names the source."""
+
+
+class ExtraError(ImportError):
+    """An optional extra (``jaxsearch[ros]``, ``jaxsearch[viz]``) that a feature needs is not
+    installed; the message names the extra to install."""
+
+
+def require_extra(module: str, extra: str):
+    """``module`` imported, or ExtraError naming ``pip install 'jaxsearch[extra]'``."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        top = module.split(".")[0]
+        raise ExtraError(
+            f"{top} is not installed (needed here): pip install 'jaxsearch[{extra}]'"
+        ) from exc
 
 
 def is_concrete(value: Any) -> bool:

@@ -103,12 +103,12 @@ def params() -> Params:
 # (``--no-loadscope-reorder`` keeps this order), so that both finish together; xdist's own
 # order, by number of tests, left one worker alone for minutes.
 MODULE_SECONDS = {
+    "test_robot_session.py": 220,  # with the MCAP replay and the rosbridge session (estimate)
     "test_bench.py": 180,
     "test_episode.py": 177,
     "test_boundaries.py": 147,
     "test_recognizer.py": 144,
     "test_rendered.py": 141,
-    "test_robot_session.py": 137,
     "test_policies.py": 126,
     "test_attention_episodes.py": 119,
     "test_attention.py": 116,
@@ -133,6 +133,8 @@ MODULE_SECONDS = {
     "test_render.py": 10,
     "test_region.py": 9,
     "test_architecture.py": 9,
+    "test_ros_bags.py": 8,
+    "test_rosbridge.py": 5,
 }
 
 

@@ -121,6 +121,7 @@ def test_every_package_curates_its_public_names_and_no_module_imports_a_private_
 NUMPY_MATMUL_MODULES = {
     "attention/basis.py",
     "frame.py",
+    "robot/bag_source.py",
     "robot/stereo.py",
     "scenes/mjcf.py",
     "sim/placement.py",

@@ -273,3 +273,169 @@ def test_an_unknown_boundary_session_scans_maps_and_replays_to_every_decision(tm
     assert [(d["kind"], d["view"]) for d in first] == [("look", v) for v in scan[: len(first)]]
     out = replay(folder)
     assert out["mismatches"] == [] and out["matching"] == len(logged) == len(decisions)
+
+
+def _mcap_messages(path):
+    """{topic: [(schema name, decoded message)]} read with the ``mcap`` library (not rosbags)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for schema, channel, _, msg in reader.iter_decoded_messages():
+            out.setdefault(channel.topic, []).append((schema.name, msg))
+    return out
+
+
+def test_a_session_exported_as_mcap_opens_in_mcap_tools_and_replays_to_every_decision(
+    recorded, tmp_path
+):
+    """``jaxsearch robot export`` writes the session as an MCAP file of standard ROS 2
+    messages; the ``mcap`` library reads it (counts, types, one belief against the session's
+    own .npz), and the session replayed from it, frames through the bag camera source and
+    posed by its tf, makes exactly the same decisions."""
+    folder, decisions = recorded
+    bag = tmp_path / "session.mcap"
+    cli = [sys.executable, "-m", "jaxsearch.cli", "robot"]
+    out = subprocess.run([*cli, "export", str(folder), "--out", str(bag)], capture_output=True,
+                         text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    logged = SessionLog(folder).decisions()
+    looks = [d for d in logged if d["kind"] == "look"]
+    msgs = _mcap_messages(bag)
+    counts = {topic: len(v) for topic, v in msgs.items()}
+    assert counts == {
+        "/jaxsearch/session": 1,
+        "/tf": len(logged),
+        "/camera/color/camera_info": len(looks),
+        "/camera/color/image_raw": len(looks),
+        "/camera/depth/image_raw": len(looks),
+        "/robot/pose": len(logged),
+        "/jaxsearch/decision": len(logged),
+        "/jaxsearch/belief": len(logged),
+    }
+    types = {topic: {name for name, _ in v} for topic, v in msgs.items()}
+    assert types["/jaxsearch/belief"] == {"sensor_msgs/msg/PointCloud2"}
+    assert types["/camera/depth/image_raw"] == {"sensor_msgs/msg/Image"}
+    assert types["/tf"] == {"tf2_msgs/msg/TFMessage"}
+    step = len(logged) // 2
+    cloud = msgs["/jaxsearch/belief"][step][1]
+    assert [f.name for f in cloud.fields] == ["x", "y", "z", "p"] and cloud.point_step == 16
+    points = np.frombuffer(bytes(cloud.data), "<f4").reshape(-1, 4)
+    belief = np.load(folder / "belief" / f"{step:04d}.npz")
+    assert np.array_equal(points[:, 3], belief["p"])
+    assert np.array_equal(points[:, :3], np.load(folder / "belief" / "voxels.npz")["centres"])
+    depth = msgs["/camera/depth/image_raw"][0][1]
+    stored = cv2.imread(str(folder / "frames" / f"{looks[0]['step']:04d}_depth.png"), -1)
+    assert depth.encoding == "16UC1"
+    assert np.array_equal(np.frombuffer(bytes(depth.data), "<u2").reshape(stored.shape), stored)
+    assert json.loads(msgs["/jaxsearch/decision"][-1][1].data)["step"] == logged[-1]["step"]
+
+    report = replay(bag)
+    assert report["mismatches"] == [] and report["matching"] == len(logged) == len(decisions)
+    again = subprocess.run([*cli, "export", str(folder), "--out", str(bag)], capture_output=True,
+                           text=True)  # fmt: skip
+    assert again.returncode == 2 and "exists; choose a new bag name" in again.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt, name", [("ros2", "bag2"), ("ros1", "session.bag")])
+def test_a_session_exported_as_a_ros_bag_replays_to_every_decision(recorded, tmp_path, fmt, name):
+    from jaxsearch.robot.bag_write import export_session
+
+    folder, decisions = recorded
+    bag = export_session(folder, tmp_path / name, fmt)
+    for recorded_pose in (True, False):
+        report = replay(bag, use_recorded_pose=recorded_pose)
+        assert report["mismatches"] == [] and report["matching"] == len(decisions)
+
+
+def test_a_rosbridge_session_from_robot_json_makes_the_same_decisions(recorded, tmp_path):
+    """``jaxsearch robot run`` with the rosbridge driver (robot.json) against a
+    rosbridge-protocol server written for the test, playing a robot whose camera gives the
+    simulator session's stored frames: every decision is the simulator's."""
+    from rosbridge_fake import FakeRosbridge, camera_info_msg, image_msg, pose_msg
+
+    folder, decisions = recorded
+    log = SessionLog(folder)
+    meta = log.meta
+    looks = iter([d["step"] for d in log.decisions() if d["kind"] == "look"])
+    _, searcher = searcher_for("office1", CONFIG, rendered_params())
+    world = searcher.world
+    start = meta["start_position"]
+    first = next(d["step"] for d in log.decisions() if d["kind"] == "look")
+    h, w = log.frame_pixels(first)[0].shape[:2]
+
+    def robot(topic, msg):
+        if topic == "/goal_pose":
+            p, q = msg["pose"]["position"], msg["pose"]["orientation"]
+            server.publish("/robot_pose", pose_msg(p["x"], p["y"], 2 * np.arctan2(q["z"], q["w"])))
+        elif topic == "/pan_tilt/command":
+            rgb, mm = log.frame_pixels(next(looks))
+            color = image_msg(rgb, "rgb8")
+            server.publish("/camera/color/image_raw", color)
+            server.publish(
+                "/camera/depth/image_raw", image_msg(mm, "16UC1") | {"header": color["header"]}
+            )
+
+    server = FakeRosbridge(robot)
+    cfg = {
+        "scene": "office1",
+        "out": str(tmp_path / "bridge"),
+        "start_position": start,
+        "max_actions": CONFIG.max_actions,
+        "attention": False,
+        "driver": {"kind": "rosbridge", "port": server.port, "timeout_s": 120},
+    }
+    (tmp_path / "robot.json").write_text(json.dumps(cfg))
+    cli = [sys.executable, "-m", "jaxsearch.cli", "robot", "run", "--config"]
+    proc = subprocess.Popen([*cli, str(tmp_path / "robot.json")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        server.wait_subscribed("/camera/color/camera_info", timeout_s=300)
+        server.wait_subscribed("/robot_pose")
+        xy = np.asarray(world.positions[start], np.float64)
+        server.publish("/robot_pose", pose_msg(*xy, float(world.position_yaw[start])))
+        server.publish("/camera/color/camera_info", camera_info_msg(meta["intrinsics"], w, h))
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        proc.kill()
+        server.close()
+    assert proc.returncode == 0, stderr[-2000:]
+    bridge = SessionLog(tmp_path / "bridge").decisions()
+    assert [(d["kind"], d["position"], d["view"], d["found"]) for d in bridge] == [
+        (d.kind, d.position, d.view, d.found) for d in decisions
+    ]
+    goals = [m for op, t, m in server.received if op == "publish" and t == "/goal_pose"]
+    assert len(goals) == sum(d.kind == "move" for d in decisions) >= 1
+
+
+@pytest.mark.slow
+def test_a_bag_replay_from_robot_json_makes_the_same_decisions(recorded, tmp_path):
+    """``jaxsearch robot run`` with the replay driver and a bag camera (docs/robot.md's third
+    robot.json) over the session exported as MCAP: the simulator session's decisions."""
+    from jaxsearch.robot.bag_write import export_session
+
+    folder, decisions = recorded
+    bag = export_session(folder, tmp_path / "s.mcap")
+    cfg = {
+        "scene": "office1",
+        "out": str(tmp_path / "again"),
+        "start_position": SessionLog(folder).meta["start_position"],
+        "max_actions": CONFIG.max_actions,
+        "attention": False,
+        "driver": {"kind": "replay", "recorded_pose": True},
+        "camera": {"kind": "bag", "path": str(bag), "color_topic": "/camera/color/image_raw",
+                   "depth_topic": "/camera/depth/image_raw",
+                   "info_topic": "/camera/color/camera_info", "camera_frame": "camera_optical"},
+    }  # fmt: skip
+    (tmp_path / "robot.json").write_text(json.dumps(cfg))
+    cli = [sys.executable, "-m", "jaxsearch.cli", "robot", "run", "--config"]
+    out = subprocess.run([*cli, str(tmp_path / "robot.json")], capture_output=True, text=True,
+                         timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    again = SessionLog(tmp_path / "again").decisions()
+    assert [(d["kind"], d["position"], d["view"], d["found"]) for d in again] == [
+        (d.kind, d.position, d.view, d.found) for d in decisions
+    ]

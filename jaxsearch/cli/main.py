@@ -7,7 +7,7 @@ import os
 import sys
 
 from jaxsearch.cli.parser import build_parser
-from jaxsearch.errors import CameraError, ConfigError, SessionError
+from jaxsearch.errors import CameraError, ConfigError, ExtraError, SessionError
 
 __all__ = ["build_parser", "main"]
 
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     use_caches()
     try:
         return args.func(args)
-    except (ConfigError, ValueError, OSError, SessionError, CameraError) as exc:
+    except (ConfigError, ValueError, OSError, SessionError, CameraError, ExtraError) as exc:
         # OSError: a full disk, a folder that vanished; finished chunks stay for --resume
         print(f"jaxsearch: error: {exc}", file=sys.stderr)
         return 2

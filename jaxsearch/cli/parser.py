@@ -338,8 +338,29 @@ def _add_robot(sub) -> None:
     rec.add_argument("--attention", action="store_true", help="saliency update after each look")
     rec.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_record_sim"))
     rep = rsub.add_parser("replay", help="re-run a session's decisions from its frames")
-    rep.add_argument("folder")
+    rep.add_argument("folder", help="a session folder, or a bag exported from one")
+    rep.add_argument(
+        "--commanded-pose",
+        action="store_true",
+        help="pose a bag's frames by the commands, not by its tf",
+    )
     rep.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_replay"))
+    exp = rsub.add_parser(
+        "export",
+        help="write a session as an MCAP file or a ROS bag (needs jaxsearch[ros])",
+        description="A session folder as ROS messages: frames, camera info, tf, the robot's "
+        "pose, each decision and the belief as a PointCloud2 (docs/robot.md).",
+    )
+    exp.add_argument("folder", help="a session folder")
+    exp.add_argument("--out", required=True, help="the bag: FILE.mcap, FILE.bag or a folder")
+    exp.add_argument(
+        "--format",
+        choices=("mcap", "ros2", "ros2-sqlite3", "ros1"),
+        default=None,
+        help="default: from --out (.mcap, .bag, else a ROS 2 bag folder with MCAP storage)",
+    )
+    exp.add_argument("--no-belief", action="store_true", help="leave out the belief clouds")
+    exp.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_export"))
 
 
 def flag_dest(f: ModelFlag) -> str:

@@ -3,8 +3,10 @@
     jaxsearch robot run --config robot.json
     jaxsearch robot record-sim --scene office1 --steps 20 --out sessions/sim1
     jaxsearch robot replay sessions/sim1
+    jaxsearch robot export sessions/sim1 --out sim1.mcap     # needs jaxsearch[ros]
+    jaxsearch robot replay sim1.mcap                          # from the bag's frames and tf
 
-``robot.json`` for ``run`` (the console driver: an operator executes the commands)::
+``robot.json`` for ``run`` (docs/robot.md has a complete file for each driver)::
 
     {
       "scene": "office1",                      # built-in scene or MJCF path, or instead:
@@ -13,11 +15,21 @@
       "start_position": 0,
       "max_actions": 60,
       "attention": true,
+      "driver": {"kind": "console"}            # the default: an operator executes commands
+             or {"kind": "rosbridge", "host": "robot.local", "port": 9090,
+                 "topics": {"goal": "/goal_pose", "pose": "/amcl_pose_stamped", ...},
+                 "pose_type": "geometry_msgs/PoseStamped", "timeout_s": 30}
+             or {"kind": "replay", "recorded_pose": true},  # frames from the camera (a bag)
       "camera": {"kind": "stereo", "calibration": "stereo.yaml", "left": 0, "right": 1}
              or {"kind": "stereo", "calibration": "stereo.json", "side_by_side": 0}
              or {"kind": "rgbd", "folder": "frames/", "intrinsics": [fx, fy, cx, cy],
                  "depth_scale_m": 0.001}
+             or {"kind": "bag", "path": "run.mcap", "color_topic": "/camera/color/image_raw",
+                 "depth_topic": "/camera/depth/image_raw",
+                 "info_topic": "/camera/color/camera_info", "camera_frame": "camera_optical"}
     }
+
+With the rosbridge driver the frames come over the bridge: no "camera".
 """
 
 from __future__ import annotations
@@ -64,10 +76,19 @@ def cmd_record_sim(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(a: argparse.Namespace) -> int:
+    from jaxsearch.robot.bag_write import export_session
+
+    fmt = a.format or {".mcap": "mcap", ".bag": "ros1"}.get(Path(a.out).suffix, "ros2")
+    out = export_session(a.folder, a.out, fmt, belief=not a.no_belief)
+    print(f"exported {a.folder} to {out} ({fmt})")
+    return 0
+
+
 def cmd_replay(a: argparse.Namespace) -> int:
     from jaxsearch.robot.drivers import replay
 
-    report = replay(a.folder)
+    report = replay(a.folder, use_recorded_pose=not a.commanded_pose)
     for step, logged, replayed in report["mismatches"]:
         print(f"step {step}: logged {logged}, replayed {replayed}")
     print(f"{report['matching']} of {report['steps']} decisions match")
@@ -88,6 +109,7 @@ _TOP = {
     "start_position": int,
     "max_actions": int,
     "attention": bool,
+    "driver": dict,
     "camera": dict,
 }
 _CAMERA = {
@@ -100,6 +122,37 @@ _CAMERA = {
         "max_disparity": int,
     },
     "rgbd": {"kind": str, "folder": str, "intrinsics": list, "depth_scale_m": _NUMBER},
+    "bag": {
+        "kind": str,
+        "path": str,
+        "color_topic": str,
+        "depth_topic": str,
+        "info_topic": str,
+        "intrinsics": list,
+        "pose_topic": str,
+        "world_frame": str,
+        "camera_frame": str,
+        "pose_child_frame": str,
+        "depth_scale_m": _NUMBER,
+        "sync_s": _NUMBER,
+    },
+}
+_DRIVER = {
+    "console": {"kind": str},
+    "replay": {"kind": str, "recorded_pose": bool},
+    "rosbridge": {
+        "kind": str,
+        "host": str,
+        "port": int,
+        "topics": dict,
+        "pose_type": str,
+        "world_frame": str,
+        "timeout_s": _NUMBER,
+        "position_tolerance_m": _NUMBER,
+        "angle_tolerance_rad": _NUMBER,
+        "sync_s": _NUMBER,
+        "depth_scale_m": _NUMBER,
+    },
 }
 
 
@@ -119,6 +172,10 @@ def _check_fields(where: str, values: dict, schema: dict) -> None:
             raise ConfigError(f"robot config {where}{key}: expected {name}, got {value!r}")
 
 
+def _names(schema: dict) -> str:
+    return ", ".join(repr(k) for k in schema)
+
+
 def check_robot_config(cfg) -> dict:
     """``robot.json``'s values checked against its schema (the module docstring): unknown keys,
     types and ranges named in a ConfigError; returns ``cfg``."""
@@ -128,11 +185,29 @@ def check_robot_config(cfg) -> dict:
     for key, lo in (("start_position", 0), ("max_actions", 1)):
         if key in cfg and cfg[key] < lo:
             raise ConfigError(f"robot config {key} = {cfg[key]}; allowed an int >= {lo}")
+    driver = cfg.get("driver", {"kind": "console"})
+    if not isinstance(driver, dict) or driver.get("kind") not in _DRIVER:
+        kind = driver.get("kind") if isinstance(driver, dict) else driver
+        raise ConfigError(f"robot config driver.kind = {kind!r}; allowed {_names(_DRIVER)}")
+    _check_fields("driver.", driver, _DRIVER[driver["kind"]])
+    if driver["kind"] == "rosbridge":
+        if "camera" in cfg:
+            raise ConfigError(
+                "robot config camera: the rosbridge driver takes its frames from the bridge "
+                "(driver.topics color, depth, info); leave camera out"
+            )
+        return cfg
     camera = cfg.get("camera", {})
     if not isinstance(camera, dict) or camera.get("kind") not in _CAMERA:
         kind = camera.get("kind") if isinstance(camera, dict) else camera
-        raise ConfigError(f"robot config camera.kind = {kind!r}; allowed 'stereo', 'rgbd'")
+        raise ConfigError(f"robot config camera.kind = {kind!r}; allowed {_names(_CAMERA)}")
     _check_fields("camera.", camera, _CAMERA[camera["kind"]])
+    if camera["kind"] == "bag":
+        for key in ("path", "color_topic", "depth_topic"):
+            if key not in camera:
+                raise ConfigError(f"robot config camera.{key}: missing (a bag camera needs it)")
+        if ("info_topic" in camera) == ("intrinsics" in camera):
+            raise ConfigError("robot config camera: give one of info_topic or intrinsics")
     intr = camera.get("intrinsics")
     if intr is not None and (len(intr) != 4 or not all(isinstance(v, _NUMBER) for v in intr)):
         raise ConfigError(f"robot config camera.intrinsics = {intr!r}; expected [fx, fy, cx, cy]")
@@ -179,7 +254,11 @@ def _camera(spec: dict):
         return RGBDSource.from_folder(
             spec["folder"], spec["intrinsics"], float(spec.get("depth_scale_m", 0.001))
         )
-    raise ConfigError(f"robot config camera.kind = {kind!r}; allowed: 'stereo', 'rgbd'")
+    if kind == "bag":
+        from jaxsearch.robot.bag_source import BagSource
+
+        return BagSource(**{k: v for k, v in spec.items() if k != "kind"})
+    raise ConfigError(f"robot config camera.kind = {kind!r}; allowed {_names(_CAMERA)}")
 
 
 class _Primed:
@@ -187,14 +266,42 @@ class _Primed:
     served as the first look's frame."""
 
     def __init__(self, source):
-        self.source, self.first = source, source.read()
+        self.source = source
+        self._first = source.read_posed() if hasattr(source, "read_posed") else source.read()
+        self.first = self._first[:3]
         self._pending = True
 
-    def read(self):
+    def read_posed(self):
+        """(rgb, depth, intrinsics, pose or None)."""
         if self._pending:
             self._pending = False
-            return self.first
-        return self.source.read()
+            return (*self._first, None)[:4]
+        if hasattr(self.source, "read_posed"):
+            return self.source.read_posed()
+        return (*self.source.read(), None)
+
+    def read(self):
+        return self.read_posed()[:3]
+
+
+def _driver(cfg: dict, world, config, start: int):
+    """(driver, intrinsics, (width, height)) of the config's driver and camera."""
+    from jaxsearch.robot.drivers import ConsoleDriver, SourceDriver
+
+    spec = cfg.get("driver", {"kind": "console"})
+    if spec["kind"] == "rosbridge":
+        from jaxsearch.robot.rosbridge import RosbridgeDriver
+
+        driver = RosbridgeDriver(config, **{k: v for k, v in spec.items() if k != "kind"})
+        intr, size = driver.camera_info()
+        return driver, intr, size
+    source = _Primed(_camera(cfg.get("camera", {})))
+    rgb, _, intr = source.first  # the first frame fixes the recognizer's size and focal length
+    if spec["kind"] == "replay":
+        driver = SourceDriver(source, world, config, start, spec.get("recorded_pose", True))
+    else:
+        driver = ConsoleDriver(source, world, config, start)
+    return driver, intr, (rgb.shape[1], rgb.shape[0])
 
 
 def cmd_run(a: argparse.Namespace) -> int:
@@ -203,7 +310,6 @@ def cmd_run(a: argparse.Namespace) -> int:
     from jaxsearch.attention import Attention
     from jaxsearch.recognizer import Recognizer, RecognizerConfig
     from jaxsearch.rendered import TEMPLATE_PATH, belief_world
-    from jaxsearch.robot.drivers import ConsoleDriver
     from jaxsearch.robot.session import Searcher, SessionLog, run_session, session_meta
     from jaxsearch.scene_world import voxelize
 
@@ -217,18 +323,21 @@ def cmd_run(a: argparse.Namespace) -> int:
     config = StaticConfig(max_actions=cfg.get("max_actions", 60))
     params = _params(cfg.get("attention", True))
     world = belief_world(voxelize(_scene(cfg), config))  # the simulator's belief support
-    source = _Primed(_camera(cfg.get("camera", {})))
-    rgb, _, intr = source.first  # the first frame fixes the recognizer's size and focal length
-    recognizer = Recognizer(RecognizerConfig(), intr, rgb.shape[1], rgb.shape[0])
+    start = cfg.get("start_position", 0)
+    driver, intr, (width, height) = _driver(cfg, world, config, start)
+    recognizer = Recognizer(RecognizerConfig(), intr, width, height)
     attention = Attention(np.load(TEMPLATE_PATH))
     searcher = Searcher(world, config, params, recognizer, attention)
-    start = cfg.get("start_position", 0)
     meta = session_meta(
-        cfg.get("scene", "room"), config, params, start, driver="console",
+        cfg.get("scene", "room"), config, params, start,
+        driver=cfg.get("driver", {"kind": "console"})["kind"],
         intrinsics=[float(v) for v in intr], robot_config=cfg,
     )  # fmt: skip
     log = SessionLog(cfg.get("out", "sessions/run"), meta)
-    driver = ConsoleDriver(source, world, config, start)
-    decisions = run_session(searcher, driver, log, start, progress=_print_decision)
+    try:
+        decisions = run_session(searcher, driver, log, start, progress=_print_decision)
+    finally:
+        if hasattr(driver, "close"):
+            driver.close()
     print(f"{len(decisions)} decisions logged in {log.folder}")
     return 0

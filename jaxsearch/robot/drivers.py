@@ -35,15 +35,11 @@ from jaxsearch.robot.session import (
 )
 
 
-class SimDriver:
-    """The simulator as a robot: a :class:`jaxsearch.rendered.RenderedSearch` scene with the
-    target at admissible voxel ``target_index`` turned to ``target_yaw`` (rad)."""
+class _Commanded:
+    """A driver whose robot is where it was commanded (a replay): commands only update it."""
 
-    def __init__(self, search, start_position: int, target_index: int, target_yaw: float):
-        self.search = search
-        self.position, self.pan, self.tilt = int(start_position), 0.0, 0.0
-        self.target_index, self.target_yaw = int(target_index), float(target_yaw)
-        self._render = jax.jit(search.frame)
+    world = None
+    position, pan, tilt = 0, 0.0, 0.0
 
     def point(self, pan: float, tilt: float) -> None:
         self.pan, self.tilt = pan, tilt
@@ -52,8 +48,19 @@ class SimDriver:
         self.position = int(position)
 
     def pose(self) -> tuple[float, float, float]:
-        xy = np.asarray(self.search.world.positions[self.position])
-        return float(xy[0]), float(xy[1]), float(self.search.world.position_yaw[self.position])
+        xy = np.asarray(self.world.positions[self.position])
+        return float(xy[0]), float(xy[1]), float(self.world.position_yaw[self.position])
+
+
+class SimDriver(_Commanded):
+    """The simulator as a robot: a :class:`jaxsearch.rendered.RenderedSearch` scene with the
+    target at admissible voxel ``target_index`` turned to ``target_yaw`` (rad)."""
+
+    def __init__(self, search, start_position: int, target_index: int, target_yaw: float):
+        self.search, self.world = search, search.world
+        self.position, self.pan, self.tilt = int(start_position), 0.0, 0.0
+        self.target_index, self.target_yaw = int(target_index), float(target_yaw)
+        self._render = jax.jit(search.frame)
 
     def capture(self) -> Frame:
         return self._render(
@@ -181,24 +188,14 @@ def record_sim(
     return log, decisions
 
 
-class ReplayDriver:
+class ReplayDriver(_Commanded):
     """A recorded session as a robot: its look frames, in order, posed from the commands."""
 
     def __init__(self, log: SessionLog, world, config, start_position: int, intrinsics):
         self.log, self.world, self.config = log, world, config
         self.intrinsics = np.asarray(intrinsics, np.float32)
-        self.position, self.pan, self.tilt = int(start_position), 0.0, 0.0
+        self.position = int(start_position)
         self.looks = iter([d["step"] for d in log.decisions() if d["kind"] == "look"])
-
-    def point(self, pan: float, tilt: float) -> None:
-        self.pan, self.tilt = pan, tilt
-
-    def move_to(self, position: int, x: float, y: float, yaw: float) -> None:
-        self.position = int(position)
-
-    def pose(self) -> tuple[float, float, float]:
-        xy = np.asarray(self.world.positions[self.position])
-        return float(xy[0]), float(xy[1]), float(self.world.position_yaw[self.position])
 
     def capture(self) -> Frame:
         step = next(self.looks, None)
@@ -208,28 +205,27 @@ class ReplayDriver:
         return self.log.load_frame(step, self.intrinsics, pos, axes)
 
 
-def replay(folder: str | Path, progress=None) -> dict[str, Any]:
-    """Re-run a recorded session from its stored frames through :func:`run_session` (the
-    recording's own loop, with a :class:`ReplayDriver` and no log) and compare every decision
-    with the logged one.  Returns {"steps", "matching", "mismatches": [(step, logged,
-    replayed), ...], "torn_line"} (None for a decision one side lacks; the torn last line of an
-    interrupted log, or None).  A log with no decision, and frames missing or corrupt, raise
-    SessionError naming the file."""
-    log = SessionLog(folder)
-    meta = log.meta
-    logged = log.decisions()
-    if not logged:
-        raise SessionError(f"{log.folder / 'decisions.jsonl'} holds no decision: nothing to replay")
-    try:
-        config = config_from_dict(meta["config"])
-        params = params_from_dict(meta["params"])
-        start = int(meta["start_position"])
-        intrinsics = meta["intrinsics"]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SessionError(f"{log.folder / 'session.json'}: {exc!r}") from exc
-    _, searcher = searcher_for(meta["scene"], config, params)
-    driver = ReplayDriver(log, searcher.world, config, start, intrinsics)
-    mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
+class SourceDriver(_Commanded):
+    """A camera source as a robot, for replays of recordings such as bags: each look takes the
+    source's next frame, posed by the source (``read_posed``, e.g. a bag's tf) where it gives a
+    pose and ``use_recorded_pose``, else from the commanded position and pan-tilt."""
+
+    def __init__(self, source, world, config, start_position: int, use_recorded_pose=True):
+        self.source, self.world, self.config = source, world, config
+        self.position, self.use_recorded_pose = int(start_position), use_recorded_pose
+
+    def capture(self) -> Frame:
+        if hasattr(self.source, "read_posed"):
+            rgb, depth, intrinsics, pose = self.source.read_posed()
+        else:
+            (rgb, depth, intrinsics), pose = self.source.read(), None
+        if pose is None or not self.use_recorded_pose:
+            pose = camera_pose(self.world, self.config, self.position, self.pan, self.tilt)
+        return Frame.from_arrays(rgb, depth, intrinsics, *pose)
+
+
+def _compare(logged: list[dict], mine: list) -> list:
+    """[(step, logged key, replayed key)] where they differ (None for a side that lacks it)."""
     theirs = [(d["kind"], d["position"], d["view"], d["found"], d["actions"]) for d in logged]
     mismatches = []
     for i in range(max(len(mine), len(theirs))):
@@ -237,9 +233,75 @@ def replay(folder: str | Path, progress=None) -> dict[str, Any]:
         b = mine[i].key() if i < len(mine) else None
         if a != b:
             mismatches.append((i, a, b))
+    return mismatches
+
+
+def _session_setup(meta: dict, where) -> tuple:
+    try:
+        config = config_from_dict(meta["config"])
+        params = params_from_dict(meta["params"])
+        return config, params, int(meta["start_position"]), meta["intrinsics"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SessionError(f"{where}: {exc!r}") from exc
+
+
+def replay(folder: str | Path, progress=None, use_recorded_pose: bool = True) -> dict[str, Any]:
+    """Re-run a recorded session from its stored frames through :func:`run_session` (the
+    recording's own loop, with a :class:`ReplayDriver` and no log) and compare every decision
+    with the logged one.  ``folder`` may also be a bag exported by
+    :func:`jaxsearch.robot.bag_write.export_session` (an ``.mcap``, a ROS 2 bag folder or a
+    ROS 1 ``.bag``): its frames then come through :class:`~jaxsearch.robot.bag_source.BagSource`
+    as a live camera's would, posed by the bag's tf (``use_recorded_pose``) or by the commands.
+    Returns {"steps", "matching", "mismatches": [(step, logged, replayed), ...], "torn_line"}
+    (None for a decision one side lacks; the torn last line of an interrupted log, or None).
+    A log with no decision, and frames missing or corrupt, raise SessionError naming the
+    file."""
+    from jaxsearch.robot.bag_source import is_bag
+
+    if is_bag(folder):
+        return _replay_bag(Path(folder), progress, use_recorded_pose)
+    log = SessionLog(folder)
+    meta = log.meta
+    logged = log.decisions()
+    if not logged:
+        raise SessionError(f"{log.folder / 'decisions.jsonl'} holds no decision: nothing to replay")
+    config, params, start, intrinsics = _session_setup(meta, log.folder / "session.json")
+    _, searcher = searcher_for(meta["scene"], config, params)
+    driver = ReplayDriver(log, searcher.world, config, start, intrinsics)
+    mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
+    mismatches = _compare(logged, mine)
     return {
         "steps": len(logged),
         "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
         "mismatches": mismatches,
         "torn_line": log.torn_line,
+    }
+
+
+def _replay_bag(path: Path, progress, use_recorded_pose: bool) -> dict[str, Any]:
+    from jaxsearch.robot.bag_source import BagSource, session_from_bag
+    from jaxsearch.robot.bag_write import FRAMES, TOPICS
+
+    meta, logged = session_from_bag(path)
+    config, params, start, _ = _session_setup(meta, f"{path} {TOPICS['session']}")
+    _, searcher = searcher_for(meta["scene"], config, params)
+    source = BagSource(
+        path,
+        TOPICS["color"],
+        TOPICS["depth"],
+        info_topic=TOPICS["info"],
+        world_frame=FRAMES["world"],
+        camera_frame=FRAMES["camera"],
+    )
+    try:
+        driver = SourceDriver(source, searcher.world, config, start, use_recorded_pose)
+        mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
+    finally:
+        source.close()
+    mismatches = _compare(logged, mine)
+    return {
+        "steps": len(logged),
+        "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
+        "mismatches": mismatches,
+        "torn_line": None,
     }

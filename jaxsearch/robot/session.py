@@ -15,8 +15,10 @@ take a frame, perceive, update, log.
 The log (:class:`SessionLog`) is a folder: ``session.json`` (scene, config, params, the
 start), ``decisions.jsonl`` (one line per decision, flushed and fsynced as it is made),
 ``frames/NNNN.png`` (colour) and ``frames/NNNN_depth.png`` (16-bit millimetres, 0 = unknown),
-``belief/NNNN.npz`` (p, p_out after the decision).  Frames are perceived as they are stored
-(8-bit colour, millimetre depth), so a replay from the folder sees exactly the same input.
+``belief/NNNN.npz`` (p, p_out after the decision) and ``belief/voxels.npz`` (the voxel
+centres of p).  A look's line also holds its frame's camera pose (``camera_pos``,
+``camera_axes``).  Frames are perceived as they are stored (8-bit colour, millimetre depth), so
+a replay from the folder sees exactly the same input.
 """
 
 from __future__ import annotations
@@ -235,9 +237,9 @@ class SessionLog:
             atomic_write(self.folder / "frames" / f"{step:04d}{suffix}.png", buf.tobytes())
         return self.load_frame(step, frame.intrinsics, frame.cam_pos, frame.cam_axes)
 
-    def load_frame(self, step: int, intrinsics, cam_pos, cam_axes) -> Frame:
-        """A stored frame, validated (``Frame.from_arrays``); SessionError naming a missing or
-        corrupt file."""
+    def frame_pixels(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """(uint8 RGB [H, W, 3], uint16 depth [H, W] mm, 0 unknown) of a stored frame;
+        SessionError naming a missing or corrupt file."""
         base = self.folder / "frames" / f"{step:04d}"
         color = cv2.imread(f"{base}.png", cv2.IMREAD_COLOR)
         depth = cv2.imread(f"{base}_depth.png", cv2.IMREAD_UNCHANGED)
@@ -246,19 +248,45 @@ class SessionLog:
                 raise SessionError(f"frame file {name} is missing or not a readable PNG")
         if depth.dtype != np.uint16:
             raise SessionError(f"{base}_depth.png is {depth.dtype}; expected 16-bit depth")
-        rgb = cv2.cvtColor(color, cv2.COLOR_BGR2RGB)
+        return cv2.cvtColor(color, cv2.COLOR_BGR2RGB), depth
+
+    def load_frame(self, step: int, intrinsics, cam_pos, cam_axes) -> Frame:
+        """A stored frame, validated (``Frame.from_arrays``); SessionError naming a missing or
+        corrupt file."""
+        base = self.folder / "frames" / f"{step:04d}"
+        rgb, depth = self.frame_pixels(step)
         try:
             return Frame.from_arrays(rgb, depth, intrinsics, cam_pos, cam_axes, 0.001)
         except ValueError as exc:
             raise SessionError(f"frame {base}.png: {exc}") from exc
 
-    def store_belief(self, step: int, state) -> None:
-        path = self.folder / "belief" / f"{step:04d}.npz"
+    def _store_npz(self, path: Path, **arrays) -> None:
         with open(path.with_name(path.name + ".tmp"), "wb") as fh:
-            np.savez_compressed(fh, p=np.asarray(state.p), p_out=np.asarray(state.p_out))
+            np.savez_compressed(fh, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
         path.with_name(path.name + ".tmp").replace(path)
+
+    def store_belief(self, step: int, state) -> None:
+        path = self.folder / "belief" / f"{step:04d}.npz"
+        self._store_npz(path, p=np.asarray(state.p), p_out=np.asarray(state.p_out))
+
+    def store_voxels(self, world: World) -> None:
+        """``belief/voxels.npz``: the centres f32[A, 3] (m) of the admissible voxels, the order
+        of every ``p`` in ``belief/``, and the voxel edge (m)."""
+        centres = np.asarray(world.admissible_centers, np.float32)
+        self._store_npz(
+            self.folder / "belief" / "voxels.npz",
+            centres=centres,
+            voxel_size_m=np.float32(world.voxel_size),
+        )
+
+    def voxels(self) -> np.ndarray:
+        """f32[A, 3] the belief's voxel centres (m); SessionError where they were not logged."""
+        path = self.folder / "belief" / "voxels.npz"
+        if not path.exists():
+            raise SessionError(f"{path} is missing (a session logged before it was written)")
+        return np.load(path)["centres"]
 
     def append(self, decision: Decision, extra: dict[str, Any] | None = None) -> None:
         line = json.dumps({**dataclasses.asdict(decision), **(extra or {})})
@@ -310,11 +338,14 @@ def run_session(
     """Search until found or the action budget is spent (or ``max_steps`` decisions).  Without
     a log (a replay), frames are perceived as the driver gives them and nothing is written."""
     state = searcher.reset(start_position)
+    if log is not None:
+        log.store_voxels(searcher.world)
     out: list[Decision] = []
     step = 0
     while not bool(state.done) and (max_steps is None or step < max_steps):
         action = searcher.decide(state)
         move, view = bool(action.move), int(action.view)
+        camera = {}
         if move:
             state = searcher.advance(state, action, searcher.no_observation())
             pos = int(state.position)
@@ -328,6 +359,10 @@ def run_session(
             frame = driver.capture()
             if log is not None:
                 frame = log.store_frame(step, frame)
+            camera = {
+                "camera_pos": np.asarray(frame.cam_pos).tolist(),
+                "camera_axes": np.asarray(frame.cam_axes).tolist(),
+            }
             obs = searcher.perceive(frame)
             state = searcher.advance(state, action, obs)
             found = bool(obs.found)
@@ -344,7 +379,7 @@ def run_session(
         )
         if log is not None:
             log.store_belief(step, state)
-            log.append(decision, {"pose": [float(v) for v in driver.pose()]})
+            log.append(decision, {"pose": [float(v) for v in driver.pose()], **camera})
         out.append(decision)
         if progress is not None:
             progress(decision)
