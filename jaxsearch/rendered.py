@@ -61,6 +61,7 @@ from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import Scene, scene_from_xml
 from jaxsearch.sim import Draws, EpisodeResult, Look, Observation
 from jaxsearch.sim.placement import study_sites
+from jaxsearch.sim.trace import trace_entry
 from jaxsearch.world import World, restrict, target_clearance, with_probes
 
 TEMPLATE_PATH = Path(__file__).parent / "data" / "target_template.npy"
@@ -303,25 +304,17 @@ class RenderedSearch:
     def trace(self, draws: Draws, params: Params) -> list[dict]:
         """One episode (unbatched ``draws``) decision by decision, for figures: a list with the
         state after each decision, as dicts of NumPy values: ``p`` f32[A], ``p_out``,
-        ``position``, ``pan``, ``tilt``, ``actions``, ``moved_now`` (the decision was a move),
-        ``found`` and ``saliency`` f32[A] (the voxel saliency the look's frame gave; zeros for
-        moves and with attention off); with unknown boundaries also ``known_map`` u8[N] and
-        ``region`` bool[N].  The decisions are those of :meth:`run_draws`."""
+        ``position``, ``pan``, ``tilt``, ``actions``, ``time_s``, ``moved_now`` (the decision
+        was a move), ``found`` and ``saliency`` f32[A] (the voxel saliency the look's frame
+        gave; zeros for moves and with attention off); with unknown boundaries also
+        ``known_map`` u8[N] and ``region`` bool[N] (:func:`jaxsearch.sim.trace.trace_entry`).
+        The decisions are those of :meth:`run_draws`."""
         params, tables = self._prepare(params)
         state = sim.reset_from_draws(draws, self.world, self.config, params, None, True)
         out = []
         while not bool(state.done):
             state, sal, moved = self._trace_step(state, draws, tables, params)
-            out.append(
-                {
-                    **{k: np.asarray(getattr(state, k)) for k in ("p", "p_out", "position",
-                                                                   "pan", "tilt", "actions",
-                                                                   "found", "known_map",
-                                                                   "region")},
-                    "moved_now": bool(moved),
-                    "saliency": np.asarray(sal),
-                }
-            )  # fmt: skip
+            out.append(trace_entry(state, moved, sal))
         return out
 
     @functools.partial(jax.jit, static_argnums=0)

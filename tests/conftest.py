@@ -135,6 +135,7 @@ MODULE_SECONDS = {
     "test_architecture.py": 9,
     "test_ros_bags.py": 8,
     "test_rosbridge.py": 5,
+    "test_view3d.py": 45,
 }
 
 

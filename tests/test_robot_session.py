@@ -439,3 +439,26 @@ def test_a_bag_replay_from_robot_json_makes_the_same_decisions(recorded, tmp_pat
     assert [(d["kind"], d["position"], d["view"], d["found"]) for d in again] == [
         (d.kind, d.position, d.view, d.found) for d in decisions
     ]
+
+
+def test_a_session_recorded_for_the_3d_viewer_holds_its_frames_and_beliefs(recorded, tmp_path):
+    from test_view3d import column, read_rrd
+
+    from jaxsearch.view3d import record_session, shown_voxels
+
+    folder, _ = recorded
+    log = SessionLog(folder)
+    lines = log.decisions()
+    looks = [d for d in lines if d["kind"] == "look"]
+    ents = read_rrd(record_session(folder, tmp_path / "session.rrd", share=0.1))
+    images = column(ents["/world/camera/image"], "Image:buffer")
+    assert len(images) == len(looks)
+    rgb, _ = log.frame_pixels(looks[-1]["step"])
+    assert np.array_equal(np.asarray(images[-1], np.uint8).reshape(rgb.shape), rgb)
+    belief = column(ents["/world/belief"], "Points3D:positions")
+    centres = log.voxels()
+    last = np.load(folder / "belief" / f"{lines[-1]['step']:04d}.npz")["p"]
+    assert len(belief) == len(lines)
+    assert np.allclose(np.asarray(belief[-1]), centres[shown_voxels(last, 0.1)])
+    cams = column(ents["/world/camera"], "Transform3D:translation")
+    assert np.allclose(np.reshape(cams, (-1, 3)), [d["camera_pos"] for d in looks])

@@ -1,4 +1,4 @@
-"""``jaxsearch table1``, ``jaxsearch table2``, ``jaxsearch merge`` and ``jaxsearch render``."""
+"""``jaxsearch table1``, ``table2``, ``merge``, ``render`` and ``view``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from jaxsearch.config import ConfigError
 
-__all__ = ["cmd_merge", "cmd_render", "cmd_table1", "cmd_table2"]
+__all__ = ["cmd_merge", "cmd_render", "cmd_table1", "cmd_table2", "cmd_view"]
 
 
 def _check_study_flags(a: argparse.Namespace) -> float:
@@ -118,4 +118,34 @@ def cmd_render(a: argparse.Namespace) -> int:
     if not (cv2.imwrite(str(out), color) and cv2.imwrite(str(depth_path), depth)):
         raise ConfigError(f"--out {out}: could not write the image (use .png)")
     print(f"wrote {out} and {depth_path} (camera at x={x:.2f} y={y:.2f} m)", file=sys.stderr)
+    return 0
+
+
+def cmd_view(a: argparse.Namespace) -> int:
+    from jaxsearch import view3d
+
+    if not 0 < a.share <= 1:
+        raise ConfigError(f"--share = {a.share}; allowed (0, 1]")
+    if a.max_points < 1:
+        raise ConfigError(f"--max-points = {a.max_points}; allowed >= 1")
+    if a.episode < 0:
+        raise ConfigError(f"--episode = {a.episode}; allowed >= 0")
+    out = Path(a.out)
+    if out.suffix != ".rrd" or not out.parent.is_dir():
+        raise ConfigError(f"--out {a.out}: expected FILE.rrd in an existing folder")
+    kw = {"share": a.share, "max_points": a.max_points}
+    if a.session is not None:
+        out = view3d.record_session(a.session, a.out, **kw)
+    else:
+        from jaxsearch.cli.run import set_up_run
+
+        a.chunk, a.score_kernel, a.score_precision = 1, "xla", "highest"
+        run = set_up_run(a)
+        if run.search is not None:
+            out = view3d.record_rendered_episode(run.search, run.params, a.seed, a.episode,
+                                                 a.out, **kw)  # fmt: skip
+        else:
+            out = view3d.record_abstract_episode(run.world, run.config, run.params, a.seed,
+                                                 a.episode, a.out, run.policy, **kw)  # fmt: skip
+    print(f"wrote {out}: open it with `rerun {out}`")
     return 0

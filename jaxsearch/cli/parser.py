@@ -39,13 +39,22 @@ def _command(module: str, name: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``jaxsearch`` parser: run, tune, table1, table2, merge, render, robot."""
+    """The ``jaxsearch`` parser: run, tune, table1, table2, merge, render, robot, view."""
     parser = argparse.ArgumentParser(
         prog="jaxsearch",
         description="Batch simulator for active visual search (Rasouli & Tsotsos; Ye & Tsotsos).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    adders = (_add_run, _add_tune, _add_table1, _add_table2, _add_merge, _add_render, _add_robot)
+    adders = (
+        _add_run,
+        _add_tune,
+        _add_table1,
+        _add_table2,
+        _add_merge,
+        _add_render,
+        _add_robot,
+        _add_view,
+    )
     for add in adders:
         add(sub)
     return parser
@@ -361,6 +370,40 @@ def _add_robot(sub) -> None:
     )
     exp.add_argument("--no-belief", action="store_true", help="leave out the belief clouds")
     exp.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_export"))
+
+
+def _add_view(sub) -> None:
+    view = sub.add_parser(
+        "view",
+        help="a 3D recording of a search for the Rerun viewer (.rrd; needs jaxsearch[viz])",
+        description="Write one episode (or a robot session) as a Rerun recording: obstacles, "
+        "the belief over time, the robot, its camera frustum, frames and saliency "
+        "(docs/view3d.md). Open it with `rerun FILE.rrd`.",
+    )
+    view.add_argument("--out", default="search.rrd", help="the recording (.rrd)")
+    view.add_argument("--session", default=None, help="a robot session folder instead of a run")
+    view.add_argument("--scene", default="office1", help="scene name or MJCF path (office1)")
+    view.add_argument("--seed", type=int, default=0, help="the run's base seed")
+    view.add_argument("--episode", type=int, default=0, help="the episode of the run to show")
+    view.add_argument(
+        "--mode",
+        choices=("abstract", "rendered"),
+        default="rendered",
+        help="rendered (default): frames and saliency; abstract: beliefs and poses only",
+    )
+    view.add_argument("--policy", choices=POLICY_NAMES, default=DEFAULT_POLICY)
+    view.add_argument(
+        "--share",
+        type=float,
+        default=0.01,
+        help="belief voxels shown: p >= SHARE x the largest p (default 0.01)",
+    )
+    view.add_argument(
+        "--max-points", type=int, default=20000, help="at most this many belief voxels a step"
+    )
+    _add_params_file(view)
+    add_model_args(view)
+    view.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_view"))
 
 
 def flag_dest(f: ModelFlag) -> str:

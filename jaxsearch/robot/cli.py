@@ -214,7 +214,8 @@ def check_robot_config(cfg) -> dict:
     return cfg
 
 
-def _scene(cfg: dict):
+def scene_of_config(cfg: dict):
+    """The scene of a robot.json config: its "scene" (a name or an MJCF path) or its "room"."""
     from jaxsearch.scenes import resolve, scene_from_spec
     from jaxsearch.scenes.procedural import SceneSpec, box_between
 
@@ -322,7 +323,7 @@ def cmd_run(a: argparse.Namespace) -> int:
 
     config = StaticConfig(max_actions=cfg.get("max_actions", 60))
     params = _params(cfg.get("attention", True))
-    world = belief_world(voxelize(_scene(cfg), config))  # the simulator's belief support
+    world = belief_world(voxelize(scene_of_config(cfg), config))  # the simulator's belief support
     start = cfg.get("start_position", 0)
     driver, intr, (width, height) = _driver(cfg, world, config, start)
     recognizer = Recognizer(RecognizerConfig(), intr, width, height)
