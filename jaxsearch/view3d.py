@@ -230,12 +230,16 @@ def record_session(folder, out, share: float = SHARE, max_points: int = MAX_POIN
     from jaxsearch.robot.session import SessionLog
     from jaxsearch.scene_world import voxelize
 
+    require_extra("rerun", "viz")  # before any work
     log = SessionLog(folder)
     meta, decisions = log.meta, log.decisions()
     if not decisions:
         raise SessionError(f"{log.folder / 'decisions.jsonl'} holds no decision: nothing to show")
-    config = config_from_dict(meta["config"])
-    spec = meta.get("robot_config") or {"scene": meta["scene"]}
+    try:
+        config = config_from_dict(meta["config"])
+        spec = meta.get("robot_config") or {"scene": meta["scene"]}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SessionError(f"{log.folder / 'session.json'}: {exc!r}") from exc
     world = belief_world(voxelize(scene_of_config(spec), config))
     centres = log.voxels()
     vs = float(world.voxel_size)

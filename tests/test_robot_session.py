@@ -288,22 +288,23 @@ def _mcap_messages(path):
     return out
 
 
-def test_a_session_exported_as_mcap_opens_in_mcap_tools_and_replays_to_every_decision(
+def test_a_session_exported_as_a_ros2_bag_opens_in_mcap_tools_and_replays_to_every_decision(
     recorded, tmp_path
 ):
-    """``jaxsearch robot export`` writes the session as an MCAP file of standard ROS 2
-    messages; the ``mcap`` library reads it (counts, types, one belief against the session's
-    own .npz), and the session replayed from it, frames through the bag camera source and
-    posed by its tf, makes exactly the same decisions."""
+    """``jaxsearch robot export`` writes the session as a ROS 2 bag (MCAP storage) of standard
+    messages; the ``mcap`` library reads its MCAP file (counts, types, one belief against the
+    session's own .npz), and the session replayed from the bag, frames through the bag camera
+    source and posed by its tf, makes exactly the same decisions."""
     folder, decisions = recorded
-    bag = tmp_path / "session.mcap"
+    bag = tmp_path / "session"
     cli = [sys.executable, "-m", "jaxsearch.cli", "robot"]
     out = subprocess.run([*cli, "export", str(folder), "--out", str(bag)], capture_output=True,
                          text=True, timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stderr
+    assert "(ros2)" in out.stdout and (bag / "metadata.yaml").is_file()
     logged = SessionLog(folder).decisions()
     looks = [d for d in logged if d["kind"] == "look"]
-    msgs = _mcap_messages(bag)
+    msgs = _mcap_messages(next(bag.glob("*.mcap")))
     counts = {topic: len(v) for topic, v in msgs.items()}
     assert counts == {
         "/jaxsearch/session": 1,
@@ -340,8 +341,10 @@ def test_a_session_exported_as_mcap_opens_in_mcap_tools_and_replays_to_every_dec
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fmt, name", [("ros2", "bag2"), ("ros1", "session.bag")])
-def test_a_session_exported_as_a_ros_bag_replays_to_every_decision(recorded, tmp_path, fmt, name):
+@pytest.mark.parametrize("fmt, name", [("mcap", "session.mcap"), ("ros1", "session.bag")])
+def test_a_session_exported_as_mcap_or_a_ros1_bag_replays_to_every_decision(
+    recorded, tmp_path, fmt, name
+):
     from jaxsearch.robot.bag_write import export_session
 
     folder, decisions = recorded

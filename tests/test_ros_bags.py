@@ -335,3 +335,32 @@ def test_the_documented_robot_json_files_are_valid():
     blocks = re.findall(r"```json\n(.*?)```", text, re.S)
     kinds = [check_robot_config(json.loads(b))["driver"]["kind"] for b in blocks]
     assert kinds == ["console", "rosbridge", "replay"]
+
+
+@pytest.mark.parametrize(
+    "hidden, argv, extra",
+    [("rosbags", ["robot", "export", "{folder}", "--out", "{folder}/x.mcap"], "ros"),
+     ("rerun", ["view", "--session", "{folder}", "--out", "{folder}/x.rrd"], "viz")],
+)  # fmt: skip
+def test_a_command_without_its_extra_says_in_one_line_which_to_install(
+    tmp_path, hidden, argv, extra
+):
+    """With the extra's package unimportable, the command exits 2 with one line naming the
+    extra (no traceback)."""
+    from jaxsearch.robot.session import Decision, SessionLog
+
+    log = SessionLog(tmp_path, {"scene": "office1"})
+    log.append(Decision(0, "look", 0, 0, 0.0, 0.0, False, 1, 1.0))
+    args = [a.format(folder=tmp_path) for a in argv]
+    script = (
+        "import sys\n"
+        f"sys.modules[{hidden!r}] = None\n"
+        "from jaxsearch.cli import main\n"
+        f"sys.exit(main({args!r}))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"pip install 'jaxsearch[{extra}]'" in lines[0], out.stderr

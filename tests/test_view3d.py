@@ -133,3 +133,15 @@ def test_jaxsearch_view_writes_a_recording_and_refuses_bad_input(tmp_path, capsy
     assert "expected FILE.rrd in an existing folder" in capsys.readouterr().err
     assert main([*args, "--share", "0", "--out", str(out)]) == 2
     assert "--share = 0.0; allowed (0, 1]" in capsys.readouterr().err
+
+
+def test_a_session_that_cannot_be_shown_is_refused_in_one_line(tmp_path, capsys):
+    from jaxsearch.robot.session import Decision, SessionLog
+
+    log = SessionLog(tmp_path / "s", {"scene": "office1"})  # no config: not from a session
+    out = str(tmp_path / "s.rrd")
+    assert main(["view", "--session", str(tmp_path / "s"), "--out", out]) == 2
+    assert "holds no decision" in capsys.readouterr().err
+    log.append(Decision(0, "look", 0, 0, 0.0, 0.0, False, 1, 1.0))
+    assert main(["view", "--session", str(tmp_path / "s"), "--out", out]) == 2
+    assert "session.json: KeyError('config')" in capsys.readouterr().err

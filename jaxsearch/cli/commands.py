@@ -123,7 +123,9 @@ def cmd_render(a: argparse.Namespace) -> int:
 
 def cmd_view(a: argparse.Namespace) -> int:
     from jaxsearch import view3d
+    from jaxsearch.errors import require_extra
 
+    require_extra("rerun", "viz")  # before the episode is run
     if not 0 < a.share <= 1:
         raise ConfigError(f"--share = {a.share}; allowed (0, 1]")
     if a.max_points < 1:

@@ -275,6 +275,7 @@ def export_session(folder, out, format: str = "mcap", belief: bool = True) -> Pa
     returns its path.  SessionError for a folder that is not a complete session."""
     from jaxsearch.robot.session import SessionLog
 
+    require_extra("rosbags.rosbag2", "ros")  # before any work
     log = SessionLog(folder)
     meta, decisions = log.meta, log.decisions()
     if not decisions:
@@ -282,6 +283,10 @@ def export_session(folder, out, format: str = "mcap", belief: bool = True) -> Pa
     if log.torn_line is not None:
         raise SessionError(f"{log.folder / 'decisions.jsonl'}: its last line is torn")
     voxels = log.voxels() if belief else None
+    for d in decisions:
+        missing = {"step", "kind", "time_s"} - set(d)
+        if missing:
+            raise SessionError(f"{log.folder / 'decisions.jsonl'}: a line lacks {sorted(missing)}")
     with BagWriter(out, format) as bag:
         bag.write_string(TOPICS["session"], 0, json.dumps(meta))
         for d in decisions:
