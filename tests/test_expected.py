@@ -229,7 +229,10 @@ def test_the_curve_is_differentiable_in_the_truths_parameters(
 ):
     """d mean(p_found) / d (truth's b_max, sigma_d_m, alpha_plateau_rad), the looks held
     (they are the model's, not the truth's), equals central finite differences of the same
-    function within 2%, and is finite."""
+    function within 2%, and is finite.  The step is 1e-3 for each: the truncation error
+    h^2 f'(3) / 6 grows fast with h where b falls off steeply with the facing angle (seed
+    216539134: 3.5% at h = 1e-2, 0.3% at 1e-3, converging to the gradient), and the float32
+    rounding of mean p_found (about 0.5) costs 2 ulp / 2h = 6e-5, inside abs_tol 2e-4."""
     cfg = coarse_config
     key = jax.random.PRNGKey(fresh_seed)
     base = WEAK_TRUTH
@@ -245,8 +248,8 @@ def test_the_curve_is_differentiable_in_the_truths_parameters(
     x = jnp.asarray([0.45, 1.0, 0.35], jnp.float32)
     grad = np.asarray(jax.grad(mean_found)(x))
     assert np.isfinite(grad).all() and np.abs(grad).max() > 0
-    h = np.array([1e-3, 1e-2, 1e-2], np.float32)
+    h = np.array([1e-3, 1e-3, 1e-3], np.float32)
     for i in range(3):
         step = jnp.zeros(3).at[i].set(h[i])
         fd = (float(mean_found(x + step)) - float(mean_found(x - step))) / (2 * h[i])
-        assert math.isclose(grad[i], fd, rel_tol=0.02, abs_tol=1e-4), (i, grad[i], fd)
+        assert math.isclose(grad[i], fd, rel_tol=0.02, abs_tol=2e-4), (i, grad[i], fd)
