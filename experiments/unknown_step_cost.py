@@ -8,7 +8,9 @@ boundaries, all in one run on one machine.
 The states are those after ``--steps`` loop iterations from the batch's start (a realistic
 map: the primary scan partly done).  The admission is timed with the region unchanged (its
 work does not depend on how many voxels join).  Prints a Markdown table (ms per batch call, and the
-share of the unknown iteration)."""
+share of the unknown iteration) and XLA's own estimate of each part's floating-point work
+(``compiled.cost_analysis()``: a count that does not depend on the machine's load; a while
+loop's body counts once, and an elementwise producer fused into two consumers twice)."""
 
 from __future__ import annotations
 
@@ -25,10 +27,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench import machine  # noqa: E402
 
 from jaxsearch import boundaries, sim  # noqa: E402
+from jaxsearch import region as region_rules  # noqa: E402
 from jaxsearch.config import ExecOptions, Params, StaticConfig  # noqa: E402
 from jaxsearch.params import canonical_params  # noqa: E402
 from jaxsearch.policies import GREEDY  # noqa: E402
 from jaxsearch.scene_world import load_world  # noqa: E402
+
+
+def flops(fn, *args) -> float:
+    """XLA's estimate of the floating-point operations of one call of jitted ``fn``."""
+    cost = fn.lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost.get("flops", 0.0))
 
 
 def timed(fn, *args, reps: int = 3) -> float:
@@ -66,9 +76,9 @@ def main(argv=None) -> int:
         step = jax.jit(sim.iteration(world, tables, cfg, params, options, GREEDY))
         for _ in range(a.steps):
             state = step(state, draws)
-        rows.append((f"loop iteration, {kind} boundaries", timed(step, state, draws)))
-        states[kind] = (world, cfg, state)
-    world, cfg, s = states["unknown"]
+        rows.append((f"loop iteration, {kind} boundaries", step, (state, draws)))
+        states[kind] = (world, cfg, state, tables)
+    world, cfg, s, tables_u = states["unknown"]
     view = jnp.zeros((a.batch,), jnp.int32)
 
     @jax.jit
@@ -80,25 +90,35 @@ def main(argv=None) -> int:
         return jax.vmap(one)(s, view)
 
     region = jax.jit(jax.vmap(lambda st: boundaries.grow_region(
-        st.known_map, st.region, st.visited, world, params)))  # fmt: skip
+        st.known_map, st.region, st.within, st.visited, world)))  # fmt: skip
     admit = jax.jit(jax.vmap(lambda st: boundaries.admitted(
         st.p, st.p_out, st.region, st.region, world, params)))  # fmt: skip
+    spheres = jax.jit(jax.vmap(lambda st: st.within | boundaries.sphere_of(
+        world, params, st.position)))  # fmt: skip
+    fill = jax.jit(jax.vmap(lambda st: region_rules.flood_fill(
+        ((st.known_map == boundaries.FREE) & st.region).reshape(world.shape),
+        st.region.reshape(world.shape))))  # fmt: skip
+    scores = jax.jit(lambda st: sim.score_states(tables_u, st, options))
     travel = jax.jit(jax.vmap(lambda st: boundaries.known_travel(st.known_map, world, st.position)))
     floor = jax.jit(jax.vmap(lambda st: boundaries.known_floor(st.known_map, world)))
     rows += [
-        ("look's map (frustum x lines of sight, mark)", timed(look, s)),
-        ("region growth (spheres, flood fill)", timed(region, s)),
-        ("admission of prior mass", timed(admit, s)),
-        ("known floor (inflation)", timed(floor, s)),
-        ("known travel (floor + geodesic field)", timed(travel, s)),
+        ("look's map (frustum x lines of sight, mark)", look, (s,)),
+        ("region growth (flood fill within the spheres)", region, (s,)),
+        ("the union of viewing spheres, one sphere added", spheres, (s,)),
+        ("  a flood fill from the region alone", fill, (s,)),
+        ("scoring (the views' products)", scores, (s,)),
+        ("admission of prior mass", admit, (s,)),
+        ("known floor (inflation)", floor, (s,)),
+        ("known travel (floor + geodesic field)", travel, (s,)),
     ]
+    rows = [(name, timed(fn, *args), flops(fn, *args)) for name, fn, args in rows]
     unknown = rows[1][1]
     print(f"machine: {machine()}")
     print(f"{a.scene} at {a.voxel_mm:g} mm, batch {a.batch}, after {a.steps} iterations")
-    print("| part | ms per batch call | share of the unknown iteration |")
-    print("| --- | ---: | ---: |")
-    for name, sec in rows:
-        print(f"| {name} | {1e3 * sec:.1f} | {sec / unknown:.2f} |")
+    print("| part | ms per batch call | share of the unknown iteration | XLA MFLOP per call |")
+    print("| --- | ---: | ---: | ---: |")
+    for name, sec, work in rows:
+        print(f"| {name} | {1e3 * sec:.1f} | {sec / unknown:.2f} | {work / 1e6:.1f} |")
     return 0
 
 

@@ -66,6 +66,7 @@ __all__ = [
     "mark",
     "near_field",
     "scanning",
+    "sphere_of",
     "start",
     "travel_row",
     "view_cover",
@@ -206,15 +207,22 @@ def viewing_spheres(world: World, params: Params) -> jax.Array:
     return camera_d2(world) <= jnp.asarray(params.viewing_radius_m, jnp.float32) ** 2
 
 
+def sphere_of(world: World, params: Params, position) -> jax.Array:
+    """bool[N]: the viewing sphere of the camera at ``position`` (i32[]), the row of
+    :func:`viewing_spheres`: under ``vmap`` over episodes the table does not depend on the
+    episode, so it is computed once a call and each episode gathers its row."""
+    return viewing_spheres(world, params)[position]
+
+
 def grow_region(
-    known: jax.Array, old: jax.Array, visited: jax.Array, world: World, params: Params
+    known: jax.Array, old: jax.Array, within: jax.Array, visited: jax.Array, world: World
 ) -> jax.Array:
-    """bool[N]: the region for the map ``known`` (u8[N]): the known free voxels inside the
-    viewing spheres of the ``visited`` positions (bool[P]) that known free voxels inside them
-    connect to a visited camera, grown from the ``old`` region (bool[N]), and the old region
-    itself: a region only grows, also where a depth frame relabels one of its voxels occupied
-    (:mod:`jaxsearch.depth_map`; its mass stays, as the belief's everywhere in the region)."""
-    within = jnp.any(visited[:, None] & viewing_spheres(world, params), axis=0)
+    """bool[N]: the region for the map ``known`` (u8[N]): the known free voxels inside
+    ``within`` (bool[N], the union of the ``visited`` positions' viewing spheres; visited:
+    bool[P]) that known free voxels inside it connect to a visited camera, grown from the
+    ``old`` region (bool[N]), and the old region itself: a region only grows, also where a depth
+    frame relabels one of its voxels occupied (:mod:`jaxsearch.depth_map`; its mass stays, as
+    the belief's everywhere in the region)."""
     cams = _camera_voxels(world)
     n = known.shape[0]
     seeds = old | jnp.zeros((n,), bool).at[jnp.where(cams >= 0, cams, n)].max(visited, mode="drop")
@@ -301,12 +309,14 @@ class MapStart:
     """An unknown-boundary episode's map state at its start position (no leading axis).
 
     Attributes:
-        known: u8[N] the map (the near field); region: bool[N]; visited: bool[P];
-        p: f32[A], p_out: f32[] the belief over the region; travel: f32[P] known travel (m).
+        known: u8[N] the map (the near field); region: bool[N]; within: bool[N] the start's
+        viewing sphere; visited: bool[P]; p: f32[A], p_out: f32[] the belief over the region;
+        travel: f32[P] known travel (m).
     """
 
     known: jax.Array
     region: jax.Array
+    within: jax.Array
     visited: jax.Array
     p: jax.Array
     p_out: jax.Array
@@ -318,10 +328,12 @@ def start(world: World, config: StaticConfig, params: Params, position) -> MapSt
     n = int(np.prod(world.shape))
     known = mark(jnp.zeros((n,), jnp.uint8), near_field(world, config, position), world.occupancy)
     visited = jnp.zeros((world.num_positions,), bool).at[position].set(True)
-    reg = grow_region(known, jnp.zeros((n,), bool), visited, world, params)
+    within = sphere_of(world, params, position)
+    reg = grow_region(known, jnp.zeros((n,), bool), within, visited, world)
     p0 = jnp.zeros((world.num_admissible,), jnp.float32)
     p, p_out = admitted(p0, jnp.float32(1.0), jnp.zeros((n,), bool), reg, world, params)
-    return MapStart(known, reg, visited, p, p_out, known_travel(known, world, position))
+    travel = known_travel(known, world, position)
+    return MapStart(known, reg, within, visited, p, p_out, travel)
 
 
 def scanning(state, world: World, config: StaticConfig) -> jax.Array:

@@ -72,7 +72,9 @@ class EpisodeState:
             episodes without frames (abstract mode) and under the "product" rule.
         known_map: u8[N] the robot's map of the grid's N voxels (unknown boundaries,
             :mod:`jaxsearch.boundaries`: 0 unknown, 1 free, 2 occupied); region: bool[N] its
-            search region; visited: bool[P] the positions it has stood at; known_travel_m:
+            search region; within: bool[N] the union of the viewing spheres of the positions
+            it has stood at (the region's bound, carried so that a step adds one sphere);
+            visited: bool[P] the positions it has stood at; known_travel_m:
             f32[P] the path (m) from its position to each position over the known floor (inf:
             unreachable).  Each has length 0 with known boundaries.
         scan_looks: i32[] looks of the primary scan so far (0 with known boundaries).
@@ -101,6 +103,7 @@ class EpisodeState:
     seen: jax.Array
     known_map: jax.Array
     region: jax.Array
+    within: jax.Array
     visited: jax.Array
     known_travel_m: jax.Array
     scan_looks: jax.Array

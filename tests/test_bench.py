@@ -171,5 +171,7 @@ def test_unknown_step_cost_times_every_part():
     rows = [line.split("|")[1:-1] for line in table.splitlines() if line.startswith("| ")][2:]
     names = [r[0].strip() for r in rows]
     assert names[:2] == ["loop iteration, known boundaries", "loop iteration, unknown boundaries"]
-    assert len(rows) == 7 and all(float(r[1]) >= 0 for r in rows), table  # ms, rounded
+    assert len(rows) == 10 and all(float(r[1]) >= 0 for r in rows), table  # ms, rounded
     assert float(rows[1][1]) > 0 and table.startswith("machine: cpu")
+    work = [float(r[3]) for r in rows]  # XLA's flop estimates: the unknown step does more
+    assert work[1] > work[0] > 0 and all(w >= 0 for w in work), table

@@ -44,6 +44,7 @@ def reset_from_draws(
         maps = {
             "known_map": first.known,
             "region": first.region,
+            "within": first.within,
             "visited": first.visited,
             "known_travel_m": first.travel,
         }
@@ -57,6 +58,7 @@ def reset_from_draws(
         maps = {
             "known_map": jnp.zeros((0,), jnp.uint8),
             "region": jnp.zeros((0,), bool),
+            "within": jnp.zeros((0,), bool),
             "visited": jnp.zeros((0,), bool),
             "known_travel_m": jnp.zeros((0,), jnp.float32),
             "region_voxels": free,
@@ -127,14 +129,16 @@ def _remap_after(
     else:
         looked = jnp.where(obs.mapped > 0, obs.mapped, state.known_map)
     visited = state.visited.at[here].set(True)
+    within = state.within | boundaries.sphere_of(world, params, here)  # a look: no change
     known = jnp.where(action.move, arrived, looked)
-    grown = boundaries.grow_region(known, state.region, visited, world, params)
+    grown = boundaries.grow_region(known, state.region, within, visited, world)
     p, p_out = boundaries.admitted(state.p, state.p_out, state.region, grown, world, params)
     scan = ~action.move & boundaries.scanning(state, world, config)
     return replace(
         state,
         known_map=known,
         region=grown,
+        within=within,
         visited=visited,
         p=p,
         p_out=p_out,
