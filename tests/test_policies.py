@@ -126,6 +126,29 @@ def test_lookahead_takes_its_references_decisions(office, fresh_seed):
         policies.Lookahead(0, 4)
 
 
+def test_lookahead_with_moves_takes_its_references_decisions(office, fresh_seed):
+    """100 episodes, H = 2, W = 2, moves in the sequences: the same decisions and outcomes as
+    the float64 reference; it moves, and its moves are not greedy's."""
+    world, _ = office
+    config = StaticConfig(voxel_size_m=0.1, max_actions=20)
+    params = Params()
+    key = jax.random.PRNGKey(fresh_seed)
+    policy = policies.Lookahead(2, 2, moves=True)
+    assert policy.name == "lookahead-h2-w2-moves" and policies.by_name("lookahead-moves").moves
+    res = as_np(sim.run_episodes(key, world, config, params, 100, policy=policy))
+    draws = as_np(sim.draw_episodes(key, world, config, params, 100))
+    ref = ReferenceLookahead(ReferenceSearch(world, config, params), 2, 2, moves=True)
+    for i in range(100):
+        _check_outcome(ref.replay(draws, i), res, i)
+    assert res.moves.sum() > 0
+    plain = as_np(
+        sim.run_episodes(key, world, config, params, 100, policy=policies.Lookahead(2, 2))
+    )
+    assert plain.position_log.tobytes() != res.position_log.tobytes()
+    with pytest.raises(ConfigError, match="horizon = 1 with moves"):
+        policies.Lookahead(1, 4, moves=True)
+
+
 def test_random_takes_its_references_decisions(office, fresh_seed):
     """100 episodes: the same decisions as the reference on the episodes' own policy draws;
     views spread over all of them; the other draws (start, target, detection) are those of

@@ -124,7 +124,9 @@ AIM_BASES = ("9px", "21px")
 SALIENCY_RULES = ("max", "product")
 """``StaticConfig.saliency_rule`` (:data:`jaxsearch.config.SALIENCY_RULES`); the first is the
 default."""
-POLICY_NAMES = ("greedy", "greedy-cost", "random", "sweep", "lookahead", "frontier")
+POLICY_NAMES = (
+    "greedy", "greedy-cost", "random", "sweep", "lookahead", "lookahead-moves", "frontier",
+)  # fmt: skip
 """The names of :data:`jaxsearch.policies.POLICIES`."""
 DEFAULT_POLICY = "greedy"
 

@@ -71,7 +71,16 @@ RELAXED = RelaxedGreedy()
 default (:mod:`jaxsearch.sim.relaxed`); in the hard loop it decides exactly as GREEDY."""
 
 POLICIES: dict[str, Policy] = {
-    p.name: p for p in (GREEDY, GreedyCost(), Random(), Sweep(), Lookahead(), Frontier())
+    p.name: p
+    for p in (
+        GREEDY,
+        GreedyCost(),
+        Random(),
+        Sweep(),
+        Lookahead(),
+        Lookahead(moves=True),
+        Frontier(),
+    )  # fmt: skip
 }
 """Every policy ``jaxsearch run --policy NAME`` can name, by name."""
 

@@ -9,8 +9,14 @@ searches the sequences of length H by beam search of width W; it looks with the 
 the best one.  With H = 1 the score of a look is E(f) = P_Psi(f) / t(f) and the choice greedy's
 (tested bit for bit with W = 1).  Whether and where to move are greedy's
 (:class:`~jaxsearch.policies.greedy.Greedy`): the sequences are of looks at the current
-position.  It reads the view tables (``needs_tables``); its NumPy reference is
-:func:`jaxsearch.reference.policies.run_lookahead`.
+position.  With ``moves`` (``--policy lookahead-moves``) the sequences may also start with a
+move: for each reachable other position, the move (its travel time, no chance of finding)
+followed by the best H - 1 looks there by the same beam search; the robot moves when the best
+such sequence scores more than the best H looks here (beyond the tie tolerance), to the
+position of the best (the lowest index among near-ties), and never right after a move.  Moves
+start only from where the robot stands, the only place whose travel the robot knows with
+unknown boundaries.  It reads the view tables (``needs_tables``); its NumPy reference is
+:class:`jaxsearch.reference.policies.ReferenceLookahead`.
 """
 
 from __future__ import annotations
@@ -20,7 +26,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from jaxsearch import planner
+from jaxsearch import planner, sensor
+from jaxsearch.boundaries import travel_row
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
 from jaxsearch.policies.greedy import Greedy
@@ -58,10 +65,12 @@ class Lookahead:
     and, of the final sequences within :data:`jaxsearch.planner.TIE_RTOL` of the best, the
     lowest first view wins (so float32 and float64 agree where two sequences score the same in
     exact arithmetic).
-    Cost per decision: H x W x V belief scores of A voxels."""
+    Cost per decision: H x W x V belief scores of A voxels, and with ``moves`` P times
+    (H - 1) x W x V more."""
 
     horizon: int = 3
     width: int = 8
+    moves: bool = False
     needs_tables = True
 
     def __post_init__(self) -> None:
@@ -69,14 +78,21 @@ class Lookahead:
             raise ConfigError(f"Lookahead.horizon = {self.horizon!r}; allowed 1..8")
         if not (isinstance(self.width, int) and 1 <= self.width <= 64):
             raise ConfigError(f"Lookahead.width = {self.width!r}; allowed 1..64")
+        if self.moves is not True and self.moves is not False:
+            raise ConfigError(f"Lookahead.moves = {self.moves!r}; allowed True or False")
+        if self.moves and self.horizon < 2:
+            raise ConfigError(
+                "Lookahead.horizon = 1 with moves: a move alone finds nothing; allowed 2..8"
+            )
 
     @property
     def name(self) -> str:
-        return (
+        base = (
             "lookahead"
             if (self.horizon, self.width) == (3, 8)
             else (f"lookahead-h{self.horizon}-w{self.width}")
         )
+        return base + ("-moves" if self.moves else "")
 
     def decide(
         self,
@@ -90,24 +106,53 @@ class Lookahead:
         greedy = Greedy().decide(state, scores, world, config, params)
         if tables is None:
             raise ValueError("Lookahead.decide needs the view tables (tables=)")
-        view = self.first_view(state, scores, tables, config, params)
-        return Action(move=greedy.move, position=greedy.position, view=view)
+        b = tables.b_position(state.position)[:, : state.p.shape[-1]]  # V, A
+        cost0 = planner.look_costs(state.pan, state.tilt, config, params)
+        here, view = self.best_sequence(state, scores.detect, scores.mass, b, cost0, self.horizon,
+                                        config, params)  # fmt: skip
+        if not self.moves:
+            return Action(move=greedy.move, position=greedy.position, view=view)
+        travel = sensor.travel_time(travel_row(state, world), params)  # P; inf: unreachable
+        mass = jnp.sum(state.p)
+
+        def after_move(pos, t):
+            b_there = tables.b_position(pos)[:, : state.p.shape[-1]]
+            detect = jnp.matmul(b_there, state.p, precision=_HI)
+            return self.best_sequence(state, detect, mass, b_there, cost0 + t, self.horizon - 1,
+                                      config, params)[0]  # fmt: skip
+
+        positions = jnp.arange(travel.shape[0])
+        ok = jnp.isfinite(travel) & (positions != state.position)
+        values = jax.vmap(after_move)(positions, jnp.where(ok, travel, 0.0))
+        values = jnp.where(ok, values, -jnp.inf)
+        where = planner.first_best(values)
+        better = values[where] > here + planner.TIE_RTOL * jnp.abs(here)
+        move = ~state.just_moved & jnp.any(ok) & better
+        return Action(move=move, position=where.astype(jnp.int32), view=view)
 
     def first_view(self, state, scores, tables, config, params) -> jax.Array:
         """i32[]: the first view of the best sequence of H looks from the current position."""
-        num_v = scores.detect.shape[-1]
         b = tables.b_position(state.position)[:, : state.p.shape[-1]]  # V, A
+        cost0 = planner.look_costs(state.pan, state.tilt, config, params)
+        return self.best_sequence(state, scores.detect, scores.mass, b, cost0, self.horizon,
+                                  config, params)[1]  # fmt: skip
+
+    def best_sequence(self, state, detect, mass, b, cost0, horizon, config, params):
+        """(f32[] value, i32[] first view) of the best sequence of ``horizon`` looks with
+        detection table ``b`` (f32[V, A]) from the state's belief, whose first looks find with
+        ``detect`` (f32[V], P_Psi of each view), ``mass`` the belief's sum, and cost ``cost0``
+        (f32[V], s: the slews from the current pan and tilt, and any time spent before them)."""
+        num_v = detect.shape[-1]
         angles = jnp.asarray(config.view_angles())
         slew = jax.vmap(lambda a: planner.look_costs(a[0], a[1], config, params))(angles)  # V, V
-        cost0 = planner.look_costs(state.pan, state.tilt, config, params)
         # depth 1: exactly greedy's utilities (the scores' P_Psi over the look costs)
-        found = scores.detect
+        found = detect
         time_s = cost0
         value = planner.view_utilities(found, time_s)
-        if self.horizon == 1:
-            return planner.first_best(value)
-        mass = scores.mass
-        norm = state.p_out + mass - scores.detect  # each look's chance of missing
+        if horizon == 1:
+            first = planner.first_best(value)
+            return value[first], first
+        norm = state.p_out + mass - detect  # each look's chance of missing
         k = min(self.width, num_v)
         keep = best_k(value, k)
         beams = {
@@ -119,7 +164,7 @@ class Lookahead:
             "first": keep,
             "last": keep,
         }
-        for _ in range(self.horizon - 1):
+        for _ in range(horizon - 1):
             detect = jnp.matmul(beams["p"], b.T, precision=_HI)  # beams, V
             mass = jnp.sum(beams["p"], axis=-1)
             found = beams["found"][:, None] + beams["survival"][:, None] * detect
@@ -141,4 +186,4 @@ class Lookahead:
         value = sequence_values(beams["found"], beams["time"])
         best = jnp.max(value)
         tied = value >= best - planner.TIE_RTOL * jnp.abs(best)  # first_best's tie rule
-        return jnp.min(jnp.where(tied, beams["first"], num_v)).astype(jnp.int32)
+        return best, jnp.min(jnp.where(tied, beams["first"], num_v)).astype(jnp.int32)

@@ -129,22 +129,44 @@ def best_k(values: np.ndarray, k: int) -> list[int]:
 
 class ReferenceLookahead(ReferenceSearch):
     """The lookahead policy (:class:`jaxsearch.policies.Lookahead`) on a
-    :class:`ReferenceSearch`'s tables: greedy's moves, and each look the first view of the
-    best sequence of ``horizon`` looks by beam search of ``width`` (float64; ties to the lower
-    index among near-ties, as the JAX policy)."""
+    :class:`ReferenceSearch`'s tables: each look the first view of the best sequence of
+    ``horizon`` looks by beam search of ``width`` (float64; ties to the lower index among
+    near-ties, as the JAX policy); greedy's moves, or with ``moves`` a move when a move and the
+    best ``horizon`` - 1 looks after it score more than the best looks here."""
 
-    def __init__(self, search: ReferenceSearch, horizon: int, width: int):
+    def __init__(self, search: ReferenceSearch, horizon: int, width: int, moves: bool = False):
         self.__dict__.update(search.__dict__)  # the tables, not rebuilt
-        self.horizon, self.width = horizon, width
+        self.horizon, self.width, self.moves = horizon, width, moves
 
     def where_to_look(self, p: np.ndarray, pos: int, pan: float, tilt: float) -> int:
         b = self.b[pos]
-        num_v = len(self.angles)
-        detect = b @ p
+        return self.best_sequence(p, b, b @ p, self.look_costs(pan, tilt), self.horizon)[1]
+
+    def next_move(self, p: np.ndarray, pos: int, pan: float, tilt: float) -> int:
+        if not self.moves:
+            return super().next_move(p, pos, pan, tilt)
         cost0 = self.look_costs(pan, tilt)
+        here = self.best_sequence(p, self.b[pos], self.b[pos] @ p, cost0, self.horizon)[0]
+        values = np.full(len(self.cams), -np.inf)
+        speed = float(self.params.speed_m_per_s)
+        for j in range(len(self.cams)):
+            if j != pos and np.isfinite(self.travel[pos, j]):
+                t = self.travel[pos, j] / speed
+                b = self.b[j]
+                values[j] = self.best_sequence(p, b, b @ p, cost0 + t, self.horizon - 1)[0]
+        if not np.isfinite(values.max()):
+            return -1
+        j = first_best(values)
+        return j if values[j] > here + 1e-5 * abs(here) else -1
+
+    def best_sequence(self, p, b, detect, cost0, horizon) -> tuple[float, int]:
+        """(value, first view) of the best sequence of ``horizon`` looks with table ``b`` from
+        belief ``p``, its first looks finding with ``detect`` at cost ``cost0``."""
+        num_v = len(self.angles)
         value = detect / cost0
-        if self.horizon == 1:
-            return first_best(value)
+        if horizon == 1:
+            first = first_best(value)
+            return float(value[first]), first
         p_out = 1.0 - p.sum()
         slew = np.stack([self.look_costs(*a) for a in self.angles])
         keep = best_k(value, self.width)
@@ -155,7 +177,7 @@ class ReferenceLookahead(ReferenceSearch):
                 "p": p * (1.0 - b[v]) / miss, "p_out": p_out / miss, "survival": miss,
                 "found": detect[v], "time": cost0[v], "first": int(v), "last": int(v),
             })  # fmt: skip
-        for _ in range(self.horizon - 1):
+        for _ in range(horizon - 1):
             cands = []
             for w, beam in enumerate(beams):
                 det = b @ beam["p"]
@@ -176,4 +198,4 @@ class ReferenceLookahead(ReferenceSearch):
             beams = new
         value = np.array([bm["found"] / bm["time"] for bm in beams])
         tied = value >= value.max() - 1e-5 * abs(value.max())
-        return min(bm["first"] for bm, t in zip(beams, tied, strict=True) if t)
+        return float(value.max()), min(bm["first"] for bm, t in zip(beams, tied, strict=True) if t)

@@ -290,6 +290,11 @@ class ReferenceSearch:
         score[pos] = -np.inf
         return first_best(score) if np.isfinite(score.max()) else -1
 
+    def next_move(self, p: np.ndarray, pos: int, pan: float, tilt: float) -> int:
+        """Where to move before the next look (-1: stay): the move rule's position when it
+        fires (a policy with its own rule overrides this)."""
+        return self.where_to_move(p, pos) if self.must_move(p, pos) else -1
+
     def look_costs(self, pan: float, tilt: float) -> np.ndarray:
         """t(f) of every view from the current pan and tilt (rad), f64[V] (attention off)."""
         prm = self.params
@@ -337,7 +342,7 @@ class ReferenceSearch:
         dists: list[float] = []
         found = False
         while len(views) < self.config.max_actions:
-            new = self.where_to_move(p, pos) if self.must_move(p, pos) else -1
+            new = self.next_move(p, pos, pan, tilt)
             if new >= 0:
                 distance += self.travel[pos, new]
                 time_s += self.travel[pos, new] / float(prm.speed_m_per_s)
