@@ -36,7 +36,7 @@ for part in $parts; do
     echo "== table2: exit $?"
     tar czf "$out/table2.tgz" --exclude paperlike --exclude knobs results/table2 ;;
   bench)
-    [ "$(left)" -gt 60 ] && timeout 90 python experiments/bench_policies.py --scene office \
+    [ "$(left)" -gt 60 ] && timeout 200 python experiments/bench_policies.py --scene office \
       --voxel-mm 50 --batch 1024 --boundaries unknown --lookahead \
       --json "$out/bench-policies-unknown.json"
     echo "== bench: exit $?" ;;
