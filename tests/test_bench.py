@@ -159,7 +159,8 @@ def test_policy_bench_times_every_policy(tmp_path):
         "--lookahead", "2x2", "--json", str(out),
     )  # fmt: skip
     names = [r["policy"] for r in json.loads(out.read_text())["records"]]
-    assert names == ["greedy", "greedy-cost", "random", "sweep", "lookahead", "lookahead-h2-w2"]
+    assert names == ["greedy", "greedy-cost", "random", "sweep", "lookahead", "lookahead-moves",
+                     "lookahead-h2-w2"]  # fmt: skip
     assert "| lookahead-h2-w2 |" in table
 
 
