@@ -123,13 +123,21 @@ def test_cli_record_sim_replay_matches_every_decision(session, tmp_path):
     args = ["--scene", "office1", "--steps", "2", "--max-actions", "8"]
     args += ["--placement", str(placement)]
     rec = subprocess.run(
-        [*cli, "record-sim", *args, "--out", str(short)],
+        [*cli, "record-sim", *args, "--out", str(short), "--mcap", str(tmp_path / "short.mcap")],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert rec.returncode == 0, rec.stderr
     assert "recorded 2 decisions" in rec.stdout
+    from jaxsearch.robot.bag_source import session_from_bag
+
+    meta, logged = session_from_bag(tmp_path / "short.mcap")  # the session, also as MCAP
+    assert meta["scene"] == "office1" and logged == SessionLog(short).decisions()
+    bad = subprocess.run([*cli, "record-sim", *args, "--out", str(tmp_path / "x"), "--mcap",
+                          str(tmp_path / "x.txt")], capture_output=True, text=True)  # fmt: skip
+    assert bad.returncode == 2 and "expected a new FILE.mcap" in bad.stderr
+    assert not (tmp_path / "x").exists()  # refused before any work
     full = SessionLog(folder).decisions()[:2]
     assert [(d["kind"], d["view"]) for d in SessionLog(short).decisions()] == [
         (d["kind"], d["view"]) for d in full

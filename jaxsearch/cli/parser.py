@@ -345,6 +345,9 @@ def _add_robot(sub) -> None:
     rec.add_argument("--placement", type=int, default=0, help="episode number of the seed")
     rec.add_argument("--max-actions", type=int, default=60)
     rec.add_argument("--attention", action="store_true", help="saliency update after each look")
+    rec.add_argument(
+        "--mcap", default=None, help="also write the session as this MCAP file (jaxsearch[ros])"
+    )
     rec.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_record_sim"))
     rep = rsub.add_parser("replay", help="re-run a session's decisions from its frames")
     rep.add_argument("folder", help="a session folder, or a bag exported from one")

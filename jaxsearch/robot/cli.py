@@ -15,6 +15,7 @@
       "start_position": 0,
       "max_actions": 60,
       "attention": true,
+      "mcap": "sessions/run1.mcap",            # optional: the session also as MCAP at its end
       "driver": {"kind": "console"}            # the default: an operator executes commands
              or {"kind": "rosbridge", "host": "robot.local", "port": 9090,
                  "topics": {"goal": "/goal_pose", "pose": "/amcl_pose_stamped", ...},
@@ -61,6 +62,7 @@ def cmd_record_sim(a: argparse.Namespace) -> int:
     from jaxsearch.config import StaticConfig
 
     config = StaticConfig(max_actions=a.max_actions)
+    _check_mcap(a.mcap)
     log, decisions = record_sim(
         a.scene,
         a.out,
@@ -73,7 +75,27 @@ def cmd_record_sim(a: argparse.Namespace) -> int:
     )
     found = any(d.found for d in decisions)
     print(f"recorded {len(decisions)} decisions in {log.folder} (found: {found})")
+    _export_mcap(log.folder, a.mcap)
     return 0
+
+
+def _check_mcap(path: str | None) -> None:
+    """Before any work: the extra is there and the MCAP file is new, in an existing folder."""
+    if path is None:
+        return
+    from jaxsearch.errors import require_extra
+
+    require_extra("rosbags.rosbag2", "ros")
+    out = Path(path)
+    if out.suffix != ".mcap" or out.exists() or not out.parent.is_dir():
+        raise ConfigError(f"mcap {path}: expected a new FILE.mcap in an existing folder")
+
+
+def _export_mcap(folder, path: str | None) -> None:
+    if path is not None:
+        from jaxsearch.robot.bag_write import export_session
+
+        print(f"wrote {export_session(folder, path, 'mcap')}")
 
 
 def cmd_export(a: argparse.Namespace) -> int:
@@ -109,6 +131,7 @@ _TOP = {
     "start_position": int,
     "max_actions": int,
     "attention": bool,
+    "mcap": str,
     "driver": dict,
     "camera": dict,
 }
@@ -319,6 +342,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"robot config {a.config}: {exc}") from exc
     check_robot_config(cfg)
+    _check_mcap(cfg.get("mcap"))
     from jaxsearch.config import StaticConfig
 
     config = StaticConfig(max_actions=cfg.get("max_actions", 60))
@@ -341,4 +365,5 @@ def cmd_run(a: argparse.Namespace) -> int:
         if hasattr(driver, "close"):
             driver.close()
     print(f"{len(decisions)} decisions logged in {log.folder}")
+    _export_mcap(log.folder, cfg.get("mcap"))
     return 0
