@@ -159,6 +159,16 @@ class Recording:
         os.replace(self.tmp, self.path)
         return self.path
 
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, kind, *_) -> None:
+        """A failed recording leaves no partial file behind (a finished one is closed by
+        :meth:`close`)."""
+        if kind is not None:
+            self.stream.disconnect()
+            self.tmp.unlink(missing_ok=True)
+
 
 def _describe(kind: str, position: int, view: int, found: bool, actions: int) -> str:
     what = f"look view {view}" if kind == "look" else "move"
@@ -179,14 +189,18 @@ def record_trace(
     """A recording of one episode's trace (one dict per decision, as the traces give them).
     ``frames``: for rendered episodes, each look's :class:`~jaxsearch.frame.Frame` (None for
     moves), ``salient``: each look's fused salient map f32[H, W] (or None)."""
+    with Recording(out, name) as rec:
+        _trace_entities(rec, world, config, list(trace), frames, salient, share, max_points)
+        return rec.close()
+
+
+def _trace_entities(rec, world, config, trace, frames, salient, share, max_points) -> None:
     from jaxsearch.robot.session import camera_pose
 
-    rec = Recording(out, name)
     centres = np.asarray(world.admissible_centers)
     vs = float(world.voxel_size)
     rec.scene(np.asarray(world.occupancy), np.asarray(world.origin), vs, world.positions)
     angles = np.asarray(config.view_angles())
-    trace = list(trace)
     frames = frames or [None] * len(trace)
     salient = salient or [None] * len(trace)
     if any(f is not None for f in frames):
@@ -216,7 +230,6 @@ def record_trace(
             occ = np.unravel_index(np.flatnonzero(np.asarray(known) == 2), world.occupancy.shape)
             pts = np.asarray(world.origin) + (np.column_stack(occ) + 0.5) * vs
             rec.points("world/known_obstacles", pts, [220, 60, 60], vs / 2)
-    return rec.close()
 
 
 def record_session(folder, out, share: float = SHARE, max_points: int = MAX_POINTS) -> Path:
@@ -243,7 +256,12 @@ def record_session(folder, out, share: float = SHARE, max_points: int = MAX_POIN
     world = belief_world(voxelize(scene_of_config(spec), config))
     centres = log.voxels()
     vs = float(world.voxel_size)
-    rec = Recording(out, f"jaxsearch session {log.folder.name}")
+    with Recording(out, f"jaxsearch session {log.folder.name}") as rec:
+        _session_entities(rec, log, world, meta, decisions, centres, vs, share, max_points)
+        return rec.close()
+
+
+def _session_entities(rec, log, world, meta, decisions, centres, vs, share, max_points) -> None:
     rec.scene(np.asarray(world.occupancy), np.asarray(world.origin), vs, world.positions)
     looks = [d for d in decisions if d["kind"] == "look"]
     if looks:
@@ -259,7 +277,6 @@ def record_session(folder, out, share: float = SHARE, max_points: int = MAX_POIN
         if d["kind"] == "look":
             rgb, mm = log.frame_pixels(d["step"])
             rec.look(rgb, np.where(mm > 0, mm * 0.001, np.nan))
-    return rec.close()
 
 
 def record_rendered_episode(search, params, seed: int, episode: int, out, **kw) -> Path:

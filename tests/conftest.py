@@ -109,7 +109,7 @@ MODULE_SECONDS = {
     "test_boundaries.py": 147,
     "test_recognizer.py": 144,
     "test_rendered.py": 141,
-    "test_policies.py": 126,
+    "test_policies.py": 156,
     "test_attention_episodes.py": 119,
     "test_attention.py": 116,
     "test_table2.py": 107,

@@ -145,3 +145,9 @@ def test_a_session_that_cannot_be_shown_is_refused_in_one_line(tmp_path, capsys)
     log.append(Decision(0, "look", 0, 0, 0.0, 0.0, False, 1, 1.0))
     assert main(["view", "--session", str(tmp_path / "s"), "--out", out]) == 2
     assert "session.json: KeyError('config')" in capsys.readouterr().err
+
+
+def test_a_failed_recording_leaves_no_partial_file(office, tmp_path):
+    with pytest.raises(KeyError):
+        record_trace(tmp_path / "bad.rrd", office, CONFIG, [{"no": "position"}])
+    assert list(tmp_path.iterdir()) == []
