@@ -17,7 +17,10 @@ import jax.numpy as jnp
 
 from jaxsearch import geometry
 
-__all__ = ["in_view", "look_reveals", "sees_voxels"]
+__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "in_view", "look_reveals", "sees_voxels"]
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+"""The map's values (u8): a voxel unknown, known free or known occupied."""
 
 
 def sees_voxels(

@@ -1,19 +1,19 @@
 """The ``jaxsearch`` parser, built without importing JAX: ``jaxsearch --help`` and argument
 errors answer at once.  A subcommand's function is imported when it runs
-(:func:`_command`); the flags' defaults and choices come from :mod:`jaxsearch.cli.spec`."""
+(:func:`jaxsearch.cli.arguments.command`); the flags' defaults and choices come from
+:mod:`jaxsearch.cli.spec`; render, robot and view are in :mod:`jaxsearch.cli.edge_parser`."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
 
+from jaxsearch.cli.arguments import add_model_args, add_params_file, command, flag_dest
+from jaxsearch.cli.edge_parser import add_render, add_robot, add_view
 from jaxsearch.cli.spec import (
     AIM_BASES,
-    BOUNDARIES,
     DEFAULT_POLICY,
     DEFAULT_SLOTS,
     FRAME_EDGES,
-    MODEL_FLAGS,
     PLACEMENTS,
     POLICY_NAMES,
     PROJECTIONS,
@@ -21,21 +21,10 @@ from jaxsearch.cli.spec import (
     SCORE_KERNELS,
     SCORE_PRECISIONS,
     SUPPORTS,
-    ModelFlag,
     model_flag,
 )
 
 __all__ = ["add_model_args", "build_parser", "flag_dest"]
-
-
-def _command(module: str, name: str):
-    """The subcommand ``module.name(args) -> int``, imported when it is called."""
-
-    def run(args: argparse.Namespace) -> int:
-        return getattr(importlib.import_module(module), name)(args)
-
-    run.__qualname__ = run.__name__ = name
-    return run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,9 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
         _add_table1,
         _add_table2,
         _add_merge,
-        _add_render,
-        _add_robot,
-        _add_view,
+        add_render,
+        add_robot,
+        add_view,
     )
     for add in adders:
         add(sub)
@@ -134,9 +123,9 @@ def _add_run(sub) -> None:
         "the pixel recognizer decides, with b calibrated to it (--d-min/--d-max/--facing-deg "
         "do not apply)",
     )
-    _add_params_file(run)
+    add_params_file(run)
     add_model_args(run)
-    run.set_defaults(func=_command("jaxsearch.cli.run", "cmd_run"))
+    run.set_defaults(func=command("jaxsearch.cli.run", "cmd_run"))
 
 
 TUNE_FIELDS = (
@@ -201,25 +190,14 @@ def _add_tune(sub) -> None:
     tune.add_argument("--out", default="results/tune", help="output folder (results/tune)")
     tune.add_argument("--resume", action="store_true", help="continue an interrupted tuning")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_params_file(tune)
+    add_params_file(tune)
     add_model_args(tune)
     tune.set_defaults(
-        func=_command("jaxsearch.cli.tune", "cmd_tune"),
+        func=command("jaxsearch.cli.tune", "cmd_tune"),
         mode="abstract",
         chunk=DEFAULT_SLOTS,
         score_kernel="xla",
         score_precision="highest",
-    )
-
-
-def _add_params_file(p) -> None:
-    p.add_argument(
-        "--params",
-        dest="params_file",
-        default=None,
-        metavar="FILE",
-        help="every model parameter from a JSON file (jaxsearch tune's params.json); the "
-        "model flags that set parameters then stay at their defaults",
     )
 
 
@@ -281,7 +259,7 @@ def _add_table1(sub) -> None:
     for flag, choices, text in variants:
         ablation.add_argument(flag, choices=choices, default=choices[0], help=text)
     _add_study_flags(t1, ("--position-spacing",))
-    t1.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table1"))
+    t1.set_defaults(func=command("jaxsearch.cli.commands", "cmd_table1"))
 
 
 def _add_table2(sub) -> None:
@@ -296,7 +274,7 @@ def _add_table2(sub) -> None:
     t2.add_argument("--out", default="results/table2-quick", help="output folder")
     _add_scenes(t2)
     _add_study_flags(t2, ("--primary-scan", "--viewing-radius"))
-    t2.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_table2"))
+    t2.set_defaults(func=command("jaxsearch.cli.commands", "cmd_table2"))
 
 
 def _add_merge(sub) -> None:
@@ -307,149 +285,4 @@ def _add_merge(sub) -> None:
     )
     mrg.add_argument("parts", nargs="+", help="part files (.parquet or .csv)")
     mrg.add_argument("--out", required=True, help="merged .parquet or .csv")
-    mrg.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_merge"))
-
-
-def _add_render(sub) -> None:
-    ren = sub.add_parser(
-        "render",
-        help="render one RGB-D frame from the robot camera to PNG",
-        description="Render the robot camera's view; writes OUT (colour) and OUT_depth (depth).",
-    )
-    ren.add_argument("--scene", default="office1", help="scene name or MJCF path (default office1)")
-    ren.add_argument(
-        "--pose", type=float, nargs=3, metavar=("X", "Y", "YAW"), help="base pose: m, m, deg"
-    )
-    ren.add_argument("--pan", type=float, default=0.0, help="pan (deg)")
-    ren.add_argument("--tilt", type=float, default=0.0, help="tilt (deg)")
-    ren.add_argument("--size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"))
-    ren.add_argument("--out", default="frame.png", help="colour PNG; depth goes to *_depth.png")
-    ren.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_render"))
-
-
-def _add_robot(sub) -> None:
-    rob = sub.add_parser(
-        "robot",
-        help="real-robot sessions: run, record in the simulator, replay",
-        description="Sessions that drive a robot with the simulator's own functions.",
-    )
-    rsub = rob.add_subparsers(dest="robot_command", required=True)
-    run = rsub.add_parser("run", help="a session with the console driver and a camera")
-    run.add_argument("--config", required=True, help="session JSON (see jaxsearch.robot.cli)")
-    run.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_run"))
-    rec = rsub.add_parser("record-sim", help="record a session with the simulator driver")
-    rec.add_argument("--scene", default="office1", help="built-in scene or MJCF path")
-    rec.add_argument("--steps", type=int, default=None, help="stop after N decisions")
-    rec.add_argument("--out", required=True, help="new session folder")
-    rec.add_argument("--seed", type=int, default=0)
-    rec.add_argument("--placement", type=int, default=0, help="episode number of the seed")
-    rec.add_argument("--max-actions", type=int, default=60)
-    rec.add_argument("--attention", action="store_true", help="saliency update after each look")
-    rec.add_argument(
-        "--mcap", default=None, help="also write the session as this MCAP file (jaxsearch[ros])"
-    )
-    rec.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_record_sim"))
-    rep = rsub.add_parser("replay", help="re-run a session's decisions from its frames")
-    rep.add_argument("folder", help="a session folder, or a bag exported from one")
-    rep.add_argument(
-        "--commanded-pose",
-        action="store_true",
-        help="pose a bag's frames by the commands, not by its tf",
-    )
-    rep.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_replay"))
-    exp = rsub.add_parser(
-        "export",
-        help="write a session as an MCAP file or a ROS bag (needs jaxsearch[ros])",
-        description="A session folder as ROS messages: frames, camera info, tf, the robot's "
-        "pose, each decision and the belief as a PointCloud2 (docs/robot.md).",
-    )
-    exp.add_argument("folder", help="a session folder")
-    exp.add_argument("--out", required=True, help="the bag: FILE.mcap, FILE.bag or a folder")
-    exp.add_argument(
-        "--format",
-        choices=("mcap", "ros2", "ros2-sqlite3", "ros1"),
-        default=None,
-        help="default: from --out (.mcap, .bag, else a ROS 2 bag folder with MCAP storage)",
-    )
-    exp.add_argument("--no-belief", action="store_true", help="leave out the belief clouds")
-    exp.set_defaults(func=_command("jaxsearch.robot.cli", "cmd_export"))
-
-
-def _add_view(sub) -> None:
-    view = sub.add_parser(
-        "view",
-        help="a 3D recording of a search for the Rerun viewer (.rrd; needs jaxsearch[viz])",
-        description="Write one episode (or a robot session) as a Rerun recording: obstacles, "
-        "the belief over time, the robot, its camera frustum, frames and saliency "
-        "(docs/view3d.md). Open it with `rerun FILE.rrd`.",
-    )
-    view.add_argument("--out", default="search.rrd", help="the recording (.rrd)")
-    view.add_argument("--session", default=None, help="a robot session folder instead of a run")
-    view.add_argument("--scene", default="office1", help="scene name or MJCF path (office1)")
-    view.add_argument("--seed", type=int, default=0, help="the run's base seed")
-    view.add_argument("--episode", type=int, default=0, help="the episode of the run to show")
-    view.add_argument(
-        "--mode",
-        choices=("abstract", "rendered"),
-        default="rendered",
-        help="rendered (default): frames and saliency; abstract: beliefs and poses only",
-    )
-    view.add_argument("--policy", choices=POLICY_NAMES, default=DEFAULT_POLICY)
-    view.add_argument(
-        "--share",
-        type=float,
-        default=0.01,
-        help="belief voxels shown: p >= SHARE x the largest p (default 0.01)",
-    )
-    view.add_argument(
-        "--max-points", type=int, default=20000, help="at most this many belief voxels a step"
-    )
-    _add_params_file(view)
-    add_model_args(view)
-    view.set_defaults(func=_command("jaxsearch.cli.commands", "cmd_view"))
-
-
-def flag_dest(f: ModelFlag) -> str:
-    """The argparse attribute of a model flag."""
-    return f.flag.lstrip("-").replace("-", "_")
-
-
-def add_model_args(p: argparse.ArgumentParser) -> None:
-    """The model and attention flags of :data:`MODEL_FLAGS` and the switches beside them."""
-    groups = {
-        "model": p.add_argument_group("model"),
-        "attention": p.add_argument_group("attention (rendered mode)"),
-        "boundaries": p.add_argument_group("unknown boundaries (--boundaries unknown)"),
-    }
-    for f in MODEL_FLAGS:
-        default = f.default
-        groups[f.group].add_argument(
-            f.flag, type=type(default), default=default, help=f"{f.help} (default {default})"
-        )
-    groups["model"].add_argument(
-        "--move-by-cost",
-        action="store_true",
-        help="where-to-move divides probability by travel time (default: probability only)",
-    )
-    groups["model"].add_argument(
-        "--placement",
-        choices=PLACEMENTS,
-        default=PLACEMENTS[0],
-        help="target placement: detectable from some view (default), any admissible voxel, "
-        "or as a study would (furniture tops and the floor near walls, facing the room)",
-    )
-    groups["boundaries"].add_argument(
-        "--boundaries",
-        choices=BOUNDARIES,
-        default=BOUNDARIES[0],
-        help="known (default): the robot knows the search region; unknown (the paper's section "
-        "V): it maps obstacles as it looks, searches the union of its viewing spheres that known "
-        "free space reaches, starts with a primary scan and moves only over the known floor "
-        "(abstract mode: by lines of sight; rendered mode and robot sessions: from the frames' "
-        "depth)",
-    )
-    groups["attention"].add_argument(
-        "--attention",
-        action="store_true",
-        help="AIM saliency + backprojection raise far salient voxels after each failed look",
-    )
+    mrg.set_defaults(func=command("jaxsearch.cli.commands", "cmd_merge"))
