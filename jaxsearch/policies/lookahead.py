@@ -130,13 +130,6 @@ class Lookahead:
         move = ~state.just_moved & jnp.any(ok) & better
         return Action(move=move, position=where.astype(jnp.int32), view=view)
 
-    def first_view(self, state, scores, tables, config, params) -> jax.Array:
-        """i32[]: the first view of the best sequence of H looks from the current position."""
-        b = tables.b_position(state.position)[:, : state.p.shape[-1]]  # V, A
-        cost0 = planner.look_costs(state.pan, state.tilt, config, params)
-        return self.best_sequence(state, scores.detect, scores.mass, b, cost0, self.horizon,
-                                  config, params)[1]  # fmt: skip
-
     def best_sequence(self, state, detect, mass, b, cost0, horizon, config, params):
         """(f32[] value, i32[] first view) of the best sequence of ``horizon`` looks with
         detection table ``b`` (f32[V, A]) from the state's belief, whose first looks find with

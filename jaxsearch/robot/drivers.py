@@ -224,8 +224,9 @@ class SourceDriver(_Commanded):
         return Frame.from_arrays(rgb, depth, intrinsics, *pose)
 
 
-def _compare(logged: list[dict], mine: list) -> list:
-    """[(step, logged key, replayed key)] where they differ (None for a side that lacks it)."""
+def _report(logged: list[dict], mine: list, torn_line) -> dict[str, Any]:
+    """A replay's report: every (step, logged key, replayed key) that differs (None for a side
+    that lacks it), and how many logged decisions match."""
     theirs = [(d["kind"], d["position"], d["view"], d["found"], d["actions"]) for d in logged]
     mismatches = []
     for i in range(max(len(mine), len(theirs))):
@@ -233,7 +234,12 @@ def _compare(logged: list[dict], mine: list) -> list:
         b = mine[i].key() if i < len(mine) else None
         if a != b:
             mismatches.append((i, a, b))
-    return mismatches
+    return {
+        "steps": len(logged),
+        "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
+        "mismatches": mismatches,
+        "torn_line": torn_line,
+    }
 
 
 def _session_setup(meta: dict, where) -> tuple:
@@ -269,13 +275,7 @@ def replay(folder: str | Path, progress=None, use_recorded_pose: bool = True) ->
     _, searcher = searcher_for(meta["scene"], config, params)
     driver = ReplayDriver(log, searcher.world, config, start, intrinsics)
     mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
-    mismatches = _compare(logged, mine)
-    return {
-        "steps": len(logged),
-        "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
-        "mismatches": mismatches,
-        "torn_line": log.torn_line,
-    }
+    return _report(logged, mine, log.torn_line)
 
 
 def _replay_bag(path: Path, progress, use_recorded_pose: bool) -> dict[str, Any]:
@@ -298,10 +298,4 @@ def _replay_bag(path: Path, progress, use_recorded_pose: bool) -> dict[str, Any]
         mine = run_session(searcher, driver, None, start, max_steps=len(logged), progress=progress)
     finally:
         source.close()
-    mismatches = _compare(logged, mine)
-    return {
-        "steps": len(logged),
-        "matching": len(logged) - sum(1 for _, a, _ in mismatches if a is not None),
-        "mismatches": mismatches,
-        "torn_line": None,
-    }
+    return _report(logged, mine, None)
