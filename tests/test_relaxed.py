@@ -281,12 +281,14 @@ def test_the_score_function_surrogate_is_unbiased_on_a_toy(fresh_seed):
 
 
 def test_score_function_searches_draw_their_decisions(coarse_room, coarse_config, fresh_seed):
-    """At temperature 1e-3 the drawn decisions are greedy's at >= 95% of looks (ties aside)
-    and their log-probability is about 0 in most episodes (a near-tie, within T of a log-
-    utility, is a fair draw of either, and an episode may draw its unlikely side: one drew
-    p = 0.03); at 0.5 they differ somewhere and it is negative; never positive; at 0.5
-    episode i's draws depend only on the keys and i (a sub-range gives the same), and a
-    second call gives the same."""
+    """At temperature 1e-3 an episode whose drawn path has probability > 0.9 is greedy's
+    exactly: each of its draws then had probability > 0.9, so it was the weights' argmax, which
+    is greedy's choice (greedy's tie rule is 1e-5 relative, a weight ratio of 0.99 at this T);
+    and most episodes are such (a near-tie, within T of a log-utility, is a fair draw of either
+    side, and cascades: 29 of 400 episodes over 25 seeds drew one; 9 or more of 16 has odds
+    below 1e-8).  At 0.5 the draws differ somewhere and the log-probability is negative; never
+    positive; at 0.5 episode i's draws depend only on the keys and i (a sub-range gives the
+    same), and a second call gives the same."""
     key = jax.random.PRNGKey(fresh_seed)
     prm, tables, draws = _inputs(coarse_room, coarse_config, fresh_seed, 16)
     hard, _, _ = miss_search(
@@ -303,8 +305,9 @@ def test_score_function_searches_draw_their_decisions(coarse_room, coarse_config
         )  # fmt: skip
         same = np.asarray(final.view_log) == np.asarray(hard.view_log)
         if temperature == 1e-3:
-            assert same.mean() >= 0.95, same.mean()
-            assert np.median(np.asarray(log_prob)) > -0.05 * 60, log_prob
+            sharp = np.asarray(log_prob) > np.log(0.9)
+            path = same.all(1) & (final.position_log == hard.position_log).all(1)
+            assert (path | ~sharp).all() and sharp.sum() >= 8, (log_prob, same.mean(1))
         else:
             assert not same.all() and (np.asarray(log_prob) < 0).all()
         assert (np.isfinite(log_prob) & (np.asarray(log_prob) <= 0)).all(), log_prob
