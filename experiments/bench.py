@@ -122,10 +122,12 @@ def bench_reference(world, config, params, episodes: int, key) -> dict:
 
 
 def timed_twice(run, key):
-    """(result, compile_s, run_s) of ``run(key)``: the first call compiles, the second runs
-    (with a new key)."""
+    """(result, compile_s, run_s) of ``run``: the first call compiles (key ``fold_in(key, 0)``),
+    the second runs (``fold_in(key, 1)``).  Both keys come from ``fold_in``: a key of another
+    origin (``PRNGKey`` itself) made the timed call trace its draws again, once per process,
+    which cost the first policy timed 0.16-0.23 s (CPU and H100)."""
     t0 = time.perf_counter()
-    jax.block_until_ready(run(key))
+    jax.block_until_ready(run(jax.random.fold_in(key, 0)))
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = jax.block_until_ready(run(jax.random.fold_in(key, 1)))

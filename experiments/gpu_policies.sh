@@ -4,7 +4,8 @@
 #   bash experiments/gpu_policies.sh OUT_DIR SECONDS [PARTS]   (default: table2 bench study)
 # table2: Table II (office1-3) resumes in results/table2; its chunks come back in
 #   OUT_DIR/table2.tgz.
-# bench: the policy bench with unknown boundaries -> OUT_DIR/bench-policies-unknown.json.
+# bench: the policy bench with unknown boundaries -> OUT_DIR/bench-policies-unknown.json;
+#   known: with known boundaries (greedy-cost first: no order effect) -> bench-policies-known.json.
 # study: the study in office1-3 at 1000 placements, resumed in OUT_DIR/policies
 #   (OUT_DIR/policies.tgz: unpack it and `--resume` continues it anywhere, episode i depends
 #   only on the seed and i); paperlike: the same in office4-9 (OUT_DIR/paperlike.tgz).
@@ -35,8 +36,13 @@ for part in $parts; do
       --quiet --out results/table2
     echo "== table2: exit $?"
     tar czf "$out/table2.tgz" --exclude paperlike --exclude knobs results/table2 ;;
+  known)
+    [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
+      --voxel-mm 50 --batch 4096 --policies greedy-cost greedy random sweep lookahead \
+      lookahead-moves --lookahead --json "$out/bench-policies-known.json"
+    echo "== known: exit $?" ;;
   bench)
-    [ "$(left)" -gt 60 ] && timeout 200 python experiments/bench_policies.py --scene office \
+    [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
       --voxel-mm 50 --batch 1024 --boundaries unknown --lookahead \
       --json "$out/bench-policies-unknown.json"
     echo "== bench: exit $?" ;;
@@ -44,7 +50,7 @@ for part in $parts; do
   paperlike) study paperlike paperlike ;;
   sweep)
     [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
-      --voxel-mm 50 --batch 4096 --lookahead 1x1 1x16 2x1 2x4 2x16 3x4 3x8 3x16 4x8 4x16 \
+      --voxel-mm 50 --batch 4096 --policies greedy --lookahead 1x1 1x16 2x1 2x4 2x16 3x4 3x8 3x16 4x8 4x16 \
       --json "$out/lookahead-sweep.json"
     echo "== sweep: exit $?" ;;
   *) echo "unknown part $part"; exit 2 ;;

@@ -11,8 +11,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxsearch import policies, sim
-from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch import planner, policies, sim
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.reference import ReferenceLookahead, ReferenceSearch, run_random, run_sweep
 from jaxsearch.scene_world import load_world
 
@@ -147,6 +147,47 @@ def test_lookahead_with_moves_takes_its_references_decisions(office, fresh_seed)
     assert plain.position_log.tobytes() != res.position_log.tobytes()
     with pytest.raises(ConfigError, match="horizon = 1 with moves"):
         policies.Lookahead(1, 4, moves=True)
+
+
+@pytest.mark.parametrize("policy", [policies.Lookahead(3, 4), policies.Lookahead(2, 2, True)])
+def test_lookahead_decides_a_batch_as_it_decides_each_episode(office, policy, fresh_seed):
+    """decide_batch (the loops' path: a position's table read once per tile of episodes) takes
+    decide's decisions, vmapped, on random beliefs, positions, pan/tilt and just-moved flags,
+    with tiles of 4 (several per position) and the automatic tile; finished episodes get a look
+    with view 0."""
+    world, config = office
+    rng = np.random.default_rng(fresh_seed)
+    params = Params()
+    tables = sim.view_tables(world, config, params)
+    draws = sim.draw_episodes(jax.random.key(int(rng.integers(1 << 30))), world, config, params, 30)
+    state = jax.vmap(lambda d: sim.reset_from_draws(d, world, config, params))(draws)
+    angles = config.view_angles()
+    p = rng.dirichlet(np.full(world.num_admissible, 0.3), 30) * (1 - float(params.p_out))
+    state = sim.EpisodeState(**{
+        **vars(state),
+        "p": jax.numpy.asarray(p, jax.numpy.float32),
+        "position": jax.numpy.asarray(rng.integers(0, world.num_positions, 30), jax.numpy.int32),
+        "pan": jax.numpy.asarray(angles[rng.integers(0, len(angles), 30), 0]),
+        "tilt": jax.numpy.asarray(angles[rng.integers(0, len(angles), 30), 1]),
+        "just_moved": jax.numpy.asarray(rng.random(30) < 0.3),
+        "done": jax.numpy.asarray(rng.random(30) < 0.2),
+    })  # fmt: skip
+    scores = jax.vmap(lambda s: planner.score_position(tables, s.position, s.p))(state)
+    each = as_np(
+        jax.vmap(lambda s, sc: policy.decide(s, sc, world, config, params, tables))(state, scores)
+    )
+    done = np.asarray(state.done)
+    for tile in (4, "auto"):
+        opts = ExecOptions(score_tile=tile)
+        batch = as_np(
+            jax.jit(lambda s, sc, o=opts: policy.decide_batch(s, sc, world, config, params,
+                                                              tables, o))(state, scores)
+        )  # fmt: skip
+        for field in ("move", "position", "view"):
+            got, want = getattr(batch, field), getattr(each, field)
+            np.testing.assert_array_equal(got[~done], want[~done], err_msg=f"{field}, tile {tile}")
+            assert not got[done].any(), field
+    assert each.move[~done].any() == policy.moves
 
 
 def test_random_takes_its_references_decisions(office, fresh_seed):

@@ -11,6 +11,11 @@ loop then observes the chosen look and applies the action (:func:`jaxsearch.sim.
 for every policy.  Pass a policy to :func:`jaxsearch.sim.run_episodes` (``policy=``) or
 ``jaxsearch run --policy NAME``.
 
+A policy may also have ``decide_batch(states, scores, world, config, params, tables, options)``
+for a whole batch (leading axis E), taking the same decisions as ``decide`` vmapped but
+grouping its work across episodes (:class:`Lookahead`: the episodes that share a position
+search against its table once); the loops call it through :func:`decide_batch`.
+
 A relaxed policy (:class:`RelaxedGreedy`) also has ``weights(state, scores, world, config,
 params) -> DecisionWeights``, the smooth stand-ins of its decisions that the relaxed searches
 differentiate through (:mod:`jaxsearch.sim.relaxed`).
@@ -19,6 +24,8 @@ differentiate through (:mod:`jaxsearch.sim.relaxed`).
 from __future__ import annotations
 
 from typing import Protocol
+
+import jax
 
 from jaxsearch.config import ConfigError, Params, StaticConfig
 from jaxsearch.planner import Scores
@@ -45,6 +52,7 @@ __all__ = [
     "Sweep",
     "by_name",
     "decide",
+    "decide_batch",
 ]
 
 
@@ -102,3 +110,14 @@ def decide(policy: Policy, state, scores, world, config, params, tables, draws=N
     if getattr(policy, "needs_draws", False):
         extra["draws"] = draws
     return policy.decide(state, scores, world, config, params, **extra)
+
+
+def decide_batch(
+    policy: Policy, states, scores, world, config, params, tables, draws, options
+) -> Action:
+    """The actions of a batch (leading axis E on ``states``, ``scores`` and ``draws``): the
+    policy's ``decide_batch`` where it has one, else :func:`decide` vmapped over the episodes."""
+    if hasattr(policy, "decide_batch"):
+        return policy.decide_batch(states, scores, world, config, params, tables, options)
+    one = lambda st, sc, d: decide(policy, st, sc, world, config, params, tables, d)  # noqa: E731
+    return jax.vmap(one)(states, scores, draws)

@@ -15,7 +15,9 @@ followed by the best H - 1 looks there by the same beam search; the robot moves 
 such sequence scores more than the best H looks here (beyond the tie tolerance), to the
 position of the best (the lowest index among near-ties), and never right after a move.  Moves
 start only from where the robot stands, the only place whose travel the robot knows with
-unknown boundaries.  It reads the view tables (``needs_tables``); its NumPy reference is
+unknown boundaries.  It reads the view tables (``needs_tables``); the search loops call
+:meth:`Lookahead.decide_batch`, the same decisions with the work of the episodes at one position
+grouped.  Its NumPy reference is
 :class:`jaxsearch.reference.policies.ReferenceLookahead`.
 """
 
@@ -28,7 +30,7 @@ import jax.numpy as jnp
 
 from jaxsearch import planner, sensor
 from jaxsearch.boundaries import travel_row
-from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
 from jaxsearch.planner import Scores
 from jaxsearch.policies.greedy import Greedy
 from jaxsearch.types import Action, EpisodeState
@@ -103,10 +105,56 @@ class Lookahead:
         params: Params,
         tables: planner.Tables | None = None,
     ) -> Action:
-        greedy = Greedy().decide(state, scores, world, config, params)
+        """The action for one episode (unbatched ``state`` and ``scores``)."""
         if tables is None:
             raise ValueError("Lookahead.decide needs the view tables (tables=)")
         b = tables.b_position(state.position)[:, : state.p.shape[-1]]  # V, A
+        return self._decide_with(state, scores, b, world, config, params, tables)
+
+    def decide_batch(
+        self,
+        states: EpisodeState,
+        scores: Scores,
+        world: World,
+        config: StaticConfig,
+        params: Params,
+        tables: planner.Tables,
+        options: ExecOptions,
+    ) -> Action:
+        """The actions of a batch (leading axis E on ``states`` and ``scores``; finished
+        episodes get a look with view 0): :meth:`decide`'s for each episode, each tile of
+        unfinished episodes that share a position (the loop's scoring tiles,
+        :func:`jaxsearch.planner.tile_layout`) searched against that position's table read
+        once, so that a depth's beams are scored by one (T W x A) @ (A x V) product instead of
+        a table gathered per episode."""
+        num_e, num_a = states.p.shape[0], states.p.shape[-1]
+        tile = planner.score_tile(options, num_e, tables.num_positions)
+        rows, where = planner.tile_layout(states.position, ~states.done, tables.num_positions, tile)
+        blank = Action(
+            move=jnp.zeros((tile,), bool),
+            position=jnp.zeros((tile,), jnp.int32),
+            view=jnp.zeros((tile,), jnp.int32),
+        )
+
+        def one(t):
+            def search():
+                lanes = jax.tree.map(lambda x: x.at[rows[t]].get(mode="clip"), (states, scores))
+                b = tables.b_position(where[t])[:, :num_a]
+                decide = lambda st, sc: self._decide_with(  # noqa: E731
+                    st, sc, b, world, config, params, tables
+                )
+                return jax.vmap(decide)(*lanes)
+
+            return jax.lax.cond(where[t] >= 0, search, lambda: blank)
+
+        acts = jax.lax.map(one, jnp.arange(where.shape[0]))
+        back = lambda x: jnp.zeros((num_e + 1,), x.dtype).at[rows.ravel()].set(x.ravel())  # noqa: E731
+        return jax.tree.map(lambda x: back(x)[:num_e], acts)
+
+    def _decide_with(self, state, scores, b, world, config, params, tables) -> Action:
+        """:meth:`decide` for one episode given its position's detection table ``b``
+        (f32[V, A])."""
+        greedy = Greedy().decide(state, scores, world, config, params)
         cost0 = planner.look_costs(state.pan, state.tilt, config, params)
         here, view = self.best_sequence(state, scores.detect, scores.mass, b, cost0, self.horizon,
                                         config, params)  # fmt: skip

@@ -1,10 +1,11 @@
 """The search loop on device: score, decide, observe, apply, for a whole batch at once.
 
 One iteration (:func:`iteration`) scores every unfinished episode at its position
-(:mod:`jaxsearch.sim.scoring`), lets the policy decide for each (``policy.decide``, vmapped),
-observes the chosen looks and applies every action (:func:`jaxsearch.sim.step.apply`).
-:func:`run_batch` repeats it in a ``lax.while_loop`` until every episode is done; finished
-episodes are masked.  :func:`jaxsearch.sim.stream.run_stream` refills finished slots instead.
+(:mod:`jaxsearch.sim.scoring`), lets the policy decide for each (``policy.decide`` vmapped, or
+its ``decide_batch``), observes the chosen looks and applies every action
+(:func:`jaxsearch.sim.step.apply`).  :func:`run_batch` repeats it in a ``lax.while_loop`` until
+every episode is done; finished episodes are masked.  :func:`jaxsearch.sim.stream.run_stream`
+refills finished slots instead.
 
 An observer is a hashable callable ``observe(draws, look, params) -> Observation`` for one
 episode (vmapped by the loop); None is the abstract truth
@@ -19,8 +20,7 @@ import jax.numpy as jnp
 
 from jaxsearch import boundaries, planner
 from jaxsearch.config import ExecOptions, Params, StaticConfig
-from jaxsearch.policies import Policy
-from jaxsearch.policies import decide as decide_one
+from jaxsearch.policies import Policy, decide_batch
 from jaxsearch.sim.scoring import (
     apply_pending,
     defers_update,
@@ -70,11 +70,11 @@ def iteration(
     """
     defer = defers_update(options, observe)
     look_fn = _observer(world, config, observe)
-    decide = jax.vmap(
-        lambda st, sc, d: boundaries.with_scan(
-            st, decide_one(policy, st, sc, world, config, params, tables, d), world, config
-        )
-    )
+    scan = jax.vmap(lambda st, a: boundaries.with_scan(st, a, world, config))
+
+    def decide(s: EpisodeState, sc: planner.Scores, draws: Draws):
+        return scan(s, decide_batch(policy, s, sc, world, config, params, tables, draws, options))
+
     advance = jax.vmap(
         lambda st, a, ob, n: apply(st, a, ob, world, tables, config, params, n, defer)
     )
