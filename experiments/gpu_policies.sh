@@ -10,6 +10,9 @@
 #   (OUT_DIR/policies.tgz: unpack it and `--resume` continues it anywhere, episode i depends
 #   only on the seed and i); paperlike: the same in office4-9 (OUT_DIR/paperlike.tgz).
 # sweep: lookahead's H x W against its compute -> OUT_DIR/lookahead-sweep.json.
+# rendered: the rendered cells (attention off and on, known boundaries) in office1-3 at 1000
+#   placements, resumed in results/policies-rendered (carried back and forth as untracked files;
+#   OUT_DIR/rendered.tgz brings them back).
 set -uo pipefail
 out=$1 seconds=$2
 shift 2
@@ -48,6 +51,14 @@ for part in $parts; do
     echo "== bench: exit $?" ;;
   study) study policies office1 office2 office3 ;;
   paperlike) study paperlike paperlike ;;
+  rendered)
+    if [ "$(left)" -gt 60 ]; then
+      timeout "$(left)" python experiments/policies.py --out results/policies-rendered \
+        --scenes office1 office2 office3 --modes rendered rendered-attention --boundaries known \
+        --episodes 1000 --chunk 500 --quiet --resume
+      echo "== rendered: exit $?"
+    fi
+    tar czf "$out/rendered.tgz" results/policies-rendered ;;
   sweep)
     [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
       --voxel-mm 50 --batch 4096 --policies greedy --lookahead 1x1 1x16 2x1 2x4 2x16 3x4 3x8 3x16 4x8 4x16 \

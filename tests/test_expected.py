@@ -95,6 +95,9 @@ def test_the_hard_simulator_draws_from_the_curve(coarse_room, coarse_config, fre
         lambda d: sim.run_batch(d, coarse_room, tables, cfg, prm, sim.DEFAULT_OPTIONS, GREEDY)
     )
     final = as_np(run(draws))
+    # the curve's sums of up to K float32 terms are off by at most K eps |sum| (where a
+    # placement's outcome is certain, e.g. b = 1 at look 17, its spread is 0 and this is all)
+    rounding = lambda x: cfg.max_actions * np.finfo(np.float32).eps * abs(float(x))
     for i in range(6):
         rows = slice(i * reps, (i + 1) * reps)
         found, looks = final.found[rows], final.actions[rows]
@@ -110,17 +113,19 @@ def test_the_hard_simulator_draws_from_the_curve(coarse_room, coarse_config, fre
         t = np.nan_to_num(ex.look_time_s[i])
         second = (p_at * t**2).sum() + (1 - ex.p_found[i]) * end**2
         se_all = math.sqrt(max(second - ex.all_time_s[i] ** 2, 0.0) / reps)
-        assert abs(final.time_s[rows].mean() - ex.all_time_s[i]) <= 5 * se_all + 1e-3, i
+        mean_time = final.time_s[rows].mean()
+        assert abs(mean_time - ex.all_time_s[i]) <= 5 * se_all + rounding(ex.all_time_s[i]), i
         curve = ex.found_by[i]
         emp = np.array([(found & (looks <= k + 1)).mean() for k in range(cfg.max_actions)])
         se = np.sqrt(curve * (1 - curve) / reps)
-        assert (np.abs(emp - curve) <= 5 * se + 1e-6).all(), (i, emp, curve)
+        assert (np.abs(emp - curve) <= 5 * se + rounding(1.0)).all(), (i, emp, curve)
         if found.sum() >= 30:
             p_at = np.diff(np.concatenate([[0.0], curve]))
             ks = np.arange(1, cfg.max_actions + 1)
             var = (p_at * ks**2).sum() / curve[-1] - ex.actions[i] ** 2
             se_mean = math.sqrt(max(var, 0.0) / found.sum())
-            assert abs(looks[found].mean() - ex.actions[i]) <= 5 * se_mean + 1e-6, i
+            tol = 5 * se_mean + rounding(ex.actions[i])
+            assert abs(looks[found].mean() - ex.actions[i]) <= tol, i
 
 
 def test_invariants_chunks_and_one_compilation(coarse_room, coarse_config, fresh_seed):
