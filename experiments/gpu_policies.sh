@@ -10,6 +10,8 @@
 #   (OUT_DIR/policies.tgz: unpack it and `--resume` continues it anywhere, episode i depends
 #   only on the seed and i); paperlike: the same in office4-9 (OUT_DIR/paperlike.tgz).
 # sweep: lookahead's H x W against its compute -> OUT_DIR/lookahead-sweep.json.
+# tiles: lookahead's batch decision with ExecOptions.decide_tiles 1 / 4 / 16 / 46 (all of a
+#   4096-episode step's tiles) -> OUT_DIR/lookahead-tiles.json.
 # rendered: the rendered cells (attention off and on, known boundaries) in office1-3 at 1000
 #   placements, resumed in results/policies-rendered (carried back and forth as untracked files;
 #   OUT_DIR/rendered.tgz brings them back).
@@ -51,6 +53,11 @@ for part in $parts; do
     echo "== bench: exit $?" ;;
   study) study policies office1 office2 office3 ;;
   paperlike) study paperlike paperlike ;;
+  tiles)
+    [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
+      --voxel-mm 50 --batch 4096 --policies greedy --lookahead 3x8 2x4 --decide-tiles 4 16 46 \
+      --json "$out/lookahead-tiles.json"
+    echo "== tiles: exit $?" ;;
   rendered)
     if [ "$(left)" -gt 60 ]; then
       timeout "$(left)" python experiments/policies.py --out results/policies-rendered \

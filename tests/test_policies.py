@@ -153,8 +153,9 @@ def test_lookahead_with_moves_takes_its_references_decisions(office, fresh_seed)
 def test_lookahead_decides_a_batch_as_it_decides_each_episode(office, policy, fresh_seed):
     """decide_batch (the loops' path: a position's table read once per tile of episodes) takes
     decide's decisions, vmapped, on random beliefs, positions, pan/tilt and just-moved flags,
-    with tiles of 4 (several per position) and the automatic tile; finished episodes get a look
-    with view 0."""
+    with tiles of 4 (several per position) decided one after another and five at once
+    (``decide_tiles``: vmapped, a remainder apart), and the automatic tile; finished episodes get
+    a look with view 0."""
     world, config = office
     rng = np.random.default_rng(fresh_seed)
     params = Params()
@@ -177,8 +178,12 @@ def test_lookahead_decides_a_batch_as_it_decides_each_episode(office, policy, fr
         jax.vmap(lambda s, sc: policy.decide(s, sc, world, config, params, tables))(state, scores)
     )
     done = np.asarray(state.done)
-    for tile in (4, "auto"):
-        opts = ExecOptions(score_tile=tile)
+    for opts in (
+        ExecOptions(score_tile=4),
+        ExecOptions(score_tile=4, decide_tiles=5),
+        ExecOptions(),
+    ):
+        tile = (opts.score_tile, opts.decide_tiles)
         batch = as_np(
             jax.jit(lambda s, sc, o=opts: policy.decide_batch(s, sc, world, config, params,
                                                               tables, o))(state, scores)

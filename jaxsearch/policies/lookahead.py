@@ -126,7 +126,8 @@ class Lookahead:
         unfinished episodes that share a position (the loop's scoring tiles,
         :func:`jaxsearch.planner.tile_layout`) searched against that position's table read
         once, so that a depth's beams are scored by one (T W x A) @ (A x V) product instead of
-        a table gathered per episode."""
+        a table gathered per episode; ``options.decide_tiles`` tiles at a time (vmapped; one
+        by default)."""
         num_e, num_a = states.p.shape[0], states.p.shape[-1]
         tile = planner.score_tile(options, num_e, tables.num_positions)
         rows, where = planner.tile_layout(states.position, ~states.done, tables.num_positions, tile)
@@ -147,7 +148,9 @@ class Lookahead:
 
             return jax.lax.cond(where[t] >= 0, search, lambda: blank)
 
-        acts = jax.lax.map(one, jnp.arange(where.shape[0]))
+        at_once = options.decide_tiles  # 1: a sequential map, whose cond skips empty tiles
+        batch = at_once if at_once > 1 else None
+        acts = jax.lax.map(one, jnp.arange(where.shape[0]), batch_size=batch)
         back = lambda x: jnp.zeros((num_e + 1,), x.dtype).at[rows.ravel()].set(x.ravel())  # noqa: E731
         return jax.tree.map(lambda x: back(x)[:num_e], acts)
 
