@@ -12,6 +12,8 @@
 # sweep: lookahead's H x W against its compute -> OUT_DIR/lookahead-sweep.json.
 # tiles: lookahead's batch decision with ExecOptions.decide_tiles 1 / 4 / 16 / 46 (all of a
 #   4096-episode step's tiles) -> OUT_DIR/lookahead-tiles.json.
+# split: where an unknown-boundary step's time goes at 1024 episodes (each part of the map
+#   update timed alone; issue 25's speed) -> OUT_DIR/unknown-split.md.
 # rendered: the rendered cells (attention off and on, known boundaries) in office1-3 at 1000
 #   placements, resumed in results/policies-rendered (carried back and forth as untracked files;
 #   OUT_DIR/rendered.tgz brings them back).
@@ -58,6 +60,10 @@ for part in $parts; do
       --voxel-mm 50 --batch 4096 --policies greedy --lookahead 3x8 2x4 --decide-tiles 4 16 46 \
       --json "$out/lookahead-tiles.json"
     echo "== tiles: exit $?" ;;
+  split)
+    [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/unknown_step_cost.py \
+      --scene office --voxel-mm 50 --batch 1024 | tee "$out/unknown-split.md"
+    echo "== split: exit $?" ;;
   rendered)
     if [ "$(left)" -gt 60 ]; then
       timeout "$(left)" python experiments/policies.py --out results/policies-rendered \
