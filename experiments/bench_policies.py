@@ -11,8 +11,8 @@ needs unknown ones), and lookahead at the --lookahead H x W settings, runs the s
 ``--policies`` names the registered ones to run, in that order; ``--per-episode`` adds, for
 each lookahead setting, the same policy decided episode by episode (``decide`` vmapped, the
 loops' path before ``decide_batch``): the same decisions, so the ratio is the grouping's;
-``--decide-tiles K ...`` adds, for each lookahead setting, rows with ``ExecOptions.decide_tiles``
-= K (K scoring tiles decided at once), named ``...-tilesK``: again the same decisions.
+``--decide-tiles K ...`` adds, for each lookahead setting, rows with ``tiles_at_once`` = K (K
+scoring tiles decided at once), named ``...-tilesK``: again the same decisions.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     ap.add_argument("--policies", nargs="*", default=None, help="names in order (default: all)")
     ap.add_argument("--per-episode", action="store_true", help="lookahead also per episode")
     ap.add_argument("--decide-tiles", nargs="*", type=int, default=[],
-                    help="lookahead also with these ExecOptions.decide_tiles")  # fmt: skip
+                    help="lookahead also with these Lookahead.tiles_at_once")  # fmt: skip
     ap.add_argument("--boundaries", default="known", choices=["known", "unknown"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
@@ -70,19 +70,19 @@ def main(argv=None) -> int:
     world = sim.mapped_world(load_world(a.scene, config), config)
     options = ExecOptions(slots=a.batch)
     names = policies.POLICIES if a.policies is None else a.policies  # in the order given
-    todo = {  # name: (policy, options); those that run with these boundaries
-        n: (policies.by_name(n), options)
+    todo = {  # those that run with these boundaries (frontier: unknown only)
+        n: policies.by_name(n)
         for n in names
         if getattr(policies.by_name(n), "needs_boundaries", a.boundaries) == a.boundaries
     }
     for hw in a.lookahead:
         h, w = (int(x) for x in hw.split("x"))
         pol = policies.Lookahead(h, w)
-        todo[pol.name] = (pol, options)
+        todo[pol.name] = pol
         if a.per_episode:
-            todo[PerEpisode(pol).name] = (PerEpisode(pol), options)
+            todo[PerEpisode(pol).name] = PerEpisode(pol)
         for k in a.decide_tiles:
-            todo[f"{pol.name}-tiles{k}"] = (pol, options.replace(decide_tiles=k))
+            todo[f"{pol.name}-tiles{k}"] = dataclasses.replace(pol, tiles_at_once=k)
     print(f"machine: {machine()}")
     print(
         f"{a.scene} at {a.voxel_mm:g} mm, {a.boundaries} boundaries, {a.batch} episodes, "
@@ -91,9 +91,9 @@ def main(argv=None) -> int:
     print("| policy | looks/s | x first | compile s | success | mean looks |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |", flush=True)
     records = []
-    for name, (pol, opts) in todo.items():  # each row as it comes, the JSON rewritten after each
-        run = lambda k, pol=pol, opts=opts: sim.run_episodes(  # noqa: E731
-            k, world, config, Params(), a.batch, 0, opts, pol
+    for name, pol in todo.items():  # each row as it comes, the JSON rewritten after each
+        run = lambda k, pol=pol: sim.run_episodes(  # noqa: E731
+            k, world, config, Params(), a.batch, 0, options, pol
         )
         res, compile_s, run_s = timed_twice(run, jax.random.PRNGKey(a.seed))
         looks = int(np.asarray(res.actions).sum())

@@ -3,7 +3,9 @@
 #   bash experiments/flake_runs.sh [N=20] [LOG_DIR=flake-logs] [extra pytest args, e.g. -m "not slow"]
 # One line per repetition (its pytest summary); a failing repetition keeps its log, whose
 # report names each failed test's seed and the command that replays it (tests/conftest.py).
-# FLAKE_WORKERS (default 2) sets pytest-xdist's worker count.
+# FLAKE_WORKERS (default 2) sets pytest-xdist's worker count. FLAKE_FIRST=K numbers the
+# repetitions from K (a run continued in a later session at the same commit, in a worktree:
+# `git worktree add DIR COMMIT`; benchmarks/flake-runs.md keeps each commit's lines).
 set -u
 n=${1:-20}
 logs=${2:-flake-logs}
@@ -12,7 +14,8 @@ mkdir -p "$logs"
 # one compilation cache for all repetitions: the seeds change, the programs mostly do not
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$(realpath "$logs")/jit-cache}
 failed=0
-for i in $(seq 1 "$n"); do
+first=${FLAKE_FIRST:-1}
+for i in $(seq "$first" $((first + n - 1))); do
   log="$logs/run-$i.log"
   python -m pytest -q -n "${FLAKE_WORKERS:-2}" --dist loadscope --fresh-seeds-only -p no:cacheprovider "$@" \
     tests >"$log" 2>&1

@@ -10,7 +10,7 @@
 #   (OUT_DIR/policies.tgz: unpack it and `--resume` continues it anywhere, episode i depends
 #   only on the seed and i); paperlike: the same in office4-9 (OUT_DIR/paperlike.tgz).
 # sweep: lookahead's H x W against its compute -> OUT_DIR/lookahead-sweep.json.
-# tiles: lookahead's batch decision with ExecOptions.decide_tiles 1 / 4 / 16 / 46 (all of a
+# tiles: lookahead's batch decision with Lookahead.tiles_at_once 1 / 4 / 16 / 46 (all of a
 #   4096-episode step's tiles) -> OUT_DIR/lookahead-tiles.json.
 # split: where an unknown-boundary step's time goes at 1024 episodes (each part of the map
 #   update timed alone; issue 25's speed) -> OUT_DIR/unknown-split.md.

@@ -259,11 +259,6 @@ class ExecOptions:
             lookers wait an iteration); None: every slot.
         frames_per_batch: rendered mode: frames rendered together; None: 2 on a CPU, 128
             elsewhere (at most ``frames_per_iteration``; ``jaxsearch.rendered.FRAMES_PER_BATCH``).
-        decide_tiles: a policy's batch decision (``Lookahead.decide_batch``): scoring tiles
-            decided at once (``lax.map``'s batch size). 1 (default): one tile after another;
-            k: k tiles vmapped together, fewer sequential trips for about k times the memory
-            (lookahead: about tile x W x A x 12 bytes a tile, P times that with moves) and
-            empty tiles computed too.
     """
 
     slots: int = 256
@@ -280,7 +275,6 @@ class ExecOptions:
     collect_when_ended: bool | None = None
     frames_per_iteration: int | None = None
     frames_per_batch: int | None = None
-    decide_tiles: int = 1
 
     def __post_init__(self) -> None:
         o = "ExecOptions"
@@ -288,10 +282,9 @@ class ExecOptions:
             o,
             self,
             ("slots", "dense_tables_max_bytes", "kernel_lanes")
-            + ("kernel_voxel_splits", "kernel_num_stages", "decide_tiles"),
+            + ("kernel_voxel_splits", "kernel_num_stages"),
         )
         check_range(o, "slots", self.slots, 1, 1 << 20)
-        check_range(o, "decide_tiles", self.decide_tiles, 1, 4096)
         if self.score_tile != "auto":
             _check_ints(o, self, ("score_tile",))
             check_range(o, "score_tile", self.score_tile, 1, 4096)

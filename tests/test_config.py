@@ -60,7 +60,6 @@ def test_defaults_follow_design():
         (lambda: ExecOptions(slots=0), r"ExecOptions\.slots .*\[1, "),
         (lambda: ExecOptions(kernel_lanes=24), r"ExecOptions\.kernel_lanes = 24; allowed a power"),
         (lambda: ExecOptions(refill_rows=-1), r"ExecOptions\.refill_rows"),
-        (lambda: ExecOptions(decide_tiles=0), r"ExecOptions\.decide_tiles .*\[1, 4096\]"),
         (
             lambda: ExecOptions(frames_per_batch=2.5),
             r"ExecOptions\.frames_per_batch must be an int",
