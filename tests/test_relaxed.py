@@ -285,10 +285,10 @@ def test_score_function_searches_draw_their_decisions(coarse_room, coarse_config
     exactly: each of its draws then had probability > 0.9, so it was the weights' argmax, which
     is greedy's choice (greedy's tie rule is 1e-5 relative, a weight ratio of 0.99 at this T);
     and most episodes are such (a near-tie, within T of a log-utility, is a fair draw of either
-    side, and cascades: 29 of 400 episodes over 25 seeds drew one; 9 or more of 16 has odds
-    below 1e-8).  At 0.5 the draws differ somewhere and the log-probability is negative; never
-    positive; at 0.5 episode i's draws depend only on the keys and i (a sub-range gives the
-    same), and a second call gives the same."""
+    side, and cascades: 29 of 400 episodes over 25 seeds drew one; at that rate fewer than 8
+    sharp of 16 has odds of about 4e-7).  At 0.5 the draws differ somewhere and the
+    log-probability is negative; never positive; at 0.5 episode i's draws depend only on the
+    keys and i (a sub-range gives the same), and a second call gives the same."""
     key = jax.random.PRNGKey(fresh_seed)
     prm, tables, draws = _inputs(coarse_room, coarse_config, fresh_seed, 16)
     hard, _, _ = miss_search(
