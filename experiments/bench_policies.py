@@ -10,9 +10,7 @@ needs unknown ones), and lookahead at the --lookahead H x W settings, runs the s
 (greedy's by default), and success and mean looks, which differ because the policies do.
 ``--policies`` names the registered ones to run, in that order; ``--per-episode`` adds, for
 each lookahead setting, the same policy decided episode by episode (``decide`` vmapped, the
-loops' path before ``decide_batch``): the same decisions, so the ratio is the grouping's;
-``--decide-tiles K ...`` adds, for each lookahead setting, rows with ``tiles_at_once`` = K (K
-scoring tiles decided at once), named ``...-tilesK``: again the same decisions.
+loops' path before ``decide_batch``): the same decisions, so the ratio is the grouping's.
 """
 
 from __future__ import annotations
@@ -58,8 +56,6 @@ def main(argv=None) -> int:
     ap.add_argument("--lookahead", nargs="*", default=["2x4", "3x8"], help="H x W settings")
     ap.add_argument("--policies", nargs="*", default=None, help="names in order (default: all)")
     ap.add_argument("--per-episode", action="store_true", help="lookahead also per episode")
-    ap.add_argument("--decide-tiles", nargs="*", type=int, default=[],
-                    help="lookahead also with these Lookahead.tiles_at_once")  # fmt: skip
     ap.add_argument("--boundaries", default="known", choices=["known", "unknown"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
@@ -81,8 +77,6 @@ def main(argv=None) -> int:
         todo[pol.name] = pol
         if a.per_episode:
             todo[PerEpisode(pol).name] = PerEpisode(pol)
-        for k in a.decide_tiles:
-            todo[f"{pol.name}-tiles{k}"] = dataclasses.replace(pol, tiles_at_once=k)
     print(f"machine: {machine()}")
     print(
         f"{a.scene} at {a.voxel_mm:g} mm, {a.boundaries} boundaries, {a.batch} episodes, "

@@ -10,8 +10,6 @@
 #   (OUT_DIR/policies.tgz: unpack it and `--resume` continues it anywhere, episode i depends
 #   only on the seed and i); paperlike: the same in office4-9 (OUT_DIR/paperlike.tgz).
 # sweep: lookahead's H x W against its compute -> OUT_DIR/lookahead-sweep.json.
-# tiles: lookahead's batch decision with Lookahead.tiles_at_once 1 / 4 / 16 / 46 (all of a
-#   4096-episode step's tiles) -> OUT_DIR/lookahead-tiles.json.
 # split: where an unknown-boundary step's time goes at 1024 episodes (each part of the map
 #   update timed alone; issue 25's speed) -> OUT_DIR/unknown-split.md.
 # profile: the unknown-boundary iteration at 1024 episodes kernel by kernel (jax.profiler)
@@ -57,11 +55,6 @@ for part in $parts; do
     echo "== bench: exit $?" ;;
   study) study policies office1 office2 office3 ;;
   paperlike) study paperlike paperlike ;;
-  tiles)
-    [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
-      --voxel-mm 50 --batch 4096 --policies greedy --lookahead 3x8 2x4 --decide-tiles 4 16 46 \
-      --json "$out/lookahead-tiles.json"
-    echo "== tiles: exit $?" ;;
   split)
     [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/unknown_step_cost.py \
       --scene office --voxel-mm 50 --batch 1024 | tee "$out/unknown-split.md"

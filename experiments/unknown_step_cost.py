@@ -6,11 +6,16 @@ boundaries, all in one run on one machine.
     python experiments/unknown_step_cost.py [--scene office] [--voxel-mm 50] [--batch 64]
 
 The states are those after ``--steps`` loop iterations from the batch's start (a realistic
-map: the primary scan partly done).  The admission is timed with the region unchanged (its
-work does not depend on how many voxels join).  Prints a Markdown table (ms per batch call, and the
-share of the unknown iteration) and XLA's own estimate of each part's floating-point work
-(``compiled.cost_analysis()``: a count that does not depend on the machine's load; a while
-loop's body counts once, and an elementwise producer fused into two consumers twice)."""
+map: the primary scan partly done).  The parts after the look's map (region growth, its flood
+fill, the known floor and travel) are timed on the maps after each episode's next look (view 0),
+so the flood fill has the look's new free voxels to grow into as in the loop (timed on the
+states' own maps it converges at once: a region is its map's fixed point).  The admission is
+timed with the region unchanged (its work does not depend on how many voxels join).
+``experiments/profile_step.py`` shows what the whole iteration's kernels cost.  Prints a
+Markdown table (ms per batch call, and the share of the unknown iteration) and XLA's own
+estimate of each part's floating-point work (``compiled.cost_analysis()``: a count that does
+not depend on the machine's load; a while loop's body counts once, and an elementwise producer
+fused into two consumers twice)."""
 
 from __future__ import annotations
 
@@ -89,27 +94,28 @@ def main(argv=None) -> int:
 
         return jax.vmap(one)(s, view)
 
-    region = jax.jit(jax.vmap(lambda st: boundaries.grow_region(
-        st.known_map, st.region, st.within, st.visited, world)))  # fmt: skip
+    looked = look(s)  # u8[E, N]: each episode's map after its next look
+    region = jax.jit(jax.vmap(lambda st, k: boundaries.grow_region(
+        k, st.region, st.within, st.visited, world)))  # fmt: skip
     admit = jax.jit(jax.vmap(lambda st: boundaries.admitted(
         st.p, st.p_out, st.region, st.region, world, params)))  # fmt: skip
     spheres = jax.jit(jax.vmap(lambda st: st.within | boundaries.sphere_of(
         world, params, st.position)))  # fmt: skip
-    fill = jax.jit(jax.vmap(lambda st: region_rules.flood_fill(
-        ((st.known_map == boundaries.FREE) & st.region).reshape(world.shape),
+    fill = jax.jit(jax.vmap(lambda st, k: region_rules.flood_fill(
+        ((k == boundaries.FREE) & st.within).reshape(world.shape),
         st.region.reshape(world.shape))))  # fmt: skip
     scores = jax.jit(lambda st: sim.score_states(tables_u, st, options))
-    travel = jax.jit(jax.vmap(lambda st: boundaries.known_travel(st.known_map, world, st.position)))
-    floor = jax.jit(jax.vmap(lambda st: boundaries.known_floor(st.known_map, world)))
+    travel = jax.jit(jax.vmap(lambda st, k: boundaries.known_travel(k, world, st.position)))
+    floor = jax.jit(jax.vmap(lambda k: boundaries.known_floor(k, world)))
     rows += [
         ("look's map (frustum x lines of sight, mark)", look, (s,)),
-        ("region growth (flood fill within the spheres)", region, (s,)),
+        ("region growth after the look (flood fill within the spheres)", region, (s, looked)),
         ("the union of viewing spheres, one sphere added", spheres, (s,)),
-        ("  a flood fill from the region alone", fill, (s,)),
+        ("  a flood fill from the region alone, after the look", fill, (s, looked)),
         ("scoring (the views' products)", scores, (s,)),
         ("admission of prior mass", admit, (s,)),
-        ("known floor (inflation)", floor, (s,)),
-        ("known travel (floor + geodesic field)", travel, (s,)),
+        ("known floor after the look (inflation)", floor, (looked,)),
+        ("known travel after the look (floor + geodesic field)", travel, (s, looked)),
     ]
     rows = [(name, timed(fn, *args), flops(fn, *args)) for name, fn, args in rows]
     unknown = rows[1][1]

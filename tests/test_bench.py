@@ -152,21 +152,20 @@ def test_gradient_bench_times_the_gradient_against_forward_runs(tmp_path):
 
 def test_policy_bench_times_every_policy(tmp_path):
     """experiments/bench_policies.py: every registered policy and a lookahead setting, also
-    decided per episode and three tiles at a time (the same decisions), each with looks per
-    second and its ratio to the first row's (greedy's)."""
+    decided per episode (the same decisions), each with looks per second and its ratio to the
+    first row's (greedy's)."""
     out = tmp_path / "policies.json"
     table = run(
         "bench_policies.py", "--scene", "room", "--batch", "4", "--looks", "6",
-        "--lookahead", "2x2", "--per-episode", "--decide-tiles", "3", "--json", str(out),
+        "--lookahead", "2x2", "--per-episode", "--json", str(out),
     )  # fmt: skip
     records = json.loads(out.read_text())["records"]
     names = [r["policy"] for r in records]
     assert names == ["greedy", "greedy-cost", "random", "sweep", "lookahead", "lookahead-moves",
-                     "lookahead-h2-w2", "lookahead-h2-w2-per-episode",
-                     "lookahead-h2-w2-tiles3"]  # fmt: skip
+                     "lookahead-h2-w2", "lookahead-h2-w2-per-episode"]  # fmt: skip
     assert records[0]["x_first"] == 1.0 and all(r["looks_per_s"] > 0 for r in records)
-    same = [(r["mean_looks"], r["success"]) for r in records[-3:]]
-    assert same[0] == same[1] == same[2], records
+    same = [(r["mean_looks"], r["success"]) for r in records[-2:]]
+    assert same[0] == same[1], records
     assert "| lookahead-h2-w2-per-episode |" in table
 
 

@@ -2,7 +2,6 @@
 on replayed draws, never an illegal one, and keeps the belief a distribution; greedy-cost is
 greedy with cost-aware moves bit for bit; every policy is selectable by name and recorded."""
 
-import dataclasses
 import json
 import math
 import subprocess
@@ -125,9 +124,6 @@ def test_lookahead_takes_its_references_decisions(office, fresh_seed):
     assert greedy.view_log.tobytes() != res.view_log.tobytes()
     with pytest.raises(ConfigError, match="horizon = 0; allowed 1..8"):
         policies.Lookahead(0, 4)
-    with pytest.raises(ConfigError, match="tiles_at_once = 0; allowed 1..4096"):
-        policies.Lookahead(3, 4, tiles_at_once=0)
-    assert policies.Lookahead(3, 4, tiles_at_once=16).name == policy.name
 
 
 def test_lookahead_with_moves_takes_its_references_decisions(office, fresh_seed):
@@ -157,9 +153,8 @@ def test_lookahead_with_moves_takes_its_references_decisions(office, fresh_seed)
 def test_lookahead_decides_a_batch_as_it_decides_each_episode(office, policy, fresh_seed):
     """decide_batch (the loops' path: a position's table read once per tile of episodes) takes
     decide's decisions, vmapped, on random beliefs, positions, pan/tilt and just-moved flags,
-    with tiles of 4 (several per position) decided one after another and five at once
-    (``tiles_at_once``: vmapped, a remainder apart), and the automatic tile; finished episodes get
-    a look with view 0."""
+    with tiles of 4 (several per position) and the automatic tile; finished episodes get a look
+    with view 0."""
     world, config = office
     rng = np.random.default_rng(fresh_seed)
     params = Params()
@@ -182,12 +177,11 @@ def test_lookahead_decides_a_batch_as_it_decides_each_episode(office, policy, fr
         jax.vmap(lambda s, sc: policy.decide(s, sc, world, config, params, tables))(state, scores)
     )
     done = np.asarray(state.done)
-    for tile in ((4, 1), (4, 5), ("auto", 1)):
-        opts = ExecOptions(score_tile=tile[0])
-        pol = dataclasses.replace(policy, tiles_at_once=tile[1])
+    for tile in (4, "auto"):
+        opts = ExecOptions(score_tile=tile)
         batch = as_np(
-            jax.jit(lambda s, sc, o=opts, p=pol: p.decide_batch(s, sc, world, config, params,
-                                                                tables, o))(state, scores)
+            jax.jit(lambda s, sc, o=opts: policy.decide_batch(s, sc, world, config, params,
+                                                              tables, o))(state, scores)
         )  # fmt: skip
         for field in ("move", "position", "view"):
             got, want = getattr(batch, field), getattr(each, field)

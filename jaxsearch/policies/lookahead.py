@@ -68,16 +68,11 @@ class Lookahead:
     lowest first view wins (so float32 and float64 agree where two sequences score the same in
     exact arithmetic).
     Cost per decision: H x W x V belief scores of A voxels, and with ``moves`` P times
-    (H - 1) x W x V more.  ``tiles_at_once`` (1..4096) only changes how
-    :meth:`decide_batch` runs: its scoring tiles one after another (1, the default) or that
-    many vmapped together (fewer sequential trips for about that many times the memory, some
-    T x W x A x 12 bytes a tile, P times that with ``moves``; empty tiles computed too): the
-    same decisions, the same name."""
+    (H - 1) x W x V more."""
 
     horizon: int = 3
     width: int = 8
     moves: bool = False
-    tiles_at_once: int = 1
     needs_tables = True
 
     def __post_init__(self) -> None:
@@ -85,9 +80,6 @@ class Lookahead:
             raise ConfigError(f"Lookahead.horizon = {self.horizon!r}; allowed 1..8")
         if not (isinstance(self.width, int) and 1 <= self.width <= 64):
             raise ConfigError(f"Lookahead.width = {self.width!r}; allowed 1..64")
-        t = self.tiles_at_once
-        if not (isinstance(t, int) and not isinstance(t, bool) and 1 <= t <= 4096):
-            raise ConfigError(f"Lookahead.tiles_at_once = {t!r}; allowed 1..4096")
         if self.moves is not True and self.moves is not False:
             raise ConfigError(f"Lookahead.moves = {self.moves!r}; allowed True or False")
         if self.moves and self.horizon < 2:
@@ -134,8 +126,10 @@ class Lookahead:
         unfinished episodes that share a position (the loop's scoring tiles,
         :func:`jaxsearch.planner.tile_layout`) searched against that position's table read
         once, so that a depth's beams are scored by one (T W x A) @ (A x V) product instead of
-        a table gathered per episode; ``tiles_at_once`` tiles at a time (vmapped; one by
-        default)."""
+        a table gathered per episode.  The tiles are decided one after another (a sequential
+        map whose cond skips empty tiles): deciding 4, 16 or all 46 of a 4096-episode step's
+        tiles at once (vmapped) ran 0.39-0.73x as fast on an H100
+        (`benchmarks/h100-2026-12-22-lookahead-tiles.json`)."""
         num_e, num_a = states.p.shape[0], states.p.shape[-1]
         tile = planner.score_tile(options, num_e, tables.num_positions)
         rows, where = planner.tile_layout(states.position, ~states.done, tables.num_positions, tile)
@@ -156,9 +150,7 @@ class Lookahead:
 
             return jax.lax.cond(where[t] >= 0, search, lambda: blank)
 
-        at_once = self.tiles_at_once  # 1: a sequential map, whose cond skips empty tiles
-        batch = at_once if at_once > 1 else None
-        acts = jax.lax.map(one, jnp.arange(where.shape[0]), batch_size=batch)
+        acts = jax.lax.map(one, jnp.arange(where.shape[0]))
         back = lambda x: jnp.zeros((num_e + 1,), x.dtype).at[rows.ravel()].set(x.ravel())  # noqa: E731
         return jax.tree.map(lambda x: back(x)[:num_e], acts)
 
