@@ -13,7 +13,9 @@
 # split: where an unknown-boundary step's time goes at 1024 episodes (each part of the map
 #   update timed alone; issue 25's speed) -> OUT_DIR/unknown-split.md.
 # profile: the unknown-boundary iteration at 1024 episodes kernel by kernel (jax.profiler)
-#   -> OUT_DIR/profile-unknown.md (its trace and HLO in OUT_DIR/profile-unknown/).
+#   -> OUT_DIR/profile-unknown.md (its trace and HLO in OUT_DIR/profile-unknown/);
+#   profile-lookahead: lookahead (H = 3, W = 8) with known boundaries at 4096 episodes
+#   -> OUT_DIR/profile-lookahead.md.
 # rendered: the rendered cells (attention off and on, known boundaries) in office1-3 at 1000
 #   placements, resumed in results/policies-rendered (carried back and forth as untracked files;
 #   OUT_DIR/rendered.tgz brings them back).
@@ -64,6 +66,11 @@ for part in $parts; do
       --voxel-mm 50 --batch 1024 --boundaries unknown --top 40 --out "$out/profile-unknown" \
       | tee "$out/profile-unknown.md"
     echo "== profile: exit $?" ;;
+  profile-lookahead)
+    [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/profile_step.py --scene office \
+      --voxel-mm 50 --batch 4096 --boundaries known --policy lookahead --top 40 \
+      --out "$out/profile-lookahead" | tee "$out/profile-lookahead.md"
+    echo "== profile-lookahead: exit $?" ;;
   rendered)
     if [ "$(left)" -gt 60 ]; then
       timeout "$(left)" python experiments/policies.py --out results/policies-rendered \

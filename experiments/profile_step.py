@@ -1,9 +1,10 @@
 """Where one loop iteration's device time goes, kernel by kernel: a profile of a batch's search
-loop iteration (``jaxsearch.sim.iteration``, greedy) traced by ``jax.profiler``, each kernel's
-time summed over ``--reps`` calls and named by the source lines of the operations fused into it.
+loop iteration (``jaxsearch.sim.iteration``; greedy, or ``--policy``) traced by
+``jax.profiler``, each kernel's time summed over ``--reps`` calls and named by the source lines
+of the operations fused into it.
 
     python experiments/profile_step.py [--scene office] [--voxel-mm 50] [--batch 64]
-        [--boundaries unknown] [--top 25] [--out DIR]
+        [--boundaries unknown] [--policy greedy] [--top 25] [--out DIR]
 
 The states are those after ``--steps`` iterations from the batch's start, as in
 ``experiments/unknown_step_cost.py`` (which times each part alone; this shows what the whole
@@ -31,18 +32,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench import machine  # noqa: E402
 
-from jaxsearch import sim  # noqa: E402
+from jaxsearch import policies, sim  # noqa: E402
 from jaxsearch.config import ExecOptions, Params, StaticConfig  # noqa: E402
 from jaxsearch.params import canonical_params  # noqa: E402
-from jaxsearch.policies import GREEDY  # noqa: E402
 from jaxsearch.scene_world import load_world  # noqa: E402
 
 # host-side events of the runtime, not kernels: dropped from the CPU backend's trace
 _RUNTIME = re.compile(r"^\$|Thunk|PjRt|PjitFunction|Execute|Await|Allocate|Parse|Handle inputs")
 
 
-def prepared(scene: str, voxel_mm: float, batch: int, boundaries: str, steps: int):
-    """(step, state, draws): the jitted iteration and a batch's state after ``steps`` of it."""
+def prepared(
+    scene: str, voxel_mm: float, batch: int, boundaries: str, steps: int, policy: str = "greedy"
+):
+    """(step, state, draws): the jitted iteration of ``policy`` (a registered name) and a
+    batch's state after ``steps`` of it."""
     base = StaticConfig(voxel_size_m=voxel_mm / 1000.0)
     cfg = base.replace(boundaries=boundaries)
     params = canonical_params(Params())
@@ -52,7 +55,7 @@ def prepared(scene: str, voxel_mm: float, batch: int, boundaries: str, steps: in
     ids = jnp.arange(batch, dtype=jnp.int32)
     draws = sim.draw_ids(jax.random.PRNGKey(0), world, cfg, params, ids)
     state = jax.vmap(lambda d: sim.reset_from_draws(d, world, cfg, params))(draws)
-    step = jax.jit(sim.iteration(world, tables, cfg, params, options, GREEDY))
+    step = jax.jit(sim.iteration(world, tables, cfg, params, options, policies.by_name(policy)))
     for _ in range(steps):
         state = step(state, draws)
     return step, jax.block_until_ready(state), draws
@@ -140,12 +143,13 @@ def main(argv=None) -> int:
     ap.add_argument("--voxel-mm", type=float, default=50.0)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--boundaries", choices=("known", "unknown"), default="unknown")
+    ap.add_argument("--policy", default="greedy", choices=policies.POLICIES)
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--out", type=Path, default=None, help="keep the trace and HLO here")
     a = ap.parse_args(argv)
-    step, state, draws = prepared(a.scene, a.voxel_mm, a.batch, a.boundaries, a.steps)
+    step, state, draws = prepared(a.scene, a.voxel_mm, a.batch, a.boundaries, a.steps, a.policy)
     hlo = step.lower(state, draws).compile().as_text()
     out = a.out or Path(tempfile.mkdtemp(prefix="profile_step-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -159,8 +163,9 @@ def main(argv=None) -> int:
     whole = sum(t for t, _ in totals.values()) or 1.0
     print(f"machine: {machine()}")
     per_call = whole / 1e3 / a.reps
-    print(f"{a.scene} at {a.voxel_mm:g} mm, {a.boundaries} boundaries, batch {a.batch}, "
-          f"after {a.steps} iterations; kernels {per_call:.1f} ms per iteration")  # fmt: skip
+    print(f"{a.scene} at {a.voxel_mm:g} mm, {a.boundaries} boundaries, {a.policy}, "
+          f"batch {a.batch}, after {a.steps} iterations; "
+          f"kernels {per_call:.1f} ms per iteration")  # fmt: skip
     print("| kernel | ms per iteration | share | launches per iteration | source (innermost) |")
     print("| --- | ---: | ---: | ---: | --- |")
     ranked = sorted(totals.items(), key=lambda kv: -kv[1][0])[: a.top]
