@@ -57,7 +57,9 @@ def unpack_z(packed: jax.Array, nz: int) -> jax.Array:
 
 
 def _shift(a: jax.Array, axis: int, step: int) -> jax.Array:
-    """``a`` moved by ``step`` (+1 or -1) cells along ``axis``, zeros coming in."""
+    """``a`` moved by ``step`` (+1 or -1) cells along ``axis`` (negative: from the end), zeros
+    coming in."""
+    axis = axis % a.ndim
     n = a.shape[axis]
     pad = [(0, 0)] * a.ndim
     pad[axis] = (1, 0) if step > 0 else (0, 1)
@@ -66,15 +68,16 @@ def _shift(a: jax.Array, axis: int, step: int) -> jax.Array:
 
 
 def _grow_packed(filled: jax.Array, passable: jax.Array) -> jax.Array:
-    """One step of the fill on packed columns (u32[X, Y, W] each): ``filled`` and its 6 face
-    neighbours within ``passable``, and in the same step every passable voxel above a filled
-    one in the same run of its word (an addition carries a seed's bit up through the run)."""
+    """One step of the fill on packed columns (u32[..., X, Y, W] each, any leading axes):
+    ``filled`` and its 6 face neighbours within ``passable``, and in the same step every
+    passable voxel above a filled one in the same run of its word (an addition carries a seed's
+    bit up through the run)."""
     one = jnp.uint32(1)
     out = filled
-    for axis in (0, 1):
+    for axis in (-3, -2):
         out = out | _shift(filled, axis, 1) | _shift(filled, axis, -1)
-    up = (filled << one) | (_shift(filled, 2, 1) >> jnp.uint32(BITS - 1))
-    down = (filled >> one) | (_shift(filled, 2, -1) << jnp.uint32(BITS - 1))
+    up = (filled << one) | (_shift(filled, -1, 1) >> jnp.uint32(BITS - 1))
+    down = (filled >> one) | (_shift(filled, -1, -1) << jnp.uint32(BITS - 1))
     out = (out | up | down) & passable
     runs = ((out + passable) ^ passable) & passable  # up through each run a seed is in
     return out | runs
@@ -85,19 +88,46 @@ def flood_fill(passable: jax.Array, seeds: jax.Array) -> jax.Array:
     links to a voxel of ``seeds & passable`` (bool[X, Y, Z] each).  Grows a face step at a time
     (and up a column's run of passable voxels at once) until nothing changes, on columns packed
     32 voxels to a word (:func:`pack_z`): a ``lax.while_loop`` of about as many steps as the
-    longest path, no host round trip; jit- and vmap-safe."""
+    longest path, no host round trip; jit- and vmap-safe (vmapped, a batch fills in one loop:
+    :func:`_fill_packed`)."""
     passable = jnp.asarray(passable, bool)
     nz = passable.shape[2]
     free = pack_z(passable)
-    start = pack_z(jnp.asarray(seeds, bool)) & free
+    return unpack_z(_fill_packed(free, pack_z(jnp.asarray(seeds, bool)) & free), nz)
+
+
+def _fill_to_fixed_point(free: jax.Array, start: jax.Array) -> jax.Array:
+    """u32[..., X, Y, W]: ``start`` grown within ``free`` (packed, the same shape, any leading
+    axes) until no grid of them changes."""
 
     def body(carry):
         filled, _ = carry
         grown = _grow_packed(filled, free)
         return grown, jnp.any(grown != filled)
 
-    filled, _ = jax.lax.while_loop(lambda c: c[1], body, (start, jnp.any(start != 0)))
-    return unpack_z(filled, nz)
+    return jax.lax.while_loop(lambda c: c[1], body, (start, jnp.any(start != 0)))[0]
+
+
+@jax.custom_batching.custom_vmap
+def _fill_packed(free: jax.Array, start: jax.Array) -> jax.Array:
+    """The fill of one grid on packed columns (u32[X, Y, W] each): :func:`_fill_to_fixed_point`.
+
+    Vmapped over episodes, a plain ``vmap`` of the loop would give each trip a per-episode
+    predicate, so every trip would also select each episode's carry by whether it had
+    converged.  The batch rule instead grows the whole batch in one loop that runs until no
+    episode changes: a converged fill is a fixed point of the growth, so the extra trips leave
+    it as it is, and every episode gets the fill it gets alone."""
+    return _fill_to_fixed_point(free, start)
+
+
+@_fill_packed.def_vmap
+def _fill_packed_batch(axis_size: int, in_batched, free: jax.Array, start: jax.Array):
+    free_b, start_b = in_batched
+    if not free_b:
+        free = jnp.broadcast_to(free, (axis_size, *free.shape))
+    if not start_b:
+        start = jnp.broadcast_to(start, (axis_size, *start.shape))
+    return _fill_to_fixed_point(free, start), True
 
 
 def viewing_region(

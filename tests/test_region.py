@@ -41,6 +41,27 @@ def test_flood_fill_equals_the_breadth_first_search(rng):
     np.testing.assert_array_equal(got, column)
 
 
+def test_a_vmapped_flood_fill_fills_each_grid_as_alone(rng):
+    """Vmapped (the batch rule: one loop for the batch, until no grid changes), each grid gets
+    the breadth-first search's fill, with grids that converge after different numbers of
+    steps, one with no seed, the passable space shared by the batch or not, and under jit and a
+    nested vmap."""
+    shape = (9, 7, 40)  # two words a column
+    passable = rng.random((4, *shape)) < 0.7
+    seeds = rng.random((4, *shape)) < 0.002
+    seeds[0] = False  # nothing to grow
+    seeds[1, 4, 3, 20] = True
+    want = np.stack([ref_region.flood_fill(a, b) for a, b in zip(passable, seeds, strict=True)])
+    fill = jax.jit(jax.vmap(region.flood_fill))
+    np.testing.assert_array_equal(np.asarray(fill(passable, seeds)), want)
+    shared = jax.vmap(region.flood_fill, in_axes=(None, 0))(passable[2], seeds)
+    want_shared = np.stack([ref_region.flood_fill(passable[2], b) for b in seeds])
+    np.testing.assert_array_equal(np.asarray(shared), want_shared)
+    nested = jax.vmap(jax.vmap(region.flood_fill))(passable.reshape(2, 2, *shape),
+                                                   seeds.reshape(2, 2, *shape))  # fmt: skip
+    np.testing.assert_array_equal(np.asarray(nested).reshape(want.shape), want)
+
+
 def test_packing_is_lossless(rng):
     for shape in ((3, 2, 1), (3, 2, 32), (2, 3, 33), (4, 1, 70)):
         mask = rng.random(shape) < 0.5
