@@ -188,9 +188,9 @@ def test_profile_step_names_each_kernel_by_its_source(tmp_path):
     time, each named by the jaxsearch source lines fused into it; the trace and HLO are kept."""
     table = run("profile_step.py", "--scene", "room", "--voxel-mm", "100", "--batch", "2",
                 "--steps", "1", "--reps", "2", "--top", "8", "--policy", "lookahead",
-                "--out", str(tmp_path))  # fmt: skip
+                "--boundaries", "known", "--out", str(tmp_path))  # fmt: skip
     rows = [line.split("|")[1:-1] for line in table.splitlines() if line.startswith("| ")][2:]
-    assert len(rows) == 8 and ", lookahead, batch 2," in table, table
+    assert len(rows) == 8 and "known boundaries, lookahead, batch 2," in table, table
     ms = [float(r[1]) for r in rows]
     assert ms == sorted(ms, reverse=True) and ms[0] > 0, table
     assert sum(float(r[2]) for r in rows) <= 1.0 + 1e-3 and all(float(r[3]) > 0 for r in rows)
