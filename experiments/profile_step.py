@@ -116,10 +116,11 @@ def op_names(hlo_text: str, most: int = 3) -> dict[str, str]:
     return names
 
 
-def kernel_times(trace_dir: Path) -> collections.Counter:
-    """(name -> [total us, launches]) of the device's kernels in a ``jax.profiler`` trace: the
-    events of the GPU streams where there is a GPU, else the CPU backend's fused computations."""
-    path = next(trace_dir.glob("**/perfetto_trace.json.gz"))
+def kernel_times(trace_dir: Path) -> dict[str, list[float]]:
+    """(name -> [total us, launches]) of the device's kernels in the newest ``jax.profiler``
+    trace under ``trace_dir``: the events of the GPU streams where there is a GPU, else the CPU
+    backend's fused computations."""
+    path = max(trace_dir.glob("**/perfetto_trace.json.gz"), key=lambda f: f.stat().st_mtime)
     events = json.load(gzip.open(path))
     events = events["traceEvents"] if isinstance(events, dict) else events
     procs = {e["pid"]: e["args"]["name"] for e in events
