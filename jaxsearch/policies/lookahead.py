@@ -129,7 +129,9 @@ class Lookahead:
         a table gathered per episode.  The tiles are decided one after another (a sequential
         map whose cond skips empty tiles): deciding 4, 16 or all 46 of a 4096-episode step's
         tiles at once (vmapped) ran 0.39-0.73x as fast on an H100
-        (`benchmarks/h100-2026-12-22-lookahead-tiles.json`)."""
+        (`benchmarks/h100-2026-12-22-lookahead-tiles.json`: `experiments/bench_policies.py
+        --scene office --voxel-mm 50 --batch 4096 --policies greedy --lookahead 3x8 2x4
+        --decide-tiles 4 16 46` at 6409860, where the option still was)."""
         num_e, num_a = states.p.shape[0], states.p.shape[-1]
         tile = planner.score_tile(options, num_e, tables.num_positions)
         rows, where = planner.tile_layout(states.position, ~states.done, tables.num_positions, tile)
