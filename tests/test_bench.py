@@ -197,3 +197,24 @@ def test_profile_step_names_each_kernel_by_its_source(tmp_path):
     assert any(".py:" in r[4] for r in rows), table  # the source lines resolved
     assert (tmp_path / "iteration.hlo.txt").stat().st_size > 0
     assert list(tmp_path.glob("**/perfetto_trace.json.gz")), list(tmp_path.iterdir())
+
+
+def test_paired_cells_pairs_two_cells_by_placement(tmp_path):
+    """experiments/paired_cells.py: rows pair by scene, episode and policy across two cells; the
+    found-in-one counts and the paired time difference are those computed by hand."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = {"scene": [], "episode": [], "policy": [], "mode": [], "found": [], "time_s": []}
+    for mode, times, found in (("a", [10.0, 20.0, 30.0], [True, True, False]),
+                               ("b", [13.0, 19.0, 5.0], [True, True, True])):  # fmt: skip
+        for ep, (t, f) in enumerate(zip(times, found, strict=True)):
+            for key, value in zip(rows, ("s", ep, "greedy", mode, f, t), strict=True):
+                rows[key].append(value)
+    path = tmp_path / "episodes.parquet"
+    pq.write_table(pa.table(rows), path)
+    table = run("paired_cells.py", f"{path}:mode=a", f"{path}:mode=b")
+    line = next(x for x in table.splitlines() if x.startswith("| greedy |"))
+    cells = [c.strip() for c in line.split("|")[1:-1]]
+    assert cells[1:5] == ["3", "2", "0", "1"], table  # pairs, both, only A, only B
+    assert cells[5].startswith("+1.0 [") and cells[6] == "50.0%" and cells[7] == "+1.0", table
