@@ -23,7 +23,9 @@ import json
 import re
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -36,16 +38,32 @@ from jaxsearch import policies, sim  # noqa: E402
 from jaxsearch.config import ExecOptions, Params, StaticConfig  # noqa: E402
 from jaxsearch.params import canonical_params  # noqa: E402
 from jaxsearch.scene_world import load_world  # noqa: E402
+from jaxsearch.types import Draws  # noqa: E402
+from jaxsearch.world import World  # noqa: E402
 
 # host-side events of the runtime, not kernels: dropped from the CPU backend's trace
 _RUNTIME = re.compile(r"^\$|Thunk|PjRt|PjitFunction|Execute|Await|Allocate|Parse|Handle inputs")
 
 
+class Prepared(NamedTuple):
+    """A batch mid-search: the jitted loop iteration ``step(state, draws) -> state`` and the
+    state after some iterations, with what built them."""
+
+    step: Callable
+    state: sim.EpisodeState
+    draws: Draws
+    world: World
+    config: StaticConfig
+    params: Params
+    options: ExecOptions
+    tables: object
+
+
 def prepared(
     scene: str, voxel_mm: float, batch: int, boundaries: str, steps: int, policy: str = "greedy"
-):
-    """(step, state, draws): the jitted iteration of ``policy`` (a registered name) and a
-    batch's state after ``steps`` of it."""
+) -> Prepared:
+    """A batch of ``batch`` episodes of ``policy`` (a registered name) in ``scene`` after
+    ``steps`` loop iterations (seed 0, the canonical default params)."""
     base = StaticConfig(voxel_size_m=voxel_mm / 1000.0)
     cfg = base.replace(boundaries=boundaries)
     params = canonical_params(Params())
@@ -58,7 +76,8 @@ def prepared(
     step = jax.jit(sim.iteration(world, tables, cfg, params, options, policies.by_name(policy)))
     for _ in range(steps):
         state = step(state, draws)
-    return step, jax.block_until_ready(state), draws
+    state = jax.block_until_ready(state)
+    return Prepared(step, state, draws, world, cfg, params, options, tables)
 
 
 def _frames(hlo_text: str) -> dict[str, str]:
@@ -150,7 +169,7 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--out", type=Path, default=None, help="keep the trace and HLO here")
     a = ap.parse_args(argv)
-    step, state, draws = prepared(a.scene, a.voxel_mm, a.batch, a.boundaries, a.steps, a.policy)
+    step, state, draws = prepared(a.scene, a.voxel_mm, a.batch, a.boundaries, a.steps, a.policy)[:3]
     hlo = step.lower(state, draws).compile().as_text()
     out = a.out or Path(tempfile.mkdtemp(prefix="profile_step-"))
     out.mkdir(parents=True, exist_ok=True)

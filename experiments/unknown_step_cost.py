@@ -30,13 +30,10 @@ import jax.numpy as jnp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench import machine  # noqa: E402
+from profile_step import prepared  # noqa: E402
 
 from jaxsearch import boundaries, sim  # noqa: E402
 from jaxsearch import region as region_rules  # noqa: E402
-from jaxsearch.config import ExecOptions, Params, StaticConfig  # noqa: E402
-from jaxsearch.params import canonical_params  # noqa: E402
-from jaxsearch.policies import GREEDY  # noqa: E402
-from jaxsearch.scene_world import load_world  # noqa: E402
 
 
 def flops(fn, *args) -> float:
@@ -64,26 +61,12 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--steps", type=int, default=6)
     a = ap.parse_args(argv)
-    base = StaticConfig(voxel_size_m=a.voxel_mm / 1000.0)
-    params = canonical_params(Params())
-    options = ExecOptions(slots=a.batch)
-    world0 = load_world(a.scene, base)
-    key = jax.random.PRNGKey(0)
-    ids = jnp.arange(a.batch, dtype=jnp.int32)
     rows = []
-    states = {}
     for kind in ("known", "unknown"):
-        cfg = base.replace(boundaries=kind)
-        world = sim.mapped_world(world0, cfg)
-        tables = sim.view_tables(world, cfg, params, options)
-        draws = sim.draw_ids(key, world, cfg, params, ids)
-        state = jax.vmap(lambda d, w=world, c=cfg: sim.reset_from_draws(d, w, c, params))(draws)
-        step = jax.jit(sim.iteration(world, tables, cfg, params, options, GREEDY))
-        for _ in range(a.steps):
-            state = step(state, draws)
-        rows.append((f"loop iteration, {kind} boundaries", step, (state, draws)))
-        states[kind] = (world, cfg, state, tables)
-    world, cfg, s, tables_u = states["unknown"]
+        run = prepared(a.scene, a.voxel_mm, a.batch, kind, a.steps)
+        rows.append((f"loop iteration, {kind} boundaries", run.step, (run.state, run.draws)))
+    world, cfg, s, tables_u = run.world, run.config, run.state, run.tables
+    params, options = run.params, run.options
     view = jnp.zeros((a.batch,), jnp.int32)
 
     @jax.jit
