@@ -18,7 +18,11 @@
 #   -> OUT_DIR/profile-lookahead.md.
 # rendered: the rendered cells (attention off and on, known boundaries) in office1-3 at 1000
 #   placements, resumed in results/policies-rendered (carried back and forth as untracked files;
-#   OUT_DIR/rendered.tgz brings them back).
+#   OUT_DIR/rendered.tgz brings them back); rendered-paperlike: the same in office4-9, resumed in
+#   results/policies-rendered-paperlike (OUT_DIR/rendered-paperlike.tgz).
+# profile-ab: the unknown-boundary profile (top 12 kernels) for the tree in out/base (e.g.
+#   `git archive REV jaxsearch | tar x -C out/base`, carried as out) and then for this one
+#   -> OUT_DIR/profile-ab.md (PROFILE_TREES="out/a out/b" names other trees).
 set -uo pipefail
 out=$1 seconds=$2
 shift 2
@@ -37,6 +41,16 @@ study() {  # folder, scenes...
     echo "== $dir: exit $?"
   fi
   tar czf "$out/$dir.tgz" -C "$out" "$dir"
+}
+rendered() {  # folder under results, scenes...
+  local dir=$1
+  shift
+  if [ "$(left)" -gt 60 ]; then
+    timeout "$(left)" python experiments/policies.py --out "results/$dir" --scenes "$@" \
+      --modes rendered rendered-attention --boundaries known --episodes 1000 --chunk 500 \
+      --quiet --resume
+    echo "== $dir: exit $?"
+  fi
 }
 for part in $parts; do
   case $part in
@@ -71,14 +85,17 @@ for part in $parts; do
       --voxel-mm 50 --batch 4096 --boundaries known --policy lookahead --top 40 \
       --out "$out/profile-lookahead" | tee "$out/profile-lookahead.md"
     echo "== profile-lookahead: exit $?" ;;
-  rendered)
-    if [ "$(left)" -gt 60 ]; then
-      timeout "$(left)" python experiments/policies.py --out results/policies-rendered \
-        --scenes office1 office2 office3 --modes rendered rendered-attention --boundaries known \
-        --episodes 1000 --chunk 500 --quiet --resume
-      echo "== rendered: exit $?"
-    fi
+  rendered) rendered policies-rendered office1 office2 office3
     tar czf "$out/rendered.tgz" results/policies-rendered ;;
+  rendered-paperlike) rendered policies-rendered-paperlike paperlike
+    tar czf "$out/rendered-paperlike.tgz" results/policies-rendered-paperlike ;;
+  profile-ab)
+    for tree in ${PROFILE_TREES:-out/base .}; do
+      [ "$(left)" -gt 60 ] && echo "## $tree" && PYTHONPATH=$PWD/$tree:${PYTHONPATH:-} \
+        timeout "$(left)" python experiments/profile_step.py --scene office --voxel-mm 50 \
+        --batch 1024 --boundaries unknown --top 12
+    done 2>&1 | tee "$out/profile-ab.md"
+    echo "== profile-ab: exit $?" ;;
   sweep)
     [ "$(left)" -gt 60 ] && timeout "$(left)" python experiments/bench_policies.py --scene office \
       --voxel-mm 50 --batch 4096 --policies greedy --lookahead 1x1 1x16 2x1 2x4 2x16 3x4 3x8 3x16 4x8 4x16 \

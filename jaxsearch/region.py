@@ -98,12 +98,18 @@ def flood_fill(passable: jax.Array, seeds: jax.Array) -> jax.Array:
 
 def _fill_to_fixed_point(free: jax.Array, start: jax.Array) -> jax.Array:
     """u32[..., X, Y, W]: ``start`` grown within ``free`` (packed, the same shape, any leading
-    axes) until no grid of them changes."""
+    axes) until no grid of them changes.
+
+    A trip grows twice and tests the second growth: a fixed point grows into itself, so the
+    extra growth at the end changes nothing.  On an H100 (office, 50 mm, 1024 episodes) a loop
+    of one growth a trip also copied its carry every trip (7.6 of its 20.9 ms); two a trip run
+    without the copy, 12.3 ms (``benchmarks/h100-2026-12-22-profile-unknown-fill.md``)."""
 
     def body(carry):
         filled, _ = carry
-        grown = _grow_packed(filled, free)
-        return grown, jnp.any(grown != filled)
+        once = _grow_packed(filled, free)
+        twice = _grow_packed(once, free)
+        return twice, jnp.any(twice != once)
 
     return jax.lax.while_loop(lambda c: c[1], body, (start, jnp.any(start != 0)))[0]
 
