@@ -46,6 +46,7 @@ from jaxsearch.config import (
     ExecOptions,
     Params,
     StaticConfig,
+    view_angles,
 )
 from jaxsearch.params import canonical_params
 from jaxsearch.reference import ReferenceSearch
@@ -193,7 +194,7 @@ def main_attention(a, key, device) -> list[dict]:
     search = RenderedSearch(load(scene), StaticConfig())
     w = search.world
     prm = canonical_params(rendered_params().replace(attention=AttentionParams(enabled=True)))
-    angles = np.asarray(search.config.view_angles())
+    angles = np.asarray(view_angles(search.config, prm))
     n = max(a.batches)
     rng = np.random.default_rng(a.seed)
     pos = rng.integers(0, w.num_positions, n)

@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     def grad_with_tables(key, x):
         def value(x):
             prm = with_fields(base, dict(zip(FIELDS + MODEL, x, strict=True)))
-            tabs = build_view_tables(world, config, prm.model)
+            tabs = build_view_tables(world, config, prm.model, prm.view)
             out = sim.relaxed_with_tables(
                 key, world, tabs, prm, episodes, config, options, RELAXED, sites
             )

@@ -26,6 +26,8 @@ _HOMES = {
     "ExecOptions": "jaxsearch.config",
     "Params": "jaxsearch.config",
     "StaticConfig": "jaxsearch.config",
+    "ViewGeometry": "jaxsearch.config",
+    "view_angles": "jaxsearch.config",
     "ConfigError": "jaxsearch.errors",
     "SceneError": "jaxsearch.errors",
     "GREEDY": "jaxsearch.policies",
@@ -62,6 +64,7 @@ __all__ = [
     "Policy",
     "SceneError",
     "StaticConfig",
+    "ViewGeometry",
     "World",
     "apply",
     "draw_episodes",
@@ -69,6 +72,7 @@ __all__ = [
     "placement_draws",
     "run_episodes",
     "run_traced",
+    "view_angles",
     "voxelize",
 ]
 
@@ -93,6 +97,8 @@ if TYPE_CHECKING:
         ExecOptions,
         Params,
         StaticConfig,
+        ViewGeometry,
+        view_angles,
     )
     from jaxsearch.errors import ConfigError, SceneError
     from jaxsearch.policies import GREEDY, Policy

@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import belief, disk_cache, geometry, known_map, region
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch.config import Params, StaticConfig, ViewGeometry, view_angles
 from jaxsearch.known_map import FREE, OCCUPIED, UNKNOWN
 from jaxsearch.known_travel import known_floor, known_travel, travel_row
 from jaxsearch.world import World
@@ -88,15 +88,18 @@ class MapTables:
         scan_views: i32[P, K] the primary scan's views from each start position, K =
             ``primary_scan_looks``; -1 once no view would map anything new.
         free_voxels: i32[] the grid's truly free voxels (the denominator of the map's share).
+        tilt_rad: f32[T] the view grid's tilts (rad) the scan and the looks' frustums are for
+            (``Params.view.tilt_rad`` of the runs: checked when concrete).
     """
 
     sees: jax.Array
     scan_views: jax.Array
     free_voxels: jax.Array
+    tilt_rad: jax.Array
 
 
 jax.tree_util.register_dataclass(
-    MapTables, data_fields=["sees", "scan_views", "free_voxels"], meta_fields=[]
+    MapTables, data_fields=["sees", "scan_views", "free_voxels", "tilt_rad"], meta_fields=[]
 )
 
 
@@ -110,17 +113,24 @@ def cameras(world: World) -> jax.Array:
     return geometry.camera_position(world.positions, height)
 
 
-def with_map(world: World, config: StaticConfig, lines_of_sight: bool = True) -> World:
+def with_map(
+    world: World,
+    config: StaticConfig,
+    lines_of_sight: bool = True,
+    view: ViewGeometry | None = None,
+) -> World:
     """``world`` with the :class:`MapTables` of unknown-boundary search (``World.mapping``),
-    for ``config``'s views and primary scan.  The lines of sight (one ray per voxel and
+    for the views of ``config`` and ``view`` (default :class:`ViewGeometry`'s tilts) and
+    ``config``'s primary scan.  The lines of sight (one ray per voxel and
     position) are cached on disk like ``World.visible``; ``lines_of_sight`` False leaves them
     out (``sees`` bool[P, 0]) for searches whose looks map from their frames' depth
     (:class:`jaxsearch.rendered.RenderedSearch`, a robot session)."""
-    scan = _scan_table(world, config)
+    tilts = jnp.asarray((view or ViewGeometry()).tilt_rad, jnp.float32)
+    scan = _scan_table(world, config, view_angles(config, tilts))
     free = jnp.int32(np.size(world.occupancy) - int(np.asarray(world.occupancy).sum()))
     if not lines_of_sight:
         empty = jnp.zeros((world.num_positions, 0), bool)
-        return dataclasses.replace(world, mapping=MapTables(empty, scan, free))
+        return dataclasses.replace(world, mapping=MapTables(empty, scan, free, tilts))
     inputs = (
         np.asarray(world.occupancy),
         np.asarray(world.origin, np.float32),
@@ -136,7 +146,7 @@ def with_map(world: World, config: StaticConfig, lines_of_sight: bool = True) ->
         return {"sees": np.asarray(sees).reshape(len(inputs[3]), -1)}
 
     sees = jnp.asarray(disk_cache.cached_arrays("map_sees", inputs, compute)["sees"])
-    return dataclasses.replace(world, mapping=MapTables(sees, scan, free))
+    return dataclasses.replace(world, mapping=MapTables(sees, scan, free, tilts))
 
 
 @functools.partial(jax.jit, static_argnames=("voxel_size", "max_range", "samples"))
@@ -148,20 +158,26 @@ def _sees_table(occupancy, origin, voxel_size, cams, max_range, samples) -> jax.
     )
 
 
-def _axes(world: World, config: StaticConfig, position, view) -> jax.Array:
-    angles = jnp.asarray(config.view_angles())
+def _axes(world: World, angles: jax.Array, position, view) -> jax.Array:
     return geometry.camera_axes(world.position_yaw[position], angles[view, 0], angles[view, 1])
 
 
 def look_seen(world: World, config: StaticConfig, sees_row: jax.Array, position, view) -> jax.Array:
     """bool[N]: the voxels a look from ``position`` (i32[]) with ``view`` (i32[]) maps: those
-    of ``sees_row`` (bool[N], the position's lines of sight) inside the view's frustum."""
+    of ``sees_row`` (bool[N], the position's lines of sight) inside the view's frustum (the
+    view grid of the world's map tables, ``MapTables.tilt_rad``)."""
+    angles = _map_angles(world, config)
     cam = cameras(world)[position]
     frustum = known_map.in_view(
         world.shape, world.origin, world.voxel_size, cam,
-        _axes(world, config, position, view), config.fov_h_rad, config.fov_v_rad,
+        _axes(world, angles, position, view), config.fov_h_rad, config.fov_v_rad,
     )  # fmt: skip
     return sees_row & frustum.reshape(-1)
+
+
+def _map_angles(world: World, config: StaticConfig) -> jax.Array:
+    """f32[V, 2]: the view grid of the world's map tables."""
+    return view_angles(config, world.mapping.tilt_rad)
 
 
 def near_field(world: World, config: StaticConfig, position) -> jax.Array:
@@ -312,33 +328,37 @@ def with_scan(state, action, world: World, config: StaticConfig):
     )
 
 
-def _scan_table(world: World, config: StaticConfig) -> jax.Array:
-    """i32[P, K]: the primary scan from each start position (see the module docstring)."""
+def _scan_table(world: World, config: StaticConfig, angles: jax.Array) -> jax.Array:
+    """i32[P, K]: the primary scan from each start position (see the module docstring), over
+    the views (pan, tilt) of ``angles`` f32[V, 2]."""
     if config.primary_scan_looks == 0:
         return jnp.zeros((world.num_positions, 0), jnp.int32)
-    return jnp.stack([_scan_from(world, config, jnp.int32(j)) for j in range(world.num_positions)])
+    return jnp.stack(
+        [_scan_from(world, config, angles, jnp.int32(j)) for j in range(world.num_positions)]
+    )
 
 
-def view_cover(world: World, config: StaticConfig, position, view) -> jax.Array:
-    """bool[N]: the voxels whose centres lie inside the frustum of ``view`` (i32[]) from
-    ``position`` (i32[]) within the stereo range: what the look could map, occlusion aside."""
+def view_cover(world: World, config: StaticConfig, angles: jax.Array, position, view) -> jax.Array:
+    """bool[N]: the voxels whose centres lie inside the frustum of ``view`` (i32[], a row of
+    ``angles`` f32[V, 2]) from ``position`` (i32[]) within the stereo range: what the look
+    could map, occlusion aside."""
     cam = cameras(world)[position]
     centres = geometry.voxel_centres(world.shape, world.origin, world.voxel_size)
     near = jnp.sum((centres - cam) ** 2, axis=-1) <= config.max_range_m**2
     frustum = known_map.in_view(
         world.shape, world.origin, world.voxel_size, cam,
-        _axes(world, config, position, view), config.fov_h_rad, config.fov_v_rad,
+        _axes(world, angles, position, view), config.fov_h_rad, config.fov_v_rad,
     )  # fmt: skip
     return near & frustum.reshape(-1)
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
-def _scan_from(world: World, config: StaticConfig, position) -> jax.Array:
+def _scan_from(world: World, config: StaticConfig, angles: jax.Array, position) -> jax.Array:
     """i32[K]: the primary scan from ``position``: each step the view that covers the most
     voxels not yet covered (:func:`view_cover`; the first of the largest), -1 once none covers
     anything new (from then on nothing changes, so every later step is -1 too)."""
-    views = jnp.arange(config.num_views)
-    cover = jax.vmap(lambda v: view_cover(world, config, position, v))(views)  # V, N
+    views = jnp.arange(angles.shape[0])
+    cover = jax.vmap(lambda v: view_cover(world, config, angles, position, v))(views)  # V, N
 
     def step(covered, _):
         gain = jnp.sum(cover & ~covered[None], axis=1)

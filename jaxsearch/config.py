@@ -3,10 +3,11 @@
 Three kinds of settings, kept apart on purpose:
 
 * :class:`StaticConfig` holds what fixes the model's array shapes and loop bounds (voxel size,
-  the pan x tilt view grid, action budget, image size, placement draws).  A frozen, hashable
+  the pan angles of the view grid, action budget, image size, placement draws).  A frozen, hashable
   dataclass, passed to ``jax.jit`` as a static argument; changing it recompiles.
 * :class:`~jaxsearch.params.Params` (re-exported here) holds the model's values: a traced pytree,
-  vmapped for sweeps and differentiated for tuning.
+  vmapped for sweeps and differentiated for tuning; the view grid's tilt angles and the camera
+  height are among them (``Params.view``), so :func:`view_angles` needs both.
 * :class:`ExecOptions` holds how a run executes (episodes in flight, the scoring's tiles, kernel
   and arithmetic, the view tables' layout, rendered frames per batch).  Static like
   StaticConfig, but it never changes a decision beyond float tolerance: results record it, and
@@ -22,6 +23,8 @@ import dataclasses
 import math
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.errors import ConfigError, check_range, is_concrete
@@ -29,6 +32,7 @@ from jaxsearch.params import (
     AttentionParams,
     DetectionProfile,
     Params,
+    ViewGeometry,
     params_from_dict,
     params_to_dict,
 )
@@ -41,6 +45,7 @@ __all__ = [
     "ExecOptions",
     "Params",
     "StaticConfig",
+    "ViewGeometry",
     "check_compatible",
     "config_from_dict",
     "config_to_dict",
@@ -48,6 +53,8 @@ __all__ = [
     "options_to_dict",
     "params_from_dict",
     "params_to_dict",
+    "num_views",
+    "view_angles",
 ]
 
 
@@ -86,10 +93,11 @@ class StaticConfig:
 
     Attributes:
         voxel_size_m: edge of the cubic voxels (paper: 0.05 m).
-        pan_rad, tilt_rad: the candidate view grid, relative to the robot heading (released
-            code: pan -158..158 step 35 deg, tilt -20..30 step 20 deg -> 10 x 3 = 30 views).
+        pan_rad: the view grid's pan angles, relative to the robot heading (released code:
+            -158..158 step 35 deg, 10 angles); its tilt angles are ``Params.view.tilt_rad``
+            (released code: -20..30 step 20 deg, 3 angles -> 30 views), and so is the camera
+            height (:class:`~jaxsearch.params.ViewGeometry`: values, traced).
         fov_h_rad, fov_v_rad: full horizontal / vertical field of view (66 x 50 deg).
-        camera_height_m: height of the pan-tilt centre, which is also the optical centre (0.72 m).
         max_range_m: longest ray ever marched (stereo range, 5 m); every d_max_m must be <= it.
         max_actions: action budget per episode (looks).
         robot_radius_m: floor-map inflation (0.35 m).
@@ -134,10 +142,8 @@ class StaticConfig:
 
     voxel_size_m: float = 0.05
     pan_rad: tuple[float, ...] = _inclusive_range_deg(-158.0, 158.0, 35.0)
-    tilt_rad: tuple[float, ...] = _inclusive_range_deg(-20.0, 30.0, 20.0)
     fov_h_rad: float = math.radians(66.0)
     fov_v_rad: float = math.radians(50.0)
-    camera_height_m: float = 0.72
     max_range_m: float = 5.0
     max_actions: int = 60
     robot_radius_m: float = 0.35
@@ -160,13 +166,11 @@ class StaticConfig:
     def __post_init__(self) -> None:
         o = "StaticConfig"
         check_range(o, "voxel_size_m", self.voxel_size_m, 0.005, 1.0)
-        if len(self.pan_rad) < 1 or len(self.tilt_rad) < 1:
-            raise ConfigError(f"{o}.pan_rad and {o}.tilt_rad need at least one angle each")
+        if len(self.pan_rad) < 1:
+            raise ConfigError(f"{o}.pan_rad needs at least one angle")
         check_range(o, "pan_rad", np.asarray(self.pan_rad), -math.pi, math.pi)
-        check_range(o, "tilt_rad", np.asarray(self.tilt_rad), -math.pi / 2, math.pi / 2)
         check_range(o, "fov_h_rad", self.fov_h_rad, 0.0, math.pi, lo_open=True, hi_open=True)
         check_range(o, "fov_v_rad", self.fov_v_rad, 0.0, math.pi, lo_open=True, hi_open=True)
-        check_range(o, "camera_height_m", self.camera_height_m, 0.0, 10.0, lo_open=True)
         check_range(o, "max_range_m", self.max_range_m, 0.0, 100.0, lo_open=True)
         check_range(o, "max_actions", self.max_actions, 1, 100_000)
         check_range(o, "robot_radius_m", self.robot_radius_m, 0.0, 10.0)
@@ -187,27 +191,15 @@ class StaticConfig:
         check_range(o, "study_wall_gap_m", self.study_wall_gap_m, 0.0, 10.0)
         _check_choice(o, "saliency_rule", self.saliency_rule, SALIENCY_RULES)
         _check_choice(o, "boundaries", self.boundaries, BOUNDARIES)
-        check_range(o, "primary_scan_looks", self.primary_scan_looks, 0, self.num_views)
+        check_range(o, "primary_scan_looks", self.primary_scan_looks, 0, 100_000)
         check_range(o, "near_field_m", self.near_field_m, 0.0, 10.0)
         ints = ("max_actions", "image_width", "image_height", "placement_tries")
         _check_ints(o, self, ints + ("primary_scan_looks",))
 
     @property
-    def num_views(self) -> int:
-        """V = number of pan angles x number of tilt angles."""
-        return len(self.pan_rad) * len(self.tilt_rad)
-
-    @property
     def ray_samples(self) -> int:
         """Samples per occlusion ray: spacing at most half a voxel over max_range_m."""
         return int(math.ceil(self.max_range_m / (0.5 * self.voxel_size_m)))
-
-    def view_angles(self) -> np.ndarray:
-        """f32[V, 2]: (pan, tilt) in rad of each view; view v = i_pan * n_tilt + i_tilt."""
-        pans, tilts = np.meshgrid(
-            np.asarray(self.pan_rad), np.asarray(self.tilt_rad), indexing="ij"
-        )
-        return np.stack([pans.ravel(), tilts.ravel()], axis=-1).astype(np.float32)
 
     def replace(self, **changes: Any) -> StaticConfig:
         """A copy with some fields changed (validated again)."""
@@ -325,8 +317,36 @@ DEFAULT_OPTIONS = ExecOptions()
 """How runs execute unless told otherwise: XLA in float32, every backend."""
 
 
+def _tilts(view: Params | ViewGeometry | jax.Array) -> Any:
+    if isinstance(view, Params):
+        return view.view.tilt_rad
+    return view.tilt_rad if isinstance(view, ViewGeometry) else view
+
+
+def num_views(config: StaticConfig, view: Params | ViewGeometry | jax.Array) -> int:
+    """V = number of pan angles (``config.pan_rad``) x number of tilt angles (of
+    ``Params.view.tilt_rad``, a ViewGeometry's, or an f32[T] array; static, its shape)."""
+    return len(config.pan_rad) * int(np.shape(_tilts(view))[0])
+
+
+def view_angles(config: StaticConfig, view: Params | ViewGeometry | jax.Array) -> jax.Array:
+    """f32[V, 2]: (pan, tilt) in rad of each view, view v = i_pan * T + i_tilt: the pans of
+    ``config`` by the tilts of ``Params.view.tilt_rad`` (a ViewGeometry's, or an f32[T] array;
+    traced with them)."""
+    tilts = jnp.asarray(_tilts(view), jnp.float32)
+    pans = jnp.asarray(np.asarray(config.pan_rad, np.float32))
+    grid = jnp.stack(jnp.meshgrid(pans, tilts, indexing="ij"), axis=-1)
+    return grid.reshape(-1, 2)
+
+
 def check_compatible(config: StaticConfig, params: Params) -> None:
     """Cross-checks between static config and concrete params (skipped for traced params)."""
+    looks = config.primary_scan_looks
+    if looks > num_views(config, params):
+        raise ConfigError(
+            f"StaticConfig.primary_scan_looks = {looks} exceeds the {num_views(config, params)} "
+            f"views (pan_rad x Params.view.tilt_rad); allowed [0, {num_views(config, params)}]"
+        )
     for name in ("model", "truth"):
         d_max = getattr(params, name).d_max_m
         if is_concrete(d_max) and float(np.max(np.asarray(d_max))) > config.max_range_m:
@@ -368,10 +388,24 @@ _FORMER_EXEC_FIELDS = (
 )
 
 
+# view geometry that StaticConfig held before Params.view (records written then, always with
+# these defaults, still load; other values name where they went)
+_FORMER_VIEW_FIELDS = {
+    "tilt_rad": tuple(np.asarray(ViewGeometry().tilt_rad, np.float64).tolist()),
+    "camera_height_m": ViewGeometry().camera_height_m,
+}
+
+
 def config_from_dict(raw: dict[str, Any]) -> StaticConfig:
     """The StaticConfig of :func:`config_to_dict`'s output (lists back to tuples); unknown
     fields raise ConfigError naming them."""
-    return _from_dict(StaticConfig, raw, ignore=_FORMER_EXEC_FIELDS)
+    for name, default in _FORMER_VIEW_FIELDS.items():
+        if name in raw and not np.allclose(raw[name], default, rtol=0, atol=1e-6):
+            raise ConfigError(
+                f"StaticConfig.{name} = {raw[name]!r}: the view geometry is Params.view.{name} "
+                "now; move the value there"
+            )
+    return _from_dict(StaticConfig, raw, ignore=_FORMER_EXEC_FIELDS + tuple(_FORMER_VIEW_FIELDS))
 
 
 def options_to_dict(options: ExecOptions) -> dict[str, Any]:

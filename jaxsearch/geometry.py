@@ -76,6 +76,13 @@ def camera_coordinates(points: jax.Array, cam_pos: jax.Array, axes: jax.Array) -
     return jnp.matmul(points - cam_pos, axes.T, precision=jax.lax.Precision.HIGHEST)
 
 
+def safe_sqrt(x: jax.Array) -> jax.Array:
+    """sqrt(x) of x >= 0, any shape, whose gradient is 0 instead of infinite where x = 0 (the
+    same values: the view geometry's gradients meet points on a camera's axis)."""
+    positive = x > 0.0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
 def frustum_margins(cam_coords: jax.Array, fov_h: float, fov_v: float) -> tuple[jax.Array, ...]:
     """Signed margins of the pinhole frustum test, normalized by distance.
 
@@ -84,7 +91,7 @@ def frustum_margins(cam_coords: jax.Array, fov_h: float, fov_v: float) -> tuple[
     (these are negative for points behind the camera).  Returns (m_h, m_v, d), each f32[N].
     """
     x, y, z = cam_coords[..., 0], cam_coords[..., 1], cam_coords[..., 2]
-    d = jnp.sqrt(x * x + y * y + z * z)
+    d = safe_sqrt(x * x + y * y + z * z)
     safe_d = jnp.maximum(d, 1e-9)
     m_h = (jnp.tan(0.5 * fov_h) * z - jnp.abs(x)) / safe_d
     m_v = (jnp.tan(0.5 * fov_v) * z - jnp.abs(y)) / safe_d
@@ -121,7 +128,9 @@ def in_frustum(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Array:
 def off_axis_angle(cam_coords: jax.Array) -> jax.Array:
     """Angle (rad) between the optical axis and the ray to each point, f32[N]."""
     x, y, z = cam_coords[..., 0], cam_coords[..., 1], cam_coords[..., 2]
-    return jnp.arctan2(jnp.sqrt(x * x + y * y), z)
+    h = safe_sqrt(x * x + y * y)
+    away = (h > 0.0) | (z != 0.0)  # arctan2(0, 0)'s gradient is NaN: the camera's own point
+    return jnp.where(away, jnp.arctan2(jnp.where(away, h, 1.0), z), 0.0)
 
 
 def _ray_samples(cam_pos: jax.Array, targets: jax.Array, num_samples: int) -> jax.Array:

@@ -103,7 +103,7 @@ def run_monte_carlo(
     if expected:
         fingerprint["expected"] = True
     if search is None:
-        world = mapped_world(world, config)  # unknown boundaries: once, not per chunk
+        world = mapped_world(world, config, params)  # unknown boundaries: once, not per chunk
     if checkpoint_dir is not None:
         checkpoint_dir = results.open_checkpoints(Path(checkpoint_dir), fingerprint, resume)
     if devices is None:

@@ -68,7 +68,7 @@ def run_episodes_sharded(
 ) -> sim.EpisodeResult:
     """:func:`jaxsearch.sim.run_episodes` with the episodes split over ``devices`` local
     devices (contiguous blocks; the last block padded with repeats, which are dropped)."""
-    world = sim.mapped_world(world, config)
+    world = sim.mapped_world(world, config, params)
     sim.check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     mesh = local_mesh(devices)
     n = mesh.size

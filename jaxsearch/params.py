@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from typing import Any
 
 import jax
@@ -20,9 +21,11 @@ import numpy as np
 from jaxsearch.errors import ConfigError, check_range, is_concrete
 
 __all__ = [
+    "CAMERA_HEIGHT_M",
     "AttentionParams",
     "DetectionProfile",
     "Params",
+    "ViewGeometry",
     "canonical_params",
     "field_names",
     "field_value",
@@ -144,6 +147,52 @@ class AttentionParams:
         check_range(o, "mask_sharpness", self.mask_sharpness, 0.0, 1e6)
 
 
+CAMERA_HEIGHT_M = 0.72
+"""The released code's camera height (m): :class:`ViewGeometry`'s default, and the height a
+world's lines of sight are built for unless told otherwise."""
+
+
+@pytree_dataclass
+class ViewGeometry:
+    """The camera's continuous geometry: traced, so it can be swept, vmapped or differentiated.
+
+    Attributes:
+        tilt_rad: f32[T] the view grid's tilt angles (rad, positive up), each in
+            [-pi/2, pi/2]; the grid is ``StaticConfig.pan_rad`` x these, V = len(pan) x T
+            views, view v = i_pan * T + i_tilt (:func:`jaxsearch.config.view_angles`).  T
+            sets array shapes, the values do not.  Released code: -20, 0, 20 degrees.
+        camera_height_m: height (m) of the pan-tilt centre, which is also the optical centre,
+            above the floor; (0, 10].  Released code: 0.72 m.  A world's lines of sight
+            (``World.visible``, ``World.probes_seen``) are marched from one height, the one it
+            was built for (``camera_height_m`` of :func:`jaxsearch.scene_world.load_world`);
+            a run checks that a concrete height equals it.  Traced (differentiated), the
+            height moves the camera for b's distances, angles and elevations while the lines of
+            sight stay the world's: occlusion is piecewise constant in the height, so this is
+            the derivative almost everywhere, and a tuned height is judged in a world built
+            for it.
+    """
+
+    tilt_rad: Any = tuple(math.radians(t) for t in (-20.0, 0.0, 20.0))
+    camera_height_m: Any = CAMERA_HEIGHT_M
+
+    def __post_init__(self) -> None:
+        o = "ViewGeometry"
+        if isinstance(self.tilt_rad, (tuple, list, np.ndarray)):
+            tilts = np.asarray(self.tilt_rad, np.float32)
+            if tilts.ndim != 1 or tilts.size < 1:
+                raise ConfigError(
+                    f"{o}.tilt_rad has shape {tilts.shape}; it needs one or more angles (f32[T])"
+                )
+            object.__setattr__(self, "tilt_rad", tilts)
+        check_range(o, "tilt_rad", self.tilt_rad, -math.pi / 2, math.pi / 2)
+        check_range(o, "camera_height_m", self.camera_height_m, 0.0, 10.0, lo_open=True)
+
+    @property
+    def num_tilts(self) -> int:
+        """T, the number of tilt angles (static: the leaf's shape)."""
+        return int(np.shape(self.tilt_rad)[0])
+
+
 @pytree_dataclass
 class Params:
     """Dynamic (traced) parameters of the search model and of the simulated truth.
@@ -169,6 +218,7 @@ class Params:
             the robot's viewing sphere around the camera, within which its search region
             grows (the paper: set by the stereo range and the recognizer's range; default the
             stereo range, 5 m). Range (0, 100].
+        view: the camera's tilt angles and height (:class:`ViewGeometry`).
     """
 
     theta_move: Any = 0.05
@@ -184,6 +234,7 @@ class Params:
     move_by_cost: Any = False
     attention: AttentionParams = dataclasses.field(default_factory=AttentionParams)
     viewing_radius_m: Any = 5.0
+    view: ViewGeometry = dataclasses.field(default_factory=ViewGeometry)
 
     def __post_init__(self) -> None:
         o = "Params"
@@ -216,7 +267,12 @@ def params_to_dict(params: Params) -> dict[str, Any]:
 
 def params_from_dict(raw: dict[str, Any]) -> Params:
     """The Params of :func:`params_to_dict`'s output; unknown fields raise ConfigError."""
-    nested = {"model": DetectionProfile, "truth": DetectionProfile, "attention": AttentionParams}
+    nested = {
+        "model": DetectionProfile,
+        "truth": DetectionProfile,
+        "attention": AttentionParams,
+        "view": ViewGeometry,
+    }
 
     def build(cls, values: dict[str, Any], where: str):
         names = {f.name for f in dataclasses.fields(cls)}
@@ -229,6 +285,13 @@ def params_from_dict(raw: dict[str, Any]) -> Params:
     return build(Params, parts, "Params")
 
 
+def _get(params: Params, name: str) -> Any:
+    value = params
+    for part in name.split("."):
+        value = getattr(value, part)
+    return value
+
+
 def canonical_params(params: Params) -> Params:
     """Params with every leaf a concrete f32 (bool for switches) array, so that new values of any
     Python or NumPy type reuse the same compilation."""
@@ -239,6 +302,15 @@ def canonical_params(params: Params) -> Params:
         return jnp.asarray(x, jnp.float32)
 
     return jax.tree.map(conv, params)
+
+
+_INDEXED = re.compile(r"^(?P<name>[\w.]+)\[(?P<index>\d+)\]$")
+
+
+def _split_index(name: str) -> tuple[str, int | None]:
+    """("view.tilt_rad", 1) of "view.tilt_rad[1]"; (name, None) of a name without an index."""
+    m = _INDEXED.match(name)
+    return (m["name"], int(m["index"])) if m else (name, None)
 
 
 def field_names(params: Params) -> list[str]:
@@ -254,21 +326,38 @@ def field_names(params: Params) -> list[str]:
 
 
 def field_value(params: Params, name: str) -> float:
-    """The value of the dotted field ``name`` of a concrete ``params`` ("model.b_max")."""
+    """The value of the dotted field ``name`` of a concrete ``params`` ("model.b_max"; an
+    element of a vector field by its index, "view.tilt_rad[1]")."""
+    base, index = _split_index(name)
     value = params
-    for part in name.split("."):
+    for part in base.split("."):
         value = getattr(value, part)
-    return float(np.asarray(value))
+    arr = np.asarray(value)
+    return float(arr if index is None else arr[index])
 
 
 def with_fields(params: Params, values: dict[str, Any]) -> Params:
     """A copy of ``params`` with the dotted fields of ``values`` replaced ({"theta_move": x,
-    "model.b_max": y}); values may be traced (to differentiate with respect to some fields).
-    ConfigError for a name that is not a field, listing the names."""
+    "model.b_max": y}, an element of a vector field by its index: {"view.tilt_rad[1]": z});
+    values may be traced (to differentiate with respect to some fields).  ConfigError for a
+    name that is not a field (or an index out of its range), listing the names."""
     names = field_names(params)
-    unknown = sorted(set(values) - set(names))
+    unknown = sorted(n for n in values if _split_index(n)[0] not in names)
     if unknown:
         raise ConfigError(f"Params field(s) {unknown} unknown; allowed {', '.join(names)}")
+    elements: dict[str, dict[int, Any]] = {}
+    for name in [n for n in values if _split_index(n)[1] is not None]:
+        base, index = _split_index(name)
+        size = int(np.size(_get(params, base)))
+        if index >= size:
+            raise ConfigError(f"Params.{name}: index out of range; allowed {base}[0..{size - 1}]")
+        elements.setdefault(base, {})[index] = values[name]
+    values = {n: v for n, v in values.items() if _split_index(n)[1] is None}
+    for base, by_index in elements.items():
+        vector = jnp.asarray(values.get(base, _get(params, base)), jnp.float32)
+        for index, value in by_index.items():
+            vector = vector.at[index].set(value)
+        values[base] = vector
     nested: dict[str, dict[str, Any]] = {}
     top: dict[str, Any] = {}
     for name, value in values.items():

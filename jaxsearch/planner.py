@@ -15,7 +15,14 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import sensor, tile_kernel
-from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.config import (
+    DEFAULT_OPTIONS,
+    ConfigError,
+    ExecOptions,
+    Params,
+    StaticConfig,
+    view_angles,
+)
 from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
     SparseViewTables,
     ViewTables,
@@ -366,7 +373,7 @@ def first_best(scores: jax.Array, rtol: float = TIE_RTOL) -> jax.Array:
 def look_costs(pan: jax.Array, tilt: jax.Array, config: StaticConfig, params: Params) -> jax.Array:
     """t(f) (s) of every view from the current pan and tilt (rad), f32[V]: the slew, the look
     time and, when ``params.attention.enabled``, the saliency time."""
-    angles = jnp.asarray(config.view_angles())
+    angles = view_angles(config, params)
     return sensor.look_cost(pan, tilt, angles[:, 0], angles[:, 1], params, params.attention.enabled)
 
 

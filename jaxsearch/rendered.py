@@ -44,9 +44,9 @@ import numpy as np
 
 from jaxsearch import boundaries, depth_map, program_cache, sim
 from jaxsearch.attention import Attention, AttentionConfig, look_saliency
-from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
-from jaxsearch.errors import SceneError
-from jaxsearch.params import canonical_params
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig, view_angles
+from jaxsearch.errors import SceneError, is_concrete
+from jaxsearch.params import CAMERA_HEIGHT_M, canonical_params
 from jaxsearch.planner import score_position
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.policies import decide as decide_one
@@ -279,6 +279,12 @@ class RenderedSearch:
     def _prepare(self, params: Params):
         """(canonical params, view tables) after the checks of a run's arguments."""
         sim.check_run(self.world, self.config, params, self.options, self.policy)
+        height = params.view.camera_height_m
+        if is_concrete(height) and abs(float(height) - self.renderer.eye_height_m) > 1e-3:
+            raise ConfigError(
+                f"Params.view.camera_height_m = {float(height):g}: rendered mode's camera is the "
+                f"scene robot's eye, {self.renderer.eye_height_m:.3f} m up; allowed that height"
+            )
         params = canonical_params(params)
         return params, sim.view_tables(self.world, self.config, params, self.options)
 
@@ -325,7 +331,7 @@ class RenderedSearch:
             decide_one(self.policy, state, scores, self.world, self.config, params, tables, draws),
             self.world, self.config,
         )  # fmt: skip
-        obs = self.observe(draws, sim.look_of(state, action, self.config), params)
+        obs = self.observe(draws, sim.look_of(state, action, self.config, params), params)
         sal = jnp.where(action.move, 0.0, obs.saliency)
         new = sim.apply(
             state,
@@ -344,21 +350,22 @@ class RenderedSearch:
         recorded them (:attr:`EpisodeResult.false_alarm`, set only with a detection)."""
         return np.asarray(result.false_alarm)
 
-    def _last_view(self, r):
+    def _last_view(self, r, params: Params):
         """(position, pan, tilt) of an episode result's last look."""
-        angles = jnp.asarray(self.config.view_angles())
+        angles = view_angles(self.config, params)
         look = jnp.maximum(r.actions - 1, 0)
         view = jnp.maximum(r.view_log[look], 0)
         return jnp.maximum(r.position_log[look], 0), angles[view, 0], angles[view, 1]
 
     @functools.partial(jax.jit, static_argnums=0)
-    def last_look(self, result: EpisodeResult) -> tuple[Recognition, jax.Array]:
-        """Re-render each episode's last look: its :class:`Recognition` and whether the best
-        match's centre pixel shows the target cube (bool[E])."""
+    def last_look(self, result: EpisodeResult, params: Params) -> tuple[Recognition, jax.Array]:
+        """Re-render each episode's last look (its view from the grid of ``params.view``): its
+        :class:`Recognition` and whether the best match's centre pixel shows the target cube
+        (bool[E])."""
         target = self.renderer.target_geom
 
         def one(r):
-            frame, geoms = self._frame(*self._last_view(r), r.target_index, r.target_yaw)
+            frame, geoms = self._frame(*self._last_view(r, params), r.target_index, r.target_yaw)
             rec = self.recognize(frame)
             return rec, geoms[rec.row, rec.col] == target
 
@@ -377,7 +384,7 @@ def target_template(
 
     renderer = Renderer(scene_from_xml(HALL_MJCF, "calibration_hall"), width, height, fov_h)
     x = y = HALL_SIZE_M / 2
-    cam_z = StaticConfig().camera_height_m
+    cam_z = CAMERA_HEIGHT_M
     target = np.array([x + distance_m, y, cam_z], np.float32)
     frame = renderer.render(x, y, 0.0, 0.0, 0.0, jnp.asarray(target), np.radians(180.0 - 30.0))
     fx, _, cx, cy = renderer.intrinsics

@@ -20,6 +20,13 @@ exactly.  The near, edge, elevation and hidden terms are 1 at
 The soft variant replaces every hard edge by a sigmoid of the signed margin times ``sharpness``
 and the occlusion test by the transmittance of :func:`jaxsearch.geometry.transmittance`; it tends
 to the hard variant as ``sharpness`` grows (tested).
+
+The relaxed variant (:func:`detection_probability_relaxed`, for gradients with respect to the
+view geometry) relaxes only the frustum's and the recognizer range's edges, as the relaxed
+searches relax their decisions: "soft" multiplies b by the sigmoids, "straight_through" keeps
+the hard b in the forward pass (bit for bit) and takes the sigmoids' gradient.  With hard edges
+a tilt or a camera height moves voxels across the frame's edges without any derivative, so
+their gradient would hold only the off-axis and distance terms'.
 """
 
 from __future__ import annotations
@@ -51,10 +58,14 @@ def falloff(
     the distance d (m) for camera-frame points f32[N, 3] that lie ``rise_m`` (f32[N], m) above
     the optical centre, a share ``seen_fraction`` (f32[N]; None: all) of whose probe points is
     seen."""
-    d = jnp.linalg.norm(cam_coords, axis=-1)
+    d = geometry.safe_sqrt(jnp.sum(cam_coords * cam_coords, axis=-1))
     alpha = geometry.off_axis_angle(cam_coords)
     edge = geometry.edge_clearance(cam_coords, fov_h, fov_v)
-    elevation = jnp.arcsin(jnp.clip(rise_m / jnp.maximum(d, 1e-9), -1.0, 1.0))
+    sine = jnp.clip(rise_m / jnp.maximum(d, 1e-9), -1.0, 1.0)
+    steep = jnp.abs(sine) >= 1.0  # straight up or down: arcsin's gradient is infinite there
+    elevation = jnp.where(
+        steep, jnp.sign(sine) * (jnp.pi / 2), jnp.arcsin(jnp.where(steep, 0.0, sine))
+    )
     steepness = jnp.where(elevation >= 0.0, elevation, -profile.elevation_down_scale * elevation)
     g = (
         plateau_gaussian(d, profile.d_plateau_m, profile.sigma_d_m)
@@ -125,6 +136,44 @@ def detection_probability_soft(
         * s(sharpness * (profile.d_max_m - d))
     )
     return b * edges * transmittance
+
+
+EDGE_MODES = ("soft", "straight_through")
+"""How :func:`detection_probability_relaxed` relaxes the edges."""
+
+
+def detection_probability_relaxed(
+    cam_coords: jax.Array,
+    visible: jax.Array,
+    profile: DetectionProfile,
+    fov_h: float,
+    fov_v: float,
+    rise_m: jax.Array,
+    seen_fraction: jax.Array | None,
+    mode: str,
+    sharpness: float,
+) -> tuple[jax.Array, jax.Array]:
+    """(b f32[N], inside f32[N]): :func:`detection_probability` (same arguments) with its
+    frustum and range edges relaxed as ``mode`` (:data:`EDGE_MODES`) by the sigmoids of
+    ``sharpness`` times the signed margins (the distance-normalized frustum margins of
+    :func:`jaxsearch.geometry.frustum_margins` and the range margins in m, as
+    :func:`detection_probability_soft`), and ``inside`` the relaxed indicator of the influence
+    range (line of sight stays hard).  "straight_through": the forward values are the hard
+    ones exactly (b, and inside 0 or 1)."""
+    b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m, seen_fraction)
+    m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
+    hard = geometry.in_frustum(cam_coords, fov_h, fov_v)
+    hard = (hard & (d >= profile.d_min_m) & (d <= profile.d_max_m)).astype(jnp.float32)
+    s = jax.nn.sigmoid
+    soft = (
+        s(sharpness * m_h)
+        * s(sharpness * m_v)
+        * s(sharpness * (d - profile.d_min_m))
+        * s(sharpness * (profile.d_max_m - d))
+    )
+    edges = soft if mode == "soft" else hard + (soft - jax.lax.stop_gradient(soft))
+    inside = edges * visible.astype(jnp.float32)
+    return jnp.maximum(b, B_FLOOR) * inside, inside
 
 
 def faces_camera(

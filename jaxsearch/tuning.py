@@ -12,6 +12,14 @@ tuning helped.
 Only the planner's fields are tunable (:data:`TUNABLE`): the move threshold, the prior mass
 outside the region and the robot's model of its detector.  The truth (``Params.truth``) and the
 physical costs (look time, speeds) are the world's: tuning them would change the task.
+
+A sensor design study tunes the camera instead (:data:`VIEW_TUNABLE`: the view grid's tilts,
+``view.tilt_rad[i]``, and the camera height): the robot changes, so the truth moves with it.
+Its gradient needs the detection function's frame and range edges relaxed
+(``RelaxedGreedy.edge_sharpness`` > 0: a tilt's effect is mostly which voxels a frame covers),
+and a tuned height keeps the world's lines of sight, marched from the height the world was
+built for (occlusion is piecewise constant in the height, so this is its derivative almost
+everywhere); judge a tuned height in a world built for it.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -45,6 +54,8 @@ __all__ = [
     "OBJECTIVES",
     "TUNABLE",
     "TUNE_POLICY",
+    "VIEW_TUNABLE",
+    "field_range",
     "FieldRange",
     "TuneResult",
     "evaluate",
@@ -100,6 +111,25 @@ TUNABLE: dict[str, FieldRange] = {
 }
 """The planner's fields that :func:`tune` can change, and their ranges."""
 
+VIEW_TUNABLE: dict[str, FieldRange] = {
+    "view.tilt_rad[i]": FieldRange(-math.pi / 2, math.pi / 2),
+    "view.camera_height_m": FieldRange(0.1, 2.0),
+}
+"""The camera's fields that :func:`tune` can change (a sensor design study), and their ranges;
+``view.tilt_rad[i]`` stands for each tilt, ``view.tilt_rad[0]``, ``view.tilt_rad[1]``, ..."""
+
+_TILT = re.compile(r"^view\.tilt_rad\[(\d+)\]$")
+
+
+def field_range(name: str) -> FieldRange | None:
+    """The range of a tunable field (:data:`TUNABLE`, :data:`VIEW_TUNABLE`), None for others."""
+    if name in TUNABLE:
+        return TUNABLE[name]
+    if _TILT.match(name):
+        return VIEW_TUNABLE["view.tilt_rad[i]"]
+    return VIEW_TUNABLE.get(name) if "[" not in name else None
+
+
 TUNE_POLICY = RelaxedGreedy(temperature=0.5, mode="straight_through")
 """:func:`tune`'s relaxation: straight-through, so that every step's objective is the exact
 expected outcome of the hard greedy search (the gradient is the mixture's at temperature 0.5:
@@ -131,13 +161,27 @@ def make_optimizer(name: str, learning_rate: float):
         raise ConfigError(msg) from None
 
 
-def _check_fields(fields: tuple[str, ...], params: Params) -> None:
+def _check_fields(fields: tuple[str, ...], params: Params, policy: RelaxedGreedy) -> None:
+    allowed = ", ".join([*TUNABLE, *VIEW_TUNABLE])
     if not fields:
-        raise ConfigError(f"fields: give at least one of {', '.join(TUNABLE)}")
+        raise ConfigError(f"fields: give at least one of {allowed}")
     for name in fields:
-        if name not in TUNABLE:
-            raise ConfigError(f"fields: {name!r} is not tunable; allowed {', '.join(TUNABLE)}")
-        x, rng = field_value(params, name), TUNABLE[name]
+        rng = field_range(name)
+        if rng is None:
+            raise ConfigError(f"fields: {name!r} is not tunable; allowed {allowed}")
+        tilt = _TILT.match(name)
+        if tilt and int(tilt[1]) >= params.view.num_tilts:
+            raise ConfigError(
+                f"fields: {name!r}: Params.view.tilt_rad has {params.view.num_tilts} tilts; "
+                f"allowed view.tilt_rad[0..{params.view.num_tilts - 1}]"
+            )
+        if name.startswith("view.") and policy.edge_sharpness == 0:
+            raise ConfigError(
+                f"fields: {name!r} needs the detection edges relaxed "
+                "(RelaxedGreedy.edge_sharpness > 0): with hard edges a view's coverage has no "
+                "derivative in the view geometry"
+            )
+        x = field_value(params, name)
         if not rng.contains(x):
             raise ConfigError(
                 f"Params.{name} = {x:g}: tuning starts strictly inside {rng.describe()}"
@@ -182,15 +226,18 @@ def _value_fn(key, world, config, params, episodes, fields, objective, policy, o
     free coordinates.  Straight-through and soft: both the relaxed search's objective.
     Score function: the surrogate of the sampled searches, and the exact objective of the
     hard search (a straight-through forward pass, not differentiated)."""
-    ranges = [TUNABLE[f] for f in fields]
-    traced = any(f.startswith("model.") for f in fields)
+    ranges = [field_range(f) for f in fields]
+    traced = any(f.startswith(("model.", "view.")) for f in fields)
     tables = None if traced else sim.view_tables(world, config, params, options)
-    exact = RelaxedGreedy(policy.temperature, "straight_through")
+    exact = RelaxedGreedy(policy.temperature, "straight_through", policy.edge_sharpness)
 
     def outcome(u, pol, sample_key):
         values = {f: r.to_value(u[i]) for i, (f, r) in enumerate(zip(fields, ranges, strict=True))}
         prm = with_fields(params, values)
-        tabs = build_view_tables(world, config, prm.model) if traced else tables
+        if traced:
+            tabs = build_view_tables(world, config, prm.model, prm.view, pol.edges)
+        else:
+            tabs = tables
         return sim.relaxed_with_tables(
             key, world, tabs, prm, episodes, config, options, pol, sites, sample_key
         )
@@ -247,10 +294,10 @@ def tune(
     sim.check_relaxed(config, options, policy)
     params = canonical_params(params)
     fields = tuple(fields)
-    _check_fields(fields, params)
+    _check_fields(fields, params, policy)
     opt = make_optimizer(optimizer, learning_rate)
     key = jax.random.PRNGKey(seed)
-    world = sim.mapped_world(world, config)
+    world = sim.mapped_world(world, config, params)
     sim.check_abstract_run(world, config, params, episodes, 0, options, policy)
     ids = jnp.arange(episodes, dtype=jnp.int32)
     sites = sim.target_sites(world, config)
@@ -264,7 +311,7 @@ def tune(
         updates, state = opt.update(-g, state, u)  # ascent: optax minimizes
         return u + updates, state, v, g
 
-    u = jnp.asarray([TUNABLE[f].to_free(field_value(params, f)) for f in fields], jnp.float32)
+    u = jnp.asarray([field_range(f).to_free(field_value(params, f)) for f in fields], jnp.float32)
     state = opt.init(u)
     spec = {
         "fields": list(fields), "episodes": episodes, "seed": seed, "objective": objective,
@@ -272,6 +319,8 @@ def tune(
         "temperature": policy.temperature, "mode": policy.mode,
         "params": params_to_dict(params), "world": world.name,
     }  # fmt: skip
+    if policy.edge_sharpness:  # (records of hard edges keep the spec they were written with)
+        spec["edge_sharpness"] = policy.edge_sharpness
     done: list[dict[str, Any]] = []
     if record is not None and record.exists():
         u, state, done = _resume(record, spec, state)
@@ -280,7 +329,7 @@ def tune(
     bar = tqdm(total=steps, initial=len(done), unit="step", desc="tune", disable=not progress)
     for i in range(len(done), steps):
         new_u, state, v, g = step(u, state, i)
-        values = [float(TUNABLE[f].to_value(u[j])) for j, f in enumerate(fields)]
+        values = [float(field_range(f).to_value(u[j])) for j, f in enumerate(fields)]
         row = {
             "step": i, "objective": float(v), "grad_norm": float(jnp.linalg.norm(g)),
             **dict(zip(fields, values, strict=True)),
@@ -299,7 +348,7 @@ def tune(
         if on_step is not None:
             on_step(row)
     bar.close()
-    last = {f: float(TUNABLE[f].to_value(u[j])) for j, f in enumerate(fields)}
+    last = {f: float(field_range(f).to_value(u[j])) for j, f in enumerate(fields)}
     best = max(done, key=lambda r: r["objective"])
     tuned = with_fields(params, {f: best[f] for f in fields})
     return TuneResult(tuned, best["step"], with_fields(params, last), done)

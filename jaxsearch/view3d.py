@@ -185,22 +185,27 @@ def record_trace(
     name: str = "jaxsearch episode",
     share: float = SHARE,
     max_points: int = MAX_POINTS,
+    view=None,
 ) -> Path:
     """A recording of one episode's trace (one dict per decision, as the traces give them).
     ``frames``: for rendered episodes, each look's :class:`~jaxsearch.frame.Frame` (None for
-    moves), ``salient``: each look's fused salient map f32[H, W] (or None)."""
+    moves), ``salient``: each look's fused salient map f32[H, W] (or None); ``view``: the
+    episode's :class:`~jaxsearch.params.ViewGeometry` (``Params.view``; default its
+    defaults), whose view grid numbers the looks."""
     with Recording(out, name) as rec:
-        _trace_entities(rec, world, config, list(trace), frames, salient, share, max_points)
+        args = (list(trace), frames, salient, share, max_points, view)
+        _trace_entities(rec, world, config, *args)
         return rec.close()
 
 
-def _trace_entities(rec, world, config, trace, frames, salient, share, max_points) -> None:
+def _trace_entities(rec, world, config, trace, frames, salient, share, max_points, view) -> None:
+    from jaxsearch.config import ViewGeometry, view_angles
     from jaxsearch.robot.session import camera_pose
 
     centres = np.asarray(world.admissible_centers)
     vs = float(world.voxel_size)
     rec.scene(np.asarray(world.occupancy), np.asarray(world.origin), vs, world.positions)
-    angles = np.asarray(config.view_angles())
+    angles = np.asarray(view_angles(config, view or ViewGeometry()))
     frames = frames or [None] * len(trace)
     salient = salient or [None] * len(trace)
     if any(f is not None for f in frames):
@@ -306,7 +311,9 @@ def record_rendered_episode(search, params, seed: int, episode: int, out, **kw) 
         frames.append(frame)
         salient.append(maps(frame.rgb) if bool(prm.attention.enabled) else None)
     name = f"jaxsearch {search.world.name} seed {seed} episode {episode} (rendered)"
-    return record_trace(out, search.world, search.config, trace, frames, salient, name, **kw)
+    return record_trace(
+        out, search.world, search.config, trace, frames, salient, name, view=params.view, **kw
+    )
 
 
 def record_abstract_episode(world, config, params, seed: int, episode: int, out, policy=None,
@@ -317,4 +324,4 @@ def record_abstract_episode(world, config, params, seed: int, episode: int, out,
 
     trace = abstract_trace(world, config, params, seed, episode, policy or GREEDY)
     name = f"jaxsearch {world.name} seed {seed} episode {episode} (abstract)"
-    return record_trace(out, world, config, trace, name=name, **kw)
+    return record_trace(out, world, config, trace, name=name, view=params.view, **kw)

@@ -4,7 +4,9 @@ Visibility from a position does not depend on the belief, so the model's detecti
 every view at every candidate position is computed once.  Two layouts hold it:
 
 * :class:`ViewTables` (dense): f32[P, 2 V + P + 1, A] blocks.  Built by a traceable function, so a
-  jitted run can vmap or differentiate over the detection profile (``jaxsearch.sim.run_traced``).
+  jitted run can vmap or differentiate over the detection profile and the view geometry (the
+  tilts and the camera height, :class:`~jaxsearch.params.ViewGeometry`;
+  ``jaxsearch.sim.run_traced``).
 * :class:`SparseViewTables` (compact): only the voxels where b > 0, which are 2-7% of the
   admissible voxels for one view (office: 1880 of 44377 on average).  Built on the host from
   concrete values (``jaxsearch.sim.view_tables`` with ``ExecOptions.view_layout`` "sparse", or
@@ -27,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch import belief, disk_cache, geometry, sensor
-from jaxsearch.config import DetectionProfile, StaticConfig
+from jaxsearch.config import DetectionProfile, StaticConfig, ViewGeometry, view_angles
 from jaxsearch.world import World, seen_fraction
 
 ROW_WIDTH = 128
@@ -166,49 +168,67 @@ jax.tree_util.register_dataclass(
 )
 
 
-def camera_positions(world: World, config: StaticConfig) -> jax.Array:
-    """Optical centres f32[P, 3] of the camera at every candidate position."""
-    return geometry.camera_position(world.positions, config.camera_height_m)
+def camera_positions(world: World, view: ViewGeometry) -> jax.Array:
+    """Optical centres f32[P, 3] (m) of the camera ``view.camera_height_m`` above every
+    candidate position."""
+    return geometry.camera_position(world.positions, view.camera_height_m)
 
 
 def view_detection(
     world: World,
     config: StaticConfig,
     profile: DetectionProfile,
+    angles: jax.Array,
     cam: jax.Array,
     yaw: jax.Array,
     visible: jax.Array,
     seen: jax.Array | None = None,
-) -> jax.Array:
-    """b for every view of the grid at one camera f32[3] (m) parked at heading ``yaw`` (rad),
-    with line of sight ``visible`` bool[A] and a share ``seen`` f32[A] of each voxel's probe
-    points seen (None: all): f32[V, A]."""
-    angles = jnp.asarray(config.view_angles())
+    edges: tuple[str, float] | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """(b, inside), f32[V, A] each: b for every view (pan, tilt) of ``angles`` f32[V, 2] (rad)
+    at one camera f32[3] (m) parked at heading ``yaw`` (rad), with line of sight ``visible``
+    bool[A] and a share ``seen`` f32[A] of each voxel's probe points seen (None: all), and the
+    indicator of each view's influence range (b > 0).  ``edges`` (mode, sharpness) relaxes
+    the frustum's and the range's edges of both
+    (:func:`jaxsearch.sensor.detection_probability_relaxed`); None keeps them hard."""
     rise = world.admissible_centers[:, 2] - cam[2]
+    fov = (config.fov_h_rad, config.fov_v_rad)
 
     def per_view(pt):
         axes = geometry.camera_axes(yaw, pt[0], pt[1])
         coords = geometry.camera_coordinates(world.admissible_centers, cam, axes)
-        return sensor.detection_probability(
-            coords, visible, profile, config.fov_h_rad, config.fov_v_rad, rise, seen
-        )
+        if edges is not None:
+            return sensor.detection_probability_relaxed(
+                coords, visible, profile, *fov, rise, seen, *edges
+            )
+        b = sensor.detection_probability(coords, visible, profile, *fov, rise, seen)
+        return b, (b > 0.0).astype(jnp.float32)
 
     return jax.vmap(per_view)(angles)
 
 
-def build_view_tables(world: World, config: StaticConfig, profile: DetectionProfile) -> ViewTables:
+def build_view_tables(
+    world: World,
+    config: StaticConfig,
+    profile: DetectionProfile,
+    view: ViewGeometry,
+    edges: tuple[str, float] | None = None,
+) -> ViewTables:
     """Dense tables of b, the influence ranges and their unions for all positions and views.
 
-    Traceable in ``profile``.  Line of sight comes precomputed with the world
-    (``World.visible``, and ``World.probes_seen`` for the hidden term); this part is elementwise
-    over P x V x A.
+    Traceable in ``profile`` and ``view``.  Line of sight comes precomputed with the world
+    (``World.visible``, and ``World.probes_seen`` for the hidden term: the world's, whatever
+    ``view.camera_height_m``; a run checks that a concrete height is the world's); this part is
+    elementwise over P x V x A.  ``edges`` (mode, sharpness), for gradients with respect to
+    the view geometry, relaxes b's and the influence ranges' frustum and range edges
+    (:func:`view_detection`); None keeps them hard.
     """
-    cams = camera_positions(world, config)
-    b = jax.lax.map(
-        lambda args: view_detection(world, config, profile, *args),
+    cams = camera_positions(world, view)
+    angles = view_angles(config, view)
+    b, inside = jax.lax.map(  # P, V, A each
+        lambda a: view_detection(world, config, profile, angles, *a, edges),
         (cams, world.position_yaw, world.visible, seen_fraction(world)),
-    )  # P, V, A
-    inside = (b > 0.0).astype(jnp.float32)
+    )
     union = jnp.max(inside, axis=1)  # P, A
     num_p, num_v, num_a = b.shape
     unions = jnp.broadcast_to(union, (num_p, num_p, num_a))
@@ -221,24 +241,29 @@ _view_detection = jax.jit(view_detection, static_argnames=("config",))
 
 
 def build_sparse_view_tables(
-    world: World, config: StaticConfig, profile: DetectionProfile, row_width: int = ROW_WIDTH
+    world: World,
+    config: StaticConfig,
+    profile: DetectionProfile,
+    view: ViewGeometry,
+    row_width: int = ROW_WIDTH,
 ) -> SparseViewTables:
-    """Compact tables of (world, config, a concrete ``profile``), built one position at a time
-    on the host (peak memory V x A floats, not P x V x A).
+    """Compact tables of (world, config, a concrete ``profile`` and ``view``), built one
+    position at a time on the host (peak memory V x A floats, not P x V x A).
 
     Holds exactly the non-zero entries of :func:`build_view_tables`'s b rows (tested).  Kept
     in the array cache when it is on (:mod:`jaxsearch.disk_cache`, keyed by the world's arrays,
-    the config, the profile and the row width).
+    the config, the profile, the view geometry and the row width).
     """
     num_p, num_a = world.num_positions, world.num_admissible
     inputs = (
         repr(config), row_width, tuple(np.asarray(x) for x in jax.tree.leaves(world)),
         tuple(np.asarray(x) for x in jax.tree.leaves(profile)),
+        tuple(np.asarray(x, np.float32) for x in jax.tree.leaves(view)),
     )  # fmt: skip
     arrays = disk_cache.cached_arrays(
         "sparse-view-tables",
         inputs,
-        lambda: _sparse_arrays(world, config, profile, row_width),
+        lambda: _sparse_arrays(world, config, profile, view, row_width),
     )
     return SparseViewTables(
         index=jnp.asarray(arrays["index"]),
@@ -247,24 +272,25 @@ def build_sparse_view_tables(
         view_row=jnp.asarray(arrays["view_row"]),
         union_mask=jnp.asarray(arrays["union"]),
         num_positions=num_p,
-        num_views=int(config.view_angles().shape[0]),
+        num_views=int(view_angles(config, view).shape[0]),
         num_admissible=num_a,
         rows_per_view=int(arrays["rows_per_view"]),
     )
 
 
-def _sparse_arrays(world, config, profile, row_width) -> dict[str, np.ndarray]:
+def _sparse_arrays(world, config, profile, view, row_width) -> dict[str, np.ndarray]:
     """The arrays of :func:`build_sparse_view_tables` (NumPy, keyed by field name)."""
-    cams = camera_positions(world, config)
+    cams = camera_positions(world, view)
+    angles = view_angles(config, view)
     num_p, num_a = world.num_positions, world.num_admissible
     seen = seen_fraction(world)
     per_position = []
     for j in range(num_p):
         b = np.asarray(
             _view_detection(
-                world, config, profile, cams[j], world.position_yaw[j], world.visible[j],
+                world, config, profile, angles, cams[j], world.position_yaw[j], world.visible[j],
                 None if seen is None else seen[j],
-            )
+            )[0]
         )  # fmt: skip
         rows_idx, rows_val, rows_view, first = [], [], [], []
         for v, bv in enumerate(b):
@@ -278,7 +304,7 @@ def _sparse_arrays(world, config, profile, row_width) -> dict[str, np.ndarray]:
             rows_val.append(val.reshape(rows, row_width))
             rows_view.append(np.full(rows, v, np.int32))
         per_position.append((rows_idx, rows_val, rows_view, first, (b > 0).any(0)))
-    num_v = int(config.view_angles().shape[0])
+    num_v = int(angles.shape[0])
     per_view = max(1, max(len(r) for pp in per_position for r in pp[2]))
     num_rows = max(sum(len(r) for r in pp[2]) for pp in per_position) + per_view
     index = np.full((num_p, num_rows, row_width), num_a, np.int32)

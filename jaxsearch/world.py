@@ -16,11 +16,14 @@ import numpy as np
 
 from jaxsearch import disk_cache, geometry
 from jaxsearch.config import StaticConfig
-from jaxsearch.errors import SceneError
+from jaxsearch.errors import SceneError, check_range
 from jaxsearch.grids import admissible_mask, floor_map
+from jaxsearch.params import CAMERA_HEIGHT_M
 
-# StaticConfig fields that a World's grids depend on (checked again when episodes run)
-WORLD_CONFIG_FIELDS = (
+# what a World's grids depend on, in World.built_with's order (checked again when episodes run):
+# StaticConfig fields, and the camera height its lines of sight are marched from
+# (Params.view.camera_height_m)
+WORLD_FIELDS = (
     "voxel_size_m",
     "camera_height_m",
     "max_range_m",
@@ -49,7 +52,9 @@ class World:
             voxel (ray marched once per scene; False beyond ``max_range_m``).
         voxel_size: edge of a voxel (m); static.
         name: scene name; static.
-        built_with: the StaticConfig fields the grids depend on, as (name, value) pairs; static.
+        built_with: what the grids depend on, as (name, value) pairs; static: the StaticConfig
+            fields, and ``camera_height_m``, the camera height (m) the lines of sight are
+            marched from (a run's ``Params.view.camera_height_m`` must equal it).
         probes_seen: u8[P, A] how many of the eight probe points of a target cube centred on
             each voxel (:func:`jaxsearch.geometry.cube_probe_points`) the camera at each
             position has a line of sight to, counted where ``visible`` holds (0 elsewhere), for
@@ -108,9 +113,16 @@ jax.tree_util.register_dataclass(
 
 
 def build_world_from_grid(
-    occupancy: np.ndarray, origin: np.ndarray, voxel_size: float, config: StaticConfig, name: str
+    occupancy: np.ndarray,
+    origin: np.ndarray,
+    voxel_size: float,
+    config: StaticConfig,
+    name: str,
+    camera_height_m: float = CAMERA_HEIGHT_M,
 ) -> World:
-    """World from an occupancy grid bool[X, Y, Z] whose voxel (0,0,0) has its corner at origin."""
+    """World from an occupancy grid bool[X, Y, Z] whose voxel (0,0,0) has its corner at origin,
+    its lines of sight marched from a camera ``camera_height_m`` (m) above each position."""
+    check_camera_height(camera_height_m)
     occupancy = np.asarray(occupancy, dtype=bool)
     if abs(voxel_size - config.voxel_size_m) > 1e-9:
         raise SceneError(
@@ -137,7 +149,7 @@ def build_world_from_grid(
     keep = reach[int(np.argmax(reach.sum(axis=1)))]
     cells, travel = cells[keep], travel[np.ix_(keep, keep)]
     positions = origin[:2] + (cells + 0.5) * voxel_size
-    cams = np.column_stack([positions, np.full(len(positions), config.camera_height_m)])
+    cams = np.column_stack([positions, np.full(len(positions), camera_height_m)])
     vis_inputs = (
         occupancy,
         np.asarray(origin, np.float32),
@@ -162,8 +174,21 @@ def build_world_from_grid(
         visible=jnp.asarray(visible),
         voxel_size=float(voxel_size),
         name=name,
-        built_with=tuple((f, getattr(config, f)) for f in WORLD_CONFIG_FIELDS),
+        built_with=tuple(
+            (f, float(camera_height_m) if f == "camera_height_m" else getattr(config, f))
+            for f in WORLD_FIELDS
+        ),
     )
+
+
+def check_camera_height(camera_height_m: float) -> None:
+    """ConfigError unless a world's camera height is a number in (0, 10] m."""
+    check_range("world", "camera_height_m", camera_height_m, 0.0, 10.0, lo_open=True)
+
+
+def camera_height(world: World) -> float:
+    """The camera height (m) the world's lines of sight were marched from."""
+    return float(dict(world.built_with)["camera_height_m"])
 
 
 def target_clearance(world: World, half_m: float) -> np.ndarray:

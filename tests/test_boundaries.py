@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 
 from jaxsearch import boundaries, geometry, map_frontier, sim
-from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.config import (
+    ConfigError,
+    ExecOptions,
+    Params,
+    StaticConfig,
+    ViewGeometry,
+    check_compatible,
+    num_views,
+)
 from jaxsearch.policies import GREEDY, Frontier
 from jaxsearch.reference import boundaries as ref_b
 from jaxsearch.reference.search import camera_axes
@@ -58,7 +66,7 @@ def test_map_tables_and_looks_match_the_reference(mapped_room, oracle_room, fres
     rng = np.random.default_rng(fresh_seed)
     for _ in range(6):
         j = int(rng.integers(mapped_room.num_positions))
-        v = int(rng.integers(UNKNOWN_CONFIG.num_views))
+        v = int(rng.integers(num_views(UNKNOWN_CONFIG, Params())))
         got = np.asarray(boundaries.look_seen(mapped_room, UNKNOWN_CONFIG, tab.sees[j], j, v))
         want = ref.seen_by(j, v)
         differ = got != want
@@ -387,8 +395,11 @@ def test_unknown_boundaries_refuse_what_they_cannot_run(mapped_room):
     cfg = UNKNOWN_CONFIG
     with pytest.raises(ConfigError, match="boundaries"):
         StaticConfig(boundaries="partly")
-    with pytest.raises(ConfigError, match="primary_scan_looks"):
-        StaticConfig(primary_scan_looks=31)
+    with pytest.raises(ConfigError, match="primary_scan_looks = 31 exceeds the 30 views"):
+        check_compatible(StaticConfig(primary_scan_looks=31), Params())
+    other_tilts = Params(view=ViewGeometry(tilt_rad=(-0.3, 0.0, 0.3)))
+    with pytest.raises(ConfigError, match=r"Params\.view\.tilt_rad = .* map tables were built"):
+        sim.check_run(mapped_room, cfg, other_tilts)
     with pytest.raises(ConfigError, match="viewing_radius_m"):
         Params(viewing_radius_m=0.0)
     bare = load_world("room", cfg)

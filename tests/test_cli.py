@@ -204,13 +204,13 @@ def test_model_flags_default_to_the_dataclass_defaults_and_set_their_fields(fres
     """Every model flag's default is its field's default (in the flag's unit), and a value
     given on the command line reaches exactly that field."""
     from jaxsearch.cli import MODEL_FLAGS, build_parser, config_and_params
-    from jaxsearch.config import Params, StaticConfig
+    from jaxsearch.config import Params, StaticConfig, params_to_dict
 
     parser = build_parser()
     defaults = parser.parse_args(["run"])
     config, params, options = config_and_params(defaults)
     assert config == StaticConfig() and options == ExecOptions()
-    assert jax.tree.map(float, params) == jax.tree.map(float, Params())
+    assert params_to_dict(params) == params_to_dict(Params())
     rng = np.random.default_rng(fresh_seed)
     owners = {"config": lambda c, p: c, "params": lambda c, p: p,
               "profile": lambda c, p: p.model, "attention": lambda c, p: p.attention}  # fmt: skip

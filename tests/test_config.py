@@ -13,7 +13,9 @@ from jaxsearch.config import (
     StaticConfig,
     check_compatible,
     config_to_dict,
+    num_views,
     params_to_dict,
+    view_angles,
 )
 
 
@@ -21,12 +23,13 @@ def test_defaults_follow_design():
     c = StaticConfig()
     assert c.voxel_size_m == 0.05
     assert np.allclose(np.degrees(c.pan_rad), np.arange(-158, 158.1, 35))
-    assert np.allclose(np.degrees(c.tilt_rad), [-20, 0, 20])
-    assert c.num_views == 30
+    view = Params().view
+    assert np.allclose(np.degrees(view.tilt_rad), [-20, 0, 20])
+    assert num_views(c, Params()) == 30
     assert math.isclose(math.degrees(c.fov_h_rad), 66) and math.isclose(
         math.degrees(c.fov_v_rad), 50
     )
-    assert c.camera_height_m == 0.72 and c.robot_radius_m == 0.35 and c.max_range_m == 5.0
+    assert view.camera_height_m == 0.72 and c.robot_radius_m == 0.35 and c.max_range_m == 5.0
     p = Params()
     assert p.theta_move == 0.05
     assert math.isclose(math.degrees(p.facing_limit_rad), 45)
@@ -34,11 +37,11 @@ def test_defaults_follow_design():
     assert p.speed_m_per_s == 0.35
     assert (p.model.d_min_m, p.model.d_max_m) == (0.5, 3.0)
     # view v = i_pan * n_tilt + i_tilt
-    va = c.view_angles()
+    va = np.asarray(view_angles(c, p))
     assert (
         va.shape == (30, 2)
         and np.isclose(va[4, 0], c.pan_rad[1])
-        and np.isclose(va[4, 1], c.tilt_rad[1])
+        and np.isclose(va[4, 1], view.tilt_rad[1])
     )
 
 
@@ -83,7 +86,8 @@ def test_d_max_beyond_ray_range_rejected():
 def test_params_are_a_pytree_usable_under_jit_and_vmap():
     p = Params()
     leaves = jax.tree.leaves(p)
-    assert len(leaves) == 10 + 2 * 15 + 6  # scalars, model and truth profiles, attention
+    # scalars, model and truth profiles, attention, view geometry (the tilts one f32[3] leaf)
+    assert len(leaves) == 10 + 2 * 15 + 6 + 2
     f = jax.jit(lambda q: q.theta_move * 2 + q.model.b_max)
     assert np.isclose(f(p), 0.1 + 0.95)
     sweep = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x, jnp.float32)] * 3), p)

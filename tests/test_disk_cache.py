@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import disk_cache
-from jaxsearch.config import StaticConfig
+from jaxsearch.config import StaticConfig, ViewGeometry
 from jaxsearch.scene_world import build_world
 from jaxsearch.scenes.generate import office_with_target
 
@@ -93,14 +93,14 @@ def test_cached_compact_view_tables_equal_the_built_ones(cache, fresh_seed):
     spec, _ = office_with_target(fresh_seed % 10_000, (3.0, 3.0), config)
     world = build_world(spec, config)
     profile = rendered_params().model
-    plain = planner.build_sparse_view_tables(world, config, profile)
+    plain = planner.build_sparse_view_tables(world, config, profile, ViewGeometry())
     disk_cache.enable(cache)
     for _ in range(2):  # computed and stored, then read
-        got = planner.build_sparse_view_tables(world, config, profile)
+        got = planner.build_sparse_view_tables(world, config, profile, ViewGeometry())
         for a, b in zip(jax.tree.leaves(plain), jax.tree.leaves(got), strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         assert got.rows_per_view == plain.rows_per_view
     assert [e.suffix for e in (cache / "arrays").iterdir()] == [".npz"]
     half = dataclasses.replace(profile, b_max=0.5)  # another profile: another entry
-    other = planner.build_sparse_view_tables(world, config, half)
+    other = planner.build_sparse_view_tables(world, config, half, ViewGeometry())
     np.testing.assert_allclose(np.asarray(other.value).max(), 0.5, rtol=1e-6)

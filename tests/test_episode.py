@@ -16,6 +16,8 @@ from jaxsearch.config import (
     ExecOptions,
     Params,
     StaticConfig,
+    num_views,
+    view_angles,
 )
 from jaxsearch.params import canonical_params
 from jaxsearch.policies import GREEDY
@@ -214,9 +216,9 @@ def test_target_in_plain_view_is_found_by_the_first_look(room, default_config, p
     """Prior concentrated around the target (a 0.3 m box), target in range, unoccluded and facing
     the camera: the first look must find it in >= 90% of such episodes."""
     cfg = default_config
-    tables = planner.build_view_tables(room, cfg, params.model)
+    tables = planner.build_view_tables(room, cfg, params.model, params.view)
     centers = np.asarray(room.admissible_centers)
-    cams = np.asarray(planner.camera_positions(room, cfg))
+    cams = np.asarray(planner.camera_positions(room, params.view))
     rng = np.random.default_rng(fresh_seed)
     draws, priors = [], []
     while len(draws) < 1000:
@@ -274,7 +276,7 @@ def test_default_office_runs_a_batch(default_config, params):
 def test_single_episode_api_matches_the_batch(coarse_room, coarse_config, params):
     key = jax.random.PRNGKey(21)
     batch = as_np(sim.run_episodes(key, coarse_room, coarse_config, params, 6))
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model, params.view)
     for i in (0, 5):
         draws = sim.draw_episode(sim.episode_key(key, i), coarse_room, coarse_config, params)
         state = sim.reset_from_draws(draws, coarse_room, coarse_config, params)
@@ -391,7 +393,7 @@ def test_decide_and_apply_take_the_references_decision_and_update_on_random_stat
     cfg, prm = default_config, canonical_params(params)
     tables = sim.view_tables(room, cfg, prm)
     ref = ReferenceSearch(room, cfg, params)
-    angles = cfg.view_angles()
+    angles = np.asarray(view_angles(cfg, params))
     draws = sim.draw_episodes(jax.random.key(int(rng.integers(1 << 30))), room, cfg, prm, 40)
     state0 = jax.vmap(lambda d: sim.reset_from_draws(d, room, cfg, prm))(draws)
     num_a, num_p = room.num_admissible, room.num_positions
@@ -459,7 +461,7 @@ def test_a_policy_written_outside_the_library_plugs_into_run_episodes(
     res = as_np(
         sim.run_episodes(key, coarse_room, coarse_config, params, 24, policy=SweepInOrder())
     )
-    v = coarse_config.num_views
+    v = num_views(coarse_config, Params())
     for e in range(24):
         k = res["actions"][e]
         assert res["view_log"][e][:k].tolist() == [i % v for i in range(k)]

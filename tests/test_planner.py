@@ -40,14 +40,14 @@ def test_geodesic_goes_around_a_wall_not_through_it():
 
 def _tables(kind, world, config, params):
     build = {"dense": planner.build_view_tables, "sparse": planner.build_sparse_view_tables}
-    return build[kind](world, config, params.model)
+    return build[kind](world, config, params.model, params.view)
 
 
 def test_sparse_tables_hold_exactly_the_dense_entries(
     coarse_room, coarse_config, params, fresh_seed
 ):
-    dense = planner.build_view_tables(coarse_room, coarse_config, params.model)
-    sparse = planner.build_sparse_view_tables(coarse_room, coarse_config, params.model)
+    dense = planner.build_view_tables(coarse_room, coarse_config, params.model, params.view)
+    sparse = planner.build_sparse_view_tables(coarse_room, coarse_config, params.model, params.view)
     a, v = coarse_room.num_admissible, dense.num_views
     np.testing.assert_array_equal(np.asarray(sparse.union()), np.asarray(dense.union()))
     for j in range(dense.num_positions):
@@ -155,7 +155,7 @@ def test_split_score_precisions_match_float32_on_a_gpu(
 def test_compiled_kernel_matches_xla_on_a_gpu(
     coarse_room, coarse_config, params, precision, rtol, fresh_seed
 ):
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model, params.view)
     rng = np.random.default_rng(fresh_seed)
     num_e, a = 64, coarse_room.num_admissible
     p = jnp.asarray(rng.dirichlet(np.ones(a), num_e).astype(np.float32))
@@ -176,7 +176,7 @@ def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(
 ):
     """The compiled kernel's eq. (2) update (and products after it) against XLA's update of the
     same beliefs, in float32; episodes without a miss keep their beliefs bit for bit."""
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model, params.view)
     rng = np.random.default_rng(fresh_seed)
     num_e, a = 64, coarse_room.num_admissible
     width = sim.loop_width(a, opts(16, kernel="pallas"))
@@ -208,7 +208,7 @@ def test_compiled_kernel_applies_misses_as_xla_on_a_gpu(
 
 
 def test_view_tables_match_reference(coarse_room, coarse_config, params):
-    tables = planner.build_view_tables(coarse_room, coarse_config, params.model)
+    tables = planner.build_view_tables(coarse_room, coarse_config, params.model, params.view)
     ref = reference.ReferenceSearch(coarse_room, coarse_config, params)
     vis = np.asarray(coarse_room.visible)
     assert (vis != np.stack(ref.visible)).mean() < 1e-3

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxsearch import planner, policies, sim
-from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig, num_views, view_angles
 from jaxsearch.reference import ReferenceLookahead, ReferenceSearch, run_random, run_sweep
 from jaxsearch.scene_world import load_world
 
@@ -55,7 +55,7 @@ def test_sweep_takes_its_references_decisions(office, fresh_seed):
         _check_outcome(out, res, i)
     k = res.actions
     views = np.concatenate([res.view_log[i][: k[i]] for i in range(120)])
-    assert ((views >= 0) & (views < config.num_views)).all()
+    assert ((views >= 0) & (views < num_views(config, Params()))).all()
     assert res.moves.max() >= 1 and np.isfinite(res.distance_m).all()
     assert ((res.final_p_out > 0) & (res.final_p_out <= 1)).all()
 
@@ -161,7 +161,7 @@ def test_lookahead_decides_a_batch_as_it_decides_each_episode(office, policy, fr
     tables = sim.view_tables(world, config, params)
     draws = sim.draw_episodes(jax.random.key(int(rng.integers(1 << 30))), world, config, params, 30)
     state = jax.vmap(lambda d: sim.reset_from_draws(d, world, config, params))(draws)
-    angles = config.view_angles()
+    angles = np.asarray(view_angles(config, params))
     p = rng.dirichlet(np.full(world.num_admissible, 0.3), 30) * (1 - float(params.p_out))
     state = sim.EpisodeState(**{
         **vars(state),
@@ -207,7 +207,7 @@ def test_random_takes_its_references_decisions(office, fresh_seed):
         )  # fmt: skip
         _check_outcome(out, res, i)
     views = np.concatenate([res.view_log[i][: res.actions[i]] for i in range(100)])
-    assert len(np.unique(views)) == config.num_views and res.moves.max() >= 1
+    assert len(np.unique(views)) == num_views(config, Params()) and res.moves.max() >= 1
     greedy = as_np(sim.run_episodes(key, world, config, params, 100))
     assert greedy.target_index.tobytes() == res.target_index.tobytes()
     again = as_np(sim.run_episodes(key, world, config, params, 100, policy=policies.Random()))

@@ -10,6 +10,7 @@ import pytest
 
 from jaxsearch import geometry, reference, sim
 from jaxsearch.config import ConfigError, DetectionProfile, Params
+from jaxsearch.params import CAMERA_HEIGHT_M
 from jaxsearch.reference import ReferenceSearch
 from jaxsearch.world import NUM_PROBES, restrict, seen_fraction, with_probes
 
@@ -41,7 +42,7 @@ def test_probes_seen_match_the_reference(probed_room, coarse_config):
     assert got.dtype == np.uint8 and got.shape == vis.shape
     assert (got[~vis] == 0).all()
     for j, xy in enumerate(np.asarray(w.positions, np.float64)):
-        cam = np.array([*xy, coarse_config.camera_height_m])
+        cam = np.array([*xy, CAMERA_HEIGHT_M])
         want = reference.probe_share(
             occ, origin, w.voxel_size, cam, centres, vis[j], coarse_config.ray_samples, HALF_M
         )

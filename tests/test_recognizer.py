@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from jaxsearch import calibration as cal
 from jaxsearch import calibration_hall as cal_hall
 from jaxsearch import geometry, reference
-from jaxsearch.config import ConfigError, StaticConfig
+from jaxsearch.config import ConfigError, Params, StaticConfig, view_angles
 from jaxsearch.ncc import cell_edges
 from jaxsearch.recognizer import (
     CODE,
@@ -145,7 +145,7 @@ def test_no_false_alarms_in_an_office_without_target():
     world = voxelize(scene, config)
     renderer = Renderer(scene)
     rec = Recognizer(RecognizerConfig(), renderer.intrinsics, 160, 120)
-    angles = config.view_angles()
+    angles = np.asarray(view_angles(config, Params()))
     pos = np.asarray(world.positions)
     pi, vi = np.meshgrid(np.arange(len(pos)), np.arange(len(angles)), indexing="ij")
     pi, vi = pi.ravel()[::2], vi.ravel()[::2]

@@ -139,7 +139,7 @@ def _objective(world, config, draws, policy):
 
     def value(x, actions=None):
         prm = with_fields(base, dict(zip(GRAD_FIELDS, x, strict=True)))
-        tables = build_view_tables(world, config, prm.model)
+        tables = build_view_tables(world, config, prm.model, prm.view)
         keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(9), i))(jnp.arange(n))
         final, look_b, times, dists, taken, log_prob = relaxed_search(
             draws, world, tables, config, prm, DEFAULT_OPTIONS, policy, actions, keys

@@ -18,7 +18,7 @@ from jaxsearch.recognizer import TARGET_EDGE_M, RecognizerConfig
 from jaxsearch.rendered import RenderedSearch
 from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import load
-from jaxsearch.world import target_clearance
+from jaxsearch.world import camera_height, target_clearance
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
     search recorded a false alarm, which is rare (about 1% of found episodes in office1:
     docs/rendered.md; at most 2 of the found here, a chance below 1e-3 at a rate of 2%)."""
     _, _, rendered = run
-    verdict, on_target = search.last_look(rendered)
+    verdict, on_target = search.last_look(rendered, rendered_params())
     found = np.nonzero(np.asarray(rendered.found))[0]
     assert found.size >= 1  # about 40% are found in 14 looks: all 16 missing is ~1e-4
     assert np.asarray(verdict.detected)[found].all()
@@ -72,7 +72,7 @@ def test_a_found_episode_saw_the_target_in_its_last_frame(search, run):
         look = int(rendered.actions[i]) - 1
         centre = np.asarray(search.world.admissible_centers[rendered.target_index[i]])
         cam = np.asarray(search.world.positions[rendered.position_log[i, look]])
-        dist = np.linalg.norm(centre - np.r_[cam, search.config.camera_height_m])
+        dist = np.linalg.norm(centre - np.r_[cam, camera_height(search.world)])
         assert abs(float(verdict.distance_m[i]) - dist) < 0.25
 
 
@@ -85,7 +85,7 @@ def test_the_search_records_false_alarms_as_a_re_rendered_last_look_sees_them(fr
         options=ExecOptions(slots=8),
     )  # fmt: skip
     res = search.run(jax.random.key(fresh_seed), rendered_params(), 8)
-    verdict, on_target = search.last_look(res)
+    verdict, on_target = search.last_look(res, rendered_params())
     found = np.asarray(res.found)
     assert found.sum() >= 6  # a look that sees any texture fires
     np.testing.assert_array_equal(np.asarray(verdict.detected)[found], True)
@@ -153,7 +153,7 @@ _saliency = jax.jit(voxel_saliency, static_argnums=5)
 def _look_at(search, target, min_pixels=100):
     """A frame (and its geom ids) of ``target`` (admissible index) from the first candidate
     position 1.5-4 m away whose view of it shows at least ``min_pixels`` of the cube."""
-    w, cz = search.world, search.config.camera_height_m
+    w, cz = search.world, camera_height(search.world)
     centre = np.asarray(w.admissible_centers[target])
     for p in range(w.num_positions):
         d = centre - np.r_[np.asarray(w.positions[p]), cz]

@@ -13,7 +13,7 @@ import pytest
 
 from jaxsearch import sim
 from jaxsearch.calibration import rendered_params
-from jaxsearch.config import StaticConfig
+from jaxsearch.config import StaticConfig, view_angles
 from jaxsearch.params import canonical_params
 from jaxsearch.robot.drivers import record_sim, replay, searcher_for
 from jaxsearch.robot.session import SessionError, SessionLog
@@ -73,7 +73,7 @@ def test_session_decisions_equal_the_simulators(session):
         search.candidates,
     )
     trace = search.trace(jax.tree.map(lambda x: x[0], draws), params)
-    angles = np.asarray(CONFIG.view_angles())
+    angles = np.asarray(view_angles(CONFIG, params))
     simulated = [
         ("move" if s["moved_now"] else "look", int(s["position"]), bool(s["found"])) for s in trace
     ]

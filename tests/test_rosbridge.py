@@ -12,6 +12,7 @@ from rosbridge_fake import FakeRosbridge, camera_info_msg, image_msg, pose_msg
 from jaxsearch import geometry
 from jaxsearch.config import StaticConfig
 from jaxsearch.errors import SessionError
+from jaxsearch.params import CAMERA_HEIGHT_M
 from jaxsearch.robot.rosbridge import RosbridgeDriver
 
 CONFIG = StaticConfig()
@@ -78,7 +79,7 @@ def test_commands_poses_and_frames_go_through_the_bridge(robot):
     want = np.where(mm > 0, mm * 0.001, np.nan).astype(np.float32)
     assert np.allclose(np.asarray(frame.depth), want, equal_nan=True, rtol=1e-6)
     assert np.allclose(np.asarray(frame.intrinsics), INTR)
-    pos = geometry.camera_position(np.float32([1.5, -2.0]), CONFIG.camera_height_m)
+    pos = geometry.camera_position(np.float32([1.5, -2.0]), CAMERA_HEIGHT_M)
     axes = geometry.camera_axes(np.float32(np.pi / 2), np.float32(0.3), np.float32(-0.2))
     assert np.allclose(frame.cam_pos, pos, atol=1e-6)
     assert np.allclose(frame.cam_axes, axes, atol=1e-6)

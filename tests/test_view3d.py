@@ -10,7 +10,7 @@ import pytest
 
 from jaxsearch import sim
 from jaxsearch.cli import main
-from jaxsearch.config import Params, StaticConfig
+from jaxsearch.config import Params, StaticConfig, view_angles
 from jaxsearch.robot.ros_msgs import optical_rotation
 from jaxsearch.robot.session import camera_pose
 from jaxsearch.sim.trace import abstract_trace
@@ -72,7 +72,7 @@ def office(module_seed):
 def test_the_abstract_trace_takes_run_episodes_decisions(office, module_seed):
     seed = module_seed % 1000
     result = sim.run_episodes(sim.run_key(seed), office, CONFIG, Params(), 4)
-    angles = np.asarray(CONFIG.view_angles())
+    angles = np.asarray(view_angles(CONFIG, Params()))
     for i in range(4):
         trace = abstract_trace(office, CONFIG, Params(), seed, i)
         looks = [s for s in trace if not s["moved_now"]]

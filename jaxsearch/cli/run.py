@@ -19,10 +19,12 @@ from jaxsearch.config import (
     Params,
     StaticConfig,
     config_to_dict,
+    num_views,
     options_to_dict,
     params_to_dict,
 )
 from jaxsearch.montecarlo import run_monte_carlo
+from jaxsearch.params import CAMERA_HEIGHT_M
 from jaxsearch.policies import Policy
 from jaxsearch.scene_world import voxelize
 from jaxsearch.scenes import resolve
@@ -60,9 +62,10 @@ class RunSetup:
     search: object | None  # a RenderedSearch in rendered mode
 
 
-def build_world(name: str, config: StaticConfig) -> World:
-    """The abstract-mode world of ``--scene NAME`` (its grid's size checked first; a note on
-    stderr when building it can take minutes)."""
+def build_world(name: str, config: StaticConfig, camera_height_m: float = CAMERA_HEIGHT_M) -> World:
+    """The abstract-mode world of ``--scene NAME``, its lines of sight from a camera
+    ``camera_height_m`` (m) up (its grid's size checked first; a note on stderr when building
+    it can take minutes)."""
     scene = resolve(name)
     voxels = check_grid_size(scene, config.voxel_size_m)
     if voxels > LARGE_GRID:
@@ -72,7 +75,7 @@ def build_world(name: str, config: StaticConfig) -> World:
             file=sys.stderr,
             flush=True,
         )
-    return voxelize(scene, config)
+    return voxelize(scene, config, camera_height_m)
 
 
 def set_up_run(a: argparse.Namespace) -> RunSetup:
@@ -89,7 +92,7 @@ def set_up_run(a: argparse.Namespace) -> RunSetup:
         search = RenderedSearch(resolve(a.scene), config, options=options, policy=policy)
         world = search.world
     else:
-        world = build_world(a.scene, config)
+        world = build_world(a.scene, config, float(params.view.camera_height_m))
     options = fit_scoring(a, world, config, options)
     if a.chunk == 0:  # sized from the device's memory and the per-episode footprint
         slots = parallel.slots_for_memory(world, config, params, options)
@@ -146,7 +149,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     print(
         f"scene {world.name}: grid {world.shape} at {config.voxel_size_m * 1000:.0f} mm, "
         f"{world.num_admissible} admissible voxels, {world.num_positions} positions, "
-        f"{config.num_views} views",
+        f"{num_views(config, run.params)} views",
         file=sys.stderr,
     )
     first, count = parallel.process_slice(a.episodes, rank, procs)

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from jaxsearch.config import ConfigError
+from jaxsearch.config import ConfigError, num_views
 
 __all__ = ["cmd_tune", "plot_curve"]
 
@@ -56,11 +56,11 @@ def cmd_tune(a: argparse.Namespace) -> int:
     if record.exists() and not a.resume:
         raise ConfigError(f"--out {out} holds a tuning record (tune.json): --resume continues it")
     config, params, options = config_and_params(a)
-    world = build_world(a.scene, config)
+    world = build_world(a.scene, config, float(params.view.camera_height_m))
     print(
         f"scene {world.name}: {world.num_admissible} admissible voxels, {world.num_positions} "
-        f"positions, {config.num_views} views; tuning {', '.join(a.fields)} on {a.episodes} "
-        f"placements (seed {a.seed}), {a.steps} steps of {a.optimizer}"
+        f"positions, {num_views(config, params)} views; tuning {', '.join(a.fields)} on "
+        f"{a.episodes} placements (seed {a.seed}), {a.steps} steps of {a.optimizer}"
     )
     res = tuning.tune(
         world, config, params, tuple(a.fields), episodes=a.episodes, seed=a.seed,

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 from jaxsearch import planner, sensor
 from jaxsearch.boundaries import travel_row
-from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.config import ConfigError, ExecOptions, Params, StaticConfig, view_angles
 from jaxsearch.planner import Scores
 from jaxsearch.policies.greedy import Greedy
 from jaxsearch.types import Action, EpisodeState
@@ -189,7 +189,7 @@ class Lookahead:
         ``detect`` (f32[V], P_Psi of each view), ``mass`` the belief's sum, and cost ``cost0``
         (f32[V], s: the slews from the current pan and tilt, and any time spent before them)."""
         num_v = detect.shape[-1]
-        angles = jnp.asarray(config.view_angles())
+        angles = view_angles(config, params)
         slew = jax.vmap(lambda a: planner.look_costs(a[0], a[1], config, params))(angles)  # V, V
         # depth 1: exactly greedy's utilities (the scores' P_Psi over the look costs)
         found = detect

@@ -68,10 +68,19 @@ class RelaxedGreedy:
     flow as if the weights were used), "soft" (the search follows the weights' mixture; its
     hard bookkeeping follows their argmax) or "score_function" (the relaxed searches sample
     each decision from the weights, :meth:`sample`, and the gradient of the expected objective
-    over those samples is estimated by the score function).  See :mod:`jaxsearch.sim.relaxed`."""
+    over those samples is estimated by the score function).  See :mod:`jaxsearch.sim.relaxed`.
+
+    ``edge_sharpness`` s relaxes the detection function's frustum and range edges too (in the
+    truth and in the view tables the relaxed searches build): 0 (default) keeps them hard, so a
+    tilt or a camera height that moves voxels across a frame's edge has no derivative there;
+    s > 0 takes them as sigmoid(s * margin)
+    (:func:`jaxsearch.sensor.detection_probability_relaxed`), soft in "soft" mode and
+    straight-through otherwise (the forward pass stays the hard search).
+    Range [0, 1e4]; for tuning the view geometry (``Params.view``)."""
 
     temperature: float = 0.1
     mode: str = "straight_through"
+    edge_sharpness: float = 0.0
     name = "relaxed-greedy"
 
     def __post_init__(self) -> None:
@@ -80,6 +89,16 @@ class RelaxedGreedy:
             raise ConfigError(f"RelaxedGreedy.temperature = {t!r}; allowed 1e-4..1e3")
         if self.mode not in MODES:
             raise ConfigError(f"RelaxedGreedy.mode = {self.mode!r}; allowed {', '.join(MODES)}")
+        s = self.edge_sharpness
+        if not (isinstance(s, (int, float)) and 0.0 <= s <= 1e4):
+            raise ConfigError(f"RelaxedGreedy.edge_sharpness = {s!r}; allowed 0..1e4")
+
+    @property
+    def edges(self) -> tuple[str, float] | None:
+        """(mode, sharpness) of the relaxed edges, or None for hard ones."""
+        if self.edge_sharpness == 0:
+            return None
+        return ("soft" if self.mode == "soft" else "straight_through", float(self.edge_sharpness))
 
     def decide(
         self,

@@ -219,9 +219,10 @@ class ReferenceSearch:
         self.positions = np.asarray(world.positions, np.float64)
         self.yaw = np.asarray(world.position_yaw, np.float64)
         self.cams = np.column_stack(
-            [self.positions, np.full(len(self.positions), config.camera_height_m)]
+            [self.positions, np.full(len(self.positions), float(params.view.camera_height_m))]
         )
-        self.angles = [(pan, tilt) for pan in config.pan_rad for tilt in config.tilt_rad]
+        tilts = np.asarray(params.view.tilt_rad, np.float64).ravel()
+        self.angles = [(pan, tilt) for pan in config.pan_rad for tilt in tilts]
         free = np.asarray(world.floor_free)
         cells = np.floor((self.positions - self.origin[:2]) / self.voxel_size).astype(int)
         self.travel = np.stack(

@@ -34,6 +34,7 @@ import numpy as np
 from jaxsearch import geometry
 from jaxsearch.errors import SessionError, require_extra
 from jaxsearch.frame import Frame
+from jaxsearch.params import CAMERA_HEIGHT_M
 from jaxsearch.robot import ros_msgs
 
 DEFAULT_TOPICS = {
@@ -85,7 +86,9 @@ class RosbridgeDriver:
     """A robot behind a rosbridge server at ``ws://host:port`` (module docstring).
 
     Args:
-        config: the session's :class:`~jaxsearch.config.StaticConfig` (the camera's height).
+        config: the session's :class:`~jaxsearch.config.StaticConfig`.
+        camera_height_m: the camera's optical centre above the floor (m; the world's,
+            ``Params.view.camera_height_m``).
         topics: overrides of :data:`DEFAULT_TOPICS`; ``pose_type`` ``"geometry_msgs/
             PoseStamped"`` (default) or ``"nav_msgs/Odometry"``.
         timeout_s: the longest wait for the bridge, a pose or a frame (s).
@@ -104,6 +107,7 @@ class RosbridgeDriver:
         angle_tolerance_rad: float = 0.05,
         sync_s: float = 0.05,
         depth_scale_m: float = 0.001,
+        camera_height_m: float = CAMERA_HEIGHT_M,
     ):
         roslibpy = require_extra("roslibpy", "ros")
         unknown = set(topics or {}) - set(DEFAULT_TOPICS)
@@ -120,6 +124,7 @@ class RosbridgeDriver:
         if not timeout_s > 0:
             raise SessionError(f"rosbridge timeout_s = {timeout_s}; allowed > 0")
         self.config = config
+        self.camera_height_m = float(camera_height_m)
         self.topics = {**DEFAULT_TOPICS, **(topics or {})}
         self.url, self.world_frame, self.timeout_s = f"ws://{host}:{port}", world_frame, timeout_s
         self.position_tol, self.angle_tol = position_tolerance_m, angle_tolerance_rad
@@ -264,7 +269,7 @@ class RosbridgeDriver:
         metres = ros_msgs.depth_image(depth, self.topics["depth"], self.depth_scale_m)
         intr, _ = ros_msgs.intrinsics(info, self.topics["info"])
         x, y, yaw = self.pose()
-        pos = geometry.camera_position(np.array([x, y], np.float32), self.config.camera_height_m)
+        pos = geometry.camera_position(np.array([x, y], np.float32), self.camera_height_m)
         axes = geometry.camera_axes(np.float32(yaw), np.float32(self.pan), np.float32(self.tilt))
         return Frame.from_arrays(rgb, metres, intr, np.asarray(pos), np.asarray(axes))
 

@@ -41,6 +41,7 @@ from jaxsearch.config import (
     StaticConfig,
     config_to_dict,
     params_to_dict,
+    view_angles,
 )
 from jaxsearch.errors import SessionError
 from jaxsearch.frame import Frame
@@ -49,7 +50,7 @@ from jaxsearch.planner import score_position
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.policies import decide as decide_one
 from jaxsearch.recognizer import map_frames
-from jaxsearch.world import World
+from jaxsearch.world import World, camera_height
 
 
 class Driver(Protocol):
@@ -114,7 +115,7 @@ class Searcher:
         self.world, self.config = world, config
         self.params = canonical_params(params)
         tables = sim.view_tables(world, config, self.params)
-        self.angles = np.asarray(config.view_angles())
+        self.angles = np.asarray(view_angles(config, self.params))
 
         def decide(state, prm):
             scores = score_position(tables, state.position, state.p)
@@ -184,9 +185,10 @@ class Searcher:
 def camera_pose(
     world: World, config: StaticConfig, position: int, pan: float, tilt: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(cam_pos f32[3], cam_axes f32[3, 3]) of the camera at a candidate position and view."""
+    """(cam_pos f32[3], cam_axes f32[3, 3]) of the camera at a candidate position and view (the
+    camera at the height the world was built for)."""
     xy = jnp.asarray(world.positions[position])
-    pos = geometry.camera_position(xy, config.camera_height_m)
+    pos = geometry.camera_position(xy, camera_height(world))
     axes = geometry.camera_axes(world.position_yaw[position], jnp.float32(pan), jnp.float32(tilt))
     return np.asarray(pos, np.float32), np.asarray(axes, np.float32)
 

@@ -19,15 +19,21 @@ import numpy as np
 
 from jaxsearch.config import DetectionProfile, StaticConfig
 from jaxsearch.grids import floor_map
+from jaxsearch.params import CAMERA_HEIGHT_M
 from jaxsearch.reference import line_of_sight
 from jaxsearch.scenes.mjcf import TARGET_HALF_M, occupancy_grid, scene_from_spec, signed_distance
 
 
 def check_office(
-    spec, target, config: StaticConfig, profile: DetectionProfile | None = None
+    spec,
+    target,
+    config: StaticConfig,
+    profile: DetectionProfile | None = None,
+    camera_height_m: float = CAMERA_HEIGHT_M,
 ) -> dict:
-    """Validity checks of a procedural spec with target pose ``((x, y, z), yaw)``; a dict of bools
-    (``target_free``, ``target_supported``, ``positions_free``, ``target_visible``) and counts."""
+    """Validity checks of a procedural spec with target pose ``((x, y, z), yaw)`` for a camera
+    ``camera_height_m`` (m) up; a dict of bools (``target_free``, ``target_supported``,
+    ``positions_free``, ``target_visible``) and counts."""
 
     profile = profile or DetectionProfile()
     scene = scene_from_spec(spec)
@@ -60,7 +66,7 @@ def check_office(
                 for g in scene.obstacles
             )
         )
-    cams = np.column_stack([pos, np.full(len(pos), config.camera_height_m)])
+    cams = np.column_stack([pos, np.full(len(pos), camera_height_m)])
     d = np.linalg.norm(cams - c, axis=1)
     in_range = (d >= float(profile.d_min_m)) & (d <= float(profile.d_max_m))
     seen = [

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import planner
-from jaxsearch.config import DEFAULT_OPTIONS, ExecOptions, Params, StaticConfig
+from jaxsearch.config import DEFAULT_OPTIONS, ExecOptions, Params, StaticConfig, view_angles
 from jaxsearch.params import pytree_dataclass
 from jaxsearch.policies import GREEDY, Policy
 from jaxsearch.sim.draws import draw_ids
@@ -132,7 +132,7 @@ def look_detection(
 ) -> jax.Array:
     """f32[K]: the truth's detection probability (``params.truth``) of each look one episode
     logged (``state.view_log``, ``state.position_log``), 0 where none was taken."""
-    angles = jnp.asarray(config.view_angles())
+    angles = view_angles(config, params)
     views = jnp.maximum(state.view_log, 0)
     one = lambda j, pan, tilt: true_detection(  # noqa: E731
         world, config, params, j, pan, tilt, draws.target_index, draws.target_yaw

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import boundaries, planner
-from jaxsearch.config import ExecOptions, Params, StaticConfig
+from jaxsearch.config import ExecOptions, Params, StaticConfig, view_angles
 from jaxsearch.policies import Policy, decide_batch
 from jaxsearch.sim.scoring import (
     apply_pending,
@@ -88,7 +88,7 @@ def iteration(
         unknown = config.boundaries == "unknown"  # its looks sum their own normalizers
         norm = None if unknown else miss_normalizers(tables, s, sc, action.view)
         if options.frames_per_iteration is None or observe is None:
-            looks = jax.vmap(lambda st, a: look_of(st, a, config))(s, action)
+            looks = jax.vmap(lambda st, a: look_of(st, a, config, params))(s, action)
             obs = jax.vmap(look_fn, in_axes=(0, 0, None))(draws, looks, params)
             return advance(s, action, obs, norm)
         looking = ~s.done & ~action.move
@@ -146,7 +146,7 @@ def observe_served(s, action, draws, looking, look_fn, config, params, options):
     num_chunks = -(-k // c)
     slots = jnp.nonzero(served, size=num_chunks * c, fill_value=0)[0]
     valid = jnp.arange(num_chunks * c) < jnp.sum(served)
-    angles = jnp.asarray(config.view_angles())
+    angles = view_angles(config, params)
 
     @jax.jit  # traced once: the probe below and the loop's body share the trace
     def observe_at(idx):

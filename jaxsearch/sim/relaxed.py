@@ -48,7 +48,14 @@ import jax.numpy as jnp
 
 from jaxsearch import belief, planner, sensor
 from jaxsearch.boundaries import travel_row
-from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.config import (
+    DEFAULT_OPTIONS,
+    ConfigError,
+    ExecOptions,
+    Params,
+    StaticConfig,
+    view_angles,
+)
 from jaxsearch.policies import RELAXED
 from jaxsearch.policies import decide as decide_one
 from jaxsearch.policies.relaxed import DecisionWeights, RelaxedGreedy
@@ -101,13 +108,15 @@ def relaxed_step(
     config: StaticConfig,
     params: Params,
     mode: str,
+    edges: tuple[str, float] | None = None,
 ) -> tuple[EpisodeState, jax.Array]:
     """(state after, q) of one episode's iteration of the all-miss search: the hard step
     (:func:`jaxsearch.sim.apply` of ``action`` with a miss) with its belief (p, p_out), time
     and distance replaced by their relaxed values, and q f32[] the relaxed probability that
     this iteration's look finds the target (0 for a finished episode).  ``norm`` is the hard
     look's eq. (2) normalizer, as the loop computes it; ``b`` f32[A] the look's relaxed model
-    b (:func:`mixed_b`)."""
+    b (:func:`mixed_b`); ``edges`` relaxes the truth's frustum and range edges
+    (``RelaxedGreedy.edges``)."""
     hard = apply(
         state, action, Observation(found=jnp.bool_(False)), world, tables, config, params, norm
     )
@@ -123,9 +132,9 @@ def relaxed_step(
     travel = travel_row(state, world)
     travel = jnp.where(jnp.isfinite(travel), travel, 0.0)
     dist = mixture(mode, travel[action.position], travel, weights.position)
-    angles = jnp.asarray(config.view_angles())
+    angles = view_angles(config, params)
     truth = lambda pan, tilt: true_detection(  # noqa: E731
-        world, config, params, here, pan, tilt, draws.target_index, draws.target_yaw
+        world, config, params, here, pan, tilt, draws.target_index, draws.target_yaw, edges
     )
     b_true = mixture(mode, truth(*angles[view]), truth(angles[:, 0], angles[:, 1]), weights.view)
     if mode == "soft":
@@ -212,7 +221,7 @@ def relaxed_search(
     weigh = jax.vmap(lambda st, sc: policy.weights(st, sc, world, config, params))
     step = jax.vmap(
         lambda st, a, w, sc, n, b, d: relaxed_step(
-            st, a, w, sc, n, b, d, world, tables, config, params, policy.mode
+            st, a, w, sc, n, b, d, world, tables, config, params, policy.mode, policy.edges
         )
     )
 
@@ -314,7 +323,7 @@ def relaxed_traced(
 ) -> ExpectedOutcome:
     """:func:`relaxed_with_tables` with the dense view tables built inside the traced function
     from ``params.model``, so that gradients reach the model's detection profile too."""
-    tables = build_view_tables(world, config, params.model)
+    tables = build_view_tables(world, config, params.model, params.view, policy.edges)
     return relaxed_with_tables(
         key, world, tables, params, episodes, config, options, policy, candidates, sample_key
     )

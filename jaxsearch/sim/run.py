@@ -18,6 +18,7 @@ from jaxsearch.config import (
     Params,
     StaticConfig,
     check_compatible,
+    num_views,
 )
 from jaxsearch.errors import is_concrete
 from jaxsearch.params import canonical_params
@@ -27,7 +28,7 @@ from jaxsearch.sim.loop import run_batch
 from jaxsearch.sim.placement import StudySites, study_sites
 from jaxsearch.sim.stream import run_stream
 from jaxsearch.types import Draws, EpisodeResult, EpisodeState, result_of
-from jaxsearch.world import World
+from jaxsearch.world import World, camera_height
 
 __all__ = [
     "DEFAULT_OPTIONS",
@@ -99,8 +100,8 @@ def run_traced(
     """Dense view tables and episodes in one traced function, so that the whole run can be
     vmapped (parameter sweeps) or differentiated over ``params``, the model profile included.
     Unknown boundaries need a world with map tables (:func:`mapped_world`)."""
-    check_map(world, config, options)
-    tables = planner.build_view_tables(world, config, params.model)
+    check_map(world, config, options, params)
+    tables = planner.build_view_tables(world, config, params.model, params.view)
     return run_with_tables(key, world, tables, params, episodes, config, options, policy)
 
 
@@ -125,7 +126,9 @@ _build_dense = jax.jit(planner.build_view_tables, static_argnames=("config",))
 _TABLE_CACHE: collections.OrderedDict = collections.OrderedDict()
 
 
-def table_layout(world: World, config: StaticConfig, options: ExecOptions) -> str:
+def table_layout(
+    world: World, config: StaticConfig, options: ExecOptions, params: Params | None = None
+) -> str:
     """The view-table layout ``options.view_layout`` resolves to for ``world``: "auto" is
     "dense" while the dense blocks (P x (2V + P + 1) x A f32) fit
     ``options.dense_tables_max_bytes``, and always "dense" for a Pallas scoring kernel.
@@ -133,12 +136,13 @@ def table_layout(world: World, config: StaticConfig, options: ExecOptions) -> st
     It depends on nothing else (not on the batch): the two layouts sum in different orders, so
     a layout that changed with the number of episodes in a call would make a chunked run, or a
     run over several devices, differ from one call in the last bits (compact tables were up to
-    1.6x faster for small batches in large scenes on a CPU: BENCHMARKS.md)."""
+    1.6x faster for small batches in large scenes on a CPU: BENCHMARKS.md).  ``params``
+    (default Params) gives the number of tilts."""
     if options.score_kernel != "xla":  # the options refuse "sparse" with it
         return "dense"
     if options.view_layout != "auto":
         return options.view_layout
-    num_p, num_v = world.num_positions, config.num_views
+    num_p, num_v = world.num_positions, num_views(config, params or Params())
     dense_bytes = 4 * num_p * (2 * num_v + num_p + 1) * world.num_admissible
     return "dense" if dense_bytes <= options.dense_tables_max_bytes else "sparse"
 
@@ -146,25 +150,26 @@ def table_layout(world: World, config: StaticConfig, options: ExecOptions) -> st
 def view_tables(
     world: World, config: StaticConfig, params: Params, options: ExecOptions = DEFAULT_OPTIONS
 ) -> planner.Tables:
-    """The view tables of (world, config, params.model) in the layout of
+    """The view tables of (world, config, params.model, params.view) in the layout of
     :func:`table_layout` (:func:`jaxsearch.viewtables.build_sparse_view_tables` or
     :func:`jaxsearch.viewtables.build_view_tables`), cached for the last few combinations.
 
     The key is the world object's identity (the cache keeps it alive), the config, the layout
     and the model profile's values, so repeated small calls do not rebuild the tables.
     """
-    model = canonical_params(params).model
-    values = tuple(float(x) for x in jax.tree.leaves(model))
-    layout = table_layout(world, config, options)
+    canon = canonical_params(params)
+    model, view = canon.model, canon.view
+    values = tuple(np.asarray(x).tobytes() for x in jax.tree.leaves((model, view)))
+    layout = table_layout(world, config, options, params)
     key = (id(world), config, layout, values)
     hit = _TABLE_CACHE.get(key)
     if hit is not None and hit[0] is world:
         _TABLE_CACHE.move_to_end(key)
         return hit[1]
     if layout == "dense":
-        tables = _build_dense(world, config=config, profile=model)
+        tables = _build_dense(world, config=config, profile=model, view=view)
     else:
-        tables = planner.build_sparse_view_tables(world, config, model)
+        tables = planner.build_sparse_view_tables(world, config, model, view)
     _TABLE_CACHE[key] = (world, tables)
     while len(_TABLE_CACHE) > 4:
         _TABLE_CACHE.popitem(last=False)
@@ -205,10 +210,13 @@ def check_probes(world: World, params: Params) -> None:
             )
 
 
-def check_map(world: World, config: StaticConfig, options: ExecOptions) -> None:
+def check_map(
+    world: World, config: StaticConfig, options: ExecOptions, params: Params | None = None
+) -> None:
     """ConfigError unless an unknown-boundary run has what it needs: a world with map tables
-    for this config (:func:`jaxsearch.boundaries.with_map`) and XLA's scoring (the Pallas
-    kernel's deferred updates assume the region does not change)."""
+    for this config and the tilts of ``params.view`` when concrete
+    (:func:`jaxsearch.boundaries.with_map`) and XLA's scoring (the Pallas kernel's deferred
+    updates assume the region does not change)."""
     if config.boundaries != "unknown":
         return
     if world.mapping is None:
@@ -222,6 +230,15 @@ def check_map(world: World, config: StaticConfig, options: ExecOptions) -> None:
             f"the world's map tables were built for StaticConfig.primary_scan_looks = {k}, the "
             f"run uses {config.primary_scan_looks}; build them with the run's config"
         )
+    tilts = None if params is None else params.view.tilt_rad
+    if tilts is not None and is_concrete(tilts):
+        built = np.asarray(world.mapping.tilt_rad, np.float32)
+        now = np.asarray(tilts, np.float32)
+        if built.shape != now.shape or not np.allclose(built, now, rtol=0, atol=1e-6):
+            raise ConfigError(
+                f"Params.view.tilt_rad = {now.tolist()} but the world's map tables were built "
+                f"for {built.tolist()}; build them with with_map(world, config, view=params.view)"
+            )
     if options.score_kernel != "xla":
         raise ConfigError(
             f"ExecOptions.score_kernel = {options.score_kernel!r} with StaticConfig.boundaries "
@@ -232,17 +249,19 @@ def check_map(world: World, config: StaticConfig, options: ExecOptions) -> None:
 _MAP_CACHE: collections.OrderedDict = collections.OrderedDict()
 
 
-def mapped_world(world: World, config: StaticConfig) -> World:
-    """``world`` as an abstract run with ``config`` needs it: with map tables for unknown
-    boundaries (:func:`jaxsearch.boundaries.with_map`, cached for the last few worlds),
-    otherwise as it is."""
+def mapped_world(world: World, config: StaticConfig, params: Params | None = None) -> World:
+    """``world`` as an abstract run with ``config`` and ``params`` (default Params) needs it:
+    with map tables for unknown boundaries for the tilts of ``params.view``
+    (:func:`jaxsearch.boundaries.with_map`, cached for the last few worlds), otherwise as it
+    is."""
     if config.boundaries != "unknown" or world.mapping is not None:
         return world
-    key = (id(world), config)
+    view = (params or Params()).view
+    key = (id(world), config, tuple(np.asarray(view.tilt_rad, np.float32).tolist()))
     hit = _MAP_CACHE.get(key)
     if hit is not None and hit[0] is world:
         return hit[1]
-    mapped = boundaries.with_map(world, config)
+    mapped = boundaries.with_map(world, config, view=view)
     _MAP_CACHE[key] = (world, mapped)
     while len(_MAP_CACHE) > 4:
         _MAP_CACHE.popitem(last=False)
@@ -265,6 +284,9 @@ def check_run(
         if not isinstance(value, cls):
             raise ConfigError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
     for name, built in world.built_with:
+        if name == "camera_height_m":
+            check_camera_height(world, params)
+            continue
         now = getattr(config, name)
         if built != now:
             raise ConfigError(
@@ -273,10 +295,25 @@ def check_run(
             )
     check_compatible(config, params)
     check_probes(world, params)
-    check_map(world, config, options)
+    check_map(world, config, options, params)
     check_policy(policy, config)
     planner.check_score_kernel(options.score_kernel)  # first: a kernel off a GPU says so
     planner.check_score_precision(options.score_precision)
+
+
+def check_camera_height(world: World, params: Params) -> None:
+    """ConfigError unless a concrete ``Params.view.camera_height_m`` is the height the world's
+    lines of sight were marched from (a traced one moves b's camera alone: ViewGeometry)."""
+    height = params.view.camera_height_m
+    if not is_concrete(height):
+        return
+    built = camera_height(world)
+    if abs(float(np.asarray(height)) - built) > 1e-6:
+        raise ConfigError(
+            f"Params.view.camera_height_m = {float(np.asarray(height)):g} but the world's lines "
+            f"of sight were built for {built:g} m; build it with camera_height_m="
+            f"{float(np.asarray(height)):g} (load_world, voxelize)"
+        )
 
 
 def check_episodes(num_episodes, first_episode) -> None:
@@ -336,7 +373,7 @@ def abstract_inputs(world, config, params, num_episodes, first_episode, options,
     """(world, params, episodes, tables, sites): an abstract run's arguments checked and made
     ready for a jitted entry point (the world with map tables when needed, canonical params,
     the episode numbers i32[N], the view tables, where targets are drawn)."""
-    world = mapped_world(world, config)
+    world = mapped_world(world, config, params)
     check_abstract_run(world, config, params, num_episodes, first_episode, options, policy)
     episodes = jnp.arange(num_episodes, dtype=jnp.int32) + jnp.int32(first_episode)
     params = canonical_params(params)

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import belief, boundaries, planner, sensor
-from jaxsearch.config import ConfigError, Params, StaticConfig
+from jaxsearch.config import ConfigError, Params, StaticConfig, view_angles
 from jaxsearch.types import Action, Draws, EpisodeState, Look, Observation, replace
 from jaxsearch.world import World
 
@@ -154,9 +154,10 @@ def keeps_evidence(config: StaticConfig, saliency_memory: bool) -> bool:
     return bool(saliency_memory) and config.saliency_rule == "max"
 
 
-def look_of(state: EpisodeState, action: Action, config: StaticConfig) -> Look:
-    """The look an action takes from the state's position (meaningful when it is no move)."""
-    angles = jnp.asarray(config.view_angles())
+def look_of(state: EpisodeState, action: Action, config: StaticConfig, params: Params) -> Look:
+    """The look an action takes from the state's position (meaningful when it is no move): its
+    pan and tilt (rad) from the view grid (:func:`jaxsearch.config.view_angles`)."""
+    angles = view_angles(config, params)
     return Look(state.position, angles[action.view, 0], angles[action.view, 1], state.actions)
 
 
@@ -215,7 +216,7 @@ def apply(
 
 def _after_look(state, view, obs, tables, config, params, norm, defer_update) -> EpisodeState:
     """The state after a look with ``view`` that observed ``obs`` (see :func:`apply`)."""
-    angles = jnp.asarray(config.view_angles())
+    angles = view_angles(config, params)
     here, found, saliency = state.position, obs.found, obs.saliency
     cost = planner.look_costs(state.pan, state.tilt, config, params)
     deferred = {}
