@@ -23,8 +23,6 @@ import dataclasses
 import math
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxsearch.errors import ConfigError, check_range, is_concrete
@@ -33,8 +31,10 @@ from jaxsearch.params import (
     DetectionProfile,
     Params,
     ViewGeometry,
+    num_views,
     params_from_dict,
     params_to_dict,
+    view_angles,
 )
 
 __all__ = [
@@ -315,28 +315,6 @@ class ExecOptions:
 
 DEFAULT_OPTIONS = ExecOptions()
 """How runs execute unless told otherwise: XLA in float32, every backend."""
-
-
-def _tilts(view: Params | ViewGeometry | jax.Array) -> Any:
-    if isinstance(view, Params):
-        return view.view.tilt_rad
-    return view.tilt_rad if isinstance(view, ViewGeometry) else view
-
-
-def num_views(config: StaticConfig, view: Params | ViewGeometry | jax.Array) -> int:
-    """V = number of pan angles (``config.pan_rad``) x number of tilt angles (of
-    ``Params.view.tilt_rad``, a ViewGeometry's, or an f32[T] array; static, its shape)."""
-    return len(config.pan_rad) * int(np.shape(_tilts(view))[0])
-
-
-def view_angles(config: StaticConfig, view: Params | ViewGeometry | jax.Array) -> jax.Array:
-    """f32[V, 2]: (pan, tilt) in rad of each view, view v = i_pan * T + i_tilt: the pans of
-    ``config`` by the tilts of ``Params.view.tilt_rad`` (a ViewGeometry's, or an f32[T] array;
-    traced with them)."""
-    tilts = jnp.asarray(_tilts(view), jnp.float32)
-    pans = jnp.asarray(np.asarray(config.pan_rad, np.float32))
-    grid = jnp.stack(jnp.meshgrid(pans, tilts, indexing="ij"), axis=-1)
-    return grid.reshape(-1, 2)
 
 
 def check_compatible(config: StaticConfig, params: Params) -> None:

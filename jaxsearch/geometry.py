@@ -76,11 +76,36 @@ def camera_coordinates(points: jax.Array, cam_pos: jax.Array, axes: jax.Array) -
     return jnp.matmul(points - cam_pos, axes.T, precision=jax.lax.Precision.HIGHEST)
 
 
+@jax.custom_jvp
 def safe_sqrt(x: jax.Array) -> jax.Array:
-    """sqrt(x) of x >= 0, any shape, whose gradient is 0 instead of infinite where x = 0 (the
-    same values: the view geometry's gradients meet points on a camera's axis)."""
+    """sqrt(x) of x >= 0, any shape, whose derivative is 0 instead of infinite where x = 0
+    (the view geometry's gradients meet points on a camera's axis).  The values are
+    ``jnp.sqrt``'s, from the same program: a select around the square root made XLA's CPU
+    code give other last bits for another batch size."""
+    return jnp.sqrt(x)
+
+
+@safe_sqrt.defjvp
+def _safe_sqrt_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    y = jnp.sqrt(x)
     positive = x > 0.0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+    return y, jnp.where(positive, 0.5 * dx / jnp.where(positive, y, 1.0), 0.0)
+
+
+@jax.custom_jvp
+def safe_arcsin(x: jax.Array) -> jax.Array:
+    """arcsin(x) of x in [-1, 1], any shape, whose derivative is 0 instead of infinite at +-1
+    (``jnp.arcsin``'s values, from the same program)."""
+    return jnp.arcsin(x)
+
+
+@safe_arcsin.defjvp
+def _safe_arcsin_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    inner = jnp.abs(x) < 1.0
+    slope = 1.0 / jnp.sqrt(jnp.where(inner, 1.0 - x * x, 1.0))
+    return jnp.arcsin(x), jnp.where(inner, slope * dx, 0.0)
 
 
 def frustum_margins(cam_coords: jax.Array, fov_h: float, fov_v: float) -> tuple[jax.Array, ...]:
@@ -125,12 +150,23 @@ def in_frustum(cam_coords: jax.Array, fov_h: float, fov_v: float) -> jax.Array:
     return inside & (cam_coords[..., 2] > 0.0)
 
 
+@jax.custom_jvp
 def off_axis_angle(cam_coords: jax.Array) -> jax.Array:
-    """Angle (rad) between the optical axis and the ray to each point, f32[N]."""
+    """Angle (rad) between the optical axis and the ray to each point, f32[N] (its derivative
+    0 at the camera's own point, where arctan2's is NaN)."""
     x, y, z = cam_coords[..., 0], cam_coords[..., 1], cam_coords[..., 2]
-    h = safe_sqrt(x * x + y * y)
-    away = (h > 0.0) | (z != 0.0)  # arctan2(0, 0)'s gradient is NaN: the camera's own point
-    return jnp.where(away, jnp.arctan2(jnp.where(away, h, 1.0), z), 0.0)
+    return jnp.arctan2(jnp.sqrt(x * x + y * y), z)
+
+
+@off_axis_angle.defjvp
+def _off_axis_angle_jvp(primals, tangents):
+    def guarded(c):
+        x, y, z = c[..., 0], c[..., 1], c[..., 2]
+        h = safe_sqrt(x * x + y * y)
+        away = (h > 0.0) | (z != 0.0)
+        return jnp.where(away, jnp.arctan2(jnp.where(away, h, 1.0), z), 0.0)
+
+    return off_axis_angle(primals[0]), jax.jvp(guarded, primals, tangents)[1]
 
 
 def _ray_samples(cam_pos: jax.Array, targets: jax.Array, num_samples: int) -> jax.Array:

@@ -28,6 +28,8 @@ __all__ = [
     "ViewGeometry",
     "canonical_params",
     "field_names",
+    "num_views",
+    "view_angles",
     "field_value",
     "params_from_dict",
     "params_to_dict",
@@ -251,6 +253,29 @@ class Params:
     def replace(self, **changes: Any) -> Params:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+def _tilts(view: Params | ViewGeometry | jax.Array) -> Any:
+    if isinstance(view, Params):
+        return view.view.tilt_rad
+    return view.tilt_rad if isinstance(view, ViewGeometry) else view
+
+
+def num_views(config: Any, view: Params | ViewGeometry | jax.Array) -> int:
+    """V = number of pan angles (``config.pan_rad``, a StaticConfig's) x number of tilt
+    angles (of ``Params.view.tilt_rad``, a ViewGeometry's, or an f32[T] array; static, its
+    shape)."""
+    return len(config.pan_rad) * int(np.shape(_tilts(view))[0])
+
+
+def view_angles(config: Any, view: Params | ViewGeometry | jax.Array) -> jax.Array:
+    """f32[V, 2]: (pan, tilt) in rad of each view, view v = i_pan * T + i_tilt: the pans of
+    ``config`` (a StaticConfig) by the tilts of ``Params.view.tilt_rad`` (a ViewGeometry's, or
+    an f32[T] array; traced with them)."""
+    tilts = jnp.asarray(_tilts(view), jnp.float32)
+    pans = jnp.asarray(np.asarray(config.pan_rad, np.float32))
+    grid = jnp.stack(jnp.meshgrid(pans, tilts, indexing="ij"), axis=-1)
+    return grid.reshape(-1, 2)
 
 
 def params_to_dict(params: Params) -> dict[str, Any]:

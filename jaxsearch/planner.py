@@ -15,14 +15,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxsearch import sensor, tile_kernel
-from jaxsearch.config import (
-    DEFAULT_OPTIONS,
-    ConfigError,
-    ExecOptions,
-    Params,
-    StaticConfig,
-    view_angles,
-)
+from jaxsearch.config import DEFAULT_OPTIONS, ConfigError, ExecOptions, Params, StaticConfig
+from jaxsearch.params import view_angles
 from jaxsearch.viewtables import (  # noqa: F401  (re-exported: the planner's table API)
     SparseViewTables,
     ViewTables,

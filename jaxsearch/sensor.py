@@ -61,11 +61,7 @@ def falloff(
     d = geometry.safe_sqrt(jnp.sum(cam_coords * cam_coords, axis=-1))
     alpha = geometry.off_axis_angle(cam_coords)
     edge = geometry.edge_clearance(cam_coords, fov_h, fov_v)
-    sine = jnp.clip(rise_m / jnp.maximum(d, 1e-9), -1.0, 1.0)
-    steep = jnp.abs(sine) >= 1.0  # straight up or down: arcsin's gradient is infinite there
-    elevation = jnp.where(
-        steep, jnp.sign(sine) * (jnp.pi / 2), jnp.arcsin(jnp.where(steep, 0.0, sine))
-    )
+    elevation = geometry.safe_arcsin(jnp.clip(rise_m / jnp.maximum(d, 1e-9), -1.0, 1.0))
     steepness = jnp.where(elevation >= 0.0, elevation, -profile.elevation_down_scale * elevation)
     g = (
         plateau_gaussian(d, profile.d_plateau_m, profile.sigma_d_m)

@@ -122,7 +122,7 @@ def build_world_from_grid(
 ) -> World:
     """World from an occupancy grid bool[X, Y, Z] whose voxel (0,0,0) has its corner at origin,
     its lines of sight marched from a camera ``camera_height_m`` (m) above each position."""
-    check_camera_height(camera_height_m)
+    _check_camera_height(camera_height_m)
     occupancy = np.asarray(occupancy, dtype=bool)
     if abs(voxel_size - config.voxel_size_m) > 1e-9:
         raise SceneError(
@@ -181,7 +181,7 @@ def build_world_from_grid(
     )
 
 
-def check_camera_height(camera_height_m: float) -> None:
+def _check_camera_height(camera_height_m: float) -> None:
     """ConfigError unless a world's camera height is a number in (0, 10] m."""
     check_range("world", "camera_height_m", camera_height_m, 0.0, 10.0, lo_open=True)
 
