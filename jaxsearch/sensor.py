@@ -97,13 +97,40 @@ def detection_probability(
             None (every target whose centre is seen is wholly seen).
     """
     b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m, seen_fraction)
-    inside = (
+    inside = hard_edges(cam_coords, d, profile, fov_h, fov_v) & visible
+    return jnp.where(inside, jnp.maximum(b, B_FLOOR), 0.0)
+
+
+def hard_edges(
+    cam_coords: jax.Array, d: jax.Array, profile: DetectionProfile, fov_h: float, fov_v: float
+) -> jax.Array:
+    """bool[N]: inside the frustum and the recognizer's range [d_min_m, d_max_m] (d: f32[N]
+    the distances, m); occlusion aside."""
+    return (
         geometry.in_frustum(cam_coords, fov_h, fov_v)
         & (d >= profile.d_min_m)
         & (d <= profile.d_max_m)
-        & visible
     )
-    return jnp.where(inside, jnp.maximum(b, B_FLOOR), 0.0)
+
+
+def soft_edges(
+    cam_coords: jax.Array,
+    d: jax.Array,
+    profile: DetectionProfile,
+    fov_h: float,
+    fov_v: float,
+    sharpness: float | jax.Array,
+) -> jax.Array:
+    """f32[N]: :func:`hard_edges` as the product of the sigmoids of ``sharpness`` times the
+    signed margins (the distance-normalized frustum margins and the range margins in m)."""
+    m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
+    s = jax.nn.sigmoid
+    return (
+        s(sharpness * m_h)
+        * s(sharpness * m_v)
+        * s(sharpness * (d - profile.d_min_m))
+        * s(sharpness * (profile.d_max_m - d))
+    )
 
 
 def detection_probability_soft(
@@ -123,15 +150,7 @@ def detection_probability_soft(
     ``rise_m`` and ``seen_fraction`` as there.
     """
     b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m, seen_fraction)
-    m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
-    s = jax.nn.sigmoid
-    edges = (
-        s(sharpness * m_h)
-        * s(sharpness * m_v)
-        * s(sharpness * (d - profile.d_min_m))
-        * s(sharpness * (profile.d_max_m - d))
-    )
-    return b * edges * transmittance
+    return b * soft_edges(cam_coords, d, profile, fov_h, fov_v, sharpness) * transmittance
 
 
 EDGE_MODES = ("soft", "straight_through")
@@ -157,16 +176,8 @@ def detection_probability_relaxed(
     range (line of sight stays hard).  "straight_through": the forward values are the hard
     ones exactly (b, and inside 0 or 1)."""
     b, d = falloff(cam_coords, profile, fov_h, fov_v, rise_m, seen_fraction)
-    m_h, m_v, _ = geometry.frustum_margins(cam_coords, fov_h, fov_v)
-    hard = geometry.in_frustum(cam_coords, fov_h, fov_v)
-    hard = (hard & (d >= profile.d_min_m) & (d <= profile.d_max_m)).astype(jnp.float32)
-    s = jax.nn.sigmoid
-    soft = (
-        s(sharpness * m_h)
-        * s(sharpness * m_v)
-        * s(sharpness * (d - profile.d_min_m))
-        * s(sharpness * (profile.d_max_m - d))
-    )
+    hard = hard_edges(cam_coords, d, profile, fov_h, fov_v).astype(jnp.float32)
+    soft = soft_edges(cam_coords, d, profile, fov_h, fov_v, sharpness)
     edges = soft if mode == "soft" else hard + (soft - jax.lax.stop_gradient(soft))
     inside = edges * visible.astype(jnp.float32)
     return jnp.maximum(b, B_FLOOR) * inside, inside
